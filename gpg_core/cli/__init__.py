@@ -1,0 +1,1 @@
+"""Command-line entry points of gpg_core (gpg-train, gpg-eval, gpg-demo)."""

@@ -1,0 +1,77 @@
+"""gpg-eval: evaluate a policy on scenario files against CAPT.
+
+    gpg-eval --policy policies/single_integrator --scenario scenarios/n100/*.json --out runs/eval
+
+Writes OUT/<name>/{trajectory.npz, metrics.json, trajectory.png} per scenario and
+OUT/{summary.md, summary.json, coverage.png, time_to_goals.png}.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from gpg_core.cli.errors import reports_user_errors
+from gpg_core.evaluation import evaluate, summarize, summary_table, write_run
+from gpg_core.policy_folder import load_policy
+from gpg_core.progress import Progress
+from gpg_core.scenario import load_scenario
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gpg-eval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", required=True, metavar="DIR", help="policy folder")
+    p.add_argument("--scenario", required=True, nargs="+", metavar="FILE", help="scenario files (JSON or YAML)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--max-time", type=float, default=60.0, metavar="S", help="simulated seconds per scenario (default 60)")
+    p.add_argument("--hold-time", type=float, default=2.0, metavar="S", help="stop once all goals stayed covered this long")
+    p.add_argument("--no-shield", action="store_true", help="run the raw policy, without the safety filter")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    return p
+
+
+@reports_user_errors("gpg-eval")
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    if args.max_time <= 0:
+        parser().error("--max-time must be positive")
+    policy = load_policy(args.policy)
+    scenarios = [load_scenario(path) for path in args.scenario]  # all validated before any run starts
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = Progress(len(scenarios), "gpg-eval", interval=0.0)
+    runs, metrics = [], []
+    for done, scenario in enumerate(scenarios):
+        started = time.monotonic()
+        run = evaluate(policy, scenario, max_time=args.max_time, shield=not args.no_shield, hold_time=args.hold_time)
+        run.metrics["wall_time_s"] = round(time.monotonic() - started, 2)
+        folder = write_run(run, out)
+        if not args.no_plots:
+            from gpg_core.plots import plot_trajectories
+
+            plot_trajectories(run.t, run.positions, scenario.goals, scenario.obstacles, scenario.name, folder / "trajectory.png")
+        runs.append(run)
+        metrics.append(run.metrics)
+        progress.update(done + 1, f"{scenario.name}: coverage {run.metrics['final_coverage']:.3f}, "
+                                  f"collisions {run.metrics['collisions']}, {run.metrics['wall_time_s']} s")
+    progress.close()
+    table = summary_table(metrics)
+    totals = summarize(metrics)
+    (out / "summary.md").write_text(f"policy: {args.policy}, shield: {not args.no_shield}\n\n{table}\n")
+    (out / "summary.json").write_text(json.dumps({"policy": args.policy, "shield": not args.no_shield,
+                                                  "totals": totals, "scenarios": metrics}, indent=1))
+    if not args.no_plots:
+        from gpg_core.plots import plot_coverage, plot_time_to_goals
+
+        plot_coverage({r.scenario.name: (r.t, r.coverage) for r in runs}, out / "coverage.png",
+                      {m["scenario"]: m["capt_makespan_s"] for m in metrics})
+        plot_time_to_goals(metrics, out / "time_to_goals.png")
+    print(table)
+    print(f"gpg-eval: wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

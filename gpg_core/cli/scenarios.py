@@ -1,0 +1,54 @@
+"""gpg-scenarios: write the evaluation scenario files (formation suite, obstacle suite).
+
+    gpg-scenarios --robots 100 --out scenarios/n100
+    gpg-scenarios --robots 100 --obstacles 4 --out scenarios/n100_obstacles
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from gpg_core.cli.errors import reports_user_errors
+from gpg_core.formations import FORMATION_GAPS, SHAPES, formation_scenario, obstacle_scenario
+from gpg_core.scenario import save_scenario
+
+DEFAULT_SHAPES = "ring,bar,chevron,grid,two_groups,cross"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gpg-scenarios", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--robots", type=int, required=True, metavar="N")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--shapes", default=DEFAULT_SHAPES, help=f"comma list of {', '.join(SHAPES)}")
+    p.add_argument("--distances", default=",".join(FORMATION_GAPS), help="comma list of F1, F2, F3")
+    p.add_argument("--obstacles", type=int, default=0, metavar="M", help="disk obstacles between block and goals")
+    p.add_argument("--seed", type=int, default=0)
+    return p
+
+
+@reports_user_errors("gpg-scenarios")
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    shapes = [s for s in args.shapes.split(",") if s]
+    distances = [d for d in args.distances.split(",") if d]
+    unknown = [s for s in shapes if s not in SHAPES] + [d for d in distances if d not in FORMATION_GAPS]
+    if unknown:
+        parser().error(f"unknown shapes or distances: {', '.join(unknown)}")
+    if args.robots < 1:
+        parser().error("--robots must be at least 1")
+    out = Path(args.out)
+    for shape in shapes:
+        for distance in distances:
+            if args.obstacles:
+                scenario = obstacle_scenario(shape, args.robots, distance, args.obstacles, args.seed)
+            else:
+                scenario = formation_scenario(shape, args.robots, distance, seed=args.seed)
+            scenario.validate()
+            save_scenario(scenario, out / f"{scenario.name}.json")
+    print(f"gpg-scenarios: wrote {len(shapes) * len(distances)} scenarios to {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

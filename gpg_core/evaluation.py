@@ -1,0 +1,167 @@
+"""Deterministic evaluation of a policy on scenario files, against CAPT.
+
+A run steps the world with every robot's mean action (through the safety
+filter unless `shield=False`) and ends at `max_time` or once every goal has
+stayed covered for `hold_time` seconds. Metrics per scenario:
+
+final_coverage        share of goals matched to distinct robots within the goal radius
+time_to_cover_all_s   first time from which every goal stayed covered to the end (None if never)
+capt_makespan_s       max_i |x_i - g_phi(i)| / v_max of the CAPT assignment
+time_ratio            time_to_cover_all_s / capt_makespan_s
+collisions            distinct robot pairs ever closer than 2 radii
+obstacle_hits         distinct (robot, obstacle) pairs ever overlapping
+min_separation_m      smallest centre distance over the run
+mean_path_length_m, max_path_length_m
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gpg_core.capt import capt_plan
+from gpg_core.metrics import colliding_pairs, coverage, min_separation, obstacle_hits, path_lengths
+from gpg_core.policy_folder import Policy
+from gpg_core.scenario import Scenario
+from gpg_core.world import World
+
+
+@dataclass
+class Run:
+    """One evaluated scenario: trajectory [T, N, 2] with times t [T] (s), coverage [T], metrics."""
+
+    scenario: Scenario
+    t: np.ndarray
+    positions: np.ndarray
+    coverage: np.ndarray
+    metrics: dict
+
+
+def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield: bool = True, hold_time: float = 2.0) -> Run:
+    """Roll out the mean policy on one scenario (see module docstring)."""
+    config = policy.config
+    dynamics = config.dynamics
+    world = World(dynamics, robot_radius=scenario.robot_radius, goal_radius=scenario.goal_radius)
+    world.reset(scenarios=[scenario])
+    goals = scenario.goals[None]
+    obstacles = scenario.obstacles[None]
+    max_steps = int(math.ceil(max_time / dynamics.dt - 1e-9))
+    hold_steps = int(math.ceil(hold_time / dynamics.dt - 1e-9))
+    trajectory = [scenario.starts.copy()]
+    covered = [coverage(scenario.starts, scenario.goals, scenario.goal_radius)]
+    pairs: set = set()
+    hits: set = set()
+    separation = min_separation(scenario.starts)
+    covered_since = 0 if covered[0] >= 1.0 else None
+    for step in range(1, max_steps + 1):
+        positions = world.positions.numpy()
+        velocities = world.velocities.numpy()
+        action = policy.mean_action(positions, velocities, goals, obstacles)
+        command = config.command(action, positions, velocities, obstacles, safe=shield)
+        world.step(torch.from_numpy(command))
+        now = world.positions.numpy()[0]
+        trajectory.append(now.copy())
+        covered.append(coverage(now, scenario.goals, scenario.goal_radius))
+        pairs |= colliding_pairs(now, scenario.robot_radius)
+        hits |= obstacle_hits(now, scenario.obstacles, scenario.robot_radius)
+        separation = min(separation, min_separation(now))
+        if covered[-1] >= 1.0:
+            covered_since = step if covered_since is None else covered_since
+            if step - covered_since >= hold_steps:
+                break
+        else:
+            covered_since = None
+    positions = np.stack(trajectory)
+    t = np.arange(len(positions)) * dynamics.dt
+    plan = capt_plan(scenario.starts, scenario.goals, dynamics.v_max, scenario.robot_radius)
+    time_to_cover = None if covered_since is None else float(t[covered_since])
+    lengths = path_lengths(positions)
+    metrics = {
+        "scenario": scenario.name,
+        "robots": scenario.num_robots,
+        "shield": shield,
+        "steps": int(len(t) - 1),
+        "final_coverage": float(covered[-1]),
+        "time_to_cover_all_s": time_to_cover,
+        "capt_makespan_s": round(plan.makespan, 4),
+        "time_ratio": None if time_to_cover is None or plan.makespan <= 0 else round(time_to_cover / plan.makespan, 4),
+        "capt_precondition": plan.precondition_holds,
+        "capt_precondition_message": plan.precondition_message,
+        "collisions": len(pairs),
+        "obstacle_hits": len(hits),
+        "min_separation_m": round(separation, 5),
+        "mean_path_length_m": round(float(lengths.mean()), 4),
+        "max_path_length_m": round(float(lengths.max()), 4),
+    }
+    return Run(scenario, t, positions, np.asarray(covered), metrics)
+
+
+def write_run(run: Run, out: Path) -> Path:
+    """OUT/<name>/trajectory.npz (t [T], positions [T, N, 2], goals [N, 2], coverage [T]) and metrics.json."""
+    folder = Path(out) / run.scenario.name
+    folder.mkdir(parents=True, exist_ok=True)
+    np.savez(
+        folder / "trajectory.npz",
+        t=run.t,
+        positions=run.positions,
+        goals=run.scenario.goals,
+        obstacles=run.scenario.obstacles,
+        coverage=run.coverage,
+    )
+    (folder / "metrics.json").write_text(json.dumps(run.metrics, indent=1))
+    return folder
+
+
+SUMMARY_COLUMNS = [
+    ("scenario", "scenario"),
+    ("robots", "N"),
+    ("final_coverage", "coverage"),
+    ("time_to_cover_all_s", "time [s]"),
+    ("capt_makespan_s", "CAPT [s]"),
+    ("time_ratio", "ratio"),
+    ("collisions", "collisions"),
+    ("obstacle_hits", "obstacle hits"),
+    ("min_separation_m", "min sep [m]"),
+]
+
+
+def summary_table(metrics: list[dict]) -> str:
+    """A Markdown table of runs plus a totals row (mean coverage, median ratio, summed collisions)."""
+    def cell(value):
+        if value is None:
+            return "-"
+        if isinstance(value, float):
+            return f"{value:.3f}"
+        return str(value)
+
+    header = "| " + " | ".join(name for _, name in SUMMARY_COLUMNS) + " |"
+    rule = "|" + "---|" * len(SUMMARY_COLUMNS)
+    rows = [header, rule]
+    for m in metrics:
+        rows.append("| " + " | ".join(cell(m.get(key)) for key, _ in SUMMARY_COLUMNS) + " |")
+    totals = summarize(metrics)
+    rows.append(
+        f"| **all ({totals['scenarios']})** | | **{totals['mean_coverage']:.3f}** | | | "
+        f"**{cell(totals['median_time_ratio'])}** | **{totals['collisions']}** | **{totals['obstacle_hits']}** | "
+        f"**{cell(totals['min_separation_m'])}** |"
+    )
+    return "\n".join(rows)
+
+
+def summarize(metrics: list[dict]) -> dict:
+    """Suite figures: mean final coverage, median time ratio (None counts as inf), collision totals."""
+    ratios = [m["time_ratio"] if m["time_ratio"] is not None else math.inf for m in metrics]
+    median = float(np.median(ratios)) if ratios else None
+    return {
+        "scenarios": len(metrics),
+        "mean_coverage": float(np.mean([m["final_coverage"] for m in metrics])) if metrics else 0.0,
+        "median_time_ratio": None if median is None or not math.isfinite(median) else round(median, 4),
+        "all_covered": sum(1 for m in metrics if m["time_to_cover_all_s"] is not None),
+        "collisions": int(sum(m["collisions"] for m in metrics)),
+        "obstacle_hits": int(sum(m["obstacle_hits"] for m in metrics)),
+        "min_separation_m": min((m["min_separation_m"] for m in metrics), default=None),
+    }

@@ -1,0 +1,182 @@
+"""Per-robot observation x_n = [G_n, R_n, O_n (, v_n)] of the seed paper, in numpy.
+
+Robot n observes, in the world frame and relative to itself:
+  G: its `n_goals` candidate goals (paper: the n nearest goals),
+  R: its `n_robots` nearest robots within `sense_radius` (paper: n-hat),
+  O: its `n_obstacles` nearest obstacle surfaces within `sense_radius` (n-tilde),
+  v: its own velocity / v_max (point-mass dynamics only).
+
+Every relative vector r is saturated, `sat(r) = r / s * min(1, s / |r|)` with
+s = `feature_scale` (m): linear near the robot, a unit direction beyond s. This
+keeps the input distribution the same whether goals are 2 m away (training) or
+40 m away (large formations), the scale robustness of the paper's Fig. 3.
+Each entry carries a presence flag (1 = seen, 0 = padding).
+
+Goal selection `unclaimed` (the default, beyond the paper): robot n runs a
+greedy nearest-pair matching between itself plus the robots it senses and its
+`n_goals + claim_robots` nearest goals, then keeps the nearest goals not
+matched to another robot. A goal held by a robot standing on it is thus never
+a candidate for anyone else, and robots leaving a compact block spread over
+distinct goals. It uses only the goal list and what robot n senses.
+Goal selection `nearest` is the paper's plain rule.
+
+Everything here is numpy so the robot agent can run it without torch.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from gpg_core.neighbors import gather_rows, nearest_within
+
+GOAL_SELECTIONS = ("unclaimed", "nearest")
+
+
+@dataclass(frozen=True)
+class ObservationSpec:
+    """Sizes and radii of the observation (all lengths in m).
+
+    Attributes:
+        n_goals: candidate goals observed (paper's n).
+        n_robots: nearest sensed robots observed (paper's n-hat).
+        n_obstacles: nearest sensed obstacles observed (paper's n-tilde).
+        sense_radius: robots and obstacle surfaces farther than this are not sensed.
+        feature_scale: saturation distance s of relative vectors.
+        claim_robots: sensed robots taken into account by the goal matching.
+        goal_selection: "unclaimed" (default) or "nearest" (paper).
+        include_velocity: append own velocity / v_max (point-mass dynamics).
+        v_max: speed normalising the velocity feature, m/s.
+    """
+
+    n_goals: int = 3
+    n_robots: int = 3
+    n_obstacles: int = 0
+    sense_radius: float = 2.0
+    feature_scale: float = 1.0
+    claim_robots: int = 6
+    goal_selection: str = "unclaimed"
+    include_velocity: bool = False
+    v_max: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.goal_selection not in GOAL_SELECTIONS:
+            raise ValueError(f"goal_selection {self.goal_selection!r}, expected one of {GOAL_SELECTIONS}")
+
+    @property
+    def size(self) -> int:
+        """Feature count F of one robot's observation."""
+        return 3 * (self.n_goals + self.n_robots + self.n_obstacles) + (2 if self.include_velocity else 0)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def saturate(relative: np.ndarray, scale: float) -> np.ndarray:
+    """sat(r) = r / s * min(1, s / |r|) over the last axis (length 2): |sat(r)| <= 1."""
+    norm = np.linalg.norm(relative, axis=-1, keepdims=True)
+    return relative / np.maximum(norm, scale)
+
+
+def claimed_by_others(costs: np.ndarray) -> np.ndarray:
+    """Greedy nearest-pair matching of rows (robots) to columns (goals).
+
+    Args:
+        costs: [..., R, C] distances (m), row 0 = the observing robot, inf for
+            robots that are not sensed.
+    Returns:
+        [..., C] bool, True for goals matched to a robot other than row 0.
+
+    Repeatedly takes the globally closest remaining (robot, goal) pair, as a
+    sequential auction would; ties go to the lower index.
+    """
+    *lead, rows, cols = costs.shape
+    work = costs.reshape(-1, rows, cols).copy()
+    claimed = np.zeros((work.shape[0], cols), dtype=bool)
+    batch = np.arange(work.shape[0])
+    for _ in range(min(rows, cols)):
+        flat = np.argmin(work.reshape(work.shape[0], -1), axis=1)
+        row, col = np.divmod(flat, cols)
+        found = np.isfinite(work[batch, row, col])
+        claimed[batch, col] |= found & (row > 0)
+        work[batch, row, :] = np.inf
+        work[batch, :, col] = np.inf
+    return claimed.reshape(*lead, cols)
+
+
+def observe(
+    spec: ObservationSpec,
+    positions: np.ndarray,
+    goals: np.ndarray,
+    obstacles: np.ndarray | None = None,
+    velocities: np.ndarray | None = None,
+    rows: np.ndarray | None = None,
+) -> np.ndarray:
+    """Observations of robots `rows` (default all) given everything they could sense.
+
+    Args:
+        positions: [B, N, 2] all robot positions, m (a robot only uses those
+            within `sense_radius` of itself).
+        goals: [B, G, 2] goal positions, m.
+        obstacles: [B, M, 3] disks (x, y, r), m, or None.
+        velocities: [B, N, 2] m/s, required when `spec.include_velocity`.
+        rows: [Q] indices of the observing robots; default all N.
+    Returns:
+        [B, Q, F] float64 with F = spec.size.
+    """
+    batch, num_robots, _ = positions.shape
+    rows = np.arange(num_robots) if rows is None else np.asarray(rows, dtype=np.int64)
+    own = positions[:, rows]  # B x Q x 2
+    scale = spec.feature_scale
+    parts = []
+
+    sensed_count = max(spec.n_robots, spec.claim_robots if spec.goal_selection == "unclaimed" else 0)
+    sensed = nearest_within(own, positions, sensed_count, spec.sense_radius, exclude=rows)
+    parts.append(_goal_features(spec, own, positions, goals, sensed))
+
+    robot_rel = gather_rows(positions, sensed.index[..., : spec.n_robots]) - own[:, :, None]
+    parts.append(_with_presence(saturate(robot_rel, scale), sensed.valid[..., : spec.n_robots]))
+
+    if spec.n_obstacles:
+        parts.append(_obstacle_features(spec, own, obstacles, batch))
+    if spec.include_velocity:
+        if velocities is None:
+            raise ValueError("this observation includes own velocity; pass velocities [B, N, 2]")
+        parts.append(velocities[:, rows] / spec.v_max)
+    return np.concatenate([p.reshape(batch, len(rows), -1) for p in parts], axis=-1)
+
+
+def _goal_features(spec, own, positions, goals, sensed):
+    if spec.goal_selection == "nearest":
+        chosen = nearest_within(own, goals, spec.n_goals)
+        rel = gather_rows(goals, chosen.index) - own[:, :, None]
+        return _with_presence(saturate(rel, spec.feature_scale), chosen.valid)
+    candidates = nearest_within(own, goals, spec.n_goals + spec.claim_robots)
+    goal_xy = gather_rows(goals, candidates.index)  # B x Q x C x 2
+    claimers = np.concatenate([own[:, :, None], gather_rows(positions, sensed.index[..., : spec.claim_robots])], 2)
+    claimer_valid = np.concatenate([np.ones_like(sensed.valid[..., :1]), sensed.valid[..., : spec.claim_robots]], 2)
+    costs = np.linalg.norm(claimers[:, :, :, None] - goal_xy[:, :, None], axis=-1)  # B x Q x R x C
+    costs = np.where(claimer_valid[..., None] & candidates.valid[:, :, None], costs, np.inf)
+    free = candidates.valid & ~claimed_by_others(costs)
+    order = np.argsort(~free, axis=-1, kind="stable")[..., : spec.n_goals]  # free first, nearest first
+    rel = np.take_along_axis(goal_xy, order[..., None], axis=2) - own[:, :, None]
+    return _with_presence(saturate(rel, spec.feature_scale), np.take_along_axis(free, order, axis=-1))
+
+
+def _obstacle_features(spec, own, obstacles, batch):
+    if obstacles is None or obstacles.shape[1] == 0:
+        return np.zeros((batch, own.shape[1], spec.n_obstacles, 3))
+    reach = spec.sense_radius + float(obstacles[..., 2].max())
+    near = nearest_within(own, obstacles[..., :2], spec.n_obstacles, reach)
+    disk = gather_rows(obstacles, near.index)  # B x Q x n x 3
+    centre_rel = disk[..., :2] - own[:, :, None]
+    centre_dist = np.linalg.norm(centre_rel, axis=-1, keepdims=True)
+    surface_rel = centre_rel * (1 - disk[..., 2:] / np.maximum(centre_dist, 1e-9))
+    seen = near.valid & (centre_dist[..., 0] - disk[..., 2] <= spec.sense_radius)
+    return _with_presence(saturate(surface_rel, spec.feature_scale), seen)
+
+
+def _with_presence(relative: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """[..., n, 2] and [..., n] -> [..., n, 3] with zeros where absent."""
+    relative = np.where(present[..., None], relative, 0.0)
+    return np.concatenate([relative, present[..., None].astype(np.float64)], axis=-1)

@@ -1,0 +1,148 @@
+"""Policy folders: `policy.json` + `weights.npz` + `MODEL_CARD.md` (contract in ARCHITECTURE.md).
+
+`policy.json` holds everything needed to rebuild the controller: dynamics and
+limits, observation sizes and radii, graph k and communication radius, filter
+taps and layers, and how it was trained. The weights are a plain npz (no
+pickle). Nothing here imports torch.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gpg_core.dynamics import Dynamics, command_from_action
+from gpg_core.graph import GraphShift, graph_shift
+from gpg_core.graph_filter import FilterWeights, policy_mean
+from gpg_core.observation import ObservationSpec, observe
+from gpg_core.safety import SafetySpec, shield
+
+WEIGHTS_FILE = "weights.npz"
+CONFIG_FILE = "policy.json"
+
+
+class PolicyError(ValueError):
+    """A policy folder that is missing or malformed."""
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What a robot needs besides the weights (lengths m, times s).
+
+    Attributes:
+        dynamics: model and limits.
+        observation: observation sizes and radii.
+        graph_k: neighbours per robot in the communication graph.
+        comm_radius: robots farther apart are never linked, m.
+        robot_radius: robot radius the policy and its safety filter assume, m.
+    """
+
+    dynamics: Dynamics = field(default_factory=Dynamics)
+    observation: ObservationSpec = field(default_factory=ObservationSpec)
+    graph_k: int = 3
+    comm_radius: float = 3.0
+    robot_radius: float = 0.1
+
+    def to_dict(self) -> dict:
+        return {
+            "dynamics": self.dynamics.kind,
+            "dt": self.dynamics.dt,
+            "v_max": self.dynamics.v_max,
+            "a_max": self.dynamics.a_max,
+            "observation": self.observation.to_dict(),
+            "graph_k": self.graph_k,
+            "comm_radius": self.comm_radius,
+            "robot_radius": self.robot_radius,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ControllerConfig":
+        return cls(
+            dynamics=Dynamics(kind=data["dynamics"], dt=float(data["dt"]), v_max=float(data["v_max"]), a_max=float(data.get("a_max", 2.0))),
+            observation=ObservationSpec(**data["observation"]),
+            graph_k=int(data["graph_k"]),
+            comm_radius=float(data["comm_radius"]),
+            robot_radius=float(data.get("robot_radius", 0.1)),
+        )
+
+    def observe(self, positions, velocities, goals, obstacles, rows=None) -> tuple[np.ndarray, GraphShift]:
+        """Observation [B, Q, F] and graph rows of robots `rows` (default all)."""
+        observation = observe(self.observation, positions, goals, obstacles, velocities, rows)
+        return observation, graph_shift(positions, self.graph_k, self.comm_radius, rows)
+
+    def command(self, action, positions, velocities, obstacles, rows=None, safe: bool = True) -> np.ndarray:
+        """Policy action (units of the control limit) -> command, through the safety filter if `safe`."""
+        command = command_from_action(self.dynamics, action)
+        if not safe:
+            return command
+        return shield(SafetySpec(robot_radius=self.robot_radius), self.dynamics, positions, command, obstacles, velocities, rows)
+
+
+@dataclass
+class Policy:
+    """A trained controller: config + weights + training record."""
+
+    config: ControllerConfig
+    weights: FilterWeights
+    training: dict = field(default_factory=dict)
+
+    def mean_action(self, positions, velocities, goals, obstacles, rows=None) -> np.ndarray:
+        """Deterministic (mean) action [B, Q, 2] of robots `rows`, centralised numpy forward.
+
+        Every row depends only on what that robot senses and on its K-hop
+        neighbourhood, so computing all rows at once equals computing each robot's
+        row on its own (see graph_filter.LocalFilterPass).
+        """
+        if rows is not None:
+            raise ValueError("the centralised forward pass computes all rows; use LocalFilterPass per robot")
+        observation, shift = self.config.observe(positions, velocities, goals, obstacles)
+        return policy_mean(self.weights, shift, observation)
+
+    def save(self, folder: str | Path) -> Path:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        weights = self.weights
+        description = self.config.to_dict()
+        description.update(
+            {
+                "filter": {
+                    "layers": weights.num_layers,
+                    "taps": [int(h.shape[0]) for h in weights.taps],
+                    "widths": [int(h.shape[1]) for h in weights.taps] + [2],
+                    "activation": weights.activation,
+                    "exchange_rounds": weights.exchange_rounds,
+                },
+                "weights": WEIGHTS_FILE,
+                "training": self.training,
+            }
+        )
+        (folder / CONFIG_FILE).write_text(json.dumps(description, indent=1))
+        weights.save(folder / WEIGHTS_FILE)
+        return folder
+
+
+def load_policy(folder: str | Path) -> Policy:
+    """Read a policy folder, raising PolicyError with one clear sentence on any problem."""
+    folder = Path(folder)
+    config_path = folder / CONFIG_FILE
+    if not folder.is_dir():
+        raise PolicyError(f"{folder}: no such policy folder")
+    if not config_path.is_file():
+        raise PolicyError(f"{folder}: not a policy folder (no {CONFIG_FILE})")
+    try:
+        description = json.loads(config_path.read_text())
+        config = ControllerConfig.from_dict(description)
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+        raise PolicyError(f"{config_path}: malformed ({error})") from None
+    weights_path = folder / description.get("weights", WEIGHTS_FILE)
+    try:
+        weights = FilterWeights.load(weights_path)
+    except (OSError, KeyError, ValueError) as error:
+        raise PolicyError(f"{weights_path}: cannot read the weights ({error})") from None
+    if weights.input_size != config.observation.size:
+        raise PolicyError(
+            f"{folder}: weights take {weights.input_size} features, the observation in {CONFIG_FILE} has {config.observation.size}"
+        )
+    return Policy(config, weights, description.get("training", {}))

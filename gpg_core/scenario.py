@@ -1,0 +1,199 @@
+"""Scenario files: N robot starts, N goals, radii and optional disk obstacles.
+
+The file format is the contract in ARCHITECTURE.md (JSON or YAML)::
+
+    name: F2-ring-100
+    robot_radius: 0.1          # m
+    goal_radius: 0.1           # m
+    starts: [[x, y], ...]      # m, world frame, N rows
+    goals:  [[x, y], ...]      # m, N rows
+    obstacles: [[x, y, r], ...]  # optional, m
+
+`load_scenario` validates everything a user can get wrong and raises
+`ScenarioError` with one sentence that names the file and the problem.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+class ScenarioError(ValueError):
+    """A scenario file or scenario object that breaks the contract."""
+
+
+@dataclass
+class Scenario:
+    """One unlabeled motion-planning problem instance (SI units, world frame x-y).
+
+    Attributes:
+        name: used for output folder names.
+        starts: [N, 2] robot start positions, m.
+        goals: [N, 2] goal positions, m.
+        robot_radius: m; two robots collide when centres are closer than 2 * radius.
+        goal_radius: m; a goal is covered while a distinct robot's centre is within it.
+        obstacles: [M, 3] disks (x, y, r), m; M may be 0.
+    """
+
+    name: str
+    starts: np.ndarray
+    goals: np.ndarray
+    robot_radius: float = 0.1
+    goal_radius: float = 0.1
+    obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    def __post_init__(self) -> None:
+        self.starts = np.asarray(self.starts, dtype=np.float64).reshape(-1, 2) if len(self.starts) else np.zeros((0, 2))
+        self.goals = np.asarray(self.goals, dtype=np.float64).reshape(-1, 2) if len(self.goals) else np.zeros((0, 2))
+        self.obstacles = (
+            np.asarray(self.obstacles, dtype=np.float64).reshape(-1, 3)
+            if self.obstacles is not None and len(self.obstacles)
+            else np.zeros((0, 3))
+        )
+
+    @property
+    def num_robots(self) -> int:
+        return int(self.starts.shape[0])
+
+    def validate(self, source: str = "scenario", min_start_separation: float | None = None) -> None:
+        """Raise ScenarioError unless the scenario is well formed.
+
+        Checks: at least one robot, as many goals as starts, finite numbers,
+        positive radii and obstacle radii, and starts pairwise at least
+        `min_start_separation` apart (default 2 * robot_radius, i.e. no robot
+        starts in collision).
+        """
+        where = f"{source} ({self.name})" if self.name else source
+        if self.num_robots == 0:
+            raise ScenarioError(f"{where}: 'starts' is empty; a scenario needs at least one robot")
+        if self.goals.shape[0] != self.num_robots:
+            raise ScenarioError(
+                f"{where}: got {self.num_robots} starts and {self.goals.shape[0]} goals, expected equal counts"
+            )
+        for key, values in (("starts", self.starts), ("goals", self.goals), ("obstacles", self.obstacles)):
+            if not np.all(np.isfinite(values)):
+                row = int(np.argwhere(~np.isfinite(values))[0][0])
+                raise ScenarioError(f"{where}: '{key}' row {row} is not finite: {values[row].tolist()}")
+        for key, value in (("robot_radius", self.robot_radius), ("goal_radius", self.goal_radius)):
+            if not (math.isfinite(value) and value > 0):
+                raise ScenarioError(f"{where}: '{key}' must be a positive number of metres, got {value}")
+        if self.obstacles.shape[0] and np.any(self.obstacles[:, 2] <= 0):
+            row = int(np.argmax(self.obstacles[:, 2] <= 0))
+            raise ScenarioError(f"{where}: obstacle {row} has radius {self.obstacles[row, 2]}, expected > 0")
+        separation = 2 * self.robot_radius if min_start_separation is None else min_start_separation
+        closest = closest_pair(self.starts)
+        if closest is not None and closest[2] < separation:
+            i, j, d = closest
+            raise ScenarioError(
+                f"{where}: starts {i} and {j} are {d:.3f} m apart, expected at least {separation:.3f} m"
+            )
+        if self.obstacles.shape[0]:
+            gap = (
+                np.linalg.norm(self.starts[:, None, :] - self.obstacles[None, :, :2], axis=-1)
+                - self.obstacles[None, :, 2]
+                - self.robot_radius
+            )
+            if np.any(gap < 0):
+                i, m = np.unravel_index(int(np.argmin(gap)), gap.shape)
+                raise ScenarioError(f"{where}: start {i} overlaps obstacle {m}")
+
+    def to_dict(self) -> dict:
+        data = {
+            "name": self.name,
+            "robot_radius": float(self.robot_radius),
+            "goal_radius": float(self.goal_radius),
+            "starts": np.round(self.starts, 6).tolist(),
+            "goals": np.round(self.goals, 6).tolist(),
+        }
+        if self.obstacles.shape[0]:
+            data["obstacles"] = np.round(self.obstacles, 6).tolist()
+        return data
+
+
+def closest_pair(points: np.ndarray) -> tuple[int, int, float] | None:
+    """Indices and distance (m) of the closest pair of [N, 2] points, None if N < 2.
+
+    Uses a KD-tree, so it is O(N log N) and fine for N in the thousands.
+    """
+    if points.shape[0] < 2:
+        return None
+    from scipy.spatial import cKDTree
+
+    distances, indices = cKDTree(points).query(points, k=2)
+    i = int(np.argmin(distances[:, 1]))
+    return i, int(indices[i, 1]), float(distances[i, 1])
+
+
+def _read_mapping(path: Path) -> dict:
+    text = path.read_text()
+    if path.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise ScenarioError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ScenarioError(f"{path}: not valid JSON ({error.msg} at line {error.lineno})") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path}: expected a mapping with 'starts' and 'goals', got {type(data).__name__}")
+    return data
+
+
+def _as_rows(path: Path, data: dict, key: str, width: int, required: bool) -> np.ndarray:
+    if key not in data or data[key] is None:
+        if required:
+            raise ScenarioError(f"{path}: missing '{key}'")
+        return np.zeros((0, width))
+    try:
+        rows = np.asarray(data[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{path}: '{key}' must be a list of [{', '.join('xyr'[:width])}] numbers") from None
+    if rows.size == 0:
+        return np.zeros((0, width))
+    if rows.ndim != 2 or rows.shape[1] != width:
+        raise ScenarioError(f"{path}: '{key}' has shape {list(rows.shape)}, expected [rows, {width}]")
+    return rows
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (JSON, or YAML by its .yaml/.yml suffix)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    data = _read_mapping(path)
+    try:
+        robot_radius = float(data.get("robot_radius", 0.1))
+        goal_radius = float(data.get("goal_radius", 0.1))
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{path}: 'robot_radius' and 'goal_radius' must be numbers (m)") from None
+    scenario = Scenario(
+        name=str(data.get("name") or path.stem),
+        starts=_as_rows(path, data, "starts", 2, True),
+        goals=_as_rows(path, data, "goals", 2, True),
+        robot_radius=robot_radius,
+        goal_radius=goal_radius,
+        obstacles=_as_rows(path, data, "obstacles", 3, False),
+    )
+    scenario.validate(source=str(path))
+    return scenario
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> Path:
+    """Write a scenario as JSON, or YAML when the suffix is .yaml/.yml."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+    else:
+        path.write_text(json.dumps(scenario.to_dict(), indent=1))
+    return path

@@ -1,0 +1,1 @@
+"""gpg_sim_node: ROS 2 runtime part, see ARCHITECTURE.md (lands with the ROS runtime issue)."""

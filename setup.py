@@ -1,0 +1,38 @@
+"""One distribution, one ROS 2 (ament_python) package `gpg_ros`, four Python packages."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "gpg_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Graph policy gradients for large-scale unlabeled motion planning: offline training and a decentralized ROS 2 runtime",
+    packages=find_packages(include=["gpg_core", "gpg_core.*", "gpg_ros", "gpg_ros.*", "gpg_sim_node", "gpg_sim_node.*", "gpg_msgs_py", "gpg_msgs_py.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/scenarios", glob("scenarios/*/*.json")),
+    ],
+    python_requires=">=3.10",
+    # What a robot needs to run a policy: numpy maths only (no torch on robots).
+    install_requires=["numpy>=1.26,<3", "scipy>=1.11,<2", "PyYAML>=6,<7"],
+    extras_require={
+        # Offline training, evaluation and plots.
+        "train": ["torch==2.13.0", "matplotlib>=3.8,<4"],
+        "test": ["pytest>=8,<10", "pytest-xdist>=3.5,<4"],
+    },
+    entry_points={
+        "console_scripts": [
+            "gpg-train = gpg_core.cli.train:main",
+            "gpg-eval = gpg_core.cli.eval:main",
+            "gpg-scenarios = gpg_core.cli.scenarios:main",
+            "gpg-demo = gpg_core.cli.demo:main",
+        ]
+    },
+    zip_safe=True,
+    license="Apache-2.0",
+    maintainer="gpg_ros maintainers",
+    maintainer_email="maintainers@example.invalid",
+)

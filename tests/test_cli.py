@@ -1,0 +1,81 @@
+"""gpg-train smoke run and resume, gpg-eval output contract, clear errors for bad input."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gpg_core.cli import eval as eval_cli
+from gpg_core.cli import train as train_cli
+from gpg_core.policy_folder import load_policy
+from gpg_core.scenario import save_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_gpg_train_smoke_run_and_resume(tmp_path):
+    out = tmp_path / "trained"
+    args = ["--robots", "3", "--dynamics", "single_integrator", "--time-budget", "60", "--out", str(out),
+            "--episodes", "8", "--repeats", "4", "--episode-steps", "10", "--max-iterations", "2", "--quiet"]
+    assert train_cli.main(args) == 0
+    policy = load_policy(out)
+    assert policy.config.dynamics.kind == "single_integrator"
+    assert policy.training["iterations"] == 2
+    assert (out / "checkpoint.pt").is_file() and (out / "training_log.csv").is_file()
+    assert train_cli.main(args[:-3] + ["--max-iterations", "3", "--resume", "--quiet"]) == 0
+    assert load_policy(out).training["iterations"] == 3
+    rows = (out / "training_log.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 3  # header + one row per iteration, across the resume
+
+
+def test_gpg_eval_writes_the_contract(tmp_path, random_policy_folder, small_scenario):
+    scenario_file = save_scenario(small_scenario, tmp_path / "ring.yaml")
+    out = tmp_path / "eval"
+    assert eval_cli.main(["--policy", str(random_policy_folder), "--scenario", str(scenario_file),
+                          "--out", str(out), "--max-time", "3"]) == 0
+    folder = out / small_scenario.name
+    with np.load(folder / "trajectory.npz") as data:
+        t, positions, goals = data["t"], data["positions"], data["goals"]
+    n = small_scenario.num_robots
+    assert t[0] == 0.0 and np.allclose(np.diff(t), 0.1)
+    assert positions.shape == (len(t), n, 2) and goals.shape == (n, 2)
+    assert np.array_equal(positions[0], small_scenario.starts)
+    metrics = json.loads((folder / "metrics.json").read_text())
+    for key in ("final_coverage", "time_to_cover_all_s", "capt_makespan_s", "time_ratio", "collisions",
+                "obstacle_hits", "min_separation_m", "mean_path_length_m"):
+        assert key in metrics
+    assert metrics["collisions"] == 0  # the shield is on by default
+    assert (out / "summary.md").is_file() and (out / "time_to_goals.png").is_file()
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, cwd=REPO, timeout=120)
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1]]}, "got 2 starts and 1 goals"),
+        ({"starts": [[0, 0], [1, float("nan")]], "goals": [[0, 1], [1, 1]]}, "'starts' row 1 is not finite"),
+        ({"starts": [[0, 0], [0.1, 0]], "goals": [[0, 1], [1, 1]]}, "starts 0 and 1 are 0.100 m apart"),
+        ({"starts": [[0, 0, 0]], "goals": [[0, 1]]}, "'starts' has shape [1, 3]"),
+        ({"goals": [[0, 1]]}, "missing 'starts'"),
+    ],
+)
+def test_bad_scenario_files_give_one_clear_line(tmp_path, random_policy_folder, content, message):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(content))
+    result = run_cli("gpg_core.cli.eval", "--policy", str(random_policy_folder), "--scenario", str(path), "--out", str(tmp_path / "o"))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr
+    assert lines[0].startswith("gpg-eval: error: ") and message in lines[0]
+
+
+def test_missing_policy_folder_is_a_clear_error(tmp_path, small_scenario):
+    scenario_file = save_scenario(small_scenario, tmp_path / "ring.json")
+    result = run_cli("gpg_core.cli.eval", "--policy", str(tmp_path / "nope"), "--scenario", str(scenario_file), "--out", str(tmp_path / "o"))
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"gpg-eval: error: {tmp_path / 'nope'}: no such policy folder"

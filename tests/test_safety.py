@@ -1,0 +1,63 @@
+"""The shield never lets a pair closer than 2 radii, nor a robot into an obstacle."""
+import numpy as np
+
+from gpg_core.dynamics import Dynamics, integrate
+from gpg_core.metrics import min_separation
+from gpg_core.safety import SafetySpec, shield
+
+
+def adversarial_commands(rng, positions, v_max):
+    """Every robot drives at full speed at its nearest neighbour, or at the swarm centre, or randomly."""
+    batch, robots, _ = positions.shape
+    centre = positions.mean(axis=1, keepdims=True)
+    towards_centre = centre - positions
+    distance = np.linalg.norm(positions[:, :, None] - positions[:, None], axis=-1) + np.eye(robots) * 1e9
+    nearest = positions[np.arange(batch)[:, None], distance.argmin(-1)]
+    towards_nearest = nearest - positions
+    noise = rng.normal(size=positions.shape)
+    pick = rng.integers(0, 3, (batch, robots, 1))
+    command = np.where(pick == 0, towards_centre, np.where(pick == 1, towards_nearest, noise))
+    return command / np.maximum(np.linalg.norm(command, axis=-1, keepdims=True), 1e-9) * v_max * 3
+
+
+def test_pairs_never_closer_than_two_radii_on_adversarial_random_cases():
+    rng = np.random.default_rng(0)
+    dynamics = Dynamics(kind="single_integrator", dt=0.1, v_max=1.0)
+    spec = SafetySpec(robot_radius=0.1)
+    worst = np.inf
+    for trial in range(30):
+        robots = int(rng.integers(2, 40))
+        side = int(np.ceil(np.sqrt(robots)))
+        grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:robots]
+        positions = (grid * rng.uniform(0.2, 0.6) + rng.uniform(0, 0.02, (robots, 2)))[None]
+        positions = positions * (0.2 / max(min_separation(positions[0]), 1e-9)) if min_separation(positions[0]) < 0.2 else positions
+        velocities = np.zeros_like(positions)
+        for _ in range(40):
+            command = shield(spec, dynamics, positions, adversarial_commands(rng, positions, dynamics.v_max))
+            positions, velocities = integrate(dynamics, positions, velocities, command)
+            worst = min(worst, min_separation(positions[0]))
+    assert worst >= 2 * spec.robot_radius
+
+
+def test_robots_never_enter_obstacles():
+    rng = np.random.default_rng(1)
+    dynamics = Dynamics(kind="single_integrator", dt=0.1, v_max=1.0)
+    spec = SafetySpec(robot_radius=0.1)
+    obstacles = np.array([[[0.0, 0.0, 0.5], [1.5, 0.0, 0.3]]])
+    angle = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    positions = np.stack([np.cos(angle), np.sin(angle)], -1)[None] * 2.5
+    velocities = np.zeros_like(positions)
+    for _ in range(80):
+        desired = (obstacles[:, :1, :2] - positions) * 10 + rng.normal(size=positions.shape)
+        command = shield(spec, dynamics, positions, desired, obstacles)
+        positions, velocities = integrate(dynamics, positions, velocities, command)
+        gap = np.linalg.norm(positions[0][:, None] - obstacles[0][None, :, :2], axis=-1) - obstacles[0][:, 2] - 0.1
+        assert gap.min() >= 0
+        assert min_separation(positions[0]) >= 0.2
+
+
+def test_free_commands_pass_unchanged():
+    dynamics = Dynamics()
+    positions = np.array([[[0.0, 0.0], [5.0, 0.0]]])
+    desired = np.array([[[0.3, 0.4], [-0.5, 0.0]]])
+    assert np.allclose(shield(SafetySpec(), dynamics, positions, desired), desired)
