@@ -29,6 +29,7 @@ setup(
             "gpg-eval = gpg_core.cli.eval:main",
             "gpg-scenarios = gpg_core.cli.scenarios:main",
             "gpg-demo = gpg_core.cli.demo:main",
+            "gpg-card = gpg_core.cli.card:main",
         ]
     },
     zip_safe=True,

@@ -25,6 +25,7 @@ import torch
 
 from gpg_core.capt import capt_plan
 from gpg_core.metrics import colliding_pairs, coverage, min_separation, obstacle_hits, path_lengths
+from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy
 from gpg_core.scenario import Scenario
 from gpg_core.world import World
@@ -57,10 +58,11 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     hits: set = set()
     separation = min_separation(scenario.starts)
     covered_since = 0 if covered[0] >= 1.0 else None
+    memory = empty_goal_memory(config.observation, 1, scenario.num_robots)
     for step in range(1, max_steps + 1):
         positions = world.positions.numpy()
         velocities = world.velocities.numpy()
-        action = policy.mean_action(positions, velocities, goals, obstacles)
+        action = policy.mean_action(positions, velocities, goals, obstacles, memory=memory)
         command = config.command(action, positions, velocities, obstacles, safe=shield)
         world.step(torch.from_numpy(command))
         now = world.positions.numpy()[0]

@@ -15,6 +15,8 @@ import numpy as np
 from gpg_core.scenario import Scenario, closest_pair
 
 FORMATION_GAPS = {"F1": 2.0, "F2": 6.0, "F3": 12.0}  # m between block edge and formation box
+START_SPACING = 0.5  # m between neighbours of the start block (compact, as in the paper)
+GOAL_SPACING = 1.0  # m at least between goals: robots (0.2 m wide) can pass between held goals
 SHAPES = ("ring", "bar", "chevron", "grid", "two_groups", "cross", "uniform", "clustered")
 
 
@@ -107,13 +109,14 @@ def formation(shape: str, count: int, spacing: float = 0.5, seed: int = 0) -> np
 
 
 def formation_scenario(
-    shape: str, count: int, distance: str = "F2", spacing: float = 0.5, seed: int = 0, robot_radius: float = 0.1
+    shape: str, count: int, distance: str = "F2", goal_spacing: float = GOAL_SPACING, seed: int = 0,
+    robot_radius: float = 0.1, start_spacing: float = START_SPACING,
 ) -> Scenario:
     """Start block at the origin, formation `shape` to its +x side at gap FORMATION_GAPS[distance]."""
     if distance not in FORMATION_GAPS:
         raise ValueError(f"unknown distance {distance!r}, expected one of {list(FORMATION_GAPS)}")
-    starts = start_block(count, spacing)
-    goals = formation(shape, count, spacing, seed)
+    starts = start_block(count, start_spacing)
+    goals = formation(shape, count, goal_spacing, seed)
     shift = starts[:, 0].max() + FORMATION_GAPS[distance] - goals[:, 0].min()
     return Scenario(
         name=f"{distance}-{shape}-{count}",

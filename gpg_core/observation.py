@@ -17,7 +17,11 @@ greedy nearest-pair matching between itself plus the robots it senses and its
 `n_goals + claim_robots` nearest goals, then keeps the nearest goals not
 matched to another robot. A goal held by a robot standing on it is thus never
 a candidate for anyone else, and robots leaving a compact block spread over
-distinct goals. It uses only the goal list and what robot n senses.
+distinct goals. Each robot also remembers up to `memory_goals` goals it has
+seen held by another robot (forgotten when seen free again), so that a goal
+that has left its sensing radius is not taken for free again: without it,
+robots in a large formation dither between goals they keep rediscovering.
+It uses only the goal list and what robot n senses and has sensed.
 Goal selection `nearest` is the paper's plain rule.
 
 Everything here is numpy so the robot agent can run it without torch.
@@ -44,6 +48,8 @@ class ObservationSpec:
         sense_radius: robots and obstacle surfaces farther than this are not sensed.
         feature_scale: saturation distance s of relative vectors.
         claim_robots: sensed robots taken into account by the goal matching.
+        memory_goals: goals seen held that a robot remembers (0: no memory).
+        hold_radius: a goal is held while another robot is this close to it.
         goal_selection: "unclaimed" (default) or "nearest" (paper).
         include_velocity: append own velocity / v_max (point-mass dynamics).
         v_max: speed normalising the velocity feature, m/s.
@@ -52,9 +58,11 @@ class ObservationSpec:
     n_goals: int = 3
     n_robots: int = 3
     n_obstacles: int = 0
-    sense_radius: float = 2.0
+    sense_radius: float = 3.0
     feature_scale: float = 1.0
-    claim_robots: int = 6
+    claim_robots: int = 16
+    memory_goals: int = 32
+    hold_radius: float = 0.2
     goal_selection: str = "unclaimed"
     include_velocity: bool = False
     v_max: float = 1.0
@@ -111,6 +119,7 @@ def observe(
     obstacles: np.ndarray | None = None,
     velocities: np.ndarray | None = None,
     rows: np.ndarray | None = None,
+    memory: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observations of robots `rows` (default all) given everything they could sense.
 
@@ -121,6 +130,8 @@ def observe(
         obstacles: [B, M, 3] disks (x, y, r), m, or None.
         velocities: [B, N, 2] m/s, required when `spec.include_velocity`.
         rows: [Q] indices of the observing robots; default all N.
+        memory: [B, Q, memory_goals] int64 ids of goals each robot has seen held
+            (-1: empty), from `empty_goal_memory`; updated in place. None: no memory.
     Returns:
         [B, Q, F] float64 with F = spec.size.
     """
@@ -132,7 +143,7 @@ def observe(
 
     sensed_count = max(spec.n_robots, spec.claim_robots if spec.goal_selection == "unclaimed" else 0)
     sensed = nearest_within(own, positions, sensed_count, spec.sense_radius, exclude=rows)
-    parts.append(_goal_features(spec, own, positions, goals, sensed))
+    parts.append(_goal_features(spec, own, positions, goals, sensed, memory))
 
     robot_rel = gather_rows(positions, sensed.index[..., : spec.n_robots]) - own[:, :, None]
     parts.append(_with_presence(saturate(robot_rel, scale), sensed.valid[..., : spec.n_robots]))
@@ -146,21 +157,52 @@ def observe(
     return np.concatenate([p.reshape(batch, len(rows), -1) for p in parts], axis=-1)
 
 
-def _goal_features(spec, own, positions, goals, sensed):
+def empty_goal_memory(spec: ObservationSpec, batch: int, robots: int) -> np.ndarray:
+    """[B, Q, memory_goals] int64 of -1: no goal seen held yet."""
+    return np.full((batch, robots, spec.memory_goals), -1, dtype=np.int64)
+
+
+def _goal_features(spec, own, positions, goals, sensed, memory):
     if spec.goal_selection == "nearest":
         chosen = nearest_within(own, goals, spec.n_goals)
         rel = gather_rows(goals, chosen.index) - own[:, :, None]
         return _with_presence(saturate(rel, spec.feature_scale), chosen.valid)
-    candidates = nearest_within(own, goals, spec.n_goals + spec.claim_robots)
+    remembered = 0 if memory is None else memory.shape[-1]
+    candidates = nearest_within(own, goals, spec.n_goals + spec.claim_robots + remembered)
     goal_xy = gather_rows(goals, candidates.index)  # B x Q x C x 2
     claimers = np.concatenate([own[:, :, None], gather_rows(positions, sensed.index[..., : spec.claim_robots])], 2)
     claimer_valid = np.concatenate([np.ones_like(sensed.valid[..., :1]), sensed.valid[..., : spec.claim_robots]], 2)
     costs = np.linalg.norm(claimers[:, :, :, None] - goal_xy[:, :, None], axis=-1)  # B x Q x R x C
     costs = np.where(claimer_valid[..., None] & candidates.valid[:, :, None], costs, np.inf)
-    free = candidates.valid & ~claimed_by_others(costs)
+    claimed = claimed_by_others(costs)
+    free = candidates.valid & ~claimed
+    if memory is not None:
+        in_memory = (candidates.index[..., :, None] == memory[..., None, :]).any(-1)
+        free &= ~in_memory
+        held = costs[..., 1:, :].min(axis=-2, initial=np.inf) <= spec.hold_radius  # another robot stands on it
+        _remember_held_goals(spec, own, goals, memory, candidates, held, in_memory)
     order = np.argsort(~free, axis=-1, kind="stable")[..., : spec.n_goals]  # free first, nearest first
     rel = np.take_along_axis(goal_xy, order[..., None], axis=2) - own[:, :, None]
     return _with_presence(saturate(rel, spec.feature_scale), np.take_along_axis(free, order, axis=-1))
+
+
+def _remember_held_goals(spec, own, goals, memory, candidates, held, in_memory) -> None:
+    """memory <- (memory - goals seen free now) + goals seen held now, the nearest `memory_goals` kept.
+
+    A candidate goal counts as seen when it lies within the sensing radius;
+    it is held when another sensed robot stands within `hold_radius` of it.
+    """
+    seen = candidates.valid & (candidates.distance <= spec.sense_radius)
+    seen_free = seen & ~held
+    # Remembered goals among this step's candidates that are now seen free are forgotten.
+    forget = (memory[..., :, None] == np.where(seen_free, candidates.index, -2)[..., None, :]).any(-1)
+    kept = np.where(forget, -1, memory)
+    new = np.where(seen & held & ~in_memory, candidates.index, -1)
+    merged = np.concatenate([kept, new], axis=-1)  # B x Q x (H + C), no duplicates by construction
+    distance = np.linalg.norm(gather_rows(goals, np.maximum(merged, 0)) - own[:, :, None], axis=-1)
+    distance = np.where(merged >= 0, distance, np.inf)
+    order = np.argsort(distance, axis=-1, kind="stable")[..., : memory.shape[-1]]
+    memory[...] = np.take_along_axis(merged, order, axis=-1)
 
 
 def _obstacle_features(spec, own, obstacles, batch):

@@ -67,9 +67,9 @@ class ControllerConfig:
             robot_radius=float(data.get("robot_radius", 0.1)),
         )
 
-    def observe(self, positions, velocities, goals, obstacles, rows=None) -> tuple[np.ndarray, GraphShift]:
-        """Observation [B, Q, F] and graph rows of robots `rows` (default all)."""
-        observation = observe(self.observation, positions, goals, obstacles, velocities, rows)
+    def observe(self, positions, velocities, goals, obstacles, rows=None, memory=None) -> tuple[np.ndarray, GraphShift]:
+        """Observation [B, Q, F] and graph rows of robots `rows` (default all); `memory` see observation.observe."""
+        observation = observe(self.observation, positions, goals, obstacles, velocities, rows, memory)
         return observation, graph_shift(positions, self.graph_k, self.comm_radius, rows)
 
     def command(self, action, positions, velocities, obstacles, rows=None, safe: bool = True) -> np.ndarray:
@@ -88,7 +88,7 @@ class Policy:
     weights: FilterWeights
     training: dict = field(default_factory=dict)
 
-    def mean_action(self, positions, velocities, goals, obstacles, rows=None) -> np.ndarray:
+    def mean_action(self, positions, velocities, goals, obstacles, rows=None, memory=None) -> np.ndarray:
         """Deterministic (mean) action [B, Q, 2] of robots `rows`, centralised numpy forward.
 
         Every row depends only on what that robot senses and on its K-hop
@@ -97,7 +97,7 @@ class Policy:
         """
         if rows is not None:
             raise ValueError("the centralised forward pass computes all rows; use LocalFilterPass per robot")
-        observation, shift = self.config.observe(positions, velocities, goals, obstacles)
+        observation, shift = self.config.observe(positions, velocities, goals, obstacles, memory=memory)
         return policy_mean(self.weights, shift, observation)
 
     def save(self, folder: str | Path) -> Path:

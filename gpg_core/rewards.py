@@ -4,8 +4,12 @@ r_G(t) = -max_j min_i |p_i - g_j|     (m; the worst-covered goal)
 r_R(t) = -1 if any pair of robots is closer than 2 r, else 0
 r_O(t) = -1 if any robot overlaps an obstacle disk, else 0
 
-Every robot receives the same reward. `w_mean` adds -mean_j min_i |p_i - g_j|,
-a denser goal term that is off (0) in the paper's plain variant.
+Every robot receives the same reward. Two terms beyond the plain variant (both
+0 there): `mean_goal` adds -mean_j min_i |p_i - g_j| (a denser goal term) and
+`coverage` adds the share of goals with a robot within the goal radius (the
+paper's alpha-if-covered reward made gradual). Goals are more than two goal
+radii apart, so no robot is within the radius of two goals and that share is
+exactly the distinct-robot coverage.
 """
 from __future__ import annotations
 
@@ -16,12 +20,13 @@ import torch
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """w1 (goal, per m), w2 (robot collision), w3 (obstacle collision), w_mean (per m)."""
+    """w1 (goal, per m), w2 (robot collision), w3 (obstacle collision), mean goal (per m), coverage."""
 
     goal: float = 1.0
     collision: float = 1.0
     obstacle: float = 1.0
     mean_goal: float = 0.0
+    coverage: float = 0.0
 
 
 def goal_distances(positions: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
@@ -45,13 +50,16 @@ def any_obstacle_hit(positions: torch.Tensor, obstacles: torch.Tensor, robot_rad
 
 
 def shared_reward(
-    weights: RewardWeights, positions: torch.Tensor, goals: torch.Tensor, obstacles: torch.Tensor, robot_radius: float
+    weights: RewardWeights, positions: torch.Tensor, goals: torch.Tensor, obstacles: torch.Tensor, robot_radius: float,
+    goal_radius: float = 0.1,
 ) -> torch.Tensor:
     """[B] reward of one step."""
     distances = goal_distances(positions, goals)
     reward = -weights.goal * distances.max(dim=-1).values
     if weights.mean_goal:
         reward = reward - weights.mean_goal * distances.mean(dim=-1)
+    if weights.coverage:
+        reward = reward + weights.coverage * (distances <= goal_radius).to(distances.dtype).mean(dim=-1)
     reward = reward - weights.collision * any_robot_collision(positions, robot_radius)
     if obstacles.shape[1]:
         reward = reward - weights.obstacle * any_obstacle_hit(positions, obstacles, robot_radius)

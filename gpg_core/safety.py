@@ -21,6 +21,12 @@ is approximated by Dykstra's alternating projections, then scaled towards 0
 (v = 0 satisfies every constraint while h >= 0) until every constraint holds:
 the output is always feasible, whatever the number of iterations.
 
+Deadlock breaking (right-hand rule): the desired velocity turned clockwise by
+`detour_angle` is shielded too, and a robot takes it when the straight command
+is blocked to less than half its speed and the detour makes more progress
+along the desired direction. Robots pressed against a wall of others then
+slide along it instead of stopping, all turning the same way.
+
 For the point mass the desired acceleration a becomes the desired next
 velocity v + dt a, which is shielded with the closing speed also bounded by
 sqrt(a_max h) so that both robots can still brake in time; the shielded
@@ -48,12 +54,14 @@ class SafetySpec:
         max_neighbors: robots considered per robot (all robots within reach
             fit: disks of radius r packed within 2r + 2 v_max dt).
         iterations: Dykstra passes.
+        detour_angle: clockwise turn of the deadlock-breaking detour, rad (0: off).
     """
 
     robot_radius: float = 0.1
     alpha: float = 0.5
     max_neighbors: int = 24
     iterations: int = 8
+    detour_angle: float = 0.7
 
 
 def _constraints(spec: SafetySpec, dynamics: Dynamics, positions, rows, obstacles, velocities):
@@ -136,8 +144,22 @@ def shield(
     point_mass = dynamics.kind == "double_integrator"
     own_velocity = velocities[:, rows] if point_mass else None
     normals, bounds, valid = _constraints(spec, dynamics, positions, rows, obstacles, own_velocity if point_mass else None)
-    if not point_mass:
-        return project_velocity(command, normals, bounds, valid, dynamics.v_max, spec.iterations)
-    desired_velocity = own_velocity + dynamics.dt * clip_norm(command, dynamics.a_max)
-    safe_velocity = project_velocity(desired_velocity, normals, bounds, valid, dynamics.v_max, spec.iterations)
-    return (safe_velocity - own_velocity) / dynamics.dt
+    desired = command if not point_mass else own_velocity + dynamics.dt * clip_norm(command, dynamics.a_max)
+    safe = project_velocity(desired, normals, bounds, valid, dynamics.v_max, spec.iterations)
+    if spec.detour_angle:
+        safe = _break_deadlocks(spec, dynamics, desired, safe, normals, bounds, valid)
+    return safe if not point_mass else (safe - own_velocity) / dynamics.dt
+
+
+def _break_deadlocks(spec: SafetySpec, dynamics: Dynamics, desired, safe, normals, bounds, valid):
+    """Take the clockwise detour where it beats a blocked straight command (see module docstring)."""
+    speed = np.linalg.norm(desired, axis=-1)
+    blocked = np.linalg.norm(safe, axis=-1) < 0.5 * np.minimum(speed, dynamics.v_max)
+    if not blocked.any():
+        return safe
+    cos, sin = np.cos(spec.detour_angle), np.sin(spec.detour_angle)
+    turned = np.stack([cos * desired[..., 0] + sin * desired[..., 1], -sin * desired[..., 0] + cos * desired[..., 1]], -1)
+    detour = project_velocity(turned, normals, bounds, valid, dynamics.v_max, spec.iterations)
+    progress = lambda v: np.einsum("bqd,bqd->bq", v, desired)  # noqa: E731
+    better = blocked & (progress(detour) > progress(safe))
+    return np.where(better[..., None], detour, safe)

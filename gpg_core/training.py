@@ -38,7 +38,7 @@ import torch
 
 from gpg_core.dynamics import Dynamics
 from gpg_core.metrics import coverage
-from gpg_core.observation import ObservationSpec
+from gpg_core.observation import ObservationSpec, empty_goal_memory
 from gpg_core.policy import GraphFilterPolicy, dense_shift
 from gpg_core.policy_folder import ControllerConfig, Policy
 from gpg_core.progress import Progress
@@ -114,6 +114,8 @@ class TrainConfig:
     """w3, per step with a robot-obstacle collision."""
     mean_goal_weight: float = 1.0
     """Weight of the mean goal distance (0 in the paper's plain reward)."""
+    coverage_weight: float = 2.0
+    """Weight of the share of goals covered (0 in the paper's plain reward)."""
     goal_selection: str = "unclaimed"
     """unclaimed (default) or nearest (paper) candidate goals."""
     goal_offset_max: float = 6.0
@@ -143,7 +145,8 @@ class TrainConfig:
         )
 
     def reward_weights(self) -> RewardWeights:
-        return RewardWeights(self.goal_weight, self.collision_weight, self.obstacle_weight, self.mean_goal_weight)
+        return RewardWeights(self.goal_weight, self.collision_weight, self.obstacle_weight, self.mean_goal_weight,
+                             self.coverage_weight)
 
 
 @dataclass
@@ -168,18 +171,19 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
     observations, indices, shift_weights, actions, rewards, collided = [], [], [], [], [], []
     obstacles = world.obstacles.numpy()
     goals = world.goals.numpy()
+    memory = empty_goal_memory(controller.observation, world.batch, world.num_robots)
     with torch.no_grad():
         std = policy.log_std.exp()
         for _ in range(steps):
             positions = world.positions.numpy()
-            observation, shift = controller.observe(positions, world.velocities.numpy(), goals, obstacles)
+            observation, shift = controller.observe(positions, world.velocities.numpy(), goals, obstacles, memory=memory)
             obs_t = torch.from_numpy(observation)
             index_t, weight_t = torch.from_numpy(shift.index), torch.from_numpy(shift.weight)
             mean = policy.mean(obs_t, dense_shift(index_t, weight_t))
             action = mean if noise is None else mean + std * torch.randn(mean.shape, generator=noise, dtype=mean.dtype)
             command = controller.command(action.numpy(), positions, None, obstacles, safe=False)
             world.step(torch.from_numpy(command))
-            reward = shared_reward(weights, world.positions, world.goals, world.obstacles, world.robot_radius)
+            reward = shared_reward(weights, world.positions, world.goals, world.obstacles, world.robot_radius, world.goal_radius)
             observations.append(obs_t)
             indices.append(index_t)
             shift_weights.append(weight_t)

@@ -1,0 +1,93 @@
+"""gpg-card: write a policy folder's MODEL_CARD.md from its training record and evaluations.
+
+    gpg-card policies/single_integrator --eval runs/si_n100 --eval runs/si_n100_noshield
+
+Reads policy.json (config, training command), training_log.csv (curves, drawn
+to training_curves.png) and each evaluation folder's summary.json/summary.md.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from gpg_core.cli.errors import reports_user_errors
+from gpg_core.policy_folder import CONFIG_FILE, load_policy
+from gpg_core.training import LOG_FILE
+
+
+def training_section(folder: Path, record: dict) -> list[str]:
+    lines = ["## Training", ""]
+    command = record.get("command_line") or "(not recorded)"
+    lines += ["Reproduce with:", "", "```", command, "```", ""]
+    keys = ("robots", "dynamics", "obstacles", "algo", "policy", "episodes", "repeats", "episode_steps", "gamma",
+            "learning_rate", "hidden", "layers", "taps", "graph_k", "goal_weight", "collision_weight",
+            "mean_goal_weight", "coverage_weight", "seed", "iterations", "episodes_seen", "wall_time_s")
+    lines += ["| setting | value |", "|---|---|"] + [f"| {k} | {record.get(k)} |" for k in keys if k in record]
+    log = folder / LOG_FILE
+    if log.is_file():
+        from gpg_core.plots import plot_training_curves, read_training_log
+
+        plot_training_curves({folder.name: log}, folder / "training_curves.png")
+        columns = read_training_log(log)
+        seen = [(t, c) for t, c in zip(columns["wall_time_s"], columns["eval_coverage"]) if c == c]
+        reached = next((t for t, c in seen if c >= 0.95), None)
+        lines += ["", "![training curves](training_curves.png)", ""]
+        if seen:
+            lines.append(f"Validation coverage (64 fixed random episodes of {int(columns['robots'][-1])} robots, mean action, "
+                         f"no shield): last {seen[-1][1]:.3f}, best {max(c for _, c in seen):.3f}; "
+                         + (f"first >= 0.95 after {reached / 60:.1f} min." if reached is not None else "never >= 0.95."))
+    return lines
+
+
+@reports_user_errors("gpg-card")
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="gpg-card", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("policy", metavar="DIR")
+    p.add_argument("--eval", action="append", default=[], metavar="DIR", help="a gpg-eval output folder (repeatable)")
+    p.add_argument("--notes", default="", help="a paragraph of observations to include")
+    args = p.parse_args(argv)
+    folder = Path(args.policy)
+    policy = load_policy(folder)
+    description = json.loads((folder / CONFIG_FILE).read_text())
+    config = policy.config
+    lines = [
+        f"# Model card: {folder.name}",
+        "",
+        f"GPG graph-filter policy for unlabeled goal coverage, {config.dynamics.kind.replace('_', ' ')} dynamics "
+        f"(dt {config.dynamics.dt} s, v_max {config.dynamics.v_max} m/s"
+        + (f", a_max {config.dynamics.a_max} m/s^2" if config.dynamics.kind == "double_integrator" else "")
+        + f"), robot radius {config.robot_radius} m. Runs on any N; robots exchange "
+        f"{description['filter']['exchange_rounds']} feature vectors with their {config.graph_k} graph neighbours per step.",
+        "",
+        f"Observation: {config.observation.n_goals} candidate goals ({config.observation.goal_selection}), "
+        f"{config.observation.n_robots} nearest robots, {config.observation.n_obstacles} obstacles within "
+        f"{config.observation.sense_radius} m" + (", own velocity" if config.observation.include_velocity else "")
+        + f"; filter: {description['filter']['layers']} layers, taps {description['filter']['taps']}, widths "
+        f"{description['filter']['widths']}. Weights: `weights.npz` (numpy, no pickle).",
+        "",
+        "Intended use: starts and goals pairwise at least 0.4 m apart, goal radius 0.1 m. Evaluations run the mean action "
+        "through the decentralised safety filter unless marked otherwise.",
+        "",
+    ]
+    lines += training_section(folder, policy.training)
+    for eval_folder in map(Path, args.eval):
+        summary = json.loads((eval_folder / "summary.json").read_text())
+        table = (eval_folder / "summary.md").read_text().split("\n", 2)[-1].strip()
+        totals = summary["totals"]
+        lines += ["", f"## Evaluation: {eval_folder.name} (shield {'on' if summary['shield'] else 'off'})", "",
+                  f"Reproduce: `gpg-eval --policy {args.policy} --scenario ... --out {eval_folder}`"
+                  + ("" if summary["shield"] else " --no-shield") + ".", "",
+                  f"Mean final coverage {totals['mean_coverage']:.3f}; all goals covered in {totals['all_covered']} of "
+                  f"{totals['scenarios']}; median time ratio to CAPT {totals['median_time_ratio']}; collisions "
+                  f"{totals['collisions']}; obstacle hits {totals['obstacle_hits']}.", "", table]
+    if args.notes:
+        lines += ["", "## Notes", "", args.notes]
+    (folder / "MODEL_CARD.md").write_text("\n".join(lines) + "\n")
+    print(f"gpg-card: wrote {folder / 'MODEL_CARD.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
