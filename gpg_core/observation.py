@@ -141,7 +141,8 @@ def observe(
     scale = spec.feature_scale
     parts = []
 
-    sensed_count = max(spec.n_robots, spec.claim_robots if spec.goal_selection == "unclaimed" else 0)
+    claimers = min(spec.claim_robots, num_robots - 1) if spec.goal_selection == "unclaimed" else 0
+    sensed_count = max(spec.n_robots, claimers)  # no padding beyond the robots that exist
     sensed = nearest_within(own, positions, sensed_count, spec.sense_radius, exclude=rows)
     parts.append(_goal_features(spec, own, positions, goals, sensed, memory))
 
@@ -168,7 +169,8 @@ def _goal_features(spec, own, positions, goals, sensed, memory):
         rel = gather_rows(goals, chosen.index) - own[:, :, None]
         return _with_presence(saturate(rel, spec.feature_scale), chosen.valid)
     remembered = 0 if memory is None else memory.shape[-1]
-    candidates = nearest_within(own, goals, spec.n_goals + spec.claim_robots + remembered)
+    wanted = min(spec.n_goals + spec.claim_robots + remembered, goals.shape[1])
+    candidates = nearest_within(own, goals, max(spec.n_goals, wanted))
     goal_xy = gather_rows(goals, candidates.index)  # B x Q x C x 2
     claimers = np.concatenate([own[:, :, None], gather_rows(positions, sensed.index[..., : spec.claim_robots])], 2)
     claimer_valid = np.concatenate([np.ones_like(sensed.valid[..., :1]), sensed.valid[..., : spec.claim_robots]], 2)

@@ -81,7 +81,7 @@ class TrainConfig:
     """Steps per episode (paper: up to 200)."""
     gamma: float = 0.95
     """Discount factor (paper: 0.95)."""
-    algo: str = "ppo"
+    algo: str = "baseline"
     """paper: plain REINFORCE; baseline: + per-step batch baseline and advantage normalisation;
     ppo: baseline advantages with the clipped surrogate over several epochs."""
     ppo_epochs: int = 4
@@ -104,7 +104,7 @@ class TrainConfig:
     """Communication radius, m."""
     learning_rate: float = 3e-3
     """Adam step size."""
-    init_log_std: float = -0.7
+    init_log_std: float = -1.0
     """Initial log std of the Gaussian policy (action units)."""
     goal_weight: float = 1.0
     """w1, per m of the worst goal distance."""
