@@ -28,24 +28,6 @@ def start_block(num_robots: int, spacing: float = 0.5) -> np.ndarray:
     return points - points.mean(axis=0)
 
 
-def _polyline(vertices: np.ndarray, count: int, spacing: float) -> np.ndarray:
-    """`count` points at equal arc length along a polyline scaled to arc spacing >= `spacing`."""
-    segments = np.diff(vertices, axis=0)
-    lengths = np.linalg.norm(segments, axis=1)
-    total = lengths.sum()
-    scale = spacing * max(count - 1, 1) / total
-    vertices, lengths = vertices * scale, lengths * scale
-    cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
-    arc = np.linspace(0.0, cumulative[-1], count)
-    segment = np.clip(np.searchsorted(cumulative, arc, side="right") - 1, 0, len(lengths) - 1)
-    share = (arc - cumulative[segment]) / lengths[segment]
-    return vertices[segment] + share[:, None] * (vertices[segment + 1] - vertices[segment])
-
-
-def _filled_square(count: int, spacing: float) -> np.ndarray:
-    return start_block(count, spacing)
-
-
 def _disk_cluster(count: int, spacing: float) -> np.ndarray:
     """`count` hexagonally packed points nearest to the centre."""
     side = math.ceil(math.sqrt(count)) + 4
@@ -55,36 +37,48 @@ def _disk_cluster(count: int, spacing: float) -> np.ndarray:
     return points[order[:count]]
 
 
-def formation(shape: str, count: int, spacing: float = 0.5, seed: int = 0) -> np.ndarray:
+def _segment_distance(points: np.ndarray, a, b) -> np.ndarray:
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    share = np.clip(((points - a) @ (b - a)) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return np.linalg.norm(points - (a + share[:, None] * (b - a)), axis=1)
+
+
+# Shapes as membership depth on [-1, 1]^2: a point belongs when depth >= 0.
+SHAPE_DEPTH = {
+    "ring": lambda p: np.minimum(np.linalg.norm(p, axis=1) - 0.55, 1.0 - np.linalg.norm(p, axis=1)),
+    "bar": lambda p: np.minimum(1.0 - np.abs(p[:, 0]), 0.3 - np.abs(p[:, 1])),
+    "chevron": lambda p: 0.22 - np.minimum(_segment_distance(p, (-0.8, 1.0), (0.5, 0.0)),
+                                           _segment_distance(p, (0.5, 0.0), (-0.8, -1.0))),
+    "grid": lambda p: 1.0 - np.abs(p).max(axis=1),
+    "cross": lambda p: np.minimum(1.0 - np.abs(p).max(axis=1), 0.22 - np.abs(p).min(axis=1)),
+}
+
+
+def _lattice_shape(shape: str, count: int, spacing: float) -> np.ndarray:
+    """`count` points of a square lattice of cell `spacing` inside a shape, the shape grown until they fit."""
+    depth = SHAPE_DEPTH[shape]
+    half = spacing
+    while True:
+        cells = int(np.ceil(half / spacing))
+        axis = np.arange(-cells, cells + 1) * spacing
+        points = np.stack(np.meshgrid(axis, axis), -1).reshape(-1, 2)
+        inside = depth(points / half)
+        if (inside >= 0).sum() >= count:
+            order = np.lexsort((points[:, 1], points[:, 0], -inside))  # deepest first, then by position
+            return points[order[:count]]
+        half *= 1.05
+
+
+def formation(shape: str, count: int, spacing: float = GOAL_SPACING, seed: int = 0) -> np.ndarray:
     """[count, 2] goal points of a shape, centred on its bounding box, pairwise >= spacing (m)."""
     rng = np.random.default_rng(seed)
-    if shape == "ring":
-        radius = max(count * spacing / (2 * math.pi) * 1.05, spacing)
-        angle = np.linspace(0, 2 * math.pi, count, endpoint=False)
-        points = radius * np.stack([np.cos(angle), np.sin(angle)], -1)
-    elif shape == "bar":
-        rows = max(1, min(4, count // 8))
-        per_row = math.ceil(count / rows)
-        index = np.arange(count)
-        points = np.stack([index % per_row, index // per_row], -1) * spacing * np.array([1.0, 1.5])
-    elif shape == "chevron":
-        half = count // 2
-        arm = _polyline(np.array([[0.0, 0.0], [1.0, 1.0]]), count - half, spacing * 1.2)
-        other = _polyline(np.array([[0.0, 0.0], [1.0, -1.0]]), half + 1, spacing * 1.2)[1:]
-        points = np.concatenate([arm, other])
-    elif shape == "grid":
-        points = _filled_square(count, spacing * 1.6)
+    if shape in SHAPE_DEPTH:
+        points = _lattice_shape(shape, count, spacing)
     elif shape == "two_groups":
-        first = _filled_square(count - count // 2, spacing)
-        second = _filled_square(count // 2, spacing)
+        first = start_block(count - count // 2, spacing)
+        second = start_block(count // 2, spacing)
         width = first[:, 1].max() - first[:, 1].min() + 4.0
         points = np.concatenate([first + [0.0, width / 2], second - [0.0, width / 2]])
-    elif shape == "cross":
-        arm_count = count // 4
-        counts = [arm_count] * 3 + [count - 3 * arm_count]
-        directions = [(1, 0), (0, 1), (-1, 0), (0, -1)]
-        arms = [_polyline(np.array([[0.0, 0.0], d]), c + 1, spacing * 1.2)[1:] for d, c in zip(directions, counts)]
-        points = np.concatenate(arms)
     elif shape == "uniform":
         side = math.ceil(math.sqrt(count * 2))
         cells = rng.permutation(side * side)[:count]
