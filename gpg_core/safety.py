@@ -2,7 +2,7 @@
 
 Robot i changes its own velocity command only, using the robots and obstacles
 it senses within `reach` = 2 r + 2 v_max dt (nothing farther can reach it in
-one step). For every sensed robot j, with d = |p_i - p_j|, n = (p_i - p_j)/d,
+one step; for the point mass, plus twice the stopping distance v_max^2 / 2 a_max). For every sensed robot j, with d = |p_i - p_j|, n = (p_i - p_j)/d,
 h = d - 2r, it keeps
 
     n . v_i >= -alpha * h / (2 dt)                                  (pair)
@@ -42,6 +42,7 @@ from gpg_core.dynamics import Dynamics, clip_norm
 from gpg_core.neighbors import gather_rows, nearest_within
 
 MARGIN = 1e-6  # m kept in hand against rounding
+BRAKING_SHARE = 0.5  # of a_max the braking bound counts on: the rest is left for braking off-axis
 
 
 @dataclass(frozen=True)
@@ -64,11 +65,26 @@ class SafetySpec:
     detour_angle: float = 0.7
 
 
+def braking_speed(gap, a_max: float, dt: float, robots: int):
+    """Largest closing speed c (m/s) of each of `robots` robots from which braking at a_max stops within `gap` (m).
+
+    With the semi-implicit step a robot closing at c this step and braking after
+    covers c dt + dt sum_k (c - k a dt) = c^2 / (2 a) + c dt / 2; `robots` of them
+    must fit in the gap: c = a (sqrt(dt^2 + 8 h / (robots a)) - dt) / 2. The bound
+    is invariant: after one step of full braking it holds again, exactly.
+    """
+    gap = np.maximum(gap, 0.0)
+    return a_max * (np.sqrt(dt * dt + 8.0 * gap / (robots * a_max)) - dt) / 2
+
+
 def _constraints(spec: SafetySpec, dynamics: Dynamics, positions, rows, obstacles, velocities):
     """Half-planes a . v >= b for robots `rows`: a [B, Q, C, 2], b [B, Q, C], valid [B, Q, C]."""
     dt, r = dynamics.dt, spec.robot_radius
     own = positions[:, rows]
-    reach = 2 * r + 2 * dynamics.v_max * dt + MARGIN
+    travel = dynamics.v_max * dt  # farthest a robot moves in one step ...
+    if velocities is not None:  # ... or, for the point mass, before it can stop
+        travel += dynamics.v_max ** 2 / (2 * BRAKING_SHARE * dynamics.a_max)
+    reach = 2 * r + 2 * travel + MARGIN
     near = nearest_within(own, positions, spec.max_neighbors, reach, exclude=rows)
     offset = own[:, :, None] - gather_rows(positions, near.index)  # B x Q x C x 2
     distance = np.linalg.norm(offset, axis=-1)
@@ -76,10 +92,10 @@ def _constraints(spec: SafetySpec, dynamics: Dynamics, positions, rows, obstacle
     gap = distance - 2 * r - MARGIN
     bound = -spec.alpha * gap / (2 * dt)
     if velocities is not None:  # point mass: both robots must still be able to brake
-        bound = np.maximum(bound, -np.sqrt(np.maximum(dynamics.a_max * gap, 0.0)))
+        bound = np.maximum(bound, -braking_speed(gap, BRAKING_SHARE * dynamics.a_max, dynamics.dt, robots=2))
     normals, bounds, valid = [normal], [bound], [near.valid]
     if obstacles is not None and obstacles.shape[1]:
-        obstacle_reach = r + dynamics.v_max * dt + float(obstacles[..., 2].max()) + MARGIN
+        obstacle_reach = r + travel + float(obstacles[..., 2].max()) + MARGIN
         k = min(obstacles.shape[1], 8)
         near_obstacles = nearest_within(own, obstacles[..., :2], k, obstacle_reach)
         disk = gather_rows(obstacles, near_obstacles.index)
@@ -88,20 +104,32 @@ def _constraints(spec: SafetySpec, dynamics: Dynamics, positions, rows, obstacle
         obstacle_gap = distance - r - disk[..., 2] - MARGIN
         obstacle_bound = -spec.alpha * obstacle_gap / dt
         if velocities is not None:
-            obstacle_bound = np.maximum(obstacle_bound, -np.sqrt(np.maximum(2 * dynamics.a_max * obstacle_gap, 0.0)))
+            obstacle_bound = np.maximum(obstacle_bound, -braking_speed(obstacle_gap, BRAKING_SHARE * dynamics.a_max, dynamics.dt, robots=1))
         normals.append(offset / np.maximum(distance, 1e-12)[..., None])
         bounds.append(obstacle_bound)
         valid.append(near_obstacles.valid)
     return np.concatenate(normals, 2), np.concatenate(bounds, 2), np.concatenate(valid, 2)
 
 
-def project_velocity(desired, normals, bounds, valid, v_max: float, iterations: int):
-    """Nearest v to `desired` [B, Q, 2] with normals . v >= bounds and |v| <= v_max (feasible always)."""
+def project_velocity(desired, normals, bounds, valid, v_max: float, iterations: int, reach=None):
+    """Nearest v to `desired` [B, Q, 2] with normals . v >= bounds, |v| <= v_max and, if given,
+    |v - centre| <= radius for reach = (centre [B, Q, 2], radius), the velocities one step of
+    bounded acceleration can reach.
+
+    The result is then moved back along the segment to an anchor until every
+    half-plane holds: the anchor is v = 0 (single integrator; feasible while no
+    pair overlaps) or, with `reach`, the full-braking velocity (the point of the
+    reachable disk nearest 0), which the braking bound sqrt(a_max h) keeps
+    feasible. So the output always respects the limits and, whenever the
+    anchor does, every constraint.
+    """
     bounds = np.where(valid, np.minimum(bounds, 0.0), -np.inf)  # v = 0 stays feasible
+    disks = [(np.zeros_like(desired), v_max)] + ([reach] if reach is not None else [])
+    anchor = np.zeros_like(desired) if reach is None else reach[0] - clip_norm(reach[0], reach[1])
     count = normals.shape[2]
-    v = clip_norm(desired.copy(), v_max)
+    v = desired.copy()
     corrections = np.zeros(normals.shape[:3] + (2,))
-    disk_correction = np.zeros_like(v)
+    disk_corrections = [np.zeros_like(v) for _ in disks]
     for _ in range(iterations):
         for c in range(count):
             y = v + corrections[:, :, c]
@@ -109,15 +137,20 @@ def project_velocity(desired, normals, bounds, valid, v_max: float, iterations: 
             v_new = y - np.minimum(slack, 0.0)[..., None] * normals[:, :, c]
             corrections[:, :, c] = y - v_new
             v = v_new
-        y = v + disk_correction
-        v_new = clip_norm(y, v_max)
-        disk_correction = y - v_new
-        v = v_new
-    along = np.einsum("bqcd,bqd->bqc", normals, v)
-    violated = along < bounds
-    ratio = np.where(violated, bounds / np.where(violated, along, -1.0), 1.0)  # in [0, 1) where violated
-    scale = np.clip(ratio.min(axis=-1, initial=1.0), 0.0, 1.0)
-    return v * scale[..., None]
+        for d, (centre, radius) in enumerate(disks):
+            y = v + disk_corrections[d]
+            v_new = centre + clip_norm(y - centre, radius)
+            disk_corrections[d] = y - v_new
+            v = v_new
+    for centre, radius in disks:  # the limits hold exactly, whatever the iterations
+        v = centre + clip_norm(v - centre, radius)
+    # Largest s in [0, 1] with every half-plane holding at anchor + s (v - anchor).
+    along_anchor = np.einsum("bqcd,bqd->bqc", normals, anchor)
+    along_step = np.einsum("bqcd,bqd->bqc", normals, v - anchor)
+    violated = along_anchor + along_step < bounds
+    limit = np.where(violated & (along_step < 0), (bounds - along_anchor) / np.where(along_step < 0, along_step, -1.0), 1.0)
+    scale = np.clip(limit.min(axis=-1, initial=1.0), 0.0, 1.0)
+    return anchor + (v - anchor) * scale[..., None]
 
 
 def shield(
@@ -143,15 +176,16 @@ def shield(
     rows = np.arange(positions.shape[1]) if rows is None else np.asarray(rows, dtype=np.int64)
     point_mass = dynamics.kind == "double_integrator"
     own_velocity = velocities[:, rows] if point_mass else None
-    normals, bounds, valid = _constraints(spec, dynamics, positions, rows, obstacles, own_velocity if point_mass else None)
+    normals, bounds, valid = _constraints(spec, dynamics, positions, rows, obstacles, own_velocity)
     desired = command if not point_mass else own_velocity + dynamics.dt * clip_norm(command, dynamics.a_max)
-    safe = project_velocity(desired, normals, bounds, valid, dynamics.v_max, spec.iterations)
+    reach = (own_velocity, dynamics.a_max * dynamics.dt) if point_mass else None
+    safe = project_velocity(desired, normals, bounds, valid, dynamics.v_max, spec.iterations, reach)
     if spec.detour_angle:
-        safe = _break_deadlocks(spec, dynamics, desired, safe, normals, bounds, valid)
+        safe = _break_deadlocks(spec, dynamics, desired, safe, normals, bounds, valid, reach)
     return safe if not point_mass else (safe - own_velocity) / dynamics.dt
 
 
-def _break_deadlocks(spec: SafetySpec, dynamics: Dynamics, desired, safe, normals, bounds, valid):
+def _break_deadlocks(spec: SafetySpec, dynamics: Dynamics, desired, safe, normals, bounds, valid, reach):
     """Take the clockwise detour where it beats a blocked straight command (see module docstring)."""
     speed = np.linalg.norm(desired, axis=-1)
     blocked = np.linalg.norm(safe, axis=-1) < 0.5 * np.minimum(speed, dynamics.v_max)
@@ -159,7 +193,7 @@ def _break_deadlocks(spec: SafetySpec, dynamics: Dynamics, desired, safe, normal
         return safe
     cos, sin = np.cos(spec.detour_angle), np.sin(spec.detour_angle)
     turned = np.stack([cos * desired[..., 0] + sin * desired[..., 1], -sin * desired[..., 0] + cos * desired[..., 1]], -1)
-    detour = project_velocity(turned, normals, bounds, valid, dynamics.v_max, spec.iterations)
+    detour = project_velocity(turned, normals, bounds, valid, dynamics.v_max, spec.iterations, reach)
     progress = lambda v: np.einsum("bqd,bqd->bq", v, desired)  # noqa: E731
     better = blocked & (progress(detour) > progress(safe))
     return np.where(better[..., None], detour, safe)

@@ -61,3 +61,23 @@ def test_free_commands_pass_unchanged():
     positions = np.array([[[0.0, 0.0], [5.0, 0.0]]])
     desired = np.array([[[0.3, 0.4], [-0.5, 0.0]]])
     assert np.allclose(shield(SafetySpec(), dynamics, positions, desired), desired)
+
+
+def test_point_mass_pairs_stay_apart_from_rest_under_adversarial_accelerations():
+    rng = np.random.default_rng(0)
+    dynamics = Dynamics(kind="double_integrator", dt=0.1, v_max=1.0, a_max=2.0)
+    spec = SafetySpec(robot_radius=0.1)
+    worst = np.inf
+    for trial in range(20):
+        robots = int(rng.integers(2, 40))
+        side = int(np.ceil(np.sqrt(robots)))
+        grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:robots]
+        positions = (grid * rng.uniform(0.25, 0.6))[None].astype(np.float64)
+        velocities = np.zeros_like(positions)
+        for _ in range(50):
+            desired = adversarial_commands(rng, positions, dynamics.a_max)
+            command = shield(spec, dynamics, positions, desired, None, velocities)
+            assert np.linalg.norm(command, axis=-1).max() <= dynamics.a_max + 1e-9  # limits hold
+            positions, velocities = integrate(dynamics, positions, velocities, command)
+            worst = min(worst, min_separation(positions[0]))
+    assert worst >= 2 * spec.robot_radius
