@@ -88,15 +88,13 @@ class Policy:
     weights: FilterWeights
     training: dict = field(default_factory=dict)
 
-    def mean_action(self, positions, velocities, goals, obstacles, rows=None, memory=None) -> np.ndarray:
-        """Deterministic (mean) action [B, Q, 2] of robots `rows`, centralised numpy forward.
+    def mean_action(self, positions, velocities, goals, obstacles, memory=None) -> np.ndarray:
+        """Deterministic (mean) action [B, N, 2] of every robot, centralised numpy forward.
 
         Every row depends only on what that robot senses and on its K-hop
         neighbourhood, so computing all rows at once equals computing each robot's
         row on its own (see graph_filter.LocalFilterPass).
         """
-        if rows is not None:
-            raise ValueError("the centralised forward pass computes all rows; use LocalFilterPass per robot")
         observation, shift = self.config.observe(positions, velocities, goals, obstacles, memory=memory)
         return policy_mean(self.weights, shift, observation)
 

@@ -22,19 +22,22 @@ class RandomScenarioSpec:
 
     Starts and goals are drawn on jittered grids whose cells are at least
     `min_separation` apart, so the contract "pairwise >= 0.4 m" holds by
-    construction. The cell size is drawn per episode from `spacing` (density),
-    and the goal grid is offset from the start grid by a distance drawn from
-    `goal_offset` (goals near and far).
+    construction. The cell sizes are drawn per episode from `start_spacing` and
+    `goal_spacing` (density: compact blocks of robots, sparser formations of
+    goals, as at evaluation), and the goal grid is offset from the start grid by
+    a distance drawn from `goal_offset` (goals near and far).
 
     Attributes:
-        spacing: (min, max) grid cell size.
+        start_spacing: (min, max) cell size of the start grid.
+        goal_spacing: (min, max) cell size of the goal grid.
         goal_offset: (min, max) distance between start and goal grid centres.
         min_separation: guaranteed pairwise distance of starts and of goals.
         num_obstacles: disks per episode, placed between starts and goals.
         obstacle_radius: (min, max) disk radius.
     """
 
-    spacing: tuple[float, float] = (0.45, 1.2)
+    start_spacing: tuple[float, float] = (0.45, 1.0)
+    goal_spacing: tuple[float, float] = (0.6, 1.4)
     goal_offset: tuple[float, float] = (0.0, 6.0)
     min_separation: float = 0.4
     num_obstacles: int = 0
@@ -59,8 +62,8 @@ def _jittered_grid(generator, batch: int, count: int, spacing: torch.Tensor, min
 
 def random_scenarios(generator: torch.Generator, batch: int, num_robots: int, spec: RandomScenarioSpec):
     """Random starts, goals and obstacles: ([B, N, 2], [B, N, 2], [B, M, 3]) float64."""
-    start_spacing = _uniform(generator, (batch,), *spec.spacing)
-    goal_spacing = _uniform(generator, (batch,), *spec.spacing)
+    start_spacing = _uniform(generator, (batch,), *spec.start_spacing)
+    goal_spacing = _uniform(generator, (batch,), *spec.goal_spacing)
     starts = _jittered_grid(generator, batch, num_robots, start_spacing, spec.min_separation)
     goals = _jittered_grid(generator, batch, num_robots, goal_spacing, spec.min_separation)
     angle = _uniform(generator, (batch,), 0.0, 2 * np.pi)

@@ -38,7 +38,7 @@ def _exchange(weights, observation, shift):
     rounds = 0
     while not passes[0].done:
         outbox = {n: p.outgoing() for n, p in enumerate(passes)}
-        for n, p in enumerate(passes):
+        for p in passes:
             p.absorb({j: outbox[j] for j in p.neighbour_weights})
         rounds += 1
     assert rounds == weights.exchange_rounds

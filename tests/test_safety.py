@@ -25,7 +25,7 @@ def test_pairs_never_closer_than_two_radii_on_adversarial_random_cases():
     dynamics = Dynamics(kind="single_integrator", dt=0.1, v_max=1.0)
     spec = SafetySpec(robot_radius=0.1)
     worst = np.inf
-    for trial in range(30):
+    for _trial in range(30):
         robots = int(rng.integers(2, 40))
         side = int(np.ceil(np.sqrt(robots)))
         grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:robots]
@@ -68,7 +68,7 @@ def test_point_mass_pairs_stay_apart_from_rest_under_adversarial_accelerations()
     dynamics = Dynamics(kind="double_integrator", dt=0.1, v_max=1.0, a_max=2.0)
     spec = SafetySpec(robot_radius=0.1)
     worst = np.inf
-    for trial in range(20):
+    for _trial in range(20):
         robots = int(rng.integers(2, 40))
         side = int(np.ceil(np.sqrt(robots)))
         grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:robots]

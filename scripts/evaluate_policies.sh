@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Re-runs every evaluation quoted in the shipped model cards and rewrites the cards.
+# Usage: scripts/evaluate_policies.sh [OUT]   (default runs/policy_eval; about 40 minutes on 2 cores)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out=${1:-runs/policy_eval}
+bin=.venv/bin
+
+si=policies/single_integrator
+$bin/gpg-eval --policy $si --scenario scenarios/n100/*.json --out $out/si_n100 --max-time 60
+$bin/gpg-eval --policy $si --scenario scenarios/n100/*.json --out $out/si_n100_no_shield --max-time 60 --no-shield
+$bin/gpg-eval --policy $si --scenario scenarios/n300/*.json --out $out/si_n300 --max-time 90
+$bin/gpg-eval --policy $si --scenario scenarios/n1000/*.json --out $out/si_n1000 --max-time 60
+
+di=policies/double_integrator
+$bin/gpg-eval --policy $di --scenario scenarios/n100/*.json --out $out/di_n100 --max-time 60
+
+ob=policies/single_integrator_obstacles
+$bin/gpg-eval --policy $ob --scenario scenarios/n100_obstacles/*.json --out $out/obstacles_n100 --max-time 60
