@@ -6,9 +6,11 @@ One iteration:
      actions and the shared reward r_t;
   2. G_t = sum_{s >= t} gamma^(s-t) r_s (reward-to-go);
   3. loss = -mean over episodes of sum_t sum_n log pi(a_nt | x_t, S_t) * A_t, with
-       A_t = G_t                                   (algo "paper": plain REINFORCE)
-       A_t = (G_t - mean_b G_t) / std(G - mean_b G) (algo "baseline": per-step batch
-                                                      baseline and normalisation)
+       A_t = G_t                       (algo "paper": plain REINFORCE, paper reward)
+       A_t = (G_t - b_t) / std         (algo "baseline", the default: b_t is the mean
+                                        G_t of the other rollouts of the same random
+                                        scenario, each scenario being played `repeats`
+                                        times; reward with mean-distance and coverage terms)
      computed in one batched forward pass over all T x B graphs;
   4. one Adam step;
   or, algo "ppo", `ppo_epochs` passes of minibatches over the episodes with the
@@ -80,7 +82,8 @@ class TrainConfig:
     gamma: float = 0.95
     """Discount factor (paper: 0.95)."""
     algo: str = "baseline"
-    """paper: plain REINFORCE; baseline: + per-step batch baseline and advantage normalisation;
+    """paper: plain REINFORCE on the paper's reward (no baseline, no extra reward terms);
+    baseline: + leave-one-out baseline over repeats, advantage normalisation, the extra reward terms;
     ppo: baseline advantages with the clipped surrogate over several epochs."""
     ppo_epochs: int = 4
     """Passes over each batch (ppo)."""
@@ -143,8 +146,10 @@ class TrainConfig:
         )
 
     def reward_weights(self) -> RewardWeights:
-        return RewardWeights(self.goal_weight, self.collision_weight, self.obstacle_weight, self.mean_goal_weight,
-                             self.coverage_weight)
+        """The paper's plain variant (algo "paper") keeps only w1 r_G + w2 r_R + w3 r_O."""
+        plain = self.algo == "paper"
+        return RewardWeights(self.goal_weight, self.collision_weight, self.obstacle_weight,
+                             0.0 if plain else self.mean_goal_weight, 0.0 if plain else self.coverage_weight)
 
 
 @dataclass
