@@ -117,6 +117,9 @@ class TrainConfig:
     """Weight of the mean goal distance (0 in the paper's plain reward)."""
     coverage_weight: float = 2.0
     """Weight of the share of goals covered (0 in the paper's plain reward)."""
+    shield: bool = False
+    """Apply the safety filter inside the training rollouts, as at evaluation (the policy then
+    learns goal seeking and coordination, the filter keeps robots apart)."""
     goal_selection: str = "unclaimed"
     """unclaimed (default) or nearest (paper) candidate goals."""
     goal_offset_max: float = 6.0
@@ -166,8 +169,8 @@ class Rollout:
 
 
 def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: World, steps: int, weights: RewardWeights,
-            noise: torch.Generator | None) -> Rollout:
-    """Run the policy for `steps` steps of the world's current episodes (raw policy, no shield).
+            noise: torch.Generator | None, shield: bool = False) -> Rollout:
+    """Run the policy for `steps` steps of the world's current episodes, through the safety filter if `shield`.
 
     With `noise` None the mean action is taken (deterministic evaluation).
     """
@@ -184,7 +187,7 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
             index_t, weight_t = torch.from_numpy(shift.index), torch.from_numpy(shift.weight)
             mean = policy.mean(obs_t, dense_shift(index_t, weight_t))
             action = mean if noise is None else mean + std * torch.randn(mean.shape, generator=noise, dtype=mean.dtype)
-            command = controller.command(action.numpy(), positions, None, obstacles, safe=False)
+            command = controller.command(action.numpy(), positions, world.velocities.numpy(), obstacles, safe=shield)
             world.step(torch.from_numpy(command))
             reward = shared_reward(weights, world.positions, world.goals, world.obstacles, world.robot_radius, world.goal_radius)
             observations.append(obs_t)
@@ -355,7 +358,7 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
             tick = time.monotonic()
             world.reset(seed=config.seed * 1_000_003 + iteration, batch=config.episodes, num_robots=robots,
                         random_spec=scenario_spec, repeats=config.repeats)
-            batch = rollout(policy, controller, world, config.episode_steps, weights, noise)
+            batch = rollout(policy, controller, world, config.episode_steps, weights, noise, config.shield)
             returns = discounted_returns(batch.rewards, config.gamma)
             update_policy(policy, optimizer, config, batch, advantages(returns, config.algo, config.repeats), noise)
             iteration += 1
@@ -377,7 +380,7 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
             }
             if iteration % config.eval_every == 0 or iteration == 1:
                 world.reset(seed=VALIDATION_SEED + config.seed, batch=config.eval_episodes, num_robots=robots, random_spec=scenario_spec)
-                check = rollout(policy, controller, world, config.episode_steps, weights, None)
+                check = rollout(policy, controller, world, config.episode_steps, weights, None, config.shield)
                 row["eval_coverage"] = round(check.final_coverage, 4)
                 row["eval_collision_rate"] = round(check.collision_rate, 4)
             log.writerow(row)

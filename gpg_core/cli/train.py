@@ -41,6 +41,7 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(defaults, name))
     for name in ("gamma", "learning_rate", "init_log_std", "comm_radius", "mean_goal_weight", "coverage_weight", "goal_offset_max"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name))
+    p.add_argument("--shield", action="store_true", help="train through the safety filter, as evaluation runs")
     p.add_argument("--goal-selection", choices=("unclaimed", "nearest"), default=defaults.goal_selection)
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
