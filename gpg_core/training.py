@@ -29,6 +29,7 @@ import csv
 import json
 import os
 import signal
+import subprocess
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -272,6 +273,19 @@ def update_policy(policy, optimizer, config: "TrainConfig", batch: Rollout, adva
             optimizer.step()
 
 
+def code_version() -> str:
+    """The git commit of this code (with '+dirty' for uncommitted changes), 'unknown' outside a checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "."], cwd=here, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.TimeoutExpired):
+        return "unknown"
+    if commit.returncode != 0:
+        return "unknown"
+    return commit.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
 def make_policy(config: TrainConfig, input_size: int) -> GraphFilterPolicy:
     taps = 1 if config.policy == "fc" else config.taps
     return GraphFilterPolicy(input_size, config.hidden, config.layers, taps, config.init_log_std)
@@ -394,7 +408,7 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
     progress.close()
     record = asdict(config)
     record.update({"iterations": iteration, "episodes_seen": episodes_done, "wall_time_s": round(elapsed, 1),
-                   "interrupted": stop.requested})
+                   "interrupted": stop.requested, "code_version": code_version()})
     trained = Policy(controller, policy.to_weights(), record)
     trained.save(out)
     return trained

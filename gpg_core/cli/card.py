@@ -23,7 +23,8 @@ def training_section(folder: Path, record: dict) -> list[str]:
     lines += ["Reproduce with:", "", "```", command, "```", ""]
     keys = ("robots", "dynamics", "obstacles", "algo", "policy", "episodes", "repeats", "episode_steps", "gamma",
             "learning_rate", "hidden", "layers", "taps", "graph_k", "goal_weight", "collision_weight",
-            "mean_goal_weight", "coverage_weight", "seed", "iterations", "episodes_seen", "wall_time_s")
+            "mean_goal_weight", "coverage_weight", "shield", "goal_selection", "seed", "iterations", "episodes_seen",
+            "wall_time_s", "code_version")
     lines += ["| setting | value |", "|---|---|"] + [f"| {k} | {record.get(k)} |" for k in keys if k in record]
     log = folder / LOG_FILE
     if log.is_file():
