@@ -130,8 +130,7 @@ def observe(
         obstacles: [B, M, 3] disks (x, y, r), m, or None.
         velocities: [B, N, 2] m/s, required when `spec.include_velocity`.
         rows: [Q] indices of the observing robots; default all N.
-        memory: [B, Q, memory_goals] int64 ids of goals each robot has seen held
-            (-1: empty), from `empty_goal_memory`; updated in place. None: no memory.
+        memory: GoalMemory from `empty_goal_memory`, updated in place. None: no memory.
     Returns:
         [B, Q, F] float64 with F = spec.size.
     """
@@ -158,9 +157,25 @@ def observe(
     return np.concatenate([p.reshape(batch, len(rows), -1) for p in parts], axis=-1)
 
 
-def empty_goal_memory(spec: ObservationSpec, batch: int, robots: int) -> np.ndarray:
-    """[B, Q, memory_goals] int64 of -1: no goal seen held yet."""
-    return np.full((batch, robots, spec.memory_goals), -1, dtype=np.int64)
+@dataclass
+class GoalMemory:
+    """What each robot remembers between steps (ids into the goal list, -1 = none).
+
+    Attributes:
+        held: [B, Q, memory_goals] goals seen held by another robot.
+        target: [B, Q] the goal it headed for last step; it stays the first
+            candidate while it stays free, so a robot does not switch between
+            goals of equal merit from one step to the next.
+    """
+
+    held: np.ndarray
+    target: np.ndarray
+
+
+def empty_goal_memory(spec: ObservationSpec, batch: int, robots: int) -> GoalMemory:
+    """No goal seen held yet, no target yet."""
+    return GoalMemory(np.full((batch, robots, spec.memory_goals), -1, dtype=np.int64),
+                      np.full((batch, robots), -1, dtype=np.int64))
 
 
 def _goal_features(spec, own, positions, goals, sensed, memory):
@@ -168,7 +183,7 @@ def _goal_features(spec, own, positions, goals, sensed, memory):
         chosen = nearest_within(own, goals, spec.n_goals)
         rel = gather_rows(goals, chosen.index) - own[:, :, None]
         return _with_presence(saturate(rel, spec.feature_scale), chosen.valid)
-    remembered = 0 if memory is None else memory.shape[-1]
+    remembered = 0 if memory is None else memory.held.shape[-1]
     wanted = min(spec.n_goals + spec.claim_robots + remembered, goals.shape[1])
     candidates = nearest_within(own, goals, max(spec.n_goals, wanted))
     goal_xy = gather_rows(goals, candidates.index)  # B x Q x C x 2
@@ -178,12 +193,17 @@ def _goal_features(spec, own, positions, goals, sensed, memory):
     costs = np.where(claimer_valid[..., None] & candidates.valid[:, :, None], costs, np.inf)
     claimed = claimed_by_others(costs)
     free = candidates.valid & ~claimed
+    rank = (~free).astype(np.int64)  # free first, then nearest first (stable sort)
     if memory is not None:
-        in_memory = (candidates.index[..., :, None] == memory[..., None, :]).any(-1)
+        in_memory = (candidates.index[..., :, None] == memory.held[..., None, :]).any(-1)
         free &= ~in_memory
         held = costs[..., 1:, :].min(axis=-2, initial=np.inf) <= spec.hold_radius  # another robot stands on it
-        _remember_held_goals(spec, own, goals, memory, candidates, held, in_memory)
-    order = np.argsort(~free, axis=-1, kind="stable")[..., : spec.n_goals]  # free first, nearest first
+        _remember_held_goals(spec, own, goals, memory.held, candidates, held, in_memory)
+        rank = 2 * (~free).astype(np.int64) - (free & (candidates.index == memory.target[..., None]))
+    order = np.argsort(rank, axis=-1, kind="stable")[..., : spec.n_goals]
+    if memory is not None:
+        first = np.take_along_axis(candidates.index, order[..., :1], -1)[..., 0]
+        memory.target[...] = np.where(np.take_along_axis(free, order[..., :1], -1)[..., 0], first, -1)
     rel = np.take_along_axis(goal_xy, order[..., None], axis=2) - own[:, :, None]
     return _with_presence(saturate(rel, spec.feature_scale), np.take_along_axis(free, order, axis=-1))
 
