@@ -23,8 +23,8 @@ the output is always feasible, whatever the number of iterations.
 
 Deadlock breaking (right-hand rule): the desired velocity turned clockwise by
 `detour_angle` is shielded too, and a robot takes it when the straight command
-is blocked to less than half its speed and the detour makes more progress
-along the desired direction. Robots pressed against a wall of others then
+is blocked to less than half its speed and the detour is faster without going
+backwards. Robots pressed against a wall of others then
 slide along it instead of stopping, all turning the same way.
 
 For the point mass the desired acceleration a becomes the desired next
@@ -194,6 +194,7 @@ def _break_deadlocks(spec: SafetySpec, dynamics: Dynamics, desired, safe, normal
     cos, sin = np.cos(spec.detour_angle), np.sin(spec.detour_angle)
     turned = np.stack([cos * desired[..., 0] + sin * desired[..., 1], -sin * desired[..., 0] + cos * desired[..., 1]], -1)
     detour = project_velocity(turned, normals, bounds, valid, dynamics.v_max, spec.iterations, reach)
-    progress = lambda v: np.einsum("bqd,bqd->bq", v, desired)  # noqa: E731
-    better = blocked & (progress(detour) > progress(safe))
+    # Faster and not backwards: a sideways step counts, it is what breaks a symmetric deadlock.
+    faster = np.linalg.norm(detour, axis=-1) > np.linalg.norm(safe, axis=-1) + 1e-9
+    better = blocked & faster & (np.einsum("bqd,bqd->bq", detour, desired) >= 0.0)
     return np.where(better[..., None], detour, safe)

@@ -81,3 +81,21 @@ def test_point_mass_pairs_stay_apart_from_rest_under_adversarial_accelerations()
             positions, velocities = integrate(dynamics, positions, velocities, command)
             worst = min(worst, min_separation(positions[0]))
     assert worst >= 2 * spec.robot_radius
+
+
+def test_head_on_robots_pass_each_other_instead_of_freezing():
+    dynamics = Dynamics()
+    positions = np.array([[[0.0, 0.0], [3.0, 0.0]]])
+    goals = positions[:, ::-1].copy()
+    velocities = np.zeros_like(positions)
+    for _ in range(100):
+        desired = goals - positions
+        command = shield(SafetySpec(), dynamics, positions, desired * 5)
+        positions, velocities = integrate(dynamics, positions, velocities, command)
+        assert min_separation(positions[0]) >= 0.2
+    assert np.linalg.norm(positions - goals, axis=-1).max() < 0.05
+    frozen = np.array([[[0.0, 0.0], [3.0, 0.0]]])
+    for _ in range(100):
+        command = shield(SafetySpec(detour_angle=0.0), dynamics, frozen, (goals - frozen) * 5)
+        frozen, _ = integrate(dynamics, frozen, np.zeros_like(frozen), command)
+    assert np.linalg.norm(frozen - goals, axis=-1).max() > 1.0  # without the detour they deadlock
