@@ -20,17 +20,23 @@ def adversarial_commands(rng, positions, v_max):
     return command / np.maximum(np.linalg.norm(command, axis=-1, keepdims=True), 1e-9) * v_max * 3
 
 
+def random_block(rng, low_spacing: float) -> np.ndarray:
+    """[1, N, 2] a random count of robots on a tight square grid, no pair closer than 0.2 m."""
+    robots = int(rng.integers(2, 40))
+    side = int(np.ceil(np.sqrt(robots)))
+    grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:robots]
+    positions = (grid * rng.uniform(low_spacing, 0.6) + rng.uniform(0, 0.02, (robots, 2)))[None].astype(np.float64)
+    closest = min_separation(positions[0])
+    return positions * (0.2 / closest) if closest < 0.2 else positions
+
+
 def test_pairs_never_closer_than_two_radii_on_adversarial_random_cases():
     rng = np.random.default_rng(0)
     dynamics = Dynamics(kind="single_integrator", dt=0.1, v_max=1.0)
     spec = SafetySpec(robot_radius=0.1)
     worst = np.inf
     for _trial in range(30):
-        robots = int(rng.integers(2, 40))
-        side = int(np.ceil(np.sqrt(robots)))
-        grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:robots]
-        positions = (grid * rng.uniform(0.2, 0.6) + rng.uniform(0, 0.02, (robots, 2)))[None]
-        positions = positions * (0.2 / max(min_separation(positions[0]), 1e-9)) if min_separation(positions[0]) < 0.2 else positions
+        positions = random_block(rng, low_spacing=0.2)
         velocities = np.zeros_like(positions)
         for _ in range(40):
             command = shield(spec, dynamics, positions, adversarial_commands(rng, positions, dynamics.v_max))
@@ -69,10 +75,7 @@ def test_point_mass_pairs_stay_apart_from_rest_under_adversarial_accelerations()
     spec = SafetySpec(robot_radius=0.1)
     worst = np.inf
     for _trial in range(20):
-        robots = int(rng.integers(2, 40))
-        side = int(np.ceil(np.sqrt(robots)))
-        grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)[:robots]
-        positions = (grid * rng.uniform(0.25, 0.6))[None].astype(np.float64)
+        positions = random_block(rng, low_spacing=0.25)
         velocities = np.zeros_like(positions)
         for _ in range(50):
             desired = adversarial_commands(rng, positions, dynamics.a_max)

@@ -42,11 +42,36 @@ def training_section(folder: Path, record: dict) -> list[str]:
     return lines
 
 
+def comparison_section(folder: Path, entries: list[str]) -> list[str]:
+    """Training curves of this policy beside other runs (the paper's Fig. 2) and their validation figures."""
+    from gpg_core.plots import plot_training_curves, read_training_log
+
+    logs = {"GPG (this policy)": folder / LOG_FILE}
+    for entry in entries:
+        name, _, path = entry.partition("=")
+        if not path or not Path(path).is_file():
+            raise FileNotFoundError(f"--compare {entry!r}: expected NAME=path/to/training_log.csv")
+        logs[name] = Path(path)
+    plot_training_curves(logs, folder / "training_curves_comparison.png")
+    lines = ["", "### Compared with other runs on the same budget", "",
+             "![training curves compared](training_curves_comparison.png)", "",
+             "| run | iterations | minutes | last validation coverage | best | first >= 0.95 [min] |", "|---|---|---|---|---|---|"]
+    for name, path in logs.items():
+        columns = read_training_log(path)
+        seen = [(t, c) for t, c in zip(columns["wall_time_s"], columns["eval_coverage"]) if c == c]
+        reached = next((t / 60 for t, c in seen if c >= 0.95), None)
+        lines.append(f"| {name} | {int(columns['iteration'][-1])} | {columns['wall_time_s'][-1] / 60:.1f} | "
+                     f"{seen[-1][1]:.3f} | {max(c for _, c in seen):.3f} | {'-' if reached is None else f'{reached:.1f}'} |")
+    return lines
+
+
 @reports_user_errors("gpg-card")
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="gpg-card", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("policy", metavar="DIR")
     p.add_argument("--eval", action="append", default=[], metavar="DIR", help="a gpg-eval output folder (repeatable)")
+    p.add_argument("--compare", action="append", default=[], metavar="NAME=LOG",
+                   help="another run's training_log.csv drawn beside this policy's (repeatable), e.g. VPG=...")
     p.add_argument("--notes", default="", help="a paragraph of observations to include")
     args = p.parse_args(argv)
     folder = Path(args.policy)
@@ -73,6 +98,8 @@ def main(argv=None) -> int:
         "",
     ]
     lines += training_section(folder, policy.training)
+    if args.compare:
+        lines += comparison_section(folder, args.compare)
     for eval_folder in map(Path, args.eval):
         summary = json.loads((eval_folder / "summary.json").read_text())
         table = (eval_folder / "summary.md").read_text().split("\n", 2)[-1].strip()
