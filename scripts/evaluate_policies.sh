@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Re-runs every evaluation quoted in the shipped model cards and rewrites the cards.
+# Re-runs every evaluation quoted in the shipped model cards (rewrite the cards with gpg-card after).
 # Usage: scripts/evaluate_policies.sh [OUT]   (default runs/policy_eval; about 40 minutes on 2 cores)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,3 +17,6 @@ $bin/gpg-eval --policy $di --scenario scenarios/n100/*.json --out $out/di_n100 -
 
 ob=policies/single_integrator_obstacles
 $bin/gpg-eval --policy $ob --scenario scenarios/n100_obstacles/*.json --out $out/obstacles_n100 --max-time 60
+
+vpg=policies/single_integrator/baselines/vpg_fc
+$bin/gpg-eval --policy $vpg --scenario scenarios/n100/*.json --out $out/vpg_n100 --max-time 60

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -37,7 +38,7 @@ def training_section(folder: Path, record: dict) -> list[str]:
         lines += ["", "![training curves](training_curves.png)", ""]
         if seen:
             lines.append(f"Validation coverage (64 fixed random episodes of {int(columns['robots'][-1])} robots, mean action, "
-                         f"no shield): last {seen[-1][1]:.3f}, best {max(c for _, c in seen):.3f}; "
+                         f"{'through the shield' if record.get('shield') else 'no shield'}): last {seen[-1][1]:.3f}, best {max(c for _, c in seen):.3f}; "
                          + (f"first >= 0.95 after {reached / 60:.1f} min." if reached is not None else "never >= 0.95."))
     return lines
 
@@ -105,11 +106,17 @@ def main(argv=None) -> int:
         table = (eval_folder / "summary.md").read_text().split("\n", 2)[-1].strip()
         totals = summary["totals"]
         lines += ["", f"## Evaluation: {eval_folder.name} (shield {'on' if summary['shield'] else 'off'})", "",
-                  f"Reproduce: `gpg-eval --policy {args.policy} --scenario ... --out {eval_folder}`"
+                  f"Reproduce: `gpg-eval --policy {summary['policy']} --scenario ... --out {eval_folder}`"
                   + ("" if summary["shield"] else " --no-shield") + ".", "",
                   f"Mean final coverage {totals['mean_coverage']:.3f}; all goals covered in {totals['all_covered']} of "
-                  f"{totals['scenarios']}; median time ratio to CAPT {totals['median_time_ratio']}; collisions "
+                  f"{totals['scenarios']}; median time ratio to CAPT "
+                  f"{totals['median_time_ratio'] if totals['median_time_ratio'] is not None else 'n/a (most scenarios never fully covered)'}; collisions "
                   f"{totals['collisions']}; obstacle hits {totals['obstacle_hits']}.", "", table]
+        for figure in ("time_to_goals", "coverage"):
+            source = eval_folder / f"{figure}.png"
+            if source.is_file():
+                shutil.copyfile(source, folder / f"{eval_folder.name}_{figure}.png")
+                lines += ["", f"![{figure.replace('_', ' ')}]({eval_folder.name}_{figure}.png)"]
     if args.notes:
         lines += ["", "## Notes", "", args.notes]
     (folder / "MODEL_CARD.md").write_text("\n".join(lines) + "\n")
