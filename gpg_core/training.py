@@ -47,6 +47,10 @@ from gpg_core.rewards import RewardWeights, any_robot_collision, discounted_retu
 from gpg_core.world import RandomScenarioSpec, World
 
 ALGOS = ("ppo", "baseline", "paper")
+
+
+class TrainingError(ValueError):
+    """A training run that cannot start as asked (a user's mistake, reported in one line)."""
 CHECKPOINT_FILE = "checkpoint.pt"
 VALIDATION_SEED = 987_654_321  # validation episodes never coincide with training ones
 LOG_FILE = "training_log.csv"
@@ -347,8 +351,12 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
     checkpoint_path, log_path = out / CHECKPOINT_FILE, out / LOG_FILE
     if config.resume and checkpoint_path.is_file():
         state = torch.load(checkpoint_path, weights_only=False)
-        policy.load_state_dict(state["policy"])
-        optimizer.load_state_dict(state["optimizer"])
+        try:
+            policy.load_state_dict(state["policy"])
+            optimizer.load_state_dict(state["optimizer"])
+        except (RuntimeError, ValueError, KeyError) as error:
+            raise TrainingError(f"{checkpoint_path}: does not match this run's policy settings, "
+                                f"resume with the options it was started with ({str(error).splitlines()[0]})") from None
         noise.set_state(state["noise"])
         iteration, episodes_done, elapsed_before = state["iteration"], state["episodes"], state["elapsed"]
     elif log_path.exists():

@@ -79,3 +79,13 @@ def test_missing_policy_folder_is_a_clear_error(tmp_path, small_scenario):
     result = run_cli("gpg_core.cli.eval", "--policy", str(tmp_path / "nope"), "--scenario", str(scenario_file), "--out", str(tmp_path / "o"))
     assert result.returncode == 2
     assert result.stderr.strip() == f"gpg-eval: error: {tmp_path / 'nope'}: no such policy folder"
+
+
+def test_resume_with_other_settings_is_a_clear_error(tmp_path, capsys):
+    out = tmp_path / "trained"
+    base = ["--robots", "3", "--time-budget", "60", "--out", str(out), "--episodes", "4", "--repeats", "2",
+            "--episode-steps", "5", "--max-iterations", "1", "--quiet"]
+    assert train_cli.main(base) == 0
+    assert train_cli.main(base + ["--hidden", "7", "--resume"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith("gpg-train: error: ") and "does not match" in error[0]

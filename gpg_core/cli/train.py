@@ -12,7 +12,7 @@ from dataclasses import fields
 
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.dynamics import DYNAMICS
-from gpg_core.training import ALGOS, TrainConfig, train
+from gpg_core.training import ALGOS, TrainConfig, TrainingError, train
 
 
 def _robot_counts(text: str) -> tuple[int, ...]:
@@ -47,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-@reports_user_errors("gpg-train")
+@reports_user_errors("gpg-train", TrainingError)
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.time_budget <= 0:
