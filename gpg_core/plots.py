@@ -65,7 +65,11 @@ def plot_time_to_goals(metrics: list[dict], path: Path) -> Path:
     ax.bar(x + 0.2, gpg, width=0.4, label="GPG (decentralised)", color="tab:blue")
     never = [i for i, value in enumerate(gpg) if np.isnan(value)]
     if never:
-        ax.scatter(np.array(never) + 0.2, [0.5] * len(never), marker="x", color="tab:red", label="not all covered")
+        ax.scatter(np.array(never) + 0.2, [0.5] * len(never), marker="x", color="tab:red",
+                   label="not all covered (final coverage written above)")
+        for i in never:
+            ax.annotate(f"{metrics[i]['final_coverage']:.2f}", (i + 0.2, 0.5), xytext=(0, 6), textcoords="offset points",
+                        ha="center", fontsize=7, color="tab:red")
     ax.set_xticks(x)
     ax.set_xticklabels(names, rotation=60, ha="right", fontsize=7)
     ax.set_ylabel("time to cover all goals [s]")
