@@ -63,7 +63,7 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
         positions = world.positions.numpy()
         velocities = world.velocities.numpy()
         action = policy.mean_action(positions, velocities, goals, obstacles, memory=memory)
-        command = config.command(action, positions, velocities, obstacles, safe=shield)
+        command = config.command(action, positions, velocities, obstacles, safe=shield, robot_radius=scenario.robot_radius)
         world.step(torch.from_numpy(command))
         now = world.positions.numpy()[0]
         trajectory.append(now.copy())

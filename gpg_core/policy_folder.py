@@ -72,12 +72,18 @@ class ControllerConfig:
         observation = observe(self.observation, positions, goals, obstacles, velocities, rows, memory)
         return observation, graph_shift(positions, self.graph_k, self.comm_radius, rows)
 
-    def command(self, action, positions, velocities, obstacles, rows=None, safe: bool = True) -> np.ndarray:
-        """Policy action (units of the control limit) -> command, through the safety filter if `safe`."""
+    def command(self, action, positions, velocities, obstacles, rows=None, safe: bool = True,
+                robot_radius: float | None = None) -> np.ndarray:
+        """Policy action (units of the control limit) -> command, through the safety filter if `safe`.
+
+        The filter protects `robot_radius` (m; default the radius the policy was trained for):
+        pass the real robots' radius when it differs.
+        """
         command = command_from_action(self.dynamics, action)
         if not safe:
             return command
-        return shield(SafetySpec(robot_radius=self.robot_radius), self.dynamics, positions, command, obstacles, velocities, rows)
+        spec = SafetySpec(robot_radius=self.robot_radius if robot_radius is None else robot_radius)
+        return shield(spec, self.dynamics, positions, command, obstacles, velocities, rows)
 
 
 @dataclass

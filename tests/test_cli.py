@@ -89,3 +89,12 @@ def test_resume_with_other_settings_is_a_clear_error(tmp_path, capsys):
     assert train_cli.main(base + ["--hidden", "7", "--resume"]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and error[0].startswith("gpg-train: error: ") and "does not match" in error[0]
+
+
+def test_the_shield_protects_the_scenario_robot_radius(tmp_path, random_policy_folder):
+    from gpg_core.evaluation import evaluate
+    from gpg_core.formations import formation_scenario
+
+    scenario = formation_scenario("grid", 16, "F1", robot_radius=0.2, start_spacing=0.5)
+    run = evaluate(load_policy(random_policy_folder), scenario, max_time=4.0)
+    assert run.metrics["collisions"] == 0 and run.metrics["min_separation_m"] >= 0.4
