@@ -98,3 +98,25 @@ def test_the_shield_protects_the_scenario_robot_radius(tmp_path, random_policy_f
     scenario = formation_scenario("grid", 16, "F1", robot_radius=0.2, start_spacing=0.5)
     run = evaluate(load_policy(random_policy_folder), scenario, max_time=4.0)
     assert run.metrics["collisions"] == 0 and run.metrics["min_separation_m"] >= 0.4
+
+
+def test_a_training_run_stopped_by_sigint_keeps_its_work_and_resumes(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "interrupted"
+    args = [sys.executable, "-m", "gpg_core.cli.train", "--robots", "3", "--time-budget", "120", "--out", str(out),
+            "--episodes", "8", "--repeats", "4", "--episode-steps", "20", "--quiet"]
+    process = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = out / "training_log.csv"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < 3):
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 0, stderr
+    assert "stopped early by a signal" in stdout
+    done = load_policy(out).training["iterations"]
+    assert done >= 2 and (out / "checkpoint.pt").is_file()
+    assert train_cli.main(args[3:] + ["--max-iterations", str(done + 1), "--resume"]) == 0
+    assert load_policy(out).training["iterations"] == done + 1
