@@ -1,0 +1,28 @@
+"""The shipped policies still solve held-back random scenarios of the size they were trained on."""
+from pathlib import Path
+
+import pytest
+
+from gpg_core.policy import GraphFilterPolicy
+from gpg_core.policy_folder import load_policy
+from gpg_core.rewards import RewardWeights
+from gpg_core.training import VALIDATION_SEED, rollout
+from gpg_core.world import RandomScenarioSpec, World
+
+POLICIES = Path(__file__).resolve().parents[1] / "policies"
+HELD_BACK_SEED = 2024  # neither a training iteration's seed nor the validation seed
+assert HELD_BACK_SEED != VALIDATION_SEED
+
+
+@pytest.mark.parametrize(
+    "name, obstacles, least_coverage",
+    [("single_integrator", 0, 0.95), ("double_integrator", 0, 0.95), ("single_integrator_obstacles", 3, 0.8)],
+)
+def test_shipped_policy_covers_held_back_five_robot_scenarios(name, obstacles, least_coverage):
+    policy = load_policy(POLICIES / name)
+    world = World(policy.config.dynamics)
+    world.reset(seed=HELD_BACK_SEED, batch=32, num_robots=5, random_spec=RandomScenarioSpec(num_obstacles=obstacles))
+    run = rollout(GraphFilterPolicy.from_weights(policy.weights), policy.config, world, 150, RewardWeights(), None,
+                  shield=True)
+    assert run.final_coverage >= least_coverage
+    assert run.collision_rate == 0.0
