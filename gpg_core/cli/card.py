@@ -49,7 +49,7 @@ def comparison_section(folder: Path, entries: list[str]) -> list[str]:
 
     logs = {"GPG (this policy)": folder / LOG_FILE}
     for entry in entries:
-        name, _, path = entry.partition("=")
+        name, _, path = entry.rpartition("=")  # names may contain "=", paths rarely do
         if not path or not Path(path).is_file():
             raise FileNotFoundError(f"--compare {entry!r}: expected NAME=path/to/training_log.csv")
         logs[name] = Path(path)
