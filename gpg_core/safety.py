@@ -29,7 +29,7 @@ slide along it instead of stopping, all turning the same way.
 
 For the point mass the desired acceleration a becomes the desired next
 velocity v + dt a, which is shielded with the closing speed also bounded by
-sqrt(a_max h) so that both robots can still brake in time; the shielded
+`braking_speed` so that both robots can still brake in time; the shielded
 velocity is turned back into an acceleration.
 """
 from __future__ import annotations
@@ -77,36 +77,43 @@ def braking_speed(gap, a_max: float, dt: float, robots: int):
     return a_max * (np.sqrt(dt * dt + 8.0 * gap / (robots * a_max)) - dt) / 2
 
 
+def _disk_constraints(spec: SafetySpec, dynamics: Dynamics, own, centres, clearances, sharing: int, point_mass: bool):
+    """Half-planes n . v >= b keeping robots `own` [B, Q, 2] the sum of `clearances` (m, scalars or
+    [B, Q, C]) away from `centres` [B, Q, C, 2].
+
+    `sharing` robots share the responsibility (2 for a robot pair, 1 for an obstacle):
+    b = -alpha h / (sharing dt), tightened for the point mass to the braking speed.
+    """
+    offset = own[:, :, None] - centres  # B x Q x C x 2
+    distance = np.linalg.norm(offset, axis=-1)
+    gap = distance
+    for clearance in clearances:  # subtracted one by one: the same rounding wherever it is used
+        gap = gap - clearance
+    gap = gap - MARGIN
+    bound = -spec.alpha * gap / (sharing * dynamics.dt)
+    if point_mass:  # every robot involved must still be able to brake in time
+        bound = np.maximum(bound, -braking_speed(gap, BRAKING_SHARE * dynamics.a_max, dynamics.dt, robots=sharing))
+    return offset / np.maximum(distance, 1e-12)[..., None], bound
+
+
 def _constraints(spec: SafetySpec, dynamics: Dynamics, positions, rows, obstacles, velocities):
     """Half-planes a . v >= b for robots `rows`: a [B, Q, C, 2], b [B, Q, C], valid [B, Q, C]."""
-    dt, r = dynamics.dt, spec.robot_radius
+    r = spec.robot_radius
+    point_mass = velocities is not None
     own = positions[:, rows]
-    travel = dynamics.v_max * dt  # farthest a robot moves in one step ...
-    if velocities is not None:  # ... or, for the point mass, before it can stop
+    travel = dynamics.v_max * dynamics.dt  # farthest a robot moves in one step ...
+    if point_mass:  # ... or, for the point mass, before it can stop
         travel += dynamics.v_max ** 2 / (2 * BRAKING_SHARE * dynamics.a_max)
-    reach = 2 * r + 2 * travel + MARGIN
-    near = nearest_within(own, positions, spec.max_neighbors, reach, exclude=rows)
-    offset = own[:, :, None] - gather_rows(positions, near.index)  # B x Q x C x 2
-    distance = np.linalg.norm(offset, axis=-1)
-    normal = offset / np.maximum(distance, 1e-12)[..., None]
-    gap = distance - 2 * r - MARGIN
-    bound = -spec.alpha * gap / (2 * dt)
-    if velocities is not None:  # point mass: both robots must still be able to brake
-        bound = np.maximum(bound, -braking_speed(gap, BRAKING_SHARE * dynamics.a_max, dynamics.dt, robots=2))
+    near = nearest_within(own, positions, spec.max_neighbors, 2 * r + 2 * travel + MARGIN, exclude=rows)
+    normal, bound = _disk_constraints(spec, dynamics, own, gather_rows(positions, near.index), (2 * r,), 2, point_mass)
     normals, bounds, valid = [normal], [bound], [near.valid]
     if obstacles is not None and obstacles.shape[1]:
-        obstacle_reach = r + travel + float(obstacles[..., 2].max()) + MARGIN
-        k = min(obstacles.shape[1], 8)
-        near_obstacles = nearest_within(own, obstacles[..., :2], k, obstacle_reach)
+        reach = r + travel + float(obstacles[..., 2].max()) + MARGIN
+        near_obstacles = nearest_within(own, obstacles[..., :2], min(obstacles.shape[1], 8), reach)
         disk = gather_rows(obstacles, near_obstacles.index)
-        offset = own[:, :, None] - disk[..., :2]
-        distance = np.linalg.norm(offset, axis=-1)
-        obstacle_gap = distance - r - disk[..., 2] - MARGIN
-        obstacle_bound = -spec.alpha * obstacle_gap / dt
-        if velocities is not None:
-            obstacle_bound = np.maximum(obstacle_bound, -braking_speed(obstacle_gap, BRAKING_SHARE * dynamics.a_max, dynamics.dt, robots=1))
-        normals.append(offset / np.maximum(distance, 1e-12)[..., None])
-        bounds.append(obstacle_bound)
+        normal, bound = _disk_constraints(spec, dynamics, own, disk[..., :2], (r, disk[..., 2]), 1, point_mass)
+        normals.append(normal)
+        bounds.append(bound)
         valid.append(near_obstacles.valid)
     return np.concatenate(normals, 2), np.concatenate(bounds, 2), np.concatenate(valid, 2)
 
@@ -119,8 +126,7 @@ def project_velocity(desired, normals, bounds, valid, v_max: float, iterations: 
     The result is then moved back along the segment to an anchor until every
     half-plane holds: the anchor is v = 0 (single integrator; feasible while no
     pair overlaps) or, with `reach`, the full-braking velocity (the point of the
-    reachable disk nearest 0), which the braking bound sqrt(a_max h) keeps
-    feasible. So the output always respects the limits and, whenever the
+    reachable disk nearest 0), which `braking_speed` keeps feasible. So the output always respects the limits and, whenever the
     anchor does, every constraint.
     """
     bounds = np.where(valid, np.minimum(bounds, 0.0), -np.inf)  # v = 0 stays feasible
