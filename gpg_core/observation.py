@@ -50,6 +50,9 @@ class ObservationSpec:
         claim_robots: sensed robots taken into account by the goal matching.
         memory_goals: goals seen held that a robot remembers (0: no memory).
         hold_radius: a goal is held while another robot is this close to it.
+        target_bonus: in the goal matching, a robot counts its current target
+            this much nearer than it is (hysteresis: moving 0.1 m must not
+            hand the target to a neighbour and back).
         goal_selection: "unclaimed" (default) or "nearest" (paper).
         include_velocity: append own velocity / v_max (point-mass dynamics).
         v_max: speed normalising the velocity feature, m/s.
@@ -63,6 +66,7 @@ class ObservationSpec:
     claim_robots: int = 16
     memory_goals: int = 32
     hold_radius: float = 0.2
+    target_bonus: float = 0.5
     goal_selection: str = "unclaimed"
     include_velocity: bool = False
     v_max: float = 1.0
@@ -191,6 +195,8 @@ def _goal_features(spec, own, positions, goals, sensed, memory):
     claimer_valid = np.concatenate([np.ones_like(sensed.valid[..., :1]), sensed.valid[..., : spec.claim_robots]], 2)
     costs = np.linalg.norm(claimers[:, :, :, None] - goal_xy[:, :, None], axis=-1)  # B x Q x R x C
     costs = np.where(claimer_valid[..., None] & candidates.valid[:, :, None], costs, np.inf)
+    if memory is not None:
+        costs[..., 0, :] -= spec.target_bonus * (candidates.index == memory.target[..., None])
     claimed = claimed_by_others(costs)
     free = candidates.valid & ~claimed
     rank = (~free).astype(np.int64)  # free first, then nearest first (stable sort)
@@ -198,7 +204,8 @@ def _goal_features(spec, own, positions, goals, sensed, memory):
         in_memory = (candidates.index[..., :, None] == memory.held[..., None, :]).any(-1)
         free &= ~in_memory
         held = costs[..., 1:, :].min(axis=-2, initial=np.inf) <= spec.hold_radius  # another robot stands on it
-        _remember_held_goals(spec, own, goals, memory.held, candidates, held, in_memory)
+        seen = candidates.valid & (candidates.distance <= known_radius(spec, sensed))
+        _remember_held_goals(spec, own, goals, memory.held, candidates, seen, held, in_memory)
         rank = 2 * (~free).astype(np.int64) - (free & (candidates.index == memory.target[..., None]))
     order = np.argsort(rank, axis=-1, kind="stable")[..., : spec.n_goals]
     if memory is not None:
@@ -208,18 +215,37 @@ def _goal_features(spec, own, positions, goals, sensed, memory):
     return _with_presence(saturate(rel, spec.feature_scale), np.take_along_axis(free, order, axis=-1))
 
 
-def _remember_held_goals(spec, own, goals, memory, candidates, held, in_memory) -> None:
+def known_radius(spec: ObservationSpec, sensed) -> np.ndarray:
+    """[B, Q] distance (m) within which robot n knows for sure whether a goal is held.
+
+    Robot n takes its `claim_robots` nearest sensed robots into account. When
+    that list is full, the farthest of them, at d_c, bounds what it knows: a
+    robot standing on a goal at distance r can only be missed if r + hold_radius
+    > d_c. Otherwise every robot within `sense_radius` is known. Without this
+    bound a robot in a dense crowd takes a held goal 2.5 m away for free (the
+    robot holding it is not among its nearest 16), forgets it from its memory
+    and circles back to it for ever.
+    """
+    claimers = sensed.distance[..., : spec.claim_robots]
+    full = claimers.shape[-1] == spec.claim_robots and spec.claim_robots > 0
+    limit = np.full(claimers.shape[:-1], spec.sense_radius - spec.hold_radius)
+    if full:
+        limit = np.minimum(limit, np.where(np.isfinite(claimers[..., -1]), claimers[..., -1], np.inf) - spec.hold_radius)
+    return limit[..., None]
+
+
+def _remember_held_goals(spec, own, goals, memory, candidates, seen, held, in_memory) -> None:
     """memory <- (memory - goals seen free now) + goals seen held now, the nearest `memory_goals` kept.
 
-    A candidate goal counts as seen when it lies within the sensing radius;
-    it is held when another sensed robot stands within `hold_radius` of it.
+    A goal is seen held when a sensed robot stands within `hold_radius` of it
+    (wherever it is), and seen free only when it lies within `known_radius`
+    with no such robot.
     """
-    seen = candidates.valid & (candidates.distance <= spec.sense_radius)
     seen_free = seen & ~held
     # Remembered goals among this step's candidates that are now seen free are forgotten.
     forget = (memory[..., :, None] == np.where(seen_free, candidates.index, -2)[..., None, :]).any(-1)
     kept = np.where(forget, -1, memory)
-    new = np.where(seen & held & ~in_memory, candidates.index, -1)
+    new = np.where(candidates.valid & held & ~in_memory, candidates.index, -1)
     merged = np.concatenate([kept, new], axis=-1)  # B x Q x (H + C), no duplicates by construction
     distance = np.linalg.norm(gather_rows(goals, np.maximum(merged, 0)) - own[:, :, None], axis=-1)
     distance = np.where(merged >= 0, distance, np.inf)

@@ -2,7 +2,7 @@ import numpy as np
 
 from gpg_core import neighbors
 from gpg_core.metrics import coverage
-from gpg_core.observation import ObservationSpec, claimed_by_others, observe, saturate
+from gpg_core.observation import ObservationSpec, claimed_by_others, empty_goal_memory, observe, saturate
 
 
 def test_saturation_is_linear_near_and_a_direction_far():
@@ -61,3 +61,23 @@ def test_coverage_counts_distinct_robots():
     one_robot_between = np.array([[0.075, 0.0], [5.0, 5.0]])
     assert coverage(one_robot_between, goals, goal_radius=0.1) == 0.5
     assert coverage(goals.copy(), goals, goal_radius=0.1) == 1.0
+
+
+def test_a_goal_seen_held_stays_remembered_when_the_crowd_hides_its_holder():
+    # Step 1: robot 3 stands on goal A, 2 m away, and robot 0 sees it. Step 2: two
+    # robots come close to robot 0; with claim_robots = 2 robot 3 is no longer one of
+    # the robots it takes into account, so A must stay remembered as held, not be
+    # taken for free again (robots used to circle back to such goals for ever).
+    spec = ObservationSpec(n_goals=2, n_robots=1, claim_robots=2)
+    goal_a = [2.0, 0.0]
+    goals = np.array([[goal_a, [0.0, -2.5], [0.0, 3.0], [-3.0, 0.0]]])
+    before = np.array([[[0.0, 0.0], [-9.0, 9.0], [9.0, 9.0], goal_a]])
+    after = np.array([[[0.0, 0.0], [-0.5, 0.2], [0.0, 0.5], goal_a]])
+    memory = empty_goal_memory(spec, 1, 4)
+    observe(spec, before, goals, memory=memory)
+    assert 0 in memory.held[0, 0]
+    x = observe(spec, after, goals, memory=memory)
+    candidates = x[0, 0, :6].reshape(2, 3)
+    towards_a = saturate(np.array(goal_a), spec.feature_scale)
+    assert not any(c[2] == 1.0 and np.allclose(c[:2], towards_a) for c in candidates)
+    assert 0 in memory.held[0, 0]
