@@ -126,14 +126,33 @@ def project_velocity(desired, normals, bounds, valid, v_max: float, iterations: 
     The result is then moved back along the segment to an anchor until every
     half-plane holds: the anchor is v = 0 (single integrator; feasible while no
     pair overlaps) or, with `reach`, the full-braking velocity (the point of the
-    reachable disk nearest 0), which `braking_speed` keeps feasible. So the output always respects the limits and, whenever the
-    anchor does, every constraint.
+    reachable disk nearest 0), which `braking_speed` keeps feasible up to the
+    turn of the pair normals, projected onto the constraints to absorb that
+    turn. So the output always respects the limits and, whenever the anchor
+    does, every constraint.
     """
     bounds = np.where(valid, np.minimum(bounds, 0.0), -np.inf)  # v = 0 stays feasible
     disks = [(np.zeros_like(desired), v_max)] + ([reach] if reach is not None else [])
-    anchor = np.zeros_like(desired) if reach is None else reach[0] - clip_norm(reach[0], reach[1])
+    anchor = np.zeros_like(desired)
+    if reach is not None:
+        # Full braking keeps the direction of travel; when the normal of a pair
+        # has turned under a fast tangential motion it can fall short by a hair,
+        # so the anchor is projected onto the half-planes within the reachable disk.
+        anchor = _dykstra(reach[0] - clip_norm(reach[0], reach[1]), normals, bounds, disks, iterations)
+    v = _dykstra(desired, normals, bounds, disks, iterations)
+    # Largest s in [0, 1] with every half-plane holding at anchor + s (v - anchor).
+    along_anchor = np.einsum("bqcd,bqd->bqc", normals, anchor)
+    along_step = np.einsum("bqcd,bqd->bqc", normals, v - anchor)
+    violated = along_anchor + along_step < bounds
+    limit = np.where(violated & (along_step < 0), (bounds - along_anchor) / np.where(along_step < 0, along_step, -1.0), 1.0)
+    scale = np.clip(limit.min(axis=-1, initial=1.0), 0.0, 1.0)
+    return anchor + (v - anchor) * scale[..., None]
+
+
+def _dykstra(v, normals, bounds, disks, iterations: int):
+    """Dykstra's alternating projections of v [B, Q, 2] onto the half-planes
+    normals . v >= bounds and the disks |v - centre| <= radius; the disks hold exactly on return."""
     count = normals.shape[2]
-    v = desired.copy()
     corrections = np.zeros(normals.shape[:3] + (2,))
     disk_corrections = [np.zeros_like(v) for _ in disks]
     for _ in range(iterations):
@@ -148,15 +167,9 @@ def project_velocity(desired, normals, bounds, valid, v_max: float, iterations: 
             v_new = centre + clip_norm(y - centre, radius)
             disk_corrections[d] = y - v_new
             v = v_new
-    for centre, radius in disks:  # the limits hold exactly, whatever the iterations
+    for centre, radius in disks:
         v = centre + clip_norm(v - centre, radius)
-    # Largest s in [0, 1] with every half-plane holding at anchor + s (v - anchor).
-    along_anchor = np.einsum("bqcd,bqd->bqc", normals, anchor)
-    along_step = np.einsum("bqcd,bqd->bqc", normals, v - anchor)
-    violated = along_anchor + along_step < bounds
-    limit = np.where(violated & (along_step < 0), (bounds - along_anchor) / np.where(along_step < 0, along_step, -1.0), 1.0)
-    scale = np.clip(limit.min(axis=-1, initial=1.0), 0.0, 1.0)
-    return anchor + (v - anchor) * scale[..., None]
+    return v
 
 
 def shield(
