@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Re-runs every evaluation quoted in the shipped model cards (rewrite the cards with gpg-card after).
+# Re-runs every evaluation quoted in the shipped model cards (then scripts/write_model_cards.sh OUT rewrites them).
 # Usage: scripts/evaluate_policies.sh [OUT]   (default runs/policy_eval; about 40 minutes on 2 cores)
 set -euo pipefail
 cd "$(dirname "$0")/.."
