@@ -1,0 +1,105 @@
+"""One robot's controller: what `robot_agent` runs each control step, ROS-free.
+
+A step of robot n, given what it senses (the swarm poses, of which it uses
+only those within its sensing radius, its own velocity, the goal list and the
+obstacles):
+
+1. `begin_step`: observation x_n (with its goal memory), its graph
+   neighbours N(n) and its row of S, and the first exchange round;
+2. for each round: send `outgoing()` to the robots that listen to it, hear
+   the vectors of N(n) and `absorb` them (see graph_filter.LocalFilterPass;
+   a neighbour not heard by the deadline is left out and counted);
+3. `finish_step`: the mean action through the safety filter -> command
+   (velocity m/s for the single integrator, acceleration m/s^2 for the
+   point mass).
+
+With every neighbour heard, the commands equal those of the centralised
+`Policy.mean_action` + `ControllerConfig.command` of gpg-eval (float64, same
+operations per row), which is what makes a lockstep ROS run reproduce the
+gpg-eval rollout.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from gpg_core.graph_filter import LocalFilterPass
+from gpg_core.observation import empty_goal_memory
+from gpg_core.policy_folder import Policy
+
+
+class RobotController:
+    """Robot `robot_id`'s share of the policy and of the safety filter.
+
+    Args:
+        policy: the trained policy.
+        robot_id: this robot's index in the swarm poses.
+        robot_radius: radius the safety filter protects, m (default the policy's).
+    """
+
+    def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None):
+        self.policy = policy
+        self.config = policy.config
+        self.robot_id = int(robot_id)
+        self.robot_radius = self.config.robot_radius if robot_radius is None else float(robot_radius)
+        self.memory = empty_goal_memory(self.config.observation, 1, 1)
+        self.neighbours: list[int] = []
+        self._pass: LocalFilterPass | None = None
+        self._state = None
+
+    @property
+    def rounds(self) -> int:
+        """Exchange rounds per control step (sum over layers of taps - 1)."""
+        return self.policy.weights.exchange_rounds
+
+    def begin_step(self, positions: np.ndarray, velocity: np.ndarray, goals: np.ndarray,
+                   obstacles: np.ndarray | None = None) -> list[int]:
+        """Start a control step; returns the neighbour ids N(n) whose vectors this robot needs.
+
+        Args:
+            positions: [N, 2] swarm positions, m, row `robot_id` = this robot.
+            velocity: [2] own velocity, m/s.
+            goals: [G, 2] goal list, m.
+            obstacles: [M, 3] disks (x, y, r), m, or None.
+        """
+        positions = np.asarray(positions, dtype=np.float64)[None]
+        velocities = np.zeros_like(positions)
+        velocities[0, self.robot_id] = velocity
+        goals = np.asarray(goals, dtype=np.float64)[None]
+        obstacles = np.zeros((1, 0, 3)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(1, -1, 3)
+        rows = np.array([self.robot_id])
+        observation, shift = self.config.observe(positions, velocities, goals, obstacles, rows=rows, memory=self.memory)
+        valid = shift.weight[0, 0] > 0
+        self.neighbours = [int(j) for j in shift.index[0, 0][valid]]
+        weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
+        self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
+        self._state = (positions, velocities, obstacles)
+        return list(self.neighbours)
+
+    @property
+    def exchanging(self) -> bool:
+        """True while exchange rounds remain in this step."""
+        return self._pass is not None and not self._pass.done
+
+    @property
+    def current_round(self) -> tuple[int, int]:
+        """(layer, hop) of the next exchange round."""
+        return self._pass.current_round
+
+    def outgoing(self) -> np.ndarray:
+        """The vector this robot sends for the current round."""
+        return self._pass.outgoing()
+
+    def absorb(self, received: dict[int, np.ndarray]) -> list[int]:
+        """Hear the current round: {neighbour id: vector}; returns the neighbours that were missed."""
+        missed = [j for j in self.neighbours if j not in received]
+        self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
+        return missed
+
+    def finish_step(self, safe: bool = True) -> np.ndarray:
+        """The command [2] of this step (m/s or m/s^2, see module docstring)."""
+        action = self._pass.mean_action()[None, None]
+        positions, velocities, obstacles = self._state
+        command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
+                                      safe=safe, robot_radius=self.robot_radius)
+        self._pass = None
+        return command[0, 0]

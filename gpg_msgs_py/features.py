@@ -1,0 +1,101 @@
+"""The inter-robot feature message, encoded on std_msgs/Float64MultiArray.
+
+One message carries robot j's intermediate vector y^{hop-1}_j of one exchange
+round (layer l, hop h) of control step k, sent to the robots that have j as a
+graph neighbour. No compiled interface package is needed: `ros2 topic echo`
+and `ros2 bag` handle the standard type as it is.
+
+Layout of `data` (all float64; integers are exact below 2^53):
+
+    data[0]  format version (1)
+    data[1]  sender robot id j
+    data[2]  control step k
+    data[3]  layer l (from 0)
+    data[4]  hop h (from 1)
+    data[5]  sender degree |N(j)| (the neighbours j itself listens to)
+    data[6:] the vector, F values
+
+`layout.data_offset` = 6 marks the header as padding in front of the array,
+and `layout.dim[0]` = ("features", F, F) describes the vector, so generic
+tools see a plain F-vector. The receiver i weighs the vector with its own row
+of the shift operator, S_ij = 1 / |neighbours heard|: nothing else from the
+sender is needed for the row-normalised S; the sender's degree is carried for
+diagnostics and for normalisations that need both ends.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+FORMAT_VERSION = 1
+HEADER_SIZE = 6
+VECTOR_LABEL = "features"
+MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver is rejected
+
+
+class FeatureRejected(ValueError):
+    """A received feature message that must not be used; str() is the reason, one line."""
+
+
+@dataclass(frozen=True)
+class FeatureMessage:
+    """Decoded feature message (see module docstring for the meaning of each field)."""
+
+    sender: int
+    step: int
+    layer: int
+    hop: int
+    sender_degree: int
+    vector: np.ndarray
+
+
+def encode(message: FeatureMessage) -> Float64MultiArray:
+    """FeatureMessage -> Float64MultiArray."""
+    vector = np.asarray(message.vector, dtype=np.float64).ravel()
+    header = [FORMAT_VERSION, message.sender, message.step, message.layer, message.hop, message.sender_degree]
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label=VECTOR_LABEL, size=vector.size, stride=vector.size)],
+                              data_offset=HEADER_SIZE)
+    return Float64MultiArray(layout=layout, data=np.concatenate([np.asarray(header, dtype=np.float64), vector]).tolist())
+
+
+def decode(
+    msg: Float64MultiArray,
+    vector_size: int,
+    known_senders: set[int] | None = None,
+    current_step: int | None = None,
+    max_steps_ahead: int = MAX_STEPS_AHEAD,
+) -> FeatureMessage:
+    """Validate and decode; raises FeatureRejected with the reason.
+
+    Args:
+        vector_size: F the receiver's policy expects at this round.
+        known_senders: robot ids that exist (None: any id >= 0).
+        current_step: the receiver's control step; messages from more than
+            `max_steps_ahead` steps ahead are rejected (None: no check).
+    """
+    data = np.asarray(msg.data, dtype=np.float64)
+    if data.size < HEADER_SIZE:
+        raise FeatureRejected(f"feature message of {data.size} values, shorter than its {HEADER_SIZE}-value header")
+    version, sender, step, layer, hop, degree = data[:HEADER_SIZE]
+    if version != FORMAT_VERSION:
+        raise FeatureRejected(f"feature message format {version:g}, this node reads format {FORMAT_VERSION}")
+    for name, value in (("sender", sender), ("step", step), ("layer", layer), ("hop", hop), ("degree", degree)):
+        if not math.isfinite(value) or value != int(value) or value < 0:
+            raise FeatureRejected(f"feature message {name} {value!r} is not a non-negative integer")
+    sender, step, layer, hop, degree = int(sender), int(step), int(layer), int(hop), int(degree)
+    if known_senders is not None and sender not in known_senders:
+        raise FeatureRejected(f"feature message from unknown sender robot_{sender}")
+    vector = data[HEADER_SIZE:]
+    if vector.size != vector_size:
+        raise FeatureRejected(f"feature message from robot_{sender} has {vector.size} values, expected {vector_size}")
+    if not np.isfinite(vector).all():
+        raise FeatureRejected(f"feature message from robot_{sender} has non-finite values")
+    if hop < 1:
+        raise FeatureRejected(f"feature message from robot_{sender} has hop {hop}, hops count from 1")
+    if current_step is not None and step > current_step + max_steps_ahead:
+        raise FeatureRejected(f"feature message from robot_{sender} is for step {step}, {step - current_step} steps "
+                              f"ahead of this robot's step {current_step}")
+    return FeatureMessage(sender, step, layer, hop, degree, vector)

@@ -1,0 +1,70 @@
+"""Topic names and QoS profiles of the runtime (the table in ARCHITECTURE.md).
+
+Robot topics are relative names (`odom`, `cmd_vel`, `gpg/features`), so a node
+started in namespace `robot_<i>` places them under `/robot_<i>/`. A robot
+listens to the feature topic of each of its graph neighbours by its absolute
+name, `features_topic(j)`.
+
+QoS:
+- FEATURES_LOCKSTEP: reliable, transient local, keep last 16. Lockstep must
+  reproduce the centralized rollout exactly, so no exchange may be lost; the
+  transient-local history lets a robot that has just subscribed to a new
+  neighbour still get the rounds that neighbour sent before the match.
+- FEATURES_REALTIME: best effort, volatile, keep last 4. In real-time mode a
+  late vector is worth less than the next one; the per-hop deadline and the
+  reweighting of S cover what is lost.
+- STATE: reliable, keep last 10 for odometry, poses and commands.
+- LATCHED: reliable, transient local, keep last 1 for the goal list and the
+  obstacles, which are published once and must reach late joiners.
+"""
+from __future__ import annotations
+
+import re
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+CLOCK = "/clock"
+SWARM_POSES = "/swarm/poses"
+GOALS = "/goals"
+OBSTACLES = "/obstacles"
+MARKERS = "/swarm/markers"
+ODOM = "odom"
+CMD_VEL = "cmd_vel"
+FEATURES = "gpg/features"
+DIAGNOSTICS = "gpg/diagnostics"
+
+_ROBOT_NAME = re.compile(r"^robot_(0|[1-9][0-9]*)$")
+
+FEATURES_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=16, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
+FEATURES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4, reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=DurabilityPolicy.VOLATILE)
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def robot_namespace(robot_id: int) -> str:
+    """0 -> 'robot_0'."""
+    if robot_id < 0:
+        raise ValueError(f"robot id {robot_id} is negative")
+    return f"robot_{robot_id}"
+
+
+def robot_id_from_name(name: str) -> int:
+    """'robot_12' or '/robot_12' -> 12; ValueError otherwise."""
+    match = _ROBOT_NAME.match(name.strip("/"))
+    if not match:
+        raise ValueError(f"{name!r} is not a robot name of the form robot_<i>")
+    return int(match.group(1))
+
+
+def robot_topic(robot_id: int, relative: str) -> str:
+    """Absolute name of a robot's relative topic: (3, 'odom') -> '/robot_3/odom'."""
+    return f"/{robot_namespace(robot_id)}/{relative}"
+
+
+def features_topic(robot_id: int) -> str:
+    """The topic robot `robot_id` publishes its feature vectors on."""
+    return robot_topic(robot_id, FEATURES)

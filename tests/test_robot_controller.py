@@ -1,0 +1,40 @@
+"""Per-robot controllers exchanging vectors reproduce gpg-eval's centralised rollout."""
+import numpy as np
+import torch
+
+from gpg_core.evaluation import evaluate
+from gpg_core.formations import formation_scenario
+from gpg_core.policy_folder import load_policy
+from gpg_core.robot_controller import RobotController
+from gpg_core.world import World
+
+
+def distributed_rollout(policy, scenario, steps):
+    """Every robot runs its own RobotController; vectors pass between them by hand."""
+    robots = [RobotController(policy, n, scenario.robot_radius) for n in range(scenario.num_robots)]
+    world = World(policy.config.dynamics, robot_radius=scenario.robot_radius, goal_radius=scenario.goal_radius)
+    world.reset(scenarios=[scenario])
+    trajectory = [scenario.starts.copy()]
+    for _ in range(steps):
+        positions, velocities = world.positions.numpy()[0], world.velocities.numpy()[0]
+        for n, robot in enumerate(robots):
+            robot.begin_step(positions, velocities[n], scenario.goals, scenario.obstacles)
+        while robots[0].exchanging:
+            sent = {n: robot.outgoing() for n, robot in enumerate(robots)}
+            for robot in robots:
+                assert not robot.absorb({j: sent[j] for j in robot.neighbours})
+        commands = np.stack([robot.finish_step() for robot in robots])
+        world.step(torch.from_numpy(commands[None]))
+        trajectory.append(world.positions.numpy()[0].copy())
+    return np.stack(trajectory)
+
+
+def test_per_robot_controllers_reproduce_the_centralised_rollout():
+    for name in ("single_integrator", "double_integrator"):
+        policy = load_policy(f"policies/{name}")
+        scenario = formation_scenario("ring", 10, "F1")
+        steps = 150
+        reference = evaluate(policy, scenario, max_time=steps * policy.config.dynamics.dt, hold_time=1e9).positions
+        distributed = distributed_rollout(policy, scenario, steps)
+        assert distributed.shape == reference.shape == (steps + 1, 10, 2)
+        assert np.abs(distributed - reference).max() < 1e-9, name
