@@ -42,6 +42,70 @@ class Run:
     metrics: dict
 
 
+class RunMonitor:
+    """Per-step bookkeeping of a run: coverage, collisions, obstacle hits, the stop rule, the metrics.
+
+    Shared by gpg-eval, the simulator node and bag analysis, so that all three
+    report the same figures for the same trajectory.
+    """
+
+    def __init__(self, scenario: Scenario, dt: float, hold_time: float = 2.0):
+        self.scenario = scenario
+        self.dt = dt
+        self.hold_steps = int(math.ceil(hold_time / dt - 1e-9))
+        self.trajectory = [scenario.starts.copy()]
+        self.covered = [coverage(scenario.starts, scenario.goals, scenario.goal_radius)]
+        self.pairs: set = set()
+        self.hits: set = set()
+        self.separation = min_separation(scenario.starts)
+        self.covered_since = 0 if self.covered[0] >= 1.0 else None
+
+    @property
+    def steps(self) -> int:
+        return len(self.trajectory) - 1
+
+    def record(self, positions: np.ndarray) -> bool:
+        """Add the positions [N, 2] after one more step; True once every goal has stayed covered hold_time."""
+        scenario = self.scenario
+        self.trajectory.append(np.array(positions, dtype=np.float64))
+        self.covered.append(coverage(positions, scenario.goals, scenario.goal_radius))
+        self.pairs |= colliding_pairs(positions, scenario.robot_radius)
+        self.hits |= obstacle_hits(positions, scenario.obstacles, scenario.robot_radius)
+        self.separation = min(self.separation, min_separation(positions))
+        if self.covered[-1] >= 1.0:
+            self.covered_since = self.steps if self.covered_since is None else self.covered_since
+            return self.steps - self.covered_since >= self.hold_steps
+        self.covered_since = None
+        return False
+
+    def run(self, v_max: float, shield: bool) -> Run:
+        """The Run so far, with its metrics against CAPT (v_max in m/s)."""
+        scenario = self.scenario
+        positions = np.stack(self.trajectory)
+        t = np.arange(len(positions)) * self.dt
+        plan = capt_plan(scenario.starts, scenario.goals, v_max, scenario.robot_radius)
+        time_to_cover = None if self.covered_since is None else float(t[self.covered_since])
+        lengths = path_lengths(positions)
+        metrics = {
+            "scenario": scenario.name,
+            "robots": scenario.num_robots,
+            "shield": shield,
+            "steps": int(len(t) - 1),
+            "final_coverage": float(self.covered[-1]),
+            "time_to_cover_all_s": time_to_cover,
+            "capt_makespan_s": round(plan.makespan, 4),
+            "time_ratio": None if time_to_cover is None or plan.makespan <= 0 else round(time_to_cover / plan.makespan, 4),
+            "capt_precondition": plan.precondition_holds,
+            "capt_precondition_message": plan.precondition_message,
+            "collisions": len(self.pairs),
+            "obstacle_hits": len(self.hits),
+            "min_separation_m": round(self.separation, 5),
+            "mean_path_length_m": round(float(lengths.mean()), 4),
+            "max_path_length_m": round(float(lengths.max()), 4),
+        }
+        return Run(scenario, t, positions, np.asarray(self.covered), metrics)
+
+
 def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield: bool = True, hold_time: float = 2.0) -> Run:
     """Roll out the mean policy on one scenario (see module docstring)."""
     config = policy.config
@@ -51,55 +115,17 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     goals = scenario.goals[None]
     obstacles = scenario.obstacles[None]
     max_steps = int(math.ceil(max_time / dynamics.dt - 1e-9))
-    hold_steps = int(math.ceil(hold_time / dynamics.dt - 1e-9))
-    trajectory = [scenario.starts.copy()]
-    covered = [coverage(scenario.starts, scenario.goals, scenario.goal_radius)]
-    pairs: set = set()
-    hits: set = set()
-    separation = min_separation(scenario.starts)
-    covered_since = 0 if covered[0] >= 1.0 else None
+    monitor = RunMonitor(scenario, dynamics.dt, hold_time)
     memory = empty_goal_memory(config.observation, 1, scenario.num_robots)
-    for step in range(1, max_steps + 1):
+    for _ in range(max_steps):
         positions = world.positions.numpy()
         velocities = world.velocities.numpy()
         action = policy.mean_action(positions, velocities, goals, obstacles, memory=memory)
         command = config.command(action, positions, velocities, obstacles, safe=shield, robot_radius=scenario.robot_radius)
         world.step(torch.from_numpy(command))
-        now = world.positions.numpy()[0]
-        trajectory.append(now.copy())
-        covered.append(coverage(now, scenario.goals, scenario.goal_radius))
-        pairs |= colliding_pairs(now, scenario.robot_radius)
-        hits |= obstacle_hits(now, scenario.obstacles, scenario.robot_radius)
-        separation = min(separation, min_separation(now))
-        if covered[-1] >= 1.0:
-            covered_since = step if covered_since is None else covered_since
-            if step - covered_since >= hold_steps:
-                break
-        else:
-            covered_since = None
-    positions = np.stack(trajectory)
-    t = np.arange(len(positions)) * dynamics.dt
-    plan = capt_plan(scenario.starts, scenario.goals, dynamics.v_max, scenario.robot_radius)
-    time_to_cover = None if covered_since is None else float(t[covered_since])
-    lengths = path_lengths(positions)
-    metrics = {
-        "scenario": scenario.name,
-        "robots": scenario.num_robots,
-        "shield": shield,
-        "steps": int(len(t) - 1),
-        "final_coverage": float(covered[-1]),
-        "time_to_cover_all_s": time_to_cover,
-        "capt_makespan_s": round(plan.makespan, 4),
-        "time_ratio": None if time_to_cover is None or plan.makespan <= 0 else round(time_to_cover / plan.makespan, 4),
-        "capt_precondition": plan.precondition_holds,
-        "capt_precondition_message": plan.precondition_message,
-        "collisions": len(pairs),
-        "obstacle_hits": len(hits),
-        "min_separation_m": round(separation, 5),
-        "mean_path_length_m": round(float(lengths.mean()), 4),
-        "max_path_length_m": round(float(lengths.max()), 4),
-    }
-    return Run(scenario, t, positions, np.asarray(covered), metrics)
+        if monitor.record(world.positions.numpy()[0]):
+            break
+    return monitor.run(dynamics.v_max, shield)
 
 
 def write_run(run: Run, out: Path) -> Path:

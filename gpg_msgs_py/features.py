@@ -63,7 +63,7 @@ def encode(message: FeatureMessage) -> Float64MultiArray:
 
 def decode(
     msg: Float64MultiArray,
-    vector_size: int,
+    vector_sizes: "list[int] | tuple[int, ...]",
     known_senders: set[int] | None = None,
     current_step: int | None = None,
     max_steps_ahead: int = MAX_STEPS_AHEAD,
@@ -71,7 +71,7 @@ def decode(
     """Validate and decode; raises FeatureRejected with the reason.
 
     Args:
-        vector_size: F the receiver's policy expects at this round.
+        vector_sizes: F the receiver's policy expects, per layer.
         known_senders: robot ids that exist (None: any id >= 0).
         current_step: the receiver's control step; messages from more than
             `max_steps_ahead` steps ahead are rejected (None: no check).
@@ -88,9 +88,11 @@ def decode(
     sender, step, layer, hop, degree = int(sender), int(step), int(layer), int(hop), int(degree)
     if known_senders is not None and sender not in known_senders:
         raise FeatureRejected(f"feature message from unknown sender robot_{sender}")
+    if layer >= len(vector_sizes):
+        raise FeatureRejected(f"feature message from robot_{sender} is for layer {layer}, the policy has {len(vector_sizes)}")
     vector = data[HEADER_SIZE:]
-    if vector.size != vector_size:
-        raise FeatureRejected(f"feature message from robot_{sender} has {vector.size} values, expected {vector_size}")
+    if vector.size != vector_sizes[layer]:
+        raise FeatureRejected(f"feature message from robot_{sender} has {vector.size} values, expected {vector_sizes[layer]}")
     if not np.isfinite(vector).all():
         raise FeatureRejected(f"feature message from robot_{sender} has non-finite values")
     if hop < 1:

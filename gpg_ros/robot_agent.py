@@ -1,0 +1,351 @@
+"""robot_agent: one robot's decentralized GPG controller as an rclpy node.
+
+    ros2 run gpg_ros robot_agent --ros-args -r __ns:=/robot_3 -p policy:=/path/to/policies/single_integrator
+
+Each control step the node reads its own odometry, the goal list and the
+swarm poses (it uses only the robots within its sensing radius: see
+gpg_core.observation), computes its observation and graph neighbours, runs
+its row of the graph filter hop by hop, exchanging intermediate vectors with
+its graph neighbours only, applies the safety filter and publishes its
+velocity command. Every computation is gpg_core.robot_controller; this module
+is plumbing.
+
+Steps are numbered by the stamp of the swarm poses, k = round(t / dt), so all
+robots that act on the same poses agree on k. In lockstep (`lockstep:=true`)
+a step starts when the poses and the robot's odometry of the same stamp have
+both arrived; in real time a timer at `control_rate` starts a step on the
+newest poses. A neighbour that has not been heard `hop_deadline` seconds
+after a round began is left out of that round (its row of S is reweighted
+over those heard) and counted in the diagnostics; the node never blocks.
+
+Topics (relative names, placed by the namespace): subscribes `odom`
+(nav_msgs/Odometry), `/swarm/poses`, `/goals` (geometry_msgs/PoseArray),
+`/obstacles` (std_msgs/Float64MultiArray) and `/robot_<j>/gpg/features` of
+each current neighbour j; publishes `cmd_vel` (Twist, or TwistStamped with
+`twist_stamped:=true`), `gpg/features` and `gpg/diagnostics`
+(std_msgs/String, one JSON object per step: step, neighbours, heard,
+hops_late, latency_s, rejected).
+
+Bad input never stops the node: NaN odometry, malformed poses, an empty goal
+list or a rejected feature message are logged in one line (each kind once per
+few seconds) and the robot holds still or leaves the message out.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, String
+
+from gpg_core.drive import Frame2D, body_from_world, unicycle_from_planar
+from gpg_core.observation import ObservationSpec
+from gpg_core.policy_folder import Policy, PolicyError, load_policy
+from gpg_core.robot_controller import RobotController
+from gpg_msgs_py import features as wire
+from gpg_msgs_py import state, topics
+
+DRIVE_MODELS = ("holonomic", "unicycle")
+LOG_EVERY_S = 5.0  # one line per kind of bad input per this many seconds
+
+PARAMETERS = {
+    # name: (default, description)
+    "robot_id": (-1, "index of this robot in /swarm/poses; -1: from the namespace robot_<i>"),
+    "policy": ("", "policy folder (policy.json + weights.npz)"),
+    "lockstep": (False, "start a step when poses and odometry of the same stamp have arrived (simulation)"),
+    "control_rate": (0.0, "Hz of the real-time control loop; 0: 1 / the policy's dt"),
+    "odom_topic": (topics.ODOM, "own odometry, nav_msgs/Odometry"),
+    "cmd_vel_topic": (topics.CMD_VEL, "velocity command output"),
+    "poses_topic": (topics.SWARM_POSES, "swarm poses, geometry_msgs/PoseArray, index = robot id"),
+    "goals_topic": (topics.GOALS, "goal list, geometry_msgs/PoseArray"),
+    "obstacles_topic": (topics.OBSTACLES, "obstacle disks, std_msgs/Float64MultiArray rows (x, y, r)"),
+    "twist_stamped": (False, "publish geometry_msgs/TwistStamped instead of Twist"),
+    "sense_radius": (0.0, "m; robots and obstacles farther away are ignored; 0: the policy's"),
+    "comm_radius": (0.0, "m; graph neighbours are at most this far; 0: the policy's"),
+    "neighbours": (0, "graph neighbours k; 0: the policy's"),
+    "hop_deadline": (0.5, "s a round waits for its neighbours before leaving the missing ones out"),
+    "world_from_odom": ([0.0, 0.0, 0.0], "pose (x m, y m, yaw rad) of the odometry frame in the world frame"),
+    "drive_model": ("holonomic", "holonomic (Twist x, y) or unicycle (look-ahead point: Twist v, omega)"),
+    "lookahead": (0.1, "m ahead of the axle of the point a unicycle robot steers"),
+    "max_speed": (0.0, "m/s command limit; 0: the policy's v_max"),
+    "max_angular_speed": (2.0, "rad/s command limit of the unicycle model"),
+    "robot_radius": (0.0, "m the safety filter keeps between robot centres / 2; 0: the policy's"),
+    "shield": (True, "apply the decentralised safety filter"),
+}
+
+
+def _configured_policy(policy: Policy, sense_radius: float, comm_radius: float, neighbours: int) -> Policy:
+    """The policy with the node's radius / neighbour overrides (0 keeps the policy's value)."""
+    config = policy.config
+    observation = config.observation
+    if sense_radius > 0:
+        fields = observation.to_dict()
+        fields["sense_radius"] = sense_radius
+        observation = ObservationSpec(**fields)
+    config = type(config)(dynamics=config.dynamics, observation=observation,
+                          graph_k=neighbours if neighbours > 0 else config.graph_k,
+                          comm_radius=comm_radius if comm_radius > 0 else config.comm_radius,
+                          robot_radius=config.robot_radius)
+    return Policy(config, policy.weights, policy.training)
+
+
+class RobotAgent(Node):
+    """The node; see the module docstring."""
+
+    def __init__(self, node_name: str = "robot_agent", namespace: str | None = None, parameter_overrides=None,
+                 context=None):
+        super().__init__(node_name, namespace=namespace, parameter_overrides=parameter_overrides or [],
+                         context=context)
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        policy_path = p["policy"]
+        if not policy_path:
+            raise PolicyError("no policy folder given: set the parameter policy:=/path/to/policy")
+        policy = _configured_policy(load_policy(policy_path), p["sense_radius"], p["comm_radius"], p["neighbours"])
+        robot_id = p["robot_id"] if p["robot_id"] >= 0 else topics.robot_id_from_name(self.get_namespace())
+        if p["drive_model"] not in DRIVE_MODELS:
+            raise ValueError(f"drive_model {p['drive_model']!r}, expected one of {DRIVE_MODELS}")
+        self.params = p
+        self.robot_id = robot_id
+        self.dt = policy.config.dynamics.dt
+        self.v_max = p["max_speed"] if p["max_speed"] > 0 else policy.config.dynamics.v_max
+        self.point_mass = policy.config.dynamics.kind == "double_integrator"
+        self.controller = RobotController(policy, robot_id, p["robot_radius"] or None)
+        self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
+        self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
+
+        self.goals: np.ndarray | None = None
+        self.obstacles = np.zeros((0, 3))
+        self.poses: tuple[int, np.ndarray] | None = None  # (step, [N, 2])
+        self.odom: tuple[float, np.ndarray, float, np.ndarray] | None = None  # (stamp s, position, yaw, velocity)
+        self.step: int | None = None  # the step being computed
+        self.last_step = -1
+        self.round_started = 0.0
+        self.step_started = 0.0
+        self.inbox: dict[tuple[int, int, int], dict[int, np.ndarray]] = {}
+        self.subscriptions_by_neighbour: dict[int, object] = {}
+        self.stats = {"hops_late": 0, "rejected": 0, "received": 0}
+        self._last_log: dict[str, float] = {}
+
+        feature_qos = topics.FEATURES_LOCKSTEP if p["lockstep"] else topics.FEATURES_REALTIME
+        self.feature_qos = feature_qos
+        self.feature_pub = self.create_publisher(Float64MultiArray, topics.FEATURES, feature_qos)
+        self.cmd_type = TwistStamped if p["twist_stamped"] else Twist
+        self.cmd_pub = self.create_publisher(self.cmd_type, p["cmd_vel_topic"], topics.STATE)
+        self.diag_pub = self.create_publisher(String, topics.DIAGNOSTICS, topics.STATE)
+        self.create_subscription(Odometry, p["odom_topic"], self._on_odom, topics.STATE)
+        self.create_subscription(PoseArray, p["poses_topic"], self._on_poses, topics.STATE)
+        self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
+        self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
+        self.create_timer(max(0.005, p["hop_deadline"] / 5), self._check_deadline)
+        if not p["lockstep"]:
+            rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
+            self.create_timer(1.0 / rate, self._try_begin_step)
+        self.get_logger().info(f"robot_{robot_id}: policy {policy_path}, {self.controller.rounds} exchange rounds "
+                               f"per step, {'lockstep' if p['lockstep'] else 'real time'}")
+
+    # ----- logging -----
+    def _warn(self, kind: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_log.get(kind, -math.inf) >= LOG_EVERY_S:
+            self._last_log[kind] = now
+            self.get_logger().warning(text)
+
+    # ----- inputs -----
+    def _on_goals(self, msg: PoseArray) -> None:
+        try:
+            self.goals = state.decode_points(msg, "goal")
+        except state.StateRejected as error:
+            self._warn("goals", f"ignoring the goal list: {error}")
+
+    def _on_obstacles(self, msg: Float64MultiArray) -> None:
+        try:
+            self.obstacles = state.decode_obstacles(msg)
+        except state.StateRejected as error:
+            self._warn("obstacles", f"ignoring the obstacle list: {error}")
+
+    def _on_odom(self, msg: Odometry) -> None:
+        pose, twist = msg.pose.pose, msg.twist.twist
+        raw = [pose.position.x, pose.position.y, pose.orientation.x, pose.orientation.y, pose.orientation.z,
+               pose.orientation.w, twist.linear.x, twist.linear.y]
+        if not all(math.isfinite(v) for v in raw):
+            self._warn("odom", f"ignoring odometry with non-finite values on {self.params['odom_topic']}: holding still")
+            self.odom = None
+            return
+        yaw_odom = state.quaternion_to_yaw(pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
+        yaw = self.odom_frame.heading(yaw_odom)
+        position = self.odom_frame.point([pose.position.x, pose.position.y])
+        velocity = body_from_world([twist.linear.x, twist.linear.y], -yaw)  # body -> world
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.odom = (stamp, position, yaw, velocity)
+        if self.params["lockstep"]:
+            self._try_begin_step()
+
+    def _on_poses(self, msg: PoseArray) -> None:
+        try:
+            points = state.decode_points(msg, "swarm pose")
+        except state.StateRejected as error:
+            self._warn("poses", f"ignoring swarm poses: {error}")
+            return
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.poses = (int(round(stamp / self.dt)), points)
+        if self.params["lockstep"]:
+            self._try_begin_step()
+
+    # ----- the step -----
+    def _try_begin_step(self) -> None:
+        if self.step is not None or self.poses is None:
+            return
+        step, points = self.poses
+        if step <= self.last_step:
+            return
+        if self.odom is None:
+            return
+        odom_stamp, position, yaw, velocity = self.odom
+        if self.params["lockstep"] and int(round(odom_stamp / self.dt)) != step:
+            return  # wait for the odometry of the same step
+        if self.robot_id >= len(points):
+            self._warn("id", f"robot_{self.robot_id} is not in the swarm poses ({len(points)} robots): holding still")
+            self._publish_command(np.zeros(2), step)
+            self.last_step = step
+            return
+        if self.goals is None or len(self.goals) == 0:
+            self._warn("goals", "the goal list is empty or has not arrived: holding still")
+            self._publish_command(np.zeros(2), step)
+            self.last_step = step
+            return
+        points = points.copy()
+        points[self.robot_id] = position
+        self.step_started = time.monotonic()
+        self.step = step
+        self.yaw = yaw
+        self.velocity = velocity
+        neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles)
+        self._follow(neighbours)
+        self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
+        self.heard_total = 0
+        self._start_round()
+
+    def _follow(self, neighbours: list[int]) -> None:
+        """Subscribe to the feature topics of exactly the current neighbours."""
+        for j in [j for j in self.subscriptions_by_neighbour if j not in neighbours]:
+            self.destroy_subscription(self.subscriptions_by_neighbour.pop(j))
+        for j in neighbours:
+            if j not in self.subscriptions_by_neighbour:
+                self.subscriptions_by_neighbour[j] = self.create_subscription(
+                    Float64MultiArray, topics.features_topic(j), self._on_features, self.feature_qos)
+
+    def _start_round(self) -> None:
+        while self.controller.exchanging:
+            layer, hop = self.controller.current_round
+            self.feature_pub.publish(wire.encode(wire.FeatureMessage(
+                self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing())))
+            self.round_started = time.monotonic()
+            heard = self.inbox.get((self.step, layer, hop), {})
+            if not all(j in heard for j in self.controller.neighbours):
+                return  # wait for messages or the deadline
+            self._absorb(heard)
+        self._finish_step()
+
+    def _absorb(self, heard: dict[int, np.ndarray]) -> None:
+        missed = self.controller.absorb(heard)
+        self.heard_total += len(self.controller.neighbours) - len(missed)
+        if missed:
+            self.stats["hops_late"] += 1
+
+    def _on_features(self, msg: Float64MultiArray) -> None:
+        try:
+            message = wire.decode(msg, self.vector_sizes, current_step=self.step if self.step is not None else self.last_step)
+        except wire.FeatureRejected as error:
+            self.stats["rejected"] += 1
+            self._warn("features", f"rejected a feature message: {error}")
+            return
+        if self.poses is not None and message.sender >= len(self.poses[1]):
+            self.stats["rejected"] += 1
+            self._warn("features", f"rejected a feature message: unknown sender robot_{message.sender}")
+            return
+        if message.step < (self.step if self.step is not None else self.last_step + 1):
+            return  # an old round (transient-local history)
+        self.stats["received"] += 1
+        self.inbox.setdefault((message.step, message.layer, message.hop), {})[message.sender] = message.vector
+        if self.step is not None and message.step == self.step and self.controller.exchanging:
+            layer, hop = self.controller.current_round
+            heard = self.inbox.get((self.step, layer, hop), {})
+            if (message.layer, message.hop) == (layer, hop) and all(j in heard for j in self.controller.neighbours):
+                self._absorb(heard)
+                self._start_round()
+
+    def _check_deadline(self) -> None:
+        if self.step is None or not self.controller.exchanging:
+            return
+        if time.monotonic() - self.round_started >= self.params["hop_deadline"]:
+            layer, hop = self.controller.current_round
+            self._absorb(self.inbox.get((self.step, layer, hop), {}))
+            self._start_round()
+
+    def _finish_step(self) -> None:
+        command = self.controller.finish_step(safe=self.params["shield"])
+        velocity = self.velocity + self.dt * command if self.point_mass else command
+        self._publish_command(velocity, self.step)
+        latency = time.monotonic() - self.step_started
+        self.diag_pub.publish(String(data=json.dumps({
+            "robot": self.robot_id, "step": self.step, "neighbours": self.controller.neighbours,
+            "heard": self.heard_total, "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
+            "latency_s": round(latency, 6)})))
+        self.last_step = self.step
+        self.step = None
+        if not self.params["lockstep"]:
+            return
+        self._try_begin_step()
+
+    def _publish_command(self, velocity: np.ndarray, step: int) -> None:
+        """Planar world velocity (m/s) -> cmd_vel in the robot's drive model."""
+        twist = Twist()
+        yaw = getattr(self, "yaw", 0.0)
+        if self.params["drive_model"] == "unicycle":
+            v, omega = unicycle_from_planar(velocity, yaw, self.params["lookahead"], self.v_max,
+                                            self.params["max_angular_speed"])
+            twist.linear.x, twist.angular.z = v, omega
+        else:
+            body = body_from_world(velocity, yaw)
+            twist.linear.x, twist.linear.y = float(body[0]), float(body[1])
+        if self.cmd_type is TwistStamped:
+            msg = TwistStamped()
+            msg.header.stamp.sec = int(step * self.dt)
+            msg.header.stamp.nanosec = int(round((step * self.dt - int(step * self.dt)) * 1e9))
+            msg.header.frame_id = f"{topics.robot_namespace(self.robot_id)}/base_link"
+            msg.twist = twist
+            self.cmd_pub.publish(msg)
+        else:
+            self.cmd_pub.publish(twist)
+
+
+def main(argv=None) -> int:
+    """Entry point of `ros2 run gpg_ros robot_agent` (ROS arguments after --ros-args)."""
+    rclpy.init(args=argv)
+    try:
+        node = RobotAgent()
+    except (PolicyError, ValueError) as error:
+        print(f"robot_agent: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
