@@ -42,6 +42,10 @@ setup(
             "gpg-scenarios = gpg_core.cli.scenarios:main",
             "gpg-demo = gpg_core.cli.demo:main",
             "gpg-card = gpg_core.cli.card:main",
+            "gpg-swarm = gpg_ros.swarm:main",
+            "gpg-analyze = gpg_ros.analyze:main",
+            "robot_agent = gpg_ros.robot_agent:main",
+            "sim_node = gpg_sim_node.sim_node:main",
         ]
     },
     zip_safe=True,

@@ -112,3 +112,21 @@ def plot_training_curves(logs: dict[str, Path], path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_latency(latencies: dict[int, np.ndarray], path: Path) -> Path:
+    """Per-robot step latency (s, from pose arrival to command) as box plots, robots on the x axis."""
+    robots = sorted(latencies)
+    fig, ax = plt.subplots(figsize=(max(6, min(16, 0.12 * len(robots) + 4)), 4))
+    ax.boxplot([latencies[r] * 1e3 for r in robots], positions=np.arange(len(robots)), widths=0.6,
+               showfliers=False)
+    step = max(1, len(robots) // 20)
+    ax.set_xticks(np.arange(0, len(robots), step), [str(r) for r in robots[::step]])
+    ax.set_xlabel("robot")
+    ax.set_ylabel("step latency [ms]")
+    ax.set_title("per-robot step latency (observation, exchange rounds, filter, shield)")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

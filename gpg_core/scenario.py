@@ -168,7 +168,12 @@ def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"{path}: no such scenario file")
-    data = _read_mapping(path)
+    return scenario_from_mapping(_read_mapping(path), source=path)
+
+
+def scenario_from_mapping(data: dict, source: str | Path = "scenario") -> Scenario:
+    """Build and validate a scenario from the file contract's mapping (errors name `source`)."""
+    path = Path(source)
     try:
         robot_radius = float(data.get("robot_radius", 0.1))
         goal_radius = float(data.get("goal_radius", 0.1))

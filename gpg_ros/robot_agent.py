@@ -42,6 +42,7 @@ import rclpy
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 
@@ -49,6 +50,7 @@ from gpg_core.drive import Frame2D, body_from_world, unicycle_from_planar
 from gpg_core.observation import ObservationSpec
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
 from gpg_core.robot_controller import RobotController
+from gpg_ros import process
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 
@@ -330,20 +332,16 @@ class RobotAgent(Node):
 
 def main(argv=None) -> int:
     """Entry point of `ros2 run gpg_ros robot_agent` (ROS arguments after --ros-args)."""
-    rclpy.init(args=argv)
+    stop = process.init(argv)
     try:
         node = RobotAgent()
     except (PolicyError, ValueError) as error:
         print(f"robot_agent: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    process.spin_until(executor, stop, [node])
     return 0
 
 

@@ -1,0 +1,63 @@
+"""Host several robot_agent nodes in one process (what gpg-swarm starts when N is large).
+
+    python -m gpg_ros.agent_host --policy DIR --robots 0:50 [--lockstep] [--twist-stamped] [--param NAME=VALUE ...]
+
+Each node is a full RobotAgent in namespace robot_<i>, with its own
+subscriptions and publishers; nodes of one process share one DDS participant
+and one single-threaded executor. `--param` values are parsed as YAML
+(`hop_deadline=0.2`, `world_from_odom=[0, 0, 0]`).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import rclpy
+import yaml
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+from gpg_core.policy_folder import PolicyError
+from gpg_ros import process
+from gpg_ros.robot_agent import RobotAgent
+
+
+def robot_range(text: str) -> range:
+    """'0:50' -> range(0, 50); '7' -> range(7, 8)."""
+    if ":" in text:
+        start, stop = (int(v) for v in text.split(":"))
+        return range(start, stop)
+    return range(int(text), int(text) + 1)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="gpg_ros.agent_host", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--policy", required=True)
+    parser.add_argument("--robots", required=True, type=robot_range, help="START:STOP robot ids")
+    parser.add_argument("--lockstep", action="store_true")
+    parser.add_argument("--twist-stamped", action="store_true")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    args, ros_args = parser.parse_known_args(argv)
+    overrides = [Parameter("policy", value=args.policy), Parameter("lockstep", value=args.lockstep),
+                 Parameter("twist_stamped", value=args.twist_stamped)]
+    for item in args.param:
+        name, _, value = item.partition("=")
+        overrides.append(Parameter(name, value=yaml.safe_load(value)))
+    stop = process.init(ros_args)
+    executor = SingleThreadedExecutor()
+    nodes = []
+    try:
+        for robot in args.robots:
+            node = RobotAgent(namespace=f"robot_{robot}", parameter_overrides=overrides + [Parameter("robot_id", value=robot)])
+            nodes.append(node)
+            executor.add_node(node)
+    except (PolicyError, ValueError) as error:
+        print(f"agent_host: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    process.spin_until(executor, stop, nodes)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

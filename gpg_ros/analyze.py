@@ -1,0 +1,56 @@
+"""gpg-analyze: a gpg-swarm bag back into the run's metrics and plots.
+
+    gpg-analyze runs/ring.bag [--out DIR]
+
+Prints the metrics table replayed from the recorded poses (the same
+bookkeeping as gpg-eval and the live run) beside the live run's own figures,
+lists the topics with their types and message counts, and writes the plots
+(trajectories, coverage over time, per-robot latency) into DIR (default
+`<bag>_plots`).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from gpg_core.cli.errors import reports_user_errors
+from gpg_core.evaluation import summary_table
+from gpg_ros.bag_analysis import BagError, read_bag, write_plots
+
+COMPARED = ("final_coverage", "time_to_cover_all_s", "collisions", "obstacle_hits", "min_separation_m")
+
+
+def same_figure(a, b) -> bool:
+    """Equal, numbers to 1e-6 (times are k dt in both, rounded differently)."""
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(a, b, rel_tol=0, abs_tol=1e-6)
+    return a == b
+
+
+@reports_user_errors("gpg-analyze", BagError)
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="gpg-analyze", description=__doc__.split("\n\n")[0])
+    p.add_argument("bag", metavar="BAG")
+    p.add_argument("--out", metavar="DIR", default=None)
+    args = p.parse_args(argv)
+    bag_run = read_bag(args.bag)
+    print(summary_table([bag_run.run.metrics]))
+    live = (bag_run.live_status or {}).get("metrics")
+    if live:
+        same = all(same_figure(live.get(key), bag_run.run.metrics.get(key)) for key in COMPARED)
+        print(f"live run: {', '.join(f'{k} {live.get(k)}' for k in COMPARED)} -> "
+              f"{'the same' if same else 'DIFFERENT'} from the bag")
+    else:
+        print("the bag has no final /swarm/status (the run was stopped before it ended)")
+    for topic in sorted(bag_run.topic_types):
+        if bag_run.message_counts[topic]:
+            print(f"  {topic}  {bag_run.topic_types[topic]}  {bag_run.message_counts[topic]}")
+    written = write_plots(bag_run, Path(args.out) if args.out else Path(f"{args.bag}_plots"))
+    print(f"plots: {', '.join(str(w) for w in written)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

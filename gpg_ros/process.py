@@ -1,0 +1,55 @@
+"""Start-up and clean shutdown shared by every gpg_ros process.
+
+rclpy's own SIGINT handler shuts the context down under a running executor,
+which then fails in the middle of a callback. Here SIGINT and SIGTERM only set
+a flag; the spin loop sees it between callbacks, the nodes are destroyed and
+the context is shut down in order, and whatever a node must close on the way
+out (a bag) is closed by its `close()` before that.
+"""
+from __future__ import annotations
+
+import signal
+import threading
+
+import rclpy
+from rclpy.executors import Executor
+from rclpy.signals import SignalHandlerOptions
+
+
+class StopFlag:
+    """Set by SIGINT / SIGTERM (or by code: `set()`)."""
+
+    def __init__(self):
+        self._event = threading.Event()
+        self.signal_name: str | None = None
+
+    def set(self, signal_name: str | None = None) -> None:
+        self.signal_name = signal_name
+        self._event.set()
+
+    def __bool__(self) -> bool:
+        return self._event.is_set()
+
+
+def init(args=None) -> StopFlag:
+    """rclpy.init without rclpy's signal handlers; returns the flag the signals set."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopFlag()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda number, _frame: stop.set(signal.Signals(number).name))
+    return stop
+
+
+def spin_until(executor: Executor, stop: StopFlag, nodes, period: float = 0.05) -> None:
+    """Spin until `stop` is set, then close and destroy `nodes` and shut rclpy down."""
+    try:
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=period)
+    finally:
+        for node in nodes:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            executor.remove_node(node)
+            node.destroy_node()
+        rclpy.try_shutdown()

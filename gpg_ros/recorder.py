@@ -1,0 +1,89 @@
+"""BagRecorder: write every topic of a run into a rosbag2 bag with MCAP storage.
+
+rosbag2 itself is not available here as a wheel, so the node subscribes to
+each topic with `raw=True` (the CDR bytes exactly as they crossed DDS) and
+writes them with the `rosbags` library: `metadata.yaml` plus one `.mcap`
+file, with the standard message definitions of ROS 2 Jazzy, readable by
+`ros2 bag`, `rosbags` and `mcap`. Timestamps are receive times (ns since the
+epoch), as `ros2 bag record` writes them; the simulation time of a pose is in
+its header.
+
+`close()` finishes the bag (footer, metadata); process.spin_until calls it on
+SIGINT or SIGTERM, so a run stopped halfway still leaves a readable bag.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from geometry_msgs.msg import PoseArray, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, String
+from visualization_msgs.msg import MarkerArray
+
+from gpg_msgs_py import topics
+
+
+
+def _type_name(msg_class) -> str:
+    """geometry_msgs.msg.PoseArray -> 'geometry_msgs/msg/PoseArray'."""
+    package = msg_class.__module__.split(".")[0]
+    return f"{package}/msg/{msg_class.__name__}"
+
+
+def run_topics(num_robots: int, twist_stamped: bool) -> list[tuple[str, type, object]]:
+    """(topic, message class, QoS) of every topic of a gpg-swarm run."""
+    shared = [
+        (topics.CLOCK, Clock, topics.STATE),
+        (topics.SWARM_POSES, PoseArray, topics.STATE),
+        (topics.GOALS, PoseArray, topics.LATCHED),
+        (topics.OBSTACLES, Float64MultiArray, topics.LATCHED),
+        (topics.MARKERS, MarkerArray, topics.LATCHED),
+        (topics.STATUS, String, topics.LATCHED),
+        (topics.SCENARIO, String, topics.LATCHED),
+    ]
+    cmd_type = TwistStamped if twist_stamped else Twist
+    per_robot = []
+    for i in range(num_robots):
+        per_robot += [
+            (topics.robot_topic(i, topics.ODOM), Odometry, topics.STATE),
+            (topics.robot_topic(i, topics.CMD_VEL), cmd_type, topics.STATE),
+            (topics.features_topic(i), Float64MultiArray, topics.FEATURES_LOCKSTEP),
+            (topics.robot_topic(i, topics.DIAGNOSTICS), String, topics.STATE),
+        ]
+    return shared + per_robot
+
+
+class BagRecorder(Node):
+    """Records `topic_list` [(topic, message class, QoS)] into the new bag folder `bag`."""
+
+    def __init__(self, bag: str | Path, topic_list, node_name: str = "gpg_recorder", context=None):
+        super().__init__(node_name, context=context)
+        self.path = Path(bag)
+        if self.path.exists():
+            raise FileExistsError(f"{self.path}: the bag folder exists already; choose a new --bag or remove it")
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.counts: dict[str, int] = {}
+        self._open = True
+        for topic, msg_class, qos in topic_list:
+            connection = self.writer.add_connection(topic, _type_name(msg_class), typestore=typestore)
+            self.counts[topic] = 0
+            self.create_subscription(msg_class, topic, lambda data, c=connection, t=topic: self._write(c, t, data),
+                                     qos, raw=True)
+
+    def _write(self, connection, topic: str, data: bytes) -> None:
+        if self._open:
+            self.writer.write(connection, time.time_ns(), data)
+            self.counts[topic] += 1
+
+    def close(self) -> None:
+        """Finish the bag; later messages are dropped. Safe to call twice."""
+        if self._open:
+            self._open = False
+            self.writer.close()

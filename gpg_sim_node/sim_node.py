@@ -1,0 +1,298 @@
+"""sim_node: steps gpg_core's world and publishes what sensors and motion capture would.
+
+    ros2 run gpg_ros sim_node --ros-args -p scenario:=scenarios/n100/F2-ring-100.json -p policy:=policies/single_integrator -p lockstep:=true
+
+The dynamics (single integrator or point mass, dt, limits) are read from the
+policy folder's policy.json, so the simulator steps exactly the model the
+policy was trained on; the simulator never runs the policy.
+
+Each step k (sim time t = k dt) it publishes `/clock`, every robot's
+`/robot_<i>/odom` (nav_msgs/Odometry: world-frame position, zero heading,
+velocity in the body frame = world frame), then `/swarm/poses`
+(geometry_msgs/PoseArray, index = robot id, stamp = t); `/goals` and
+`/obstacles` and `/swarm/scenario` (std_msgs/String, the scenario file as
+JSON plus the simulated dynamics, so a bag carries its radii and limits) are latched; `/swarm/markers` (visualization_msgs/MarkerArray:
+robots, goals, obstacles) every `marker_period` s. It takes each robot's
+`cmd_vel`: a velocity in m/s (for the point mass, the velocity wanted after
+the step; the acceleration applied is (v_cmd - v) / dt, clipped to a_max).
+
+Modes:
+- lockstep: step k + 1 is computed once every robot's command for step k has
+  arrived (TwistStamped: stamp = t; Twist: the first command after the state
+  of step k was published), or after `command_timeout` s, when missing robots
+  hold still (single integrator) or brake (point mass) and are counted;
+- real time: a timer at 1 / dt steps with the newest command of each robot.
+
+The run ends at `max_time` or once every goal has stayed covered for
+`hold_time`; the metrics (gpg_core.evaluation.RunMonitor, the same as
+gpg-eval) are published as JSON on `/swarm/status` (std_msgs/String,
+latched), with `"done": true`; a status with `"done": false` is published
+every second before that.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+import rclpy
+import torch
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from gpg_core.dynamics import clip_norm
+from gpg_core.evaluation import RunMonitor
+from gpg_core.policy_folder import PolicyError, load_policy
+from gpg_core.scenario import ScenarioError, load_scenario
+from gpg_core.world import World
+from gpg_msgs_py import state, topics
+from gpg_ros import process
+
+
+PARAMETERS = {
+    "scenario": ("", "scenario file (JSON or YAML, see ARCHITECTURE.md)"),
+    "policy": ("", "policy folder whose policy.json gives the dynamics (kind, dt, limits)"),
+    "lockstep": (True, "advance only once every robot's command of the step has arrived"),
+    "command_timeout": (5.0, "s a lockstep step waits for missing commands"),
+    "twist_stamped": (False, "robots publish geometry_msgs/TwistStamped instead of Twist"),
+    "max_time": (60.0, "s of simulated time after which the run ends"),
+    "hold_time": (2.0, "s every goal must stay covered to end the run early"),
+    "marker_period": (0.5, "s of simulated time between RViz marker updates (0: never)"),
+    "wait_for_subscribers": (1, "lockstep: start once every robot's odom has this many subscribers "
+                                "(its agent, plus a recorder) and every cmd_vel a publisher"),
+    "start_timeout": (60.0, "s of wall time to wait for them before starting anyway"),
+}
+
+
+def stamp_of(seconds: float) -> Time:
+    sec = int(math.floor(seconds))
+    return Time(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+
+
+class SimNode(Node):
+    """The simulator; see the module docstring."""
+
+    def __init__(self, node_name: str = "sim_node", parameter_overrides=None, context=None):
+        super().__init__(node_name, parameter_overrides=parameter_overrides or [], context=context)
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.params = p
+        if not p["scenario"]:
+            raise ScenarioError("no scenario file given: set the parameter scenario:=FILE")
+        if not p["policy"]:
+            raise PolicyError("no policy folder given: set the parameter policy:=DIR (its dynamics are simulated)")
+        self.scenario = load_scenario(p["scenario"])
+        self.dynamics = load_policy(p["policy"]).config.dynamics
+        self.world = World(self.dynamics, robot_radius=self.scenario.robot_radius, goal_radius=self.scenario.goal_radius)
+        self.world.reset(scenarios=[self.scenario])
+        self.monitor = RunMonitor(self.scenario, self.dynamics.dt, p["hold_time"])
+        self.max_steps = int(math.ceil(p["max_time"] / self.dynamics.dt - 1e-9))
+        n = self.scenario.num_robots
+        self.step = 0
+        self.commands: dict[int, np.ndarray] = {}
+        self.latest: dict[int, np.ndarray] = {}
+        self.timeouts = 0
+        self.done = False
+        self.published_at = time.monotonic()
+        self.wall_start = None
+
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.STATE)
+        self.poses_pub = self.create_publisher(state.PoseArray, topics.SWARM_POSES, topics.STATE)
+        self.goals_pub = self.create_publisher(state.PoseArray, topics.GOALS, topics.LATCHED)
+        self.obstacles_pub = self.create_publisher(state.Float64MultiArray, topics.OBSTACLES, topics.LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, topics.MARKERS, topics.LATCHED)
+        self.status_pub = self.create_publisher(String, topics.STATUS, topics.LATCHED)
+        self.odom_pubs = [self.create_publisher(Odometry, topics.robot_topic(i, topics.ODOM), topics.STATE) for i in range(n)]
+        cmd_type = TwistStamped if p["twist_stamped"] else Twist
+        self.cmd_subs = [self.create_subscription(cmd_type, topics.robot_topic(i, topics.CMD_VEL),
+                                                  lambda msg, i=i: self._on_command(i, msg), topics.STATE)
+                         for i in range(n)]
+        self.scenario_pub = self.create_publisher(String, topics.SCENARIO, topics.LATCHED)
+        described = dict(self.scenario.to_dict(), dynamics={"kind": self.dynamics.kind, "dt": self.dynamics.dt,
+                                                             "v_max": self.dynamics.v_max, "a_max": self.dynamics.a_max})
+        self.scenario_pub.publish(String(data=json.dumps(described)))
+        self.goals_pub.publish(state.encode_points(self.scenario.goals))
+        self.obstacles_pub.publish(state.encode_obstacles(self.scenario.obstacles))
+        self._publish_markers()
+        self.create_timer(1.0, self._publish_progress)
+        if p["lockstep"]:
+            self.create_timer(0.01, self._check_timeout)
+            self.created_at = time.monotonic()
+            self._start_timer = self.create_timer(0.05, self._first_step)
+        else:
+            self.create_timer(self.dynamics.dt, self._real_time_step)
+        self.get_logger().info(f"{self.scenario.name}: {n} robots, {self.dynamics.kind}, dt {self.dynamics.dt} s, "
+                               f"{'lockstep' if p['lockstep'] else 'real time'}")
+
+    # ----- publishing -----
+    def _publish_state(self) -> None:
+        t = self.step * self.dynamics.dt
+        stamp = stamp_of(t)
+        self.clock_pub.publish(Clock(clock=stamp))
+        positions = self.world.positions.numpy()[0]
+        velocities = self.world.velocities.numpy()[0]
+        for i, pub in enumerate(self.odom_pubs):
+            odom = Odometry()
+            odom.header.stamp = stamp
+            odom.header.frame_id = state.WORLD_FRAME
+            odom.child_frame_id = f"{topics.robot_namespace(i)}/base_link"
+            odom.pose.pose.position.x, odom.pose.pose.position.y = float(positions[i, 0]), float(positions[i, 1])
+            odom.pose.pose.orientation.w = 1.0
+            odom.twist.twist.linear.x, odom.twist.twist.linear.y = float(velocities[i, 0]), float(velocities[i, 1])
+            pub.publish(odom)
+        self.poses_pub.publish(state.encode_points(positions, stamp))
+        if self.params["marker_period"] > 0 and self.step % max(1, round(self.params["marker_period"] / self.dynamics.dt)) == 0:
+            self._publish_markers()
+        self.published_at = time.monotonic()
+
+    def _publish_markers(self) -> None:
+        positions = self.world.positions.numpy()[0]
+        r = self.scenario.robot_radius
+        markers = MarkerArray()
+        for marker_id, (points, ns, colour, diameter) in enumerate((
+                (positions, "robots", (0.1, 0.4, 0.9, 1.0), 2 * r),
+                (self.scenario.goals, "goals", (0.9, 0.2, 0.2, 0.6), 2 * self.scenario.goal_radius))):
+            marker = Marker(ns=ns, id=marker_id, type=Marker.SPHERE_LIST, action=Marker.ADD)
+            marker.header.frame_id = state.WORLD_FRAME
+            marker.scale.x = marker.scale.y = marker.scale.z = float(diameter)
+            marker.color.r, marker.color.g, marker.color.b, marker.color.a = colour
+            marker.pose.orientation.w = 1.0
+            marker.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in points]
+            markers.markers.append(marker)
+        for k, (x, y, radius) in enumerate(self.scenario.obstacles):
+            marker = Marker(ns="obstacles", id=k, type=Marker.CYLINDER, action=Marker.ADD)
+            marker.header.frame_id = state.WORLD_FRAME
+            marker.pose.position.x, marker.pose.position.y = float(x), float(y)
+            marker.pose.orientation.w = 1.0
+            marker.scale.x = marker.scale.y = float(2 * radius)
+            marker.scale.z = 0.3
+            marker.color.r = marker.color.g = marker.color.b = 0.4
+            marker.color.a = 1.0
+            markers.markers.append(marker)
+        self.markers_pub.publish(markers)
+
+    def _publish_progress(self) -> None:
+        if not self.done:
+            self.status_pub.publish(String(data=json.dumps(self._status(False))))
+
+    def _status(self, done: bool) -> dict:
+        status = {"done": done, "step": self.step, "sim_time_s": round(self.step * self.dynamics.dt, 6),
+                  "coverage": float(self.monitor.covered[-1]), "collisions": len(self.monitor.pairs),
+                  "command_timeouts": self.timeouts}
+        if self.wall_start is not None:
+            status["wall_time_s"] = round(time.monotonic() - self.wall_start, 3)
+        if done:
+            status["metrics"] = self.monitor.run(self.dynamics.v_max, shield=True).metrics
+        return status
+
+    # ----- commands and stepping -----
+    def _on_command(self, robot: int, msg) -> None:
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        velocity = np.array([twist.linear.x, twist.linear.y], dtype=np.float64)
+        if not np.isfinite(velocity).all():
+            self.get_logger().warning(f"robot_{robot}: ignoring a non-finite command")
+            return
+        self.latest[robot] = velocity
+        if not self.params["lockstep"] or self.done:
+            return
+        if isinstance(msg, TwistStamped):
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            if int(round(stamp / self.dynamics.dt)) != self.step:
+                return  # a command for another step
+        self.commands[robot] = velocity
+        if len(self.commands) == self.scenario.num_robots:
+            self._advance()
+
+    def _ready(self) -> bool:
+        """Every robot's agent (and recorder) is connected."""
+        wanted = self.params["wait_for_subscribers"]
+        return (all(pub.get_subscription_count() >= wanted for pub in self.odom_pubs)
+                and all(sub.get_publisher_count() >= 1 for sub in self.cmd_subs))
+
+    def _first_step(self) -> None:
+        waited = time.monotonic() - self.created_at
+        if not self._ready():
+            if waited < self.params["start_timeout"]:
+                return
+            self.get_logger().warning(f"starting without every robot connected after {waited:.0f} s")
+        self._start_timer.cancel()
+        self.wall_start = time.monotonic()
+        self._publish_state()
+
+    def _check_timeout(self) -> None:
+        if self.done or self.wall_start is None:
+            return
+        if time.monotonic() - self.published_at >= self.params["command_timeout"]:
+            missing = self.scenario.num_robots - len(self.commands)
+            self.timeouts += 1
+            self.get_logger().warning(f"step {self.step}: {missing} robots sent no command within "
+                                      f"{self.params['command_timeout']} s; they hold still")
+            self._advance()
+
+    def _real_time_step(self) -> None:
+        if self.done:
+            return
+        if self.wall_start is None:
+            self.wall_start = time.monotonic()
+            self._publish_state()
+            return
+        self.commands = dict(self.latest)
+        self._advance()
+
+    def _advance(self) -> None:
+        """Apply the commands of step k, record, publish step k + 1 (or finish)."""
+        velocities = self.world.velocities.numpy()[0]
+        wanted = np.zeros_like(velocities)
+        for robot, velocity in self.commands.items():
+            wanted[robot] = velocity
+        missing = [i for i in range(self.scenario.num_robots) if i not in self.commands]
+        if self.dynamics.kind == "double_integrator":
+            command = (wanted - velocities) / self.dynamics.dt
+            command[missing] = -clip_norm(velocities[missing] / self.dynamics.dt, self.dynamics.a_max)
+        else:
+            command = wanted
+        self.commands = {}
+        self.world.step(torch.from_numpy(command[None]))
+        self.step += 1
+        finished = self.monitor.record(self.world.positions.numpy()[0])
+        self._publish_state()  # the final state too: a bag then holds the whole trajectory
+        if finished or self.step >= self.max_steps:
+            self._finish()
+
+    def _finish(self) -> None:
+        self.done = True
+        self._publish_markers()
+        status = self._status(True)
+        self.status_pub.publish(String(data=json.dumps(status)))
+        m = status["metrics"]
+        self.get_logger().info(f"done at t = {status['sim_time_s']} s: coverage {m['final_coverage']:.3f}, "
+                               f"collisions {m['collisions']}, command timeouts {self.timeouts}")
+
+
+def main(argv=None) -> int:
+    """Entry point of `ros2 run gpg_ros sim_node`."""
+    stop = process.init(argv)
+    try:
+        node = SimNode()
+    except (PolicyError, ScenarioError, ValueError) as error:
+        print(f"sim_node: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    process.spin_until(executor, stop, [node])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
