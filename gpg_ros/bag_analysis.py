@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from gpg_core.evaluation import Run, RunMonitor
@@ -44,13 +44,14 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
         raise BagError(f"{bag}: not a rosbag2 bag folder (no metadata.yaml)")
     scenario_text, status, poses, latencies = None, None, {}, {}
     try:
-        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+        with Reader(bag) as reader:  # rosbag2 directly: AnyReader takes folders named *.bag for ROS 1 bags
             types = {c.topic: c.msgtype for c in reader.connections}
             counts = {c.topic: c.msgcount for c in reader.connections}
             wanted = [c for c in reader.connections
                       if c.topic in (topics.SCENARIO, topics.STATUS, topics.SWARM_POSES) or c.topic.endswith(topics.DIAGNOSTICS)]
             for connection, _timestamp, raw in reader.messages(connections=wanted):
-                msg = reader.deserialize(raw, connection.msgtype)
+                msg = typestore.deserialize_cdr(raw, connection.msgtype)
                 if connection.topic == topics.SCENARIO:
                     scenario_text = msg.data
                 elif connection.topic == topics.STATUS:

@@ -23,7 +23,8 @@ Topics (relative names, placed by the namespace): subscribes `odom`
 `/obstacles` (std_msgs/Float64MultiArray) and `/robot_<j>/gpg/features` of
 each current neighbour j; publishes `cmd_vel` (Twist, or TwistStamped with
 `twist_stamped:=true`), `gpg/features` and `gpg/diagnostics`
-(std_msgs/String, one JSON object per step: step, neighbours, heard,
+(std_msgs/String, one JSON object per step: step, neighbours, heard (vectors
+used), received (feature messages that arrived for the step), rounds,
 hops_late, latency_s, rejected).
 
 Bad input never stops the node: NaN odometry, malformed poses, an empty goal
@@ -135,6 +136,7 @@ class RobotAgent(Node):
         self.inbox: dict[tuple[int, int, int], dict[int, np.ndarray]] = {}
         self.subscriptions_by_neighbour: dict[int, object] = {}
         self.stats = {"hops_late": 0, "rejected": 0, "received": 0}
+        self.received_by_step: dict[int, int] = {}  # feature messages that arrived for each step
         self._last_log: dict[str, float] = {}
 
         feature_qos = topics.FEATURES_LOCKSTEP if p["lockstep"] else topics.FEATURES_REALTIME
@@ -233,6 +235,7 @@ class RobotAgent(Node):
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles)
         self._follow(neighbours)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
+        self.received_by_step = {k: v for k, v in self.received_by_step.items() if k >= step}
         self.heard_total = 0
         self._start_round()
 
@@ -277,6 +280,7 @@ class RobotAgent(Node):
         if message.step < (self.step if self.step is not None else self.last_step + 1):
             return  # an old round (transient-local history)
         self.stats["received"] += 1
+        self.received_by_step[message.step] = self.received_by_step.get(message.step, 0) + 1
         self.inbox.setdefault((message.step, message.layer, message.hop), {})[message.sender] = message.vector
         if self.step is not None and message.step == self.step and self.controller.exchanging:
             layer, hop = self.controller.current_round
@@ -300,7 +304,8 @@ class RobotAgent(Node):
         latency = time.monotonic() - self.step_started
         self.diag_pub.publish(String(data=json.dumps({
             "robot": self.robot_id, "step": self.step, "neighbours": self.controller.neighbours,
-            "heard": self.heard_total, "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
+            "heard": self.heard_total, "received": self.received_by_step.pop(self.step, 0),
+            "rounds": self.controller.rounds, "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
             "latency_s": round(latency, 6)})))
         self.last_step = self.step
         self.step = None

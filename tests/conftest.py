@@ -1,6 +1,11 @@
 """Shared fixtures: a small random policy folder and scenario builders."""
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import os
+import random
+
 import numpy as np
 import pytest
 
@@ -30,3 +35,42 @@ def random_policy_folder(tmp_path):
 @pytest.fixture
 def small_scenario():
     return formation_scenario("ring", 9, "F1")
+
+
+DOMAIN_LOCKS = "/tmp/gpg_ros_test_domains"
+
+
+@contextlib.contextmanager
+def claimed_ros_domain():
+    """Yield environment variables for a DDS domain id no other test on this machine holds.
+
+    Each id is claimed with an exclusive lock on a file, held until the block
+    ends, so parallel workers and parallel runs of the suite never meet; the
+    variables also restrict discovery to localhost.
+    """
+    os.makedirs(DOMAIN_LOCKS, exist_ok=True)
+    candidates = list(range(1, 200))  # FastDDS ports stay valid below 233
+    random.shuffle(candidates)
+    for domain in candidates:
+        handle = open(os.path.join(DOMAIN_LOCKS, f"{domain}.lock"), "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        try:
+            yield {"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    raise RuntimeError("no free DDS domain id for this test")
+
+
+@pytest.fixture
+def ros_domain(monkeypatch):
+    """This test's own DDS domain, set in os.environ (child processes inherit it)."""
+    with claimed_ros_domain() as variables:
+        for name, value in variables.items():
+            monkeypatch.setenv(name, value)
+        yield int(variables["ROS_DOMAIN_ID"])

@@ -1,0 +1,92 @@
+"""gpg-swarm over real DDS: lockstep equals gpg-eval, bags are readable, messages are O(N k)."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gpg_core.formations import formation_scenario
+from gpg_core.scenario import save_scenario
+
+from conftest import claimed_ros_domain
+
+ROOT = Path(__file__).resolve().parents[1]
+SI = str(ROOT / "policies" / "single_integrator")
+
+
+def run(args, timeout=240, **kwargs):
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+                          **kwargs)
+
+
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory):
+    """One 10-robot lockstep gpg-swarm run of 160 steps and the gpg-eval rollout of the same scenario."""
+    pytest.importorskip("rclpy")
+    tmp = tmp_path_factory.mktemp("swarm")
+    scenario = save_scenario(formation_scenario("chevron", 10, "F3"), tmp / "chevron10.json")
+    with claimed_ros_domain() as variables:
+        swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario), "--bag", str(tmp / "run_bag"),
+                     "--lockstep", "--max-time", "16", "--quiet"], env={**os.environ, **variables})
+    evaluation = run(["gpg_core.cli.eval", "--policy", SI, "--scenario", str(scenario), "--out", str(tmp / "eval"),
+                      "--max-time", "16"])
+    return tmp, swarm, evaluation
+
+
+def test_lockstep_run_reproduces_gpg_eval_at_every_step(lockstep_run):
+    tmp, swarm, evaluation = lockstep_run
+    assert swarm.returncode == 0, swarm.stderr[-2000:]
+    assert evaluation.returncode == 0, evaluation.stderr[-2000:]
+    from gpg_ros.bag_analysis import read_bag
+
+    recorded = read_bag(tmp / "run_bag").run.positions
+    reference = np.load(tmp / "eval" / "F3-chevron-10" / "trajectory.npz")["positions"]
+    assert recorded.shape == reference.shape and recorded.shape[0] >= 151
+    assert np.abs(recorded - reference).max() < 1e-4
+
+
+def test_bag_opens_with_rosbags_and_mcap_and_analysis_matches_the_live_run(lockstep_run):
+    tmp, swarm, _ = lockstep_run
+    bag = tmp / "run_bag"
+    assert (bag / "metadata.yaml").is_file()
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+    assert types["/swarm/poses"] == "geometry_msgs/msg/PoseArray"
+    assert types["/robot_3/odom"] == "nav_msgs/msg/Odometry"
+    assert types["/robot_3/gpg/features"] == "std_msgs/msg/Float64MultiArray"
+    (mcap_file,) = bag.glob("*.mcap")
+    with open(mcap_file, "rb") as handle:
+        summary = make_reader(handle).get_summary()
+    schemas = {schema.name for schema in summary.schemas.values()}
+    assert {"geometry_msgs/msg/PoseArray", "nav_msgs/msg/Odometry", "rosgraph_msgs/msg/Clock"} <= schemas
+    analysis = run(["gpg_ros.analyze", str(bag)])
+    assert analysis.returncode == 0, analysis.stderr
+    assert "the same from the bag" in analysis.stdout
+
+
+def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_step(lockstep_run):
+    tmp, _, _ = lockstep_run
+    from rosbags.highlevel import AnyReader
+
+    checked = 0
+    with AnyReader([tmp / "run_bag"]) as reader:
+        diagnostics = [c for c in reader.connections if c.topic.endswith("/gpg/diagnostics")]
+        for connection, _, raw in reader.messages(connections=diagnostics):
+            d = json.loads(reader.deserialize(raw, connection.msgtype).data)
+            assert d["received"] == len(d["neighbours"]) * d["rounds"], d
+            assert d["hops_late"] == 0
+            checked += 1
+    assert checked >= 10 * 150
+
+
+def test_robot_agent_never_imports_torch():
+    probe = "import sys, gpg_ros.robot_agent, gpg_ros.agent_host; print('torch' in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "False"
