@@ -179,7 +179,7 @@ class RobotAgent(Node):
     def _on_odom(self, msg: Odometry) -> None:
         pose, twist = msg.pose.pose, msg.twist.twist
         raw = [pose.position.x, pose.position.y, pose.orientation.x, pose.orientation.y, pose.orientation.z,
-               pose.orientation.w, twist.linear.x, twist.linear.y]
+               pose.orientation.w, twist.linear.x, twist.linear.y, twist.angular.z]
         if not all(math.isfinite(v) for v in raw):
             self._warn("odom", f"ignoring odometry with non-finite values on {self.params['odom_topic']}: holding still")
             self.odom = None
@@ -187,7 +187,12 @@ class RobotAgent(Node):
         yaw_odom = state.quaternion_to_yaw(pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
         yaw = self.odom_frame.heading(yaw_odom)
         position = self.odom_frame.point([pose.position.x, pose.position.y])
-        velocity = body_from_world([twist.linear.x, twist.linear.y], -yaw)  # body -> world
+        body_velocity = [twist.linear.x, twist.linear.y]
+        if self.params["drive_model"] == "unicycle":  # the robot is its look-ahead point
+            lookahead = self.params["lookahead"]
+            position = position + lookahead * np.array([math.cos(yaw), math.sin(yaw)])
+            body_velocity = [twist.linear.x, twist.linear.y + lookahead * twist.angular.z]
+        velocity = body_from_world(body_velocity, -yaw)  # body -> world
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.odom = (stamp, position, yaw, velocity)
         if self.params["lockstep"]:
@@ -206,7 +211,11 @@ class RobotAgent(Node):
 
     # ----- the step -----
     def _try_begin_step(self) -> None:
-        if self.step is not None or self.poses is None:
+        if self.step is not None:
+            return
+        if self.poses is None:
+            if not self.params["lockstep"]:
+                self._warn("poses", f"waiting for swarm poses on {self.params['poses_topic']}")
             return
         step, points = self.poses
         if step <= self.last_step:
@@ -271,11 +280,11 @@ class RobotAgent(Node):
             message = wire.decode(msg, self.vector_sizes, current_step=self.step if self.step is not None else self.last_step)
         except wire.FeatureRejected as error:
             self.stats["rejected"] += 1
-            self._warn("features", f"rejected a feature message: {error}")
+            self._warn(f"features: {error}", f"rejected a feature message: {error}")
             return
         if self.poses is not None and message.sender >= len(self.poses[1]):
             self.stats["rejected"] += 1
-            self._warn("features", f"rejected a feature message: unknown sender robot_{message.sender}")
+            self._warn(f"unknown sender {message.sender}", f"rejected a feature message: unknown sender robot_{message.sender}")
             return
         if message.step < (self.step if self.step is not None else self.last_step + 1):
             return  # an old round (transient-local history)

@@ -1,0 +1,175 @@
+"""robot_agent on its own over real DDS: real odometry with a unicycle robot, bad input, a missing policy."""
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseArray, TwistStamped, Twist  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from gpg_core.drive import Frame2D  # noqa: E402
+from gpg_msgs_py import features as wire  # noqa: E402
+from gpg_msgs_py import state, topics  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SI = str(ROOT / "policies" / "single_integrator")
+
+
+def start_agent(*ros_args):
+    return subprocess.Popen([sys.executable, "-m", "gpg_ros.robot_agent", "--ros-args", *ros_args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def stop(agent) -> str:
+    agent.send_signal(2)
+    try:
+        output, _ = agent.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        agent.kill()
+        output, _ = agent.communicate()
+    return output
+
+
+class RosPeer:
+    """A node of the test's own, in its own rclpy context on the test's domain."""
+
+    def __init__(self, domain: int, name: str):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def wait_for_subscribers(self, *publishers, timeout: float = 30.0) -> None:
+        """Spin until every publisher has matched a subscriber (the agent is up)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not all(p.get_subscription_count() for p in publishers):
+            self.spin_for(0.05)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def stamp_now(node):
+    return node.get_clock().now().to_msg()
+
+
+def test_unicycle_robot_with_remapped_odometry_and_stamped_commands_reaches_its_goal(ros_domain):
+    """A differential-drive robot node (not the simulator): odometry in its own frame on a remapped topic."""
+    odom_frame = Frame2D(1.0, -0.5, 0.3)  # the odometry frame's pose in the world
+    goal = np.array([2.0, 1.5])
+    agent = start_agent("-r", "__ns:=/robot_0", "-r", "odom:=wheel/odometry", "-p", f"policy:={SI}",
+                        "-p", "twist_stamped:=true", "-p", "drive_model:=unicycle", "-p", "lookahead:=0.1",
+                        "-p", f"world_from_odom:=[{odom_frame.x}, {odom_frame.y}, {odom_frame.yaw}]")
+    test = RosPeer(ros_domain, "diff_drive_robot")
+    node = test.node
+    x, y, theta = 0.0, 0.0, 1.0  # world pose of the axle, m and rad
+    commands = []
+    node.create_subscription(TwistStamped, "/robot_0/cmd_vel", lambda m: commands.append((m.twist.linear.x, m.twist.angular.z)),
+                             topics.STATE)
+    odom_pub = node.create_publisher(Odometry, "/robot_0/wheel/odometry", topics.STATE)
+    poses_pub = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
+    goals_pub = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+    goals_pub.publish(state.encode_points(goal[None]))
+    inverse = np.array([[math.cos(odom_frame.yaw), math.sin(odom_frame.yaw)], [-math.sin(odom_frame.yaw), math.cos(odom_frame.yaw)]])
+    try:
+        test.wait_for_subscribers(odom_pub, poses_pub, goals_pub)
+        end = time.monotonic() + 40
+        v = omega = 0.0
+        while time.monotonic() < end and np.hypot(x - goal[0], y - goal[1]) > 0.25:
+            if commands:
+                v, omega = commands[-1]
+            dt = 0.02
+            x, y, theta = x + v * math.cos(theta) * dt, y + v * math.sin(theta) * dt, theta + omega * dt
+            p_odom = inverse @ (np.array([x, y]) - [odom_frame.x, odom_frame.y])
+            msg = Odometry()
+            msg.header.stamp = stamp_now(node)
+            msg.pose.pose.position.x, msg.pose.pose.position.y = float(p_odom[0]), float(p_odom[1])
+            q = state.yaw_to_quaternion(theta - odom_frame.yaw)
+            msg.pose.pose.orientation.x, msg.pose.pose.orientation.y, msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = q
+            msg.twist.twist.linear.x, msg.twist.twist.angular.z = v, omega
+            odom_pub.publish(msg)
+            poses_pub.publish(state.encode_points(np.array([[x, y]]), stamp_now(node)))
+            test.spin_for(dt)
+        distance = np.hypot(x - goal[0], y - goal[1])
+    finally:
+        output = stop(agent)
+        test.close()
+    assert commands, output
+    assert distance <= 0.25, f"ended {distance:.2f} m from the goal\n{output[-2000:]}"
+
+
+def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_domain):
+    agent = start_agent("-r", "__ns:=/robot_0", "-p", f"policy:={SI}", "-p", "hop_deadline:=0.05")
+    test = RosPeer(ros_domain, "bad_input")
+    node = test.node
+    commands = []
+    node.create_subscription(Twist, "/robot_0/cmd_vel", lambda m: commands.append(m), topics.STATE)
+    odom_pub = node.create_publisher(Odometry, "/robot_0/odom", topics.STATE)
+    poses_pub = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
+    goals_pub = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+    neighbour_pub = node.create_publisher(Float64MultiArray, topics.features_topic(1), topics.FEATURES_REALTIME)
+    positions = np.array([[0.0, 0.0], [0.6, 0.0]])
+
+    def publish_state(odom_x=0.0):
+        msg = Odometry()
+        msg.header.stamp = stamp_now(node)
+        msg.pose.pose.position.x = odom_x
+        msg.pose.pose.orientation.w = 1.0
+        odom_pub.publish(msg)
+        poses_pub.publish(state.encode_points(positions, stamp_now(node)))
+
+    def phase(seconds, **kwargs):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            publish_state(**kwargs)
+            test.spin_for(0.1)
+
+    try:
+        test.wait_for_subscribers(odom_pub, poses_pub, goals_pub)
+        goals_pub.publish(state.encode_points(np.zeros((0, 2))))  # empty goal list
+        phase(1.5)
+        goals_pub.publish(state.encode_points(np.array([[3.0, 0.0], [0.6, 0.0]])))
+        phase(1.5)
+        bad_length = wire.encode(wire.FeatureMessage(1, 10**9, 0, 1, 1, np.zeros(5)))
+        bad_length.data[2] = 0.0  # step 0: not from the future
+        unknown = wire.encode(wire.FeatureMessage(7, 0, 0, 1, 1, np.zeros(18)))
+        for _ in range(5):
+            neighbour_pub.publish(bad_length)
+            neighbour_pub.publish(unknown)
+            phase(0.2)
+        phase(1.5, odom_x=float("nan"))
+        before = len(commands)
+        phase(2.0)
+        after = len(commands)
+    finally:
+        output = stop(agent)
+        test.close()
+    lines = output.splitlines()
+    expected = ["goal list is empty", "has 5 values, expected 18", "unknown sender robot_7", "odometry with non-finite values"]
+    for text in expected:
+        assert sum(text in line for line in lines) == 1, f"{text!r} in\n{output[-3000:]}"
+    assert "Traceback" not in output
+    assert after > before, "the agent stopped publishing commands after bad input"
+
+
+def test_a_missing_policy_folder_is_one_clear_exit_message(ros_domain):
+    result = subprocess.run([sys.executable, "-m", "gpg_ros.robot_agent", "--ros-args", "-p", "policy:=/no/such/policy"],
+                            capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.strip() == "robot_agent: /no/such/policy: no such policy folder"
