@@ -90,3 +90,34 @@ def test_robot_agent_never_imports_torch():
     result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "False"
+
+
+def test_a_run_stopped_with_sigint_halfway_leaves_a_readable_bag(tmp_path, ros_domain):
+    import signal
+    import time
+
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+
+    scenario = save_scenario(formation_scenario("grid", 10, "F3"), tmp_path / "grid10.json")
+    bag = tmp_path / "stopped_bag"
+    swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario),
+                              "--bag", str(bag), "--lockstep", "--max-time", "60"], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    sim_time = 0.0
+    while time.monotonic() < deadline and sim_time < 2.0:  # progress lines: "gpg-swarm: t = 2.3 s of 60, ..."
+        line = swarm.stderr.readline()
+        if line.startswith("gpg-swarm: t = "):
+            sim_time = float(line.split()[3])
+    swarm.send_signal(signal.SIGINT)
+    _, err = swarm.communicate(timeout=60)
+    assert swarm.returncode == 130, err[-2000:]
+    assert "closed and readable" in err
+    with Reader(bag) as reader:
+        poses = [c for c in reader.connections if c.topic == "/swarm/poses"]
+        assert poses and poses[0].msgcount > 5
+        assert sum(1 for _ in reader.messages(connections=poses)) == poses[0].msgcount
+    (mcap_file,) = bag.glob("*.mcap")
+    with open(mcap_file, "rb") as handle:
+        assert make_reader(handle).get_summary() is not None
