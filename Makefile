@@ -1,19 +1,31 @@
 # Quick start: `make demo` runs the main job, `make test` passes the tests.
+# The demo's DDS traffic stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE) unless you set otherwise.
 # Both create the virtual environment .venv on first use and reuse it after.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test benchmarks clean
+DEMO_BAG := runs/demo/F2-chevron-20_bag
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: demo offline-demo test benchmarks clean
 
 $(STAMP): setup.py setup.cfg
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet -e '.[train,test,ros]'
 	touch $(STAMP)
 
+# The product: a 20-robot formation, one robot_agent node per robot over real DDS, lockstep with
+# the simulator, a bag of every topic and the plots beside it (a rerun replaces the last one).
 demo: $(STAMP)
-	$(BIN)/gpg-demo --out runs/demo
+	rm -rf $(DEMO_BAG) $(DEMO_BAG)_plots
+	$(BIN)/gpg-swarm --policy policies/single_integrator --scenario scenarios/n20/F2-chevron-20.json \
+		--bag $(DEMO_BAG) --lockstep --max-time 40
+
+# Offline: the shipped policy on 100-robot formations against CAPT, no ROS.
+offline-demo: $(STAMP)
+	$(BIN)/gpg-demo --out runs/offline_demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 tests
