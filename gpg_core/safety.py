@@ -196,6 +196,10 @@ def shield(
     point_mass = dynamics.kind == "double_integrator"
     own_velocity = velocities[:, rows] if point_mass else None
     normals, bounds, valid = _constraints(spec, dynamics, positions, rows, obstacles, own_velocity)
+    # Constraints no robot has (padding) are no-ops in the projections: drop them (a robot
+    # alone mostly has 0-3 neighbours within reach out of max_neighbors slots).
+    used = valid.any(axis=(0, 1))
+    normals, bounds, valid = normals[:, :, used], bounds[:, :, used], valid[:, :, used]
     desired = command if not point_mass else own_velocity + dynamics.dt * clip_norm(command, dynamics.a_max)
     reach = (own_velocity, dynamics.a_max * dynamics.dt) if point_mass else None
     safe = project_velocity(desired, normals, bounds, valid, dynamics.v_max, spec.iterations, reach)

@@ -14,7 +14,6 @@ import sys
 
 import rclpy
 import yaml
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from gpg_core.policy_folder import PolicyError
@@ -44,7 +43,7 @@ def main(argv=None) -> int:
         name, _, value = item.partition("=")
         overrides.append(Parameter(name, value=yaml.safe_load(value)))
     stop = process.init(ros_args)
-    executor = SingleThreadedExecutor()
+    executor = process.make_executor()
     nodes = []
     try:
         for robot in args.robots:

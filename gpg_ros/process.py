@@ -40,6 +40,19 @@ def init(args=None) -> StopFlag:
     return stop
 
 
+def make_executor() -> Executor:
+    """rclpy's C++ EventsExecutor where this rclpy has it (Jazzy: experimental), else the
+    SingleThreadedExecutor. With dozens of nodes in one process the latter rebuilds a wait
+    set of every subscription and timer on each spin, which dominated a 50-robot run."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
 def spin_until(executor: Executor, stop: StopFlag, nodes, period: float = 0.05) -> None:
     """Spin until `stop` is set, then close and destroy `nodes` and shut rclpy down."""
     try:

@@ -24,7 +24,9 @@ Topics (relative names, placed by the namespace): subscribes `odom`
 each current neighbour j; publishes `cmd_vel` (Twist, or TwistStamped with
 `twist_stamped:=true`), `gpg/features` and `gpg/diagnostics`
 (std_msgs/String, one JSON object per step: step, neighbours, heard (vectors
-used), received (feature messages that arrived for the step), rounds,
+used), received (feature messages of the step that arrived from its neighbours),
+from_others (those that came from a robot that was a neighbour the step before,
+published before this robot switched subscriptions), rounds,
 hops_late, latency_s, rejected).
 
 Bad input never stops the node: NaN odometry, malformed poses, an empty goal
@@ -43,7 +45,6 @@ import rclpy
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 
@@ -136,7 +137,7 @@ class RobotAgent(Node):
         self.inbox: dict[tuple[int, int, int], dict[int, np.ndarray]] = {}
         self.subscriptions_by_neighbour: dict[int, object] = {}
         self.stats = {"hops_late": 0, "rejected": 0, "received": 0}
-        self.received_by_step: dict[int, int] = {}  # feature messages that arrived for each step
+        self.arrivals_by_step: dict[int, dict[int, int]] = {}  # step -> sender -> feature messages that arrived
         self._last_log: dict[str, float] = {}
 
         feature_qos = topics.FEATURES_LOCKSTEP if p["lockstep"] else topics.FEATURES_REALTIME
@@ -244,7 +245,7 @@ class RobotAgent(Node):
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles)
         self._follow(neighbours)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
-        self.received_by_step = {k: v for k, v in self.received_by_step.items() if k >= step}
+        self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
         self.heard_total = 0
         self._start_round()
 
@@ -289,7 +290,8 @@ class RobotAgent(Node):
         if message.step < (self.step if self.step is not None else self.last_step + 1):
             return  # an old round (transient-local history)
         self.stats["received"] += 1
-        self.received_by_step[message.step] = self.received_by_step.get(message.step, 0) + 1
+        arrivals = self.arrivals_by_step.setdefault(message.step, {})
+        arrivals[message.sender] = arrivals.get(message.sender, 0) + 1
         self.inbox.setdefault((message.step, message.layer, message.hop), {})[message.sender] = message.vector
         if self.step is not None and message.step == self.step and self.controller.exchanging:
             layer, hop = self.controller.current_round
@@ -308,12 +310,14 @@ class RobotAgent(Node):
 
     def _finish_step(self) -> None:
         command = self.controller.finish_step(safe=self.params["shield"])
+        arrivals = self.arrivals_by_step.pop(self.step, {})
         velocity = self.velocity + self.dt * command if self.point_mass else command
         self._publish_command(velocity, self.step)
         latency = time.monotonic() - self.step_started
         self.diag_pub.publish(String(data=json.dumps({
             "robot": self.robot_id, "step": self.step, "neighbours": self.controller.neighbours,
-            "heard": self.heard_total, "received": self.received_by_step.pop(self.step, 0),
+            "heard": self.heard_total, "received": sum(arrivals.get(j, 0) for j in self.controller.neighbours),
+            "from_others": sum(n for j, n in arrivals.items() if j not in self.controller.neighbours),
             "rounds": self.controller.rounds, "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
             "latency_s": round(latency, 6)})))
         self.last_step = self.step
@@ -353,7 +357,7 @@ def main(argv=None) -> int:
         print(f"robot_agent: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = process.make_executor()
     executor.add_node(node)
     process.spin_until(executor, stop, [node])
     return 0

@@ -25,7 +25,6 @@ import sys
 import time
 from pathlib import Path
 
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -63,10 +62,13 @@ class StatusListener(Node):
     def __init__(self):
         super().__init__("gpg_swarm_status")
         self.status: dict | None = None
+        self.received = 0
         self.create_subscription(String, topics.STATUS, self._on_status, topics.LATCHED)
+
 
     def _on_status(self, msg: String) -> None:
         self.status = json.loads(msg.data)
+        self.received += 1
 
 
 def child_commands(args, num_robots: int) -> list[list[str]]:
@@ -92,6 +94,15 @@ def child_commands(args, num_robots: int) -> list[list[str]]:
         command += ["--twist-stamped"] if args.twist_stamped else []
         commands.append(command)
     return commands
+
+
+def flush_recorder(executor, recorder: BagRecorder, listener: StatusListener, status: dict, timeout: float = 5.0) -> None:
+    """Spin until the recorder has the final status and every step's poses (they travel on other
+    subscriptions than the listener's, so they may still be on their way)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and (recorder.counts[topics.STATUS] < listener.received
+                                      or recorder.counts[topics.SWARM_POSES] < status["step"] + 1):
+        executor.spin_once(timeout_sec=0.02)
 
 
 def stop_children(children: list[subprocess.Popen], grace: float = 5.0) -> None:
@@ -120,7 +131,7 @@ def main(argv=None) -> int:
     stop = process.init([])
     recorder = BagRecorder(bag, run_topics(scenario.num_robots, args.twist_stamped))
     listener = StatusListener()
-    executor = SingleThreadedExecutor()
+    executor = process.make_executor()
     executor.add_node(recorder)
     executor.add_node(listener)
     children = [subprocess.Popen(command, env=os.environ.copy()) for command in child_commands(args, scenario.num_robots)]
@@ -131,6 +142,7 @@ def main(argv=None) -> int:
             executor.spin_once(timeout_sec=0.05)
             status = listener.status
             if status and status.get("done"):
+                flush_recorder(executor, recorder, listener, status)
                 break
             if children[0].poll() is not None:
                 print(f"gpg-swarm: error: the simulator exited with code {children[0].returncode}", file=sys.stderr)

@@ -43,7 +43,6 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -288,7 +287,7 @@ def main(argv=None) -> int:
         print(f"sim_node: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = process.make_executor()
     executor.add_node(node)
     process.spin_until(executor, stop, [node])
     return 0

@@ -74,15 +74,19 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
     tmp, _, _ = lockstep_run
     from rosbags.highlevel import AnyReader
 
-    checked = 0
+    by_robot_step = {}
     with AnyReader([tmp / "run_bag"]) as reader:
         diagnostics = [c for c in reader.connections if c.topic.endswith("/gpg/diagnostics")]
         for connection, _, raw in reader.messages(connections=diagnostics):
             d = json.loads(reader.deserialize(raw, connection.msgtype).data)
-            assert d["received"] == len(d["neighbours"]) * d["rounds"], d
-            assert d["hops_late"] == 0
-            checked += 1
-    assert checked >= 10 * 150
+            by_robot_step[d["robot"], d["step"]] = d
+    assert len(by_robot_step) >= 10 * 150
+    for (robot, step), d in by_robot_step.items():
+        assert d["received"] == len(d["neighbours"]) * d["rounds"], d
+        assert d["hops_late"] == 0
+        if d["from_others"]:  # only right after a neighbour change: a former neighbour's early vector
+            before = by_robot_step.get((robot, step - 1))
+            assert before is not None and set(before["neighbours"]) != set(d["neighbours"]), d
 
 
 def test_robot_agent_never_imports_torch():
