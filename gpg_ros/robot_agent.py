@@ -53,6 +53,7 @@ from gpg_core.observation import ObservationSpec
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
 from gpg_core.robot_controller import RobotController
 from gpg_ros import process
+from gpg_msgs_py import cdr
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 
@@ -147,7 +148,7 @@ class RobotAgent(Node):
         self.cmd_pub = self.create_publisher(self.cmd_type, p["cmd_vel_topic"], topics.STATE)
         self.diag_pub = self.create_publisher(String, topics.DIAGNOSTICS, topics.STATE)
         self.create_subscription(Odometry, p["odom_topic"], self._on_odom, topics.STATE)
-        self.create_subscription(PoseArray, p["poses_topic"], self._on_poses, topics.STATE)
+        self.create_subscription(PoseArray, p["poses_topic"], self._on_poses, topics.STATE, raw=True)
         self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
         self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
         self.create_timer(max(0.005, p["hop_deadline"] / 5), self._check_deadline)
@@ -199,14 +200,18 @@ class RobotAgent(Node):
         if self.params["lockstep"]:
             self._try_begin_step()
 
-    def _on_poses(self, msg: PoseArray) -> None:
+    def _on_poses(self, data: bytes) -> None:
+        """Swarm poses, decoded from their CDR bytes (every agent gets every pose, every step)."""
         try:
-            points = state.decode_points(msg, "swarm pose")
-        except state.StateRejected as error:
+            sec, nanosec, points = cdr.pose_array_from_cdr(data)
+        except cdr.CdrError as error:
             self._warn("poses", f"ignoring swarm poses: {error}")
             return
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        self.poses = (int(round(stamp / self.dt)), points)
+        if not np.isfinite(points).all():
+            bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
+            self._warn("poses", f"ignoring swarm poses: entry {bad} is not finite")
+            return
+        self.poses = (int(round((sec + nanosec * 1e-9) / self.dt)), points)
         if self.params["lockstep"]:
             self._try_begin_step()
 

@@ -53,7 +53,7 @@ from gpg_core.evaluation import RunMonitor
 from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.scenario import ScenarioError, load_scenario
 from gpg_core.world import World
-from gpg_msgs_py import state, topics
+from gpg_msgs_py import cdr, state, topics
 from gpg_ros import process
 
 
@@ -75,6 +75,23 @@ PARAMETERS = {
 def stamp_of(seconds: float) -> Time:
     sec = int(math.floor(seconds))
     return Time(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+
+
+ODOM_SENTINELS = {"sec": (1234567891, "<i"), "nanosec": (987654321, "<I"), "x": (111.125, "<d"),
+                  "y": (222.375, "<d"), "vx": (333.625, "<d"), "vy": (444.875, "<d")}
+
+
+def odometry_template(robot: int) -> cdr.CdrTemplate:
+    """Robot `robot`'s nav_msgs/Odometry (world frame, zero heading, body = world velocity),
+    serialized once; each step patches stamp, position and velocity into its bytes."""
+    odom = Odometry()
+    odom.header.stamp.sec, odom.header.stamp.nanosec = ODOM_SENTINELS["sec"][0], ODOM_SENTINELS["nanosec"][0]
+    odom.header.frame_id = state.WORLD_FRAME
+    odom.child_frame_id = f"{topics.robot_namespace(robot)}/base_link"
+    odom.pose.pose.position.x, odom.pose.pose.position.y = ODOM_SENTINELS["x"][0], ODOM_SENTINELS["y"][0]
+    odom.pose.pose.orientation.w = 1.0
+    odom.twist.twist.linear.x, odom.twist.twist.linear.y = ODOM_SENTINELS["vx"][0], ODOM_SENTINELS["vy"][0]
+    return cdr.CdrTemplate(odom, ODOM_SENTINELS)
 
 
 class SimNode(Node):
@@ -112,6 +129,7 @@ class SimNode(Node):
         self.markers_pub = self.create_publisher(MarkerArray, topics.MARKERS, topics.LATCHED)
         self.status_pub = self.create_publisher(String, topics.STATUS, topics.LATCHED)
         self.odom_pubs = [self.create_publisher(Odometry, topics.robot_topic(i, topics.ODOM), topics.STATE) for i in range(n)]
+        self.odom_templates = [odometry_template(i) for i in range(n)]
         cmd_type = TwistStamped if p["twist_stamped"] else Twist
         self.cmd_subs = [self.create_subscription(cmd_type, topics.robot_topic(i, topics.CMD_VEL),
                                                   lambda msg, i=i: self._on_command(i, msg), topics.STATE)
@@ -141,14 +159,9 @@ class SimNode(Node):
         positions = self.world.positions.numpy()[0]
         velocities = self.world.velocities.numpy()[0]
         for i, pub in enumerate(self.odom_pubs):
-            odom = Odometry()
-            odom.header.stamp = stamp
-            odom.header.frame_id = state.WORLD_FRAME
-            odom.child_frame_id = f"{topics.robot_namespace(i)}/base_link"
-            odom.pose.pose.position.x, odom.pose.pose.position.y = float(positions[i, 0]), float(positions[i, 1])
-            odom.pose.pose.orientation.w = 1.0
-            odom.twist.twist.linear.x, odom.twist.twist.linear.y = float(velocities[i, 0]), float(velocities[i, 1])
-            pub.publish(odom)
+            pub.publish(self.odom_templates[i].render(sec=stamp.sec, nanosec=stamp.nanosec,
+                                                      x=float(positions[i, 0]), y=float(positions[i, 1]),
+                                                      vx=float(velocities[i, 0]), vy=float(velocities[i, 1])))
         self.poses_pub.publish(state.encode_points(positions, stamp))
         if self.params["marker_period"] > 0 and self.step % max(1, round(self.params["marker_period"] / self.dynamics.dt)) == 0:
             self._publish_markers()
