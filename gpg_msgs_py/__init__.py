@@ -1,1 +1,1 @@
-"""gpg_msgs_py: ROS 2 runtime part, see ARCHITECTURE.md (lands with the ROS runtime issue)."""
+"""gpg_msgs_py: the wire format of the runtime over common_interfaces types: features, state topics, names, QoS, CDR fast paths."""

@@ -1,1 +1,1 @@
-"""gpg_ros: ROS 2 runtime part, see ARCHITECTURE.md (lands with the ROS runtime issue)."""
+"""gpg_ros: the robot side of the ROS 2 runtime: robot_agent, agent_host, the bag recorder, gpg-swarm, gpg-analyze."""

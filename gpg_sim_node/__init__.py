@@ -1,1 +1,1 @@
-"""gpg_sim_node: ROS 2 runtime part, see ARCHITECTURE.md (lands with the ROS runtime issue)."""
+"""gpg_sim_node: the simulator node (steps gpg_core's world, publishes sensors and motion capture, takes cmd_vel)."""
