@@ -17,7 +17,7 @@ import yaml
 from rclpy.parameter import Parameter
 
 from gpg_core.policy_folder import PolicyError
-from gpg_ros import process
+from gpg_msgs_py import runtime
 from gpg_ros.robot_agent import RobotAgent
 
 
@@ -42,8 +42,8 @@ def main(argv=None) -> int:
     for item in args.param:
         name, _, value = item.partition("=")
         overrides.append(Parameter(name, value=yaml.safe_load(value)))
-    stop = process.init(ros_args)
-    executor = process.make_executor()
+    stop = runtime.init(ros_args)
+    executor = runtime.make_executor()
     nodes = []
     try:
         for robot in args.robots:
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
         print(f"agent_host: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    process.spin_until(executor, stop, nodes)
+    runtime.spin_until(executor, stop, nodes)
     return 0
 
 

@@ -8,7 +8,7 @@ file, with the standard message definitions of ROS 2 Jazzy, readable by
 epoch), as `ros2 bag record` writes them; the simulation time of a pose is in
 its header.
 
-`close()` finishes the bag (footer, metadata); process.spin_until calls it on
+`close()` finishes the bag (footer, metadata); runtime.spin_until calls it on
 SIGINT or SIGTERM, so a run stopped halfway still leaves a readable bag.
 """
 from __future__ import annotations

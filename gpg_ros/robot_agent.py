@@ -41,7 +41,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -52,8 +51,7 @@ from gpg_core.drive import Frame2D, body_from_world, unicycle_from_planar
 from gpg_core.observation import ObservationSpec
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
 from gpg_core.robot_controller import RobotController
-from gpg_ros import process
-from gpg_msgs_py import cdr
+from gpg_msgs_py import cdr, runtime
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 
@@ -355,17 +353,7 @@ class RobotAgent(Node):
 
 def main(argv=None) -> int:
     """Entry point of `ros2 run gpg_ros robot_agent` (ROS arguments after --ros-args)."""
-    stop = process.init(argv)
-    try:
-        node = RobotAgent()
-    except (PolicyError, ValueError) as error:
-        print(f"robot_agent: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = process.make_executor()
-    executor.add_node(node)
-    process.spin_until(executor, stop, [node])
-    return 0
+    return runtime.run_node("robot_agent", RobotAgent, (PolicyError, ValueError), argv)
 
 
 if __name__ == "__main__":

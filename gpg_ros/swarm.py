@@ -33,7 +33,7 @@ from gpg_core.evaluation import summary_table
 from gpg_core.policy_folder import load_policy
 from gpg_core.scenario import load_scenario
 from gpg_msgs_py import topics
-from gpg_ros import process
+from gpg_msgs_py import runtime
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.recorder import BagRecorder, run_topics
 
@@ -128,10 +128,10 @@ def main(argv=None) -> int:
     if bag.exists():
         raise FileExistsError(f"{bag}: the bag folder exists already; choose a new --bag or remove it")
     bag.parent.mkdir(parents=True, exist_ok=True)
-    stop = process.init([])
+    stop = runtime.init([])
     recorder = BagRecorder(bag, run_topics(scenario.num_robots, args.twist_stamped))
     listener = StatusListener()
-    executor = process.make_executor()
+    executor = runtime.make_executor()
     executor.add_node(recorder)
     executor.add_node(listener)
     children = [subprocess.Popen(command, env=os.environ.copy()) for command in child_commands(args, scenario.num_robots)]
@@ -157,7 +157,7 @@ def main(argv=None) -> int:
         for node in (recorder, listener):
             executor.remove_node(node)
             node.destroy_node()
-        process.rclpy.try_shutdown()
+        runtime.rclpy.try_shutdown()
     status = listener.status or {}
     if not status.get("done"):
         print(f"gpg-swarm: stopped before the run ended ({stop.signal_name or 'simulator gone'}); the bag "

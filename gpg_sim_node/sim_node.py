@@ -37,7 +37,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 import torch
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Twist, TwistStamped
@@ -53,8 +52,7 @@ from gpg_core.evaluation import RunMonitor
 from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.scenario import ScenarioError, load_scenario
 from gpg_core.world import World
-from gpg_msgs_py import cdr, state, topics
-from gpg_ros import process
+from gpg_msgs_py import cdr, runtime, state, topics
 
 
 PARAMETERS = {
@@ -293,17 +291,7 @@ class SimNode(Node):
 
 def main(argv=None) -> int:
     """Entry point of `ros2 run gpg_ros sim_node`."""
-    stop = process.init(argv)
-    try:
-        node = SimNode()
-    except (PolicyError, ScenarioError, ValueError) as error:
-        print(f"sim_node: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = process.make_executor()
-    executor.add_node(node)
-    process.spin_until(executor, stop, [node])
-    return 0
+    return runtime.run_node("sim_node", SimNode, (PolicyError, ScenarioError, ValueError), argv)
 
 
 if __name__ == "__main__":

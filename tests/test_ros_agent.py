@@ -1,6 +1,5 @@
 """robot_agent on its own over real DDS: real odometry with a unicycle robot, bad input, a missing policy."""
 import math
-import os
 import subprocess
 import sys
 import time

@@ -1,4 +1,7 @@
-"""Start-up and clean shutdown shared by every gpg_ros process.
+"""Start-up and clean shutdown shared by every runtime process (agents, simulator, launcher).
+
+It lives here, beside the topics and QoS every process shares, so that
+gpg_ros and gpg_sim_node both use it without depending on each other.
 
 rclpy's own SIGINT handler shuts the context down under a running executor,
 which then fails in the middle of a callback. Here SIGINT and SIGTERM only set
@@ -9,6 +12,7 @@ out (a bag) is closed by its `close()` before that.
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 
 import rclpy
@@ -66,3 +70,19 @@ def spin_until(executor: Executor, stop: StopFlag, nodes, period: float = 0.05) 
             executor.remove_node(node)
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def run_node(program: str, make_node, user_errors: tuple[type[Exception], ...], argv=None) -> int:
+    """main() of a one-node process: build the node (a user error is one line and exit 2), spin it
+    until SIGINT / SIGTERM, shut down cleanly, exit 0."""
+    stop = init(argv)
+    try:
+        node = make_node()
+    except user_errors as error:
+        print(f"{program}: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = make_executor()
+    executor.add_node(node)
+    spin_until(executor, stop, [node])
+    return 0
