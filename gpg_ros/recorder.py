@@ -35,8 +35,8 @@ def _type_name(msg_class) -> str:
     return f"{package}/msg/{msg_class.__name__}"
 
 
-def run_topics(num_robots: int, twist_stamped: bool) -> list[tuple[str, type, object]]:
-    """(topic, message class, QoS) of every topic of a gpg-swarm run."""
+def run_topics(num_robots: int, twist_stamped: bool, lockstep: bool) -> list[tuple[str, type, object]]:
+    """(topic, message class, QoS) of every topic of a gpg-swarm run (feature QoS as the agents publish it)."""
     shared = [
         (topics.CLOCK, Clock, topics.STATE),
         (topics.SWARM_POSES, PoseArray, topics.STATE),
@@ -52,7 +52,7 @@ def run_topics(num_robots: int, twist_stamped: bool) -> list[tuple[str, type, ob
         per_robot += [
             (topics.robot_topic(i, topics.ODOM), Odometry, topics.STATE),
             (topics.robot_topic(i, topics.CMD_VEL), cmd_type, topics.STATE),
-            (topics.features_topic(i), Float64MultiArray, topics.FEATURES_LOCKSTEP),
+            (topics.features_topic(i), Float64MultiArray, topics.FEATURES_LOCKSTEP if lockstep else topics.FEATURES_REALTIME),
             (topics.robot_topic(i, topics.DIAGNOSTICS), String, topics.STATE),
         ]
     return shared + per_robot
@@ -70,12 +70,19 @@ class BagRecorder(Node):
         self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.counts: dict[str, int] = {}
+        self.subscriptions_by_topic: dict[str, object] = {}
         self._open = True
         for topic, msg_class, qos in topic_list:
             connection = self.writer.add_connection(topic, _type_name(msg_class), typestore=typestore)
             self.counts[topic] = 0
-            self.create_subscription(msg_class, topic, lambda data, c=connection, t=topic: self._write(c, t, data),
-                                     qos, raw=True)
+            self.subscriptions_by_topic[topic] = self.create_subscription(
+                msg_class, topic, lambda data, c=connection, t=topic: self._write(c, t, data), qos, raw=True)
+
+    def hears_agents(self) -> bool:
+        """Every robot topic an agent publishes (cmd_vel, features, diagnostics) has a matched publisher."""
+        agent_topics = [t for t in self.subscriptions_by_topic
+                        if t.endswith((f"/{topics.CMD_VEL}", f"/{topics.FEATURES}", f"/{topics.DIAGNOSTICS}"))]
+        return all(self.subscriptions_by_topic[t].get_publisher_count() >= 1 for t in agent_topics)
 
     def _write(self, connection, topic: str, data: bytes) -> None:
         if self._open:

@@ -13,8 +13,12 @@ is plumbing.
 Steps are numbered by the stamp of the swarm poses, k = round(t / dt), so all
 robots that act on the same poses agree on k. In lockstep (`lockstep:=true`)
 a step starts when the poses and the robot's odometry of the same stamp have
-both arrived; in real time a timer at `control_rate` starts a step on the
-newest poses. A neighbour that has not been heard `hop_deadline` seconds
+both arrived; in real time each new poses message starts a step with the
+newest odometry (at most `control_rate` per second), a neighbour's vector of
+the next step stands in for one of this step, and the safety filter keeps
+an extra `safety_margin` (default v_max dt / 2) because a command acts on
+poses up to a step old (a full v_max dt would guarantee it, but robots then
+too fat to pass between two robots standing on goals 1 m apart). A neighbour that has not been heard `hop_deadline` seconds
 after a round began is left out of that round (its row of S is reweighted
 over those heard) and counted in the diagnostics; the node never blocks.
 
@@ -80,6 +84,8 @@ PARAMETERS = {
     "max_speed": (0.0, "m/s command limit; 0: the policy's v_max"),
     "max_angular_speed": (2.0, "rad/s command limit of the unicycle model"),
     "robot_radius": (0.0, "m the safety filter keeps between robot centres / 2; 0: the policy's"),
+    "safety_margin": (-1.0, "m added to robot_radius in the safety filter, for commands that act on poses a step "
+                            "old; -1: 0 in lockstep, v_max * dt / 2 in real time"),
     "shield": (True, "apply the decentralised safety filter"),
 }
 
@@ -121,7 +127,8 @@ class RobotAgent(Node):
         self.dt = policy.config.dynamics.dt
         self.v_max = p["max_speed"] if p["max_speed"] > 0 else policy.config.dynamics.v_max
         self.point_mass = policy.config.dynamics.kind == "double_integrator"
-        self.controller = RobotController(policy, robot_id, p["robot_radius"] or None)
+        margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
+        self.controller = RobotController(policy, robot_id, (p["robot_radius"] or policy.config.robot_radius) + margin)
         self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
 
@@ -134,6 +141,7 @@ class RobotAgent(Node):
         self.round_started = 0.0
         self.step_started = 0.0
         self.inbox: dict[tuple[int, int, int], dict[int, np.ndarray]] = {}
+        self.step_window = (0,) if p["lockstep"] else (0, 1)
         self.subscriptions_by_neighbour: dict[int, object] = {}
         self.stats = {"hops_late": 0, "rejected": 0, "received": 0}
         self.arrivals_by_step: dict[int, dict[int, int]] = {}  # step -> sender -> feature messages that arrived
@@ -150,9 +158,9 @@ class RobotAgent(Node):
         self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
         self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
         self.create_timer(max(0.005, p["hop_deadline"] / 5), self._check_deadline)
-        if not p["lockstep"]:
-            rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
-            self.create_timer(1.0 / rate, self._try_begin_step)
+        rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
+        self.min_period = 0.0 if p["lockstep"] else 0.9 / rate  # real time: at most control_rate steps per s
+        self.create_timer(1.0, self._try_begin_step)  # only warns while nothing has arrived
         self.get_logger().info(f"robot_{robot_id}: policy {policy_path}, {self.controller.rounds} exchange rounds "
                                f"per step, {'lockstep' if p['lockstep'] else 'real time'}")
 
@@ -196,7 +204,7 @@ class RobotAgent(Node):
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.odom = (stamp, position, yaw, velocity)
         if self.params["lockstep"]:
-            self._try_begin_step()
+            self._try_begin_step()  # in real time the newest odometry is used when poses arrive
 
     def _on_poses(self, data: bytes) -> None:
         """Swarm poses, decoded from their CDR bytes (every agent gets every pose, every step)."""
@@ -210,8 +218,7 @@ class RobotAgent(Node):
             self._warn("poses", f"ignoring swarm poses: entry {bad} is not finite")
             return
         self.poses = (int(round((sec + nanosec * 1e-9) / self.dt)), points)
-        if self.params["lockstep"]:
-            self._try_begin_step()
+        self._try_begin_step()
 
     # ----- the step -----
     def _try_begin_step(self) -> None:
@@ -222,7 +229,7 @@ class RobotAgent(Node):
                 self._warn("poses", f"waiting for swarm poses on {self.params['poses_topic']}")
             return
         step, points = self.poses
-        if step <= self.last_step:
+        if step <= self.last_step or time.monotonic() - self.step_started < self.min_period:
             return
         if self.odom is None:
             return
@@ -267,11 +274,20 @@ class RobotAgent(Node):
             self.feature_pub.publish(wire.encode(wire.FeatureMessage(
                 self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing())))
             self.round_started = time.monotonic()
-            heard = self.inbox.get((self.step, layer, hop), {})
+            heard = self._heard(layer, hop)
             if not all(j in heard for j in self.controller.neighbours):
                 return  # wait for messages or the deadline
             self._absorb(heard)
         self._finish_step()
+
+    def _heard(self, layer: int, hop: int) -> dict[int, np.ndarray]:
+        """Neighbours' vectors of this round: of this step; in real time, where missing, of the next
+        (a robot whose clock phase put it on the newer poses already)."""
+        heard = dict(self.inbox.get((self.step, layer, hop), {}))
+        for offset in self.step_window[1:]:
+            for j, vector in self.inbox.get((self.step + offset, layer, hop), {}).items():
+                heard.setdefault(j, vector)
+        return heard
 
     def _absorb(self, heard: dict[int, np.ndarray]) -> None:
         missed = self.controller.absorb(heard)
@@ -296,9 +312,9 @@ class RobotAgent(Node):
         arrivals = self.arrivals_by_step.setdefault(message.step, {})
         arrivals[message.sender] = arrivals.get(message.sender, 0) + 1
         self.inbox.setdefault((message.step, message.layer, message.hop), {})[message.sender] = message.vector
-        if self.step is not None and message.step == self.step and self.controller.exchanging:
+        if self.step is not None and message.step - self.step in self.step_window and self.controller.exchanging:
             layer, hop = self.controller.current_round
-            heard = self.inbox.get((self.step, layer, hop), {})
+            heard = self._heard(layer, hop)
             if (message.layer, message.hop) == (layer, hop) and all(j in heard for j in self.controller.neighbours):
                 self._absorb(heard)
                 self._start_round()
@@ -308,7 +324,7 @@ class RobotAgent(Node):
             return
         if time.monotonic() - self.round_started >= self.params["hop_deadline"]:
             layer, hop = self.controller.current_round
-            self._absorb(self.inbox.get((self.step, layer, hop), {}))
+            self._absorb(self._heard(layer, hop))
             self._start_round()
 
     def _finish_step(self) -> None:
@@ -325,8 +341,6 @@ class RobotAgent(Node):
             "latency_s": round(latency, 6)})))
         self.last_step = self.step
         self.step = None
-        if not self.params["lockstep"]:
-            return
         self._try_begin_step()
 
     def _publish_command(self, velocity: np.ndarray, step: int) -> None:

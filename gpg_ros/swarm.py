@@ -96,6 +96,15 @@ def child_commands(args, num_robots: int) -> list[list[str]]:
     return commands
 
 
+def wait_until_recorded(executor, recorder: BagRecorder, agents: list[subprocess.Popen], timeout: float = 120.0) -> None:
+    """Spin until the recorder hears a publisher on every agent topic (cmd_vel, features, diagnostics)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not recorder.hears_agents():
+        if any(agent.poll() is not None for agent in agents):
+            return  # an agent process failed; the run reports it
+        executor.spin_once(timeout_sec=0.05)
+
+
 def flush_recorder(executor, recorder: BagRecorder, listener: StatusListener, status: dict, timeout: float = 5.0) -> None:
     """Spin until the recorder has the final status and every step's poses (they travel on other
     subscriptions than the listener's, so they may still be on their way)."""
@@ -129,12 +138,15 @@ def main(argv=None) -> int:
         raise FileExistsError(f"{bag}: the bag folder exists already; choose a new --bag or remove it")
     bag.parent.mkdir(parents=True, exist_ok=True)
     stop = runtime.init([])
-    recorder = BagRecorder(bag, run_topics(scenario.num_robots, args.twist_stamped))
+    recorder = BagRecorder(bag, run_topics(scenario.num_robots, args.twist_stamped, args.lockstep))
     listener = StatusListener()
     executor = runtime.make_executor()
     executor.add_node(recorder)
     executor.add_node(listener)
-    children = [subprocess.Popen(command, env=os.environ.copy()) for command in child_commands(args, scenario.num_robots)]
+    simulator, *agents = child_commands(args, scenario.num_robots)
+    children = [subprocess.Popen(command, env=os.environ.copy()) for command in agents]
+    wait_until_recorded(executor, recorder, children)  # so the bag has the agents' topics from step 0
+    children.insert(0, subprocess.Popen(simulator, env=os.environ.copy()))
     started = time.monotonic()
     shown = 0.0
     try:

@@ -64,7 +64,7 @@ PARAMETERS = {
     "max_time": (60.0, "s of simulated time after which the run ends"),
     "hold_time": (2.0, "s every goal must stay covered to end the run early"),
     "marker_period": (0.5, "s of simulated time between RViz marker updates (0: never)"),
-    "wait_for_subscribers": (1, "lockstep: start once every robot's odom has this many subscribers "
+    "wait_for_subscribers": (1, "start once every robot's odom has this many subscribers "
                                 "(its agent, plus a recorder) and every cmd_vel a publisher"),
     "start_timeout": (60.0, "s of wall time to wait for them before starting anyway"),
 }
@@ -140,12 +140,10 @@ class SimNode(Node):
         self.obstacles_pub.publish(state.encode_obstacles(self.scenario.obstacles))
         self._publish_markers()
         self.create_timer(1.0, self._publish_progress)
+        self.created_at = time.monotonic()
+        self._start_timer = self.create_timer(0.05, self._first_step)
         if p["lockstep"]:
             self.create_timer(0.01, self._check_timeout)
-            self.created_at = time.monotonic()
-            self._start_timer = self.create_timer(0.05, self._first_step)
-        else:
-            self.create_timer(self.dynamics.dt, self._real_time_step)
         self.get_logger().info(f"{self.scenario.name}: {n} robots, {self.dynamics.kind}, dt {self.dynamics.dt} s, "
                                f"{'lockstep' if p['lockstep'] else 'real time'}")
 
@@ -238,6 +236,8 @@ class SimNode(Node):
         self._start_timer.cancel()
         self.wall_start = time.monotonic()
         self._publish_state()
+        if not self.params["lockstep"]:
+            self.create_timer(self.dynamics.dt, self._real_time_step)
 
     def _check_timeout(self) -> None:
         if self.done or self.wall_start is None:
@@ -251,10 +251,6 @@ class SimNode(Node):
 
     def _real_time_step(self) -> None:
         if self.done:
-            return
-        if self.wall_start is None:
-            self.wall_start = time.monotonic()
-            self._publish_state()
             return
         self.commands = dict(self.latest)
         self._advance()

@@ -125,3 +125,15 @@ def test_a_run_stopped_with_sigint_halfway_leaves_a_readable_bag(tmp_path, ros_d
     (mcap_file,) = bag.glob("*.mcap")
     with open(mcap_file, "rb") as handle:
         assert make_reader(handle).get_summary() is not None
+
+
+def test_real_time_run_covers_the_goals_without_collisions(tmp_path, ros_domain):
+    from gpg_ros.bag_analysis import read_bag
+
+    scenario = save_scenario(formation_scenario("ring", 10, "F1"), tmp_path / "ring10.json")
+    swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario), "--bag", str(tmp_path / "rt_bag"),
+                 "--max-time", "30", "--quiet", "--no-plots"])
+    assert swarm.returncode == 0, swarm.stderr[-2000:]
+    metrics = read_bag(tmp_path / "rt_bag").run.metrics
+    assert metrics["collisions"] == 0
+    assert metrics["final_coverage"] >= 0.9, metrics
