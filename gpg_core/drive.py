@@ -45,6 +45,14 @@ def body_from_world(velocity, yaw: float) -> np.ndarray:
     return rotation(-yaw) @ np.asarray(velocity, dtype=np.float64)
 
 
+def lookahead_point(position, yaw: float, body_velocity, omega: float, lookahead: float):
+    """Axle position (m), heading (rad), body velocity (m/s) and turn rate (rad/s) -> position (m)
+    and body-frame velocity (m/s) of the point `lookahead` m ahead, the point a unicycle steers."""
+    point = np.asarray(position, dtype=np.float64) + lookahead * np.array([math.cos(yaw), math.sin(yaw)])
+    vx, vy = body_velocity
+    return point, np.array([vx, vy + lookahead * omega])
+
+
 def unicycle_from_planar(velocity, yaw: float, lookahead: float, v_max: float, omega_max: float) -> tuple[float, float]:
     """Planar velocity (m/s) of the look-ahead point -> (v m/s, omega rad/s), clipped to the limits."""
     if lookahead <= 0:

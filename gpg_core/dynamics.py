@@ -58,6 +58,17 @@ def command_from_action(dynamics: Dynamics, action):
     return clip_norm(action * dynamics.control_limit, dynamics.control_limit)
 
 
+def velocity_from_command(dynamics: Dynamics, velocity, command):
+    """The velocity (m/s) a cmd_vel carries for a command: the command itself for the single
+    integrator; for the point mass the velocity wanted after the step, v + dt a."""
+    return command if dynamics.kind == "single_integrator" else velocity + dynamics.dt * command
+
+
+def command_from_velocity(dynamics: Dynamics, velocity, wanted):
+    """Inverse of velocity_from_command: cmd_vel's velocity (m/s) -> the command to integrate."""
+    return wanted if dynamics.kind == "single_integrator" else (wanted - velocity) / dynamics.dt
+
+
 def integrate(dynamics: Dynamics, positions, velocities, command):
     """One step of the dynamics; returns (positions', velocities'), numpy or torch."""
     if dynamics.kind == "single_integrator":

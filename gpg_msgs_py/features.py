@@ -64,7 +64,7 @@ def encode(message: FeatureMessage) -> Float64MultiArray:
 def decode(
     msg: Float64MultiArray,
     vector_sizes: "list[int] | tuple[int, ...]",
-    known_senders: set[int] | None = None,
+    known_senders: "set[int] | range | None" = None,
     current_step: int | None = None,
     max_steps_ahead: int = MAX_STEPS_AHEAD,
 ) -> FeatureMessage:

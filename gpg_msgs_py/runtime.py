@@ -63,13 +63,18 @@ def spin_until(executor: Executor, stop: StopFlag, nodes, period: float = 0.05) 
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=period)
     finally:
-        for node in nodes:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
-            executor.remove_node(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown(executor, nodes)
+
+
+def shutdown(executor: Executor, nodes) -> None:
+    """Close (a node's `close()`, if it has one: a bag), remove and destroy `nodes`; shut rclpy down."""
+    for node in nodes:
+        close = getattr(node, "close", None)
+        if close is not None:
+            close()
+        executor.remove_node(node)
+        node.destroy_node()
+    rclpy.try_shutdown()
 
 
 def run_node(program: str, make_node, user_errors: tuple[type[Exception], ...], argv=None) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseArray
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
@@ -19,6 +20,22 @@ WORLD_FRAME = "world"
 
 class StateRejected(ValueError):
     """A state message that must not be used; str() is the reason, one line."""
+
+
+def seconds_to_stamp(seconds: float) -> Time:
+    """Seconds (sim or wall time) -> builtin_interfaces/Time."""
+    sec = int(math.floor(seconds))
+    return Time(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+
+
+def stamp_to_seconds(stamp) -> float:
+    """A header stamp (anything with sec and nanosec) -> seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def step_of(stamp, dt: float) -> int:
+    """The control step k of a stamp t = k dt (dt in s)."""
+    return int(round(stamp_to_seconds(stamp) / dt))
 
 
 def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:

@@ -18,7 +18,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from gpg_core.evaluation import Run, RunMonitor
 from gpg_core.scenario import Scenario, scenario_from_mapping
-from gpg_msgs_py import topics
+from gpg_msgs_py import state, topics
 
 
 class BagError(ValueError):
@@ -57,8 +57,7 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
                 elif connection.topic == topics.STATUS:
                     status = json.loads(msg.data)
                 elif connection.topic == topics.SWARM_POSES:
-                    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                    poses[stamp] = np.array([[p.position.x, p.position.y] for p in msg.poses], dtype=np.float64)
+                    poses[state.stamp_to_seconds(msg.header.stamp)] = np.array([[p.position.x, p.position.y] for p in msg.poses], dtype=np.float64)
                 else:
                     diagnostic = json.loads(msg.data)
                     latencies.setdefault(int(diagnostic["robot"]), []).append(float(diagnostic["latency_s"]))

@@ -45,13 +45,15 @@ import sys
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 
-from gpg_core.drive import Frame2D, body_from_world, unicycle_from_planar
+from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_from_planar
+from gpg_core.dynamics import velocity_from_command
 from gpg_core.observation import ObservationSpec
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
 from gpg_core.robot_controller import RobotController
@@ -126,7 +128,7 @@ class RobotAgent(Node):
         self.robot_id = robot_id
         self.dt = policy.config.dynamics.dt
         self.v_max = p["max_speed"] if p["max_speed"] > 0 else policy.config.dynamics.v_max
-        self.point_mass = policy.config.dynamics.kind == "double_integrator"
+        self.dynamics = policy.config.dynamics
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.controller = RobotController(policy, robot_id, (p["robot_radius"] or policy.config.robot_radius) + margin)
         self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
@@ -134,8 +136,8 @@ class RobotAgent(Node):
 
         self.goals: np.ndarray | None = None
         self.obstacles = np.zeros((0, 3))
-        self.poses: tuple[int, np.ndarray] | None = None  # (step, [N, 2])
-        self.odom: tuple[float, np.ndarray, float, np.ndarray] | None = None  # (stamp s, position, yaw, velocity)
+        self.poses: tuple[int, np.ndarray, Time] | None = None  # (step, [N, 2], stamp)
+        self.odom: tuple[int, np.ndarray, float, np.ndarray] | None = None  # (step, position, yaw, velocity)
         self.step: int | None = None  # the step being computed
         self.last_step = -1
         self.round_started = 0.0
@@ -143,7 +145,7 @@ class RobotAgent(Node):
         self.inbox: dict[tuple[int, int, int], dict[int, np.ndarray]] = {}
         self.step_window = (0,) if p["lockstep"] else (0, 1)
         self.subscriptions_by_neighbour: dict[int, object] = {}
-        self.stats = {"hops_late": 0, "rejected": 0, "received": 0}
+        self.stats = {"hops_late": 0, "rejected": 0}
         self.arrivals_by_step: dict[int, dict[int, int]] = {}  # step -> sender -> feature messages that arrived
         self._last_log: dict[str, float] = {}
 
@@ -197,12 +199,10 @@ class RobotAgent(Node):
         position = self.odom_frame.point([pose.position.x, pose.position.y])
         body_velocity = [twist.linear.x, twist.linear.y]
         if self.params["drive_model"] == "unicycle":  # the robot is its look-ahead point
-            lookahead = self.params["lookahead"]
-            position = position + lookahead * np.array([math.cos(yaw), math.sin(yaw)])
-            body_velocity = [twist.linear.x, twist.linear.y + lookahead * twist.angular.z]
+            position, body_velocity = lookahead_point(position, yaw, body_velocity, twist.angular.z,
+                                                      self.params["lookahead"])
         velocity = body_from_world(body_velocity, -yaw)  # body -> world
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        self.odom = (stamp, position, yaw, velocity)
+        self.odom = (state.step_of(msg.header.stamp, self.dt), position, yaw, velocity)
         if self.params["lockstep"]:
             self._try_begin_step()  # in real time the newest odometry is used when poses arrive
 
@@ -217,7 +217,8 @@ class RobotAgent(Node):
             bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
             self._warn("poses", f"ignoring swarm poses: entry {bad} is not finite")
             return
-        self.poses = (int(round((sec + nanosec * 1e-9) / self.dt)), points)
+        stamp = Time(sec=sec, nanosec=nanosec)
+        self.poses = (state.step_of(stamp, self.dt), points, stamp)
         self._try_begin_step()
 
     # ----- the step -----
@@ -228,28 +229,29 @@ class RobotAgent(Node):
             if not self.params["lockstep"]:
                 self._warn("poses", f"waiting for swarm poses on {self.params['poses_topic']}")
             return
-        step, points = self.poses
+        step, points, stamp = self.poses
         if step <= self.last_step or time.monotonic() - self.step_started < self.min_period:
             return
         if self.odom is None:
             return
-        odom_stamp, position, yaw, velocity = self.odom
-        if self.params["lockstep"] and int(round(odom_stamp / self.dt)) != step:
+        odom_step, position, yaw, velocity = self.odom
+        if self.params["lockstep"] and odom_step != step:
             return  # wait for the odometry of the same step
         if self.robot_id >= len(points):
             self._warn("id", f"robot_{self.robot_id} is not in the swarm poses ({len(points)} robots): holding still")
-            self._publish_command(np.zeros(2), step)
+            self._publish_command(np.zeros(2), stamp)
             self.last_step = step
             return
         if self.goals is None or len(self.goals) == 0:
             self._warn("goals", "the goal list is empty or has not arrived: holding still")
-            self._publish_command(np.zeros(2), step)
+            self._publish_command(np.zeros(2), stamp)
             self.last_step = step
             return
         points = points.copy()
         points[self.robot_id] = position
         self.step_started = time.monotonic()
         self.step = step
+        self.stamp = stamp
         self.yaw = yaw
         self.velocity = velocity
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles)
@@ -297,18 +299,15 @@ class RobotAgent(Node):
 
     def _on_features(self, msg: Float64MultiArray) -> None:
         try:
-            message = wire.decode(msg, self.vector_sizes, current_step=self.step if self.step is not None else self.last_step)
+            message = wire.decode(msg, self.vector_sizes,
+                                  known_senders=range(len(self.poses[1])) if self.poses is not None else None,
+                                  current_step=self.step if self.step is not None else self.last_step)
         except wire.FeatureRejected as error:
             self.stats["rejected"] += 1
             self._warn(f"features: {error}", f"rejected a feature message: {error}")
             return
-        if self.poses is not None and message.sender >= len(self.poses[1]):
-            self.stats["rejected"] += 1
-            self._warn(f"unknown sender {message.sender}", f"rejected a feature message: unknown sender robot_{message.sender}")
-            return
         if message.step < (self.step if self.step is not None else self.last_step + 1):
             return  # an old round (transient-local history)
-        self.stats["received"] += 1
         arrivals = self.arrivals_by_step.setdefault(message.step, {})
         arrivals[message.sender] = arrivals.get(message.sender, 0) + 1
         self.inbox.setdefault((message.step, message.layer, message.hop), {})[message.sender] = message.vector
@@ -330,8 +329,7 @@ class RobotAgent(Node):
     def _finish_step(self) -> None:
         command = self.controller.finish_step(safe=self.params["shield"])
         arrivals = self.arrivals_by_step.pop(self.step, {})
-        velocity = self.velocity + self.dt * command if self.point_mass else command
-        self._publish_command(velocity, self.step)
+        self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
         latency = time.monotonic() - self.step_started
         self.diag_pub.publish(String(data=json.dumps({
             "robot": self.robot_id, "step": self.step, "neighbours": self.controller.neighbours,
@@ -343,7 +341,7 @@ class RobotAgent(Node):
         self.step = None
         self._try_begin_step()
 
-    def _publish_command(self, velocity: np.ndarray, step: int) -> None:
+    def _publish_command(self, velocity: np.ndarray, stamp: Time) -> None:
         """Planar world velocity (m/s) -> cmd_vel in the robot's drive model."""
         twist = Twist()
         yaw = getattr(self, "yaw", 0.0)
@@ -356,8 +354,7 @@ class RobotAgent(Node):
             twist.linear.x, twist.linear.y = float(body[0]), float(body[1])
         if self.cmd_type is TwistStamped:
             msg = TwistStamped()
-            msg.header.stamp.sec = int(step * self.dt)
-            msg.header.stamp.nanosec = int(round((step * self.dt - int(step * self.dt)) * 1e9))
+            msg.header.stamp = stamp  # the stamp of the poses the command answers
             msg.header.frame_id = f"{topics.robot_namespace(self.robot_id)}/base_link"
             msg.twist = twist
             self.cmd_pub.publish(msg)

@@ -32,8 +32,7 @@ from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import summary_table
 from gpg_core.policy_folder import load_policy
 from gpg_core.scenario import load_scenario
-from gpg_msgs_py import topics
-from gpg_msgs_py import runtime
+from gpg_msgs_py import runtime, topics
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.recorder import BagRecorder, run_topics
 
@@ -165,11 +164,7 @@ def main(argv=None) -> int:
                       f"{status['coverage']:.2f}, wall {time.monotonic() - started:.0f} s", file=sys.stderr, flush=True)
     finally:
         stop_children(children)
-        recorder.close()
-        for node in (recorder, listener):
-            executor.remove_node(node)
-            node.destroy_node()
-        runtime.rclpy.try_shutdown()
+        runtime.shutdown(executor, [recorder, listener])
     status = listener.status or {}
     if not status.get("done"):
         print(f"gpg-swarm: stopped before the run ended ({stop.signal_name or 'simulator gone'}); the bag "

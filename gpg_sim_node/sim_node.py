@@ -38,7 +38,6 @@ import time
 
 import numpy as np
 import torch
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -47,7 +46,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from gpg_core.dynamics import clip_norm
+from gpg_core.dynamics import clip_norm, command_from_velocity
 from gpg_core.evaluation import RunMonitor
 from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.scenario import ScenarioError, load_scenario
@@ -68,11 +67,6 @@ PARAMETERS = {
                                 "(its agent, plus a recorder) and every cmd_vel a publisher"),
     "start_timeout": (60.0, "s of wall time to wait for them before starting anyway"),
 }
-
-
-def stamp_of(seconds: float) -> Time:
-    sec = int(math.floor(seconds))
-    return Time(sec=sec, nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
 
 
 ODOM_SENTINELS = {"sec": (1234567891, "<i"), "nanosec": (987654321, "<I"), "x": (111.125, "<d"),
@@ -150,7 +144,7 @@ class SimNode(Node):
     # ----- publishing -----
     def _publish_state(self) -> None:
         t = self.step * self.dynamics.dt
-        stamp = stamp_of(t)
+        stamp = state.seconds_to_stamp(t)
         self.clock_pub.publish(Clock(clock=stamp))
         positions = self.world.positions.numpy()[0]
         velocities = self.world.velocities.numpy()[0]
@@ -214,8 +208,7 @@ class SimNode(Node):
         if not self.params["lockstep"] or self.done:
             return
         if isinstance(msg, TwistStamped):
-            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            if int(round(stamp / self.dynamics.dt)) != self.step:
+            if state.step_of(msg.header.stamp, self.dynamics.dt) != self.step:
                 return  # a command for another step
         self.commands[robot] = velocity
         if len(self.commands) == self.scenario.num_robots:
@@ -262,11 +255,9 @@ class SimNode(Node):
         for robot, velocity in self.commands.items():
             wanted[robot] = velocity
         missing = [i for i in range(self.scenario.num_robots) if i not in self.commands]
-        if self.dynamics.kind == "double_integrator":
-            command = (wanted - velocities) / self.dynamics.dt
+        command = command_from_velocity(self.dynamics, velocities, wanted)
+        if self.dynamics.kind == "double_integrator":  # a robot that sent nothing brakes
             command[missing] = -clip_norm(velocities[missing] / self.dynamics.dt, self.dynamics.a_max)
-        else:
-            command = wanted
         self.commands = {}
         self.world.step(torch.from_numpy(command[None]))
         self.step += 1
