@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gpg_core.braking import velocities_from_positions
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy
@@ -45,6 +46,7 @@ class RobotController:
         self.neighbours: list[int] = []
         self._pass: LocalFilterPass | None = None
         self._state = None
+        self._previous_poses: tuple[float | None, np.ndarray] | None = None
 
     @property
     def rounds(self) -> int:
@@ -52,7 +54,7 @@ class RobotController:
         return self.policy.weights.exchange_rounds
 
     def begin_step(self, positions: np.ndarray, velocity: np.ndarray, goals: np.ndarray,
-                   obstacles: np.ndarray | None = None) -> list[int]:
+                   obstacles: np.ndarray | None = None, stamp: float | None = None) -> list[int]:
         """Start a control step; returns the neighbour ids N(n) whose vectors this robot needs.
 
         Args:
@@ -60,9 +62,12 @@ class RobotController:
             velocity: [2] own velocity, m/s.
             goals: [G, 2] goal list, m.
             obstacles: [M, 3] disks (x, y, r), m, or None.
+            stamp: time of `positions`, s. The point mass's safety filter needs the
+                other robots' velocities: they are the differences of consecutive
+                poses (zero until two have been seen).
         """
         positions = np.asarray(positions, dtype=np.float64)[None]
-        velocities = np.zeros_like(positions)
+        velocities = self._sensed_velocities(positions, stamp)
         velocities[0, self.robot_id] = velocity
         goals = np.asarray(goals, dtype=np.float64)[None]
         obstacles = np.zeros((1, 0, 3)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(1, -1, 3)
@@ -74,6 +79,16 @@ class RobotController:
         self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
         self._state = (positions, velocities, obstacles)
         return list(self.neighbours)
+
+    def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
+        """[1, N, 2] velocities of the other robots from the last two poses, m/s."""
+        previous, self._previous_poses = self._previous_poses, (stamp, positions)
+        if previous is None or stamp is None or previous[0] is None or previous[1].shape != positions.shape:
+            return np.zeros_like(positions)
+        interval = stamp - previous[0]
+        if interval <= 0:
+            return np.zeros_like(positions)
+        return velocities_from_positions(previous[1], positions, interval)
 
     @property
     def exchanging(self) -> bool:

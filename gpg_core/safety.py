@@ -29,8 +29,12 @@ slide along it instead of stopping, all turning the same way.
 
 For the point mass the desired acceleration a becomes the desired next
 velocity v + dt a, which is shielded with the closing speed also bounded by
-`braking_speed` so that both robots can still brake in time; the shielded
-velocity is turned back into an acceleration.
+`braking_speed` so that both robots can still brake in time. Those half-planes
+only steer: what makes the point mass exact is the last stage,
+`gpg_core.braking.keep_braking_segments_apart`, which moves the velocity
+towards full braking until every robot's braking segment stays 2 r from every
+other's (it needs the sensed robots' velocities). The velocity is then turned
+back into an acceleration.
 """
 from __future__ import annotations
 
@@ -38,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gpg_core.braking import keep_braking_segments_apart
 from gpg_core.dynamics import Dynamics, clip_norm
 from gpg_core.neighbors import gather_rows, nearest_within
 
@@ -205,7 +210,11 @@ def shield(
     safe = project_velocity(desired, normals, bounds, valid, dynamics.v_max, spec.iterations, reach)
     if spec.detour_angle:
         safe = _break_deadlocks(spec, dynamics, desired, safe, normals, bounds, valid, reach)
-    return safe if not point_mass else (safe - own_velocity) / dynamics.dt
+    if not point_mass:
+        return safe
+    # The half-planes above steer; the braking segments make it exact (see gpg_core.braking).
+    safe = keep_braking_segments_apart(dynamics, spec.robot_radius, positions, velocities, safe, rows, obstacles)
+    return (safe - own_velocity) / dynamics.dt
 
 
 def _break_deadlocks(spec: SafetySpec, dynamics: Dynamics, desired, safe, normals, bounds, valid, reach):

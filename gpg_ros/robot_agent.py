@@ -254,7 +254,8 @@ class RobotAgent(Node):
         self.stamp = stamp
         self.yaw = yaw
         self.velocity = velocity
-        neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles)
+        neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
+                                                stamp=state.stamp_to_seconds(stamp))
         self._follow(neighbours)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}

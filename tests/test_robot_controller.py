@@ -15,10 +15,11 @@ def distributed_rollout(policy, scenario, steps):
     world = World(policy.config.dynamics, robot_radius=scenario.robot_radius, goal_radius=scenario.goal_radius)
     world.reset(scenarios=[scenario])
     trajectory = [scenario.starts.copy()]
-    for _ in range(steps):
+    dt = policy.config.dynamics.dt
+    for step in range(steps):
         positions, velocities = world.positions.numpy()[0], world.velocities.numpy()[0]
-        for n, robot in enumerate(robots):
-            robot.begin_step(positions, velocities[n], scenario.goals, scenario.obstacles)
+        for n, robot in enumerate(robots):  # each sees its own velocity; the others' come from the poses
+            robot.begin_step(positions, velocities[n], scenario.goals, scenario.obstacles, stamp=step * dt)
         while robots[0].exchanging:
             sent = {n: robot.outgoing() for n, robot in enumerate(robots)}
             for robot in robots:

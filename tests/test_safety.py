@@ -1,7 +1,8 @@
 """The shield never lets a pair closer than 2 radii, nor a robot into an obstacle."""
 import numpy as np
 
-from gpg_core.dynamics import Dynamics, integrate
+from gpg_core.braking import closest_points, stopping_distance
+from gpg_core.dynamics import Dynamics, clip_norm, integrate
 from gpg_core.metrics import min_separation
 from gpg_core.safety import SafetySpec, shield
 
@@ -102,3 +103,60 @@ def test_head_on_robots_pass_each_other_instead_of_freezing():
         command = shield(SafetySpec(detour_angle=0.0), dynamics, frozen, (goals - frozen) * 5)
         frozen, _ = integrate(dynamics, frozen, np.zeros_like(frozen), command)
     assert np.linalg.norm(frozen - goals, axis=-1).max() > 1.0  # without the detour they deadlock
+
+
+def crossing_flows(rng, robots_per_flow: int = 12):
+    """[1, 3 n, 2] starts and goals of three columns crossing at the origin: one heading right,
+    one heading up, one heading left, lanes 0.22-0.4 m apart."""
+    n = robots_per_flow
+    lane = (np.arange(n) - (n - 1) / 2) * rng.uniform(0.22, 0.4)
+    right = np.stack([-4 - rng.uniform(0, 0.5, n), lane], -1)
+    up = np.stack([lane + rng.uniform(-0.05, 0.05, n), -4 - rng.uniform(0, 0.5, n)], -1)
+    left = np.stack([4 + rng.uniform(0, 0.5, n), lane + 0.1], -1)
+    starts = np.concatenate([right, up, left])[None]
+    goals = np.concatenate([right * [-1, 1], up * [1, -1], left * [-1, 1]])[None]
+    return starts, goals
+
+
+def test_point_mass_crossing_flows_at_full_speed_stay_apart():
+    """Three flows meet at up to v_max with noisy PD commands. The velocity half-planes alone let
+    pairs to 0.166 m here (seed 14); the braking segments (gpg_core.braking) keep 2 r."""
+    dynamics = Dynamics(kind="double_integrator", dt=0.1, v_max=1.0, a_max=2.0)
+    spec = SafetySpec(robot_radius=0.1)
+    worst = np.inf
+    for seed in range(12, 18):
+        rng = np.random.default_rng(seed)
+        positions, goals = crossing_flows(rng)
+        velocities = np.zeros_like(positions)
+        for _ in range(120):
+            desired = (goals - positions) * 3 - velocities + rng.normal(size=positions.shape)
+            command = shield(spec, dynamics, positions, desired, None, velocities)
+            assert np.linalg.norm(command, axis=-1).max() <= dynamics.a_max + 1e-9
+            positions, velocities = integrate(dynamics, positions, velocities, command)
+            worst = min(worst, min_separation(positions[0]))
+    assert worst >= 2 * spec.robot_radius, worst
+
+
+def test_braking_segments_closest_points_match_a_dense_search():
+    rng = np.random.default_rng(4)
+    a0, a1, b0, b1 = (rng.normal(size=(200, 2)) for _ in range(4))
+    a1[:50] = a0[:50]  # points
+    b1[25:75] = b0[25:75]
+    b1[75:100] = b0[75:100] + (a1[75:100] - a0[75:100]) * 0.5  # parallel
+    near_a, near_b = closest_points(a0, a1, b0, b1)
+    exact = np.linalg.norm(near_a - near_b, axis=-1)
+    share = np.linspace(0, 1, 301)[None, :, None]
+    dense_a, dense_b = a0[:, None] + (a1 - a0)[:, None] * share, b0[:, None] + (b1 - b0)[:, None] * share
+    dense = np.linalg.norm(dense_a[:, :, None] - dense_b[:, None], axis=-1).min(axis=(1, 2))
+    assert np.all(exact <= dense + 1e-12)
+    assert np.all(dense - exact < 0.03)  # the grid's resolution on segments of a few m
+
+
+def test_stopping_distance_is_the_sum_of_braking_steps():
+    dynamics = Dynamics(kind="double_integrator", dt=0.1, v_max=1.0, a_max=2.0)
+    for speed in (0.0, 0.15, 0.2, 0.55, 1.0):
+        p, v = np.zeros((1, 1, 2)), np.array([[[speed, 0.0]]])
+        for _ in range(20):
+            p, v = integrate(dynamics, p, v, -clip_norm(v / dynamics.dt, dynamics.a_max))
+        travelled = p[0, 0, 0]
+        assert abs(travelled - stopping_distance(speed, dynamics.a_max, dynamics.dt)) < 1e-12
