@@ -32,9 +32,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from gpg_core.detour import bend_around_obstacles
 from gpg_core.neighbors import gather_rows, nearest_within
 
 GOAL_SELECTIONS = ("unclaimed", "nearest")
+DETOUR_DISKS = 8  # sensed disks the goal detour takes into account
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,9 @@ class ObservationSpec:
             this much nearer than it is (hysteresis: moving 0.1 m must not
             hand the target to a neighbour and back).
         goal_selection: "unclaimed" (default) or "nearest" (paper).
+        detour_clearance: when > 0, goal vectors blocked by sensed obstacle disks
+            are bent around them (gpg_core.detour), disks inflated by this much
+            (m, robot radius + margin); 0: the goals' own vectors (paper).
         include_velocity: append own velocity / v_max (point-mass dynamics).
         v_max: speed normalising the velocity feature, m/s.
     """
@@ -68,6 +73,7 @@ class ObservationSpec:
     hold_radius: float = 0.2
     target_bonus: float = 0.5
     goal_selection: str = "unclaimed"
+    detour_clearance: float = 0.0
     include_velocity: bool = False
     v_max: float = 1.0
 
@@ -147,7 +153,8 @@ def observe(
     claimers = min(spec.claim_robots, num_robots - 1) if spec.goal_selection == "unclaimed" else 0
     sensed_count = max(spec.n_robots, claimers)  # no padding beyond the robots that exist
     sensed = nearest_within(own, positions, sensed_count, spec.sense_radius, exclude=rows)
-    parts.append(_goal_features(spec, own, positions, goals, sensed, memory))
+    disks = _sensed_disks(spec, own, obstacles, DETOUR_DISKS) if spec.detour_clearance > 0 else None
+    parts.append(_goal_features(spec, own, positions, goals, sensed, memory, disks))
 
     robot_rel = gather_rows(positions, sensed.index[..., : spec.n_robots]) - own[:, :, None]
     parts.append(_with_presence(saturate(robot_rel, scale), sensed.valid[..., : spec.n_robots]))
@@ -182,10 +189,10 @@ def empty_goal_memory(spec: ObservationSpec, batch: int, robots: int) -> GoalMem
                       np.full((batch, robots), -1, dtype=np.int64))
 
 
-def _goal_features(spec, own, positions, goals, sensed, memory):
+def _goal_features(spec, own, positions, goals, sensed, memory, disks):
     if spec.goal_selection == "nearest":
         chosen = nearest_within(own, goals, spec.n_goals)
-        rel = gather_rows(goals, chosen.index) - own[:, :, None]
+        rel = _around(spec, gather_rows(goals, chosen.index) - own[:, :, None], disks)
         return _with_presence(saturate(rel, spec.feature_scale), chosen.valid)
     remembered = 0 if memory is None else memory.held.shape[-1]
     wanted = min(spec.n_goals + spec.claim_robots + remembered, goals.shape[1])
@@ -211,8 +218,15 @@ def _goal_features(spec, own, positions, goals, sensed, memory):
     if memory is not None:
         first = np.take_along_axis(candidates.index, order[..., :1], -1)[..., 0]
         memory.target[...] = np.where(np.take_along_axis(free, order[..., :1], -1)[..., 0], first, -1)
-    rel = np.take_along_axis(goal_xy, order[..., None], axis=2) - own[:, :, None]
+    rel = _around(spec, np.take_along_axis(goal_xy, order[..., None], axis=2) - own[:, :, None], disks)
     return _with_presence(saturate(rel, spec.feature_scale), np.take_along_axis(free, order, axis=-1))
+
+
+def _around(spec, relative_goals, disks):
+    """Goal vectors bent around the sensed disks when the spec asks for it."""
+    if disks is None:
+        return relative_goals
+    return bend_around_obstacles(relative_goals, disks[0], disks[1], spec.detour_clearance)
 
 
 def known_radius(spec: ObservationSpec, sensed) -> np.ndarray:
@@ -253,16 +267,27 @@ def _remember_held_goals(spec, own, goals, memory, candidates, seen, held, in_me
     memory[...] = np.take_along_axis(merged, order, axis=-1)
 
 
+def _sensed_disks(spec, own, obstacles, count: int):
+    """The `count` nearest disks whose surface lies within `sense_radius`: ([B, Q, count, 3]
+    (x, y, rho) relative to each robot, m; [B, Q, count] presence)."""
+    batch, robots = own.shape[:2]
+    if obstacles is None or obstacles.shape[1] == 0:
+        return np.zeros((batch, robots, 0, 3)), np.zeros((batch, robots, 0), dtype=bool)
+    reach = spec.sense_radius + float(obstacles[..., 2].max())
+    near = nearest_within(own, obstacles[..., :2], count, reach)
+    disk = gather_rows(obstacles, near.index).copy()  # B x Q x n x 3
+    disk[..., :2] -= own[:, :, None]
+    seen = near.valid & (np.linalg.norm(disk[..., :2], axis=-1) - disk[..., 2] <= spec.sense_radius)
+    return disk, seen
+
+
 def _obstacle_features(spec, own, obstacles, batch):
     if obstacles is None or obstacles.shape[1] == 0:
         return np.zeros((batch, own.shape[1], spec.n_obstacles, 3))
-    reach = spec.sense_radius + float(obstacles[..., 2].max())
-    near = nearest_within(own, obstacles[..., :2], spec.n_obstacles, reach)
-    disk = gather_rows(obstacles, near.index)  # B x Q x n x 3
-    centre_rel = disk[..., :2] - own[:, :, None]
+    disk, seen = _sensed_disks(spec, own, obstacles, spec.n_obstacles)
+    centre_rel = disk[..., :2]
     centre_dist = np.linalg.norm(centre_rel, axis=-1, keepdims=True)
     surface_rel = centre_rel * (1 - disk[..., 2:] / np.maximum(centre_dist, 1e-9))
-    seen = near.valid & (centre_dist[..., 0] - disk[..., 2] <= spec.sense_radius)
     return _with_presence(saturate(surface_rel, spec.feature_scale), seen)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gpg_core.docking import dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
 from gpg_core.graph_filter import FilterWeights, policy_mean
@@ -37,6 +38,8 @@ class ControllerConfig:
         graph_k: neighbours per robot in the communication graph.
         comm_radius: robots farther apart are never linked, m.
         robot_radius: robot radius the policy and its safety filter assume, m.
+        dock_radius: within this distance of its target a robot takes the final
+            approach of gpg_core.docking instead of the policy's action, m (0: off).
     """
 
     dynamics: Dynamics = field(default_factory=Dynamics)
@@ -44,6 +47,7 @@ class ControllerConfig:
     graph_k: int = 3
     comm_radius: float = 3.0
     robot_radius: float = 0.1
+    dock_radius: float = 0.0
 
     def to_dict(self) -> dict:
         return {
@@ -55,6 +59,7 @@ class ControllerConfig:
             "graph_k": self.graph_k,
             "comm_radius": self.comm_radius,
             "robot_radius": self.robot_radius,
+            "dock_radius": self.dock_radius,
         }
 
     @classmethod
@@ -65,12 +70,17 @@ class ControllerConfig:
             graph_k=int(data["graph_k"]),
             comm_radius=float(data["comm_radius"]),
             robot_radius=float(data.get("robot_radius", 0.1)),
+            dock_radius=float(data.get("dock_radius", 0.0)),
         )
 
     def observe(self, positions, velocities, goals, obstacles, rows=None, memory=None) -> tuple[np.ndarray, GraphShift]:
         """Observation [B, Q, F] and graph rows of robots `rows` (default all); `memory` see observation.observe."""
         observation = observe(self.observation, positions, goals, obstacles, velocities, rows, memory)
         return observation, graph_shift(positions, self.graph_k, self.comm_radius, rows)
+
+    def final_approach(self, observation, action) -> np.ndarray:
+        """The policy's action [B, Q, 2] with gpg_core.docking's final approach where it applies."""
+        return dock(self.dynamics, self.observation, self.dock_radius, observation, action)
 
     def command(self, action, positions, velocities, obstacles, rows=None, safe: bool = True,
                 robot_radius: float | None = None) -> np.ndarray:
@@ -102,7 +112,7 @@ class Policy:
         row on its own (see graph_filter.LocalFilterPass).
         """
         observation, shift = self.config.observe(positions, velocities, goals, obstacles, memory=memory)
-        return policy_mean(self.weights, shift, observation)
+        return self.config.final_approach(observation, policy_mean(self.weights, shift, observation))
 
     def save(self, folder: str | Path) -> Path:
         folder = Path(folder)

@@ -46,6 +46,7 @@ class RobotController:
         self.neighbours: list[int] = []
         self._pass: LocalFilterPass | None = None
         self._state = None
+        self._observation = None
         self._previous_poses: tuple[float | None, np.ndarray] | None = None
 
     @property
@@ -77,6 +78,7 @@ class RobotController:
         self.neighbours = [int(j) for j in shift.index[0, 0][valid]]
         weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
         self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
+        self._observation = observation
         self._state = (positions, velocities, obstacles)
         return list(self.neighbours)
 
@@ -112,7 +114,7 @@ class RobotController:
 
     def finish_step(self, safe: bool = True) -> np.ndarray:
         """The command [2] of this step (m/s or m/s^2, see module docstring)."""
-        action = self._pass.mean_action()[None, None]
+        action = self.config.final_approach(self._observation, self._pass.mean_action()[None, None])
         positions, velocities, obstacles = self._state
         command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
                                       safe=safe, robot_radius=self.robot_radius)

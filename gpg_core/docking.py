@@ -1,0 +1,39 @@
+"""Final approach (beyond the paper): the last few centimetres to the target goal.
+
+A learned policy's mean action need not vanish exactly on the goal: a policy can
+settle 0.1-0.15 m off it, just outside a goal radius of 0.1 m, for good. Within
+`dock_radius` of its target (the first goal of its observation, shown free and,
+within the saturation distance s, as its exact relative vector r = s x[0:2]),
+a robot replaces the policy's action by a straight approach:
+
+    single integrator: velocity r / dt (arrives next step, within v_max),
+    point mass:        next velocity r / DOCK_TIME, i.e. a = (r / DOCK_TIME - v) / dt,
+
+both in units of the control limit like any action, and still through the
+safety filter. Goals are at least 0.4 m apart, so a dock radius below 0.2 m
+never pulls a robot towards a goal next to its own.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from gpg_core.dynamics import Dynamics
+from gpg_core.observation import ObservationSpec
+
+DOCK_TIME = 0.5  # s: the point mass closes the remaining gap by dt / DOCK_TIME per step
+
+
+def dock(dynamics: Dynamics, spec: ObservationSpec, dock_radius: float, observation: np.ndarray, action: np.ndarray):
+    """Actions [..., 2] with the final approach applied where the target is within `dock_radius` (m)."""
+    if dock_radius <= 0:
+        return action
+    target = observation[..., 0:2] * spec.feature_scale  # exact within the saturation distance
+    docking = (observation[..., 2] > 0) & (np.linalg.norm(target, axis=-1) < min(dock_radius, spec.feature_scale))
+    if not docking.any():
+        return action
+    if dynamics.kind == "single_integrator":
+        approach = target / (dynamics.dt * dynamics.v_max)
+    else:
+        velocity = observation[..., -2:] * spec.v_max  # the point mass observes its own velocity last
+        approach = (target / DOCK_TIME - velocity) / (dynamics.dt * dynamics.a_max)
+    return np.where(docking[..., None], approach, action)
