@@ -76,11 +76,10 @@ def bend_around_obstacles(relative_goals, disks, present, clearance: float):
     members = np.take_along_axis(cluster, first[..., None].clip(0), axis=-2) & present[..., None, :]
     low = np.where(members, offset - half[..., None, :], np.inf).min(-1)
     high = np.where(members, offset + half[..., None, :], -np.inf).max(-1)
-    surrounded = high - low >= 2 * np.pi - 2 * EDGE_ANGLE
-    turn = np.where(-low <= high, low - EDGE_ANGLE, high + EDGE_ANGLE)
+    bend = blocked & ~(high - low >= 2 * np.pi - 2 * EDGE_ANGLE)  # a cluster all around: nothing to gain
+    turn = np.where(bend, np.where(-low <= high, low - EDGE_ANGLE, high + EDGE_ANGLE), 0.0)
     reach = np.where(members, tangent[..., None, :], np.inf).min(-1)
     length = np.minimum(goal_distance, np.maximum(reach, clearance))
     heading = goal_bearing + turn
     waypoint = np.stack([np.cos(heading), np.sin(heading)], -1) * length[..., None]
-    bend = blocked & ~surrounded
     return np.where(bend[..., None], waypoint, relative_goals)
