@@ -32,7 +32,7 @@ from gpg_core.dynamics import Dynamics, clip_norm
 from gpg_core.neighbors import gather_rows, nearest_within
 
 MARGIN = 1e-6  # m kept in hand against rounding
-SEARCH_STEPS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.1, 0.0)  # shares of the way from braking to the proposal
+BISECTIONS = 24  # halvings of the way from braking to the proposal
 MAX_NEIGHBOURS = 48  # robots checked per robot: more than fit within braking_reach in any real crowd
 
 
@@ -118,23 +118,34 @@ def keep_braking_segments_apart(dynamics: Dynamics, robot_radius: float, positio
             (within v_max and one step of a_max of their current velocity).
         obstacles: [B, M, 3] disks (x, y, r), m, or None.
     Returns:
-        [B, Q, 2]: v_b + l (proposal - v_b) for the largest l of SEARCH_STEPS whose
-        next braking segment lies in every half-plane, where v_b is full braking
-        (l = 0 always qualifies while the invariant holds).
+        [B, Q, 2]: the proposal where its next braking segment lies in every
+        half-plane, otherwise v_b + l (proposal - v_b) with l found by bisection
+        (BISECTIONS halvings, l = 0 being full braking v_b, which qualifies
+        while the invariant holds). Bisection rather than a few fixed shares:
+        the output then moves by ~2^-BISECTIONS when the input moves by a
+        rounding error, so a per-robot evaluation stays equal to a batched one.
     """
     rows = np.arange(positions.shape[1]) if rows is None else np.asarray(rows, dtype=np.int64)
     own, own_velocity = positions[:, rows], velocities[:, rows]
     normals, bounds, valid = _halfplanes(dynamics, robot_radius, positions, velocities, rows, obstacles)
     braking = own_velocity - clip_norm(own_velocity, dynamics.a_max * dynamics.dt)
-    shares = np.asarray(SEARCH_STEPS)[:, None, None, None]
-    candidates = braking[None] + shares * (next_velocity - braking)[None]  # L x B x Q x 2
-    start = own[None] + dynamics.dt * candidates
-    end = braking_segment_ends(start, candidates, dynamics)
-    inside = [np.einsum("bqcd,lbqd->lbqc", normals, point) >= bounds[None] for point in (start, end)]
-    safe = ((inside[0] & inside[1]) | ~valid[None]).all(axis=-1)  # L x B x Q
-    safe[-1] = True  # braking: the invariant's guarantee (also the only way out once it is broken)
-    first = np.argmax(safe, axis=0)  # the largest share that is safe
-    return np.take_along_axis(candidates, first[None, ..., None], axis=0)[0]
+
+    def safe(share):  # [B, Q] bool: the velocity at `share` [B, Q] of the way keeps every half-plane
+        candidate = braking + share[..., None] * (next_velocity - braking)
+        start = own + dynamics.dt * candidate
+        end = braking_segment_ends(start, candidate, dynamics)
+        inside = [np.einsum("bqcd,bqd->bqc", normals, point) >= bounds for point in (start, end)]
+        return ((inside[0] & inside[1]) | ~valid).all(axis=-1)
+
+    low, high = np.zeros(own.shape[:2]), np.ones(own.shape[:2])
+    done = safe(high)
+    low = np.where(done, high, low)
+    if not done.all():
+        for _ in range(BISECTIONS):
+            middle = (low + high) / 2
+            ok = safe(middle)
+            low, high = np.where(ok, middle, low), np.where(ok, high, middle)
+    return braking + low[..., None] * (next_velocity - braking)
 
 
 def velocities_from_positions(previous, current, interval: float):

@@ -13,8 +13,10 @@ the observation, robot n (at p) bends each one around what it senses:
 3. a goal at distance d_g is blocked when its bearing lies in the interval of
    a disk that starts before the goal, |c - p| - R < d_g; the union of the
    intervals of that disk's cluster is then one interval [theta_g + L, theta_g + H];
-4. the goal vector is replaced by a waypoint on the nearer edge of that
-   interval (turned by L - `edge_angle` or H + `edge_angle`), at the tangent
+4. the goal vector is replaced by a waypoint beyond the nearer edge of that
+   interval, turned by L - min(EDGE_ANGLE, -L) or H + min(EDGE_ANGLE, H) (the
+   bend grows from zero as a goal's bearing enters the interval, so a rounding
+   difference never makes a different run), at the tangent
    distance sqrt(|c - p|^2 - R^2) of the cluster's disks; a cluster that
    surrounds the robot leaves the goal as it is.
 
@@ -77,7 +79,10 @@ def bend_around_obstacles(relative_goals, disks, present, clearance: float):
     low = np.where(members, offset - half[..., None, :], np.inf).min(-1)
     high = np.where(members, offset + half[..., None, :], -np.inf).max(-1)
     bend = blocked & ~(high - low >= 2 * np.pi - 2 * EDGE_ANGLE)  # a cluster all around: nothing to gain
-    turn = np.where(bend, np.where(-low <= high, low - EDGE_ANGLE, high + EDGE_ANGLE), 0.0)
+    # Beyond the nearer edge by EDGE_ANGLE, or by as much as the goal lies inside the interval
+    # when that is less: the bend then grows from zero as the goal's bearing enters it.
+    turn = np.where(-low <= high, low - np.minimum(EDGE_ANGLE, -low), high + np.minimum(EDGE_ANGLE, high))
+    turn = np.where(bend, turn, 0.0)
     reach = np.where(members, tangent[..., None, :], np.inf).min(-1)
     length = np.minimum(goal_distance, np.maximum(reach, clearance))
     heading = goal_bearing + turn

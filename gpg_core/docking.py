@@ -10,7 +10,9 @@ a robot replaces the policy's action by a straight approach:
     point mass:        next velocity r / DOCK_TIME, i.e. a = (r / DOCK_TIME - v) / dt,
 
 both in units of the control limit like any action, and still through the
-safety filter. Goals are at least 0.4 m apart, so a dock radius below 0.2 m
+safety filter. Between dock_radius / 2 and dock_radius the two actions are
+blended linearly, so the command has no jump where docking starts (a jump
+would turn a rounding difference between two evaluations into a different run). Goals are at least 0.4 m apart, so a dock radius below 0.2 m
 never pulls a robot towards a goal next to its own.
 """
 from __future__ import annotations
@@ -28,12 +30,14 @@ def dock(dynamics: Dynamics, spec: ObservationSpec, dock_radius: float, observat
     if dock_radius <= 0:
         return action
     target = observation[..., 0:2] * spec.feature_scale  # exact within the saturation distance
-    docking = (observation[..., 2] > 0) & (np.linalg.norm(target, axis=-1) < min(dock_radius, spec.feature_scale))
-    if not docking.any():
+    radius = min(dock_radius, spec.feature_scale)
+    share = np.clip(2 * (radius - np.linalg.norm(target, axis=-1)) / radius, 0.0, 1.0)  # 1 within radius / 2
+    share = np.where(observation[..., 2] > 0, share, 0.0)
+    if not share.any():
         return action
     if dynamics.kind == "single_integrator":
         approach = target / (dynamics.dt * dynamics.v_max)
     else:
         velocity = observation[..., -2:] * spec.v_max  # the point mass observes its own velocity last
         approach = (target / DOCK_TIME - velocity) / (dynamics.dt * dynamics.a_max)
-    return np.where(docking[..., None], approach, action)
+    return action + share[..., None] * (approach - action)

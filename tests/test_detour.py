@@ -45,7 +45,7 @@ def test_final_approach_lands_on_the_target():
     action = np.array([[[0.3, 0.3]]])  # a policy that would settle beside it
     single = Dynamics()
     position, goal = np.zeros((1, 1, 2)), np.array([[[0.08, -0.09]]])
-    for _ in range(2):  # 0.12 m at v_max = 1 m/s and dt = 0.1 s: two steps
+    for _ in range(5):  # blended with the policy down to 0.075 m, then straight on
         observation[..., 0:2] = goal - position
         command = command_from_action(single, dock(single, spec, 0.15, observation, action))
         position, _ = integrate(single, position, np.zeros_like(position), command)

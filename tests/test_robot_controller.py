@@ -1,4 +1,6 @@
 """Per-robot controllers exchanging vectors reproduce gpg-eval's centralised rollout."""
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -30,12 +32,22 @@ def distributed_rollout(policy, scenario, steps):
     return np.stack(trajectory)
 
 
+def pocket_scenario():
+    """12 robots, a grid formation behind two nearly touching disks (a pocket) and a third disk."""
+    scenario = formation_scenario("grid", 12, "F2")
+    return dataclasses.replace(scenario, obstacles=np.array([[4.0, 0.4, 0.375], [4.0, -0.4, 0.375], [5.5, 1.5, 0.3]]))
+
+
 def test_per_robot_controllers_reproduce_the_centralised_rollout():
-    for name in ("single_integrator", "double_integrator"):
+    """Also where the braking segments, the goal detour and the final approach decide (their
+    outputs move continuously, so rounding differences between the two forms do not grow)."""
+    cases = [("single_integrator", formation_scenario("ring", 10, "F1")),
+             ("double_integrator", formation_scenario("ring", 12, "F2")),
+             ("single_integrator_obstacles", pocket_scenario())]
+    for name, scenario in cases:
         policy = load_policy(f"policies/{name}")
-        scenario = formation_scenario("ring", 10, "F1")
         steps = 150
         reference = evaluate(policy, scenario, max_time=steps * policy.config.dynamics.dt, hold_time=1e9).positions
         distributed = distributed_rollout(policy, scenario, steps)
-        assert distributed.shape == reference.shape == (steps + 1, 10, 2)
+        assert distributed.shape == reference.shape == (steps + 1, scenario.num_robots, 2)
         assert np.abs(distributed - reference).max() < 1e-9, name
