@@ -39,6 +39,7 @@ few seconds) and the robot holds still or leaves the message out.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -54,7 +55,6 @@ from std_msgs.msg import Float64MultiArray, String
 
 from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_from_planar
 from gpg_core.dynamics import velocity_from_command
-from gpg_core.observation import ObservationSpec
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
 from gpg_core.robot_controller import RobotController
 from gpg_msgs_py import cdr, runtime
@@ -97,13 +97,11 @@ def _configured_policy(policy: Policy, sense_radius: float, comm_radius: float, 
     config = policy.config
     observation = config.observation
     if sense_radius > 0:
-        fields = observation.to_dict()
-        fields["sense_radius"] = sense_radius
-        observation = ObservationSpec(**fields)
-    config = type(config)(dynamics=config.dynamics, observation=observation,
-                          graph_k=neighbours if neighbours > 0 else config.graph_k,
-                          comm_radius=comm_radius if comm_radius > 0 else config.comm_radius,
-                          robot_radius=config.robot_radius)
+        observation = dataclasses.replace(observation, sense_radius=sense_radius)
+    # replace() keeps every other field of the policy (a field-by-field copy once dropped dock_radius).
+    config = dataclasses.replace(config, observation=observation,
+                                 graph_k=neighbours if neighbours > 0 else config.graph_k,
+                                 comm_radius=comm_radius if comm_radius > 0 else config.comm_radius)
     return Policy(config, policy.weights, policy.training)
 
 

@@ -172,3 +172,16 @@ def test_a_missing_policy_folder_is_one_clear_exit_message(ros_domain):
                             capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert result.returncode == 2
     assert result.stderr.strip() == "robot_agent: /no/such/policy: no such policy folder"
+
+
+def test_node_overrides_keep_every_other_policy_setting():
+    """The agent once rebuilt the config field by field and lost dock_radius: its lockstep run
+    of the obstacle policy then parted from gpg-eval at the first robot to dock."""
+    from gpg_core.policy_folder import load_policy
+    from gpg_ros.robot_agent import _configured_policy
+
+    policy = load_policy(ROOT / "policies" / "single_integrator_obstacles")
+    configured = _configured_policy(policy, sense_radius=2.5, comm_radius=2.0, neighbours=4)
+    assert (configured.config.observation.sense_radius, configured.config.comm_radius, configured.config.graph_k) == (2.5, 2.0, 4)
+    unchanged = _configured_policy(policy, 0.0, 0.0, 0).config
+    assert unchanged == policy.config and unchanged.dock_radius > 0 and unchanged.observation.detour_clearance > 0
