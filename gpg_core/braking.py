@@ -34,6 +34,7 @@ from gpg_core.neighbors import gather_rows, nearest_within
 MARGIN = 1e-6  # m kept in hand against rounding
 BISECTIONS = 24  # halvings of the way from braking to the proposal
 MAX_NEIGHBOURS = 48  # robots checked per robot: more than fit within braking_reach in any real crowd
+MAX_OBSTACLES = 8  # nearest obstacle disks the safety filter checks per robot
 
 
 def stopping_distance(speed, a_max: float, dt: float):
@@ -86,7 +87,7 @@ def _halfplanes(dynamics: Dynamics, robot_radius: float, positions, velocities, 
     normals, bounds, valid = [normal], [bound], [near.valid]
     if obstacles is not None and obstacles.shape[1]:
         reach = braking_reach(dynamics, robot_radius) / 2 + float(obstacles[..., 2].max())
-        near_disks = nearest_within(own, obstacles[..., :2], min(obstacles.shape[1], 8), reach)
+        near_disks = nearest_within(own, obstacles[..., :2], min(obstacles.shape[1], MAX_OBSTACLES), reach)
         disk = gather_rows(obstacles, near_disks.index)
         c_own, _ = closest_points(own[:, :, None], own_end[:, :, None], disk[..., :2], disk[..., :2])
         normal = _unit(c_own - disk[..., :2], own[:, :, None] - disk[..., :2])

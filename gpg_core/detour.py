@@ -75,7 +75,7 @@ def bend_around_obstacles(relative_goals, disks, present, clearance: float):
         return relative_goals
     # The nearest blocking disk's cluster, as a mask over disks: B x Q x G x K.
     first = np.argmin(np.where(blocks, distance[..., None, :], np.inf), axis=-1)
-    members = np.take_along_axis(cluster, first[..., None].clip(0), axis=-2) & present[..., None, :]
+    members = np.take_along_axis(cluster, first[..., None], axis=-2) & present[..., None, :]
     low = np.where(members, offset - half[..., None, :], np.inf).min(-1)
     high = np.where(members, offset + half[..., None, :], -np.inf).max(-1)
     bend = blocked & ~(high - low >= 2 * np.pi - 2 * EDGE_ANGLE)  # a cluster all around: nothing to gain

@@ -83,14 +83,14 @@ class RobotController:
         return list(self.neighbours)
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
-        """[1, N, 2] velocities of the other robots from the last two poses, m/s."""
+        """[1, N, 2] velocities of the other robots from the last two poses, m/s (only the
+        point mass's safety filter uses them; zeros otherwise or until two poses are known)."""
         previous, self._previous_poses = self._previous_poses, (stamp, positions)
-        if previous is None or stamp is None or previous[0] is None or previous[1].shape != positions.shape:
+        known = (self.config.dynamics.kind == "double_integrator" and previous is not None and stamp is not None
+                 and previous[0] is not None and previous[1].shape == positions.shape and stamp > previous[0])
+        if not known:
             return np.zeros_like(positions)
-        interval = stamp - previous[0]
-        if interval <= 0:
-            return np.zeros_like(positions)
-        return velocities_from_positions(previous[1], positions, interval)
+        return velocities_from_positions(previous[1], positions, stamp - previous[0])
 
     @property
     def exchanging(self) -> bool:

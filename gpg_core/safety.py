@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gpg_core.braking import keep_braking_segments_apart
+from gpg_core.braking import MAX_OBSTACLES, keep_braking_segments_apart
 from gpg_core.dynamics import Dynamics, clip_norm
 from gpg_core.neighbors import gather_rows, nearest_within
 
@@ -114,7 +114,7 @@ def _constraints(spec: SafetySpec, dynamics: Dynamics, positions, rows, obstacle
     normals, bounds, valid = [normal], [bound], [near.valid]
     if obstacles is not None and obstacles.shape[1]:
         reach = r + travel + float(obstacles[..., 2].max()) + MARGIN
-        near_obstacles = nearest_within(own, obstacles[..., :2], min(obstacles.shape[1], 8), reach)
+        near_obstacles = nearest_within(own, obstacles[..., :2], min(obstacles.shape[1], MAX_OBSTACLES), reach)
         disk = gather_rows(obstacles, near_obstacles.index)
         normal, bound = _disk_constraints(spec, dynamics, own, disk[..., :2], (r, disk[..., 2]), 1, point_mass)
         normals.append(normal)
