@@ -22,6 +22,8 @@ seen held by another robot (forgotten when seen free again), so that a goal
 that has left its sensing radius is not taken for free again: without it,
 robots in a large formation dither between goals they keep rediscovering.
 It uses only the goal list and what robot n senses and has sensed.
+Goal selection `assigned` (gpg_core.goal_swap) shows first the goal robot n
+holds in the decentralised swap assignment, then its nearest other goals.
 Goal selection `nearest` is the paper's plain rule.
 
 Everything here is numpy so the robot agent can run it without torch.
@@ -33,9 +35,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from gpg_core.detour import bend_around_obstacles
+from gpg_core.goal_swap import initial_goals
 from gpg_core.neighbors import gather_rows, nearest_within
 
-GOAL_SELECTIONS = ("unclaimed", "nearest")
+GOAL_SELECTIONS = ("unclaimed", "assigned", "nearest")
 DETOUR_DISKS = 8  # sensed disks the goal detour takes into account
 
 
@@ -55,7 +58,8 @@ class ObservationSpec:
         target_bonus: in the goal matching, a robot counts its current target
             this much nearer than it is (hysteresis: moving 0.1 m must not
             hand the target to a neighbour and back).
-        goal_selection: "unclaimed" (default) or "nearest" (paper).
+        goal_selection: "unclaimed" (default), "assigned" (own goal of the swap
+            assignment first, gpg_core.goal_swap) or "nearest" (paper).
         detour_clearance: when > 0, goal vectors blocked by sensed obstacle disks
             are bent around them (gpg_core.detour), disks inflated by this much
             (m, robot radius + margin); 0: the goals' own vectors (paper).
@@ -177,19 +181,26 @@ class GoalMemory:
         target: [B, Q] the goal it headed for last step; it stays the first
             candidate while it stays free, so a robot does not switch between
             goals of equal merit from one step to the next.
+        assigned: [B, Q] the goal it holds in the swap assignment (goal
+            selection `assigned`; -1: none), see gpg_core.goal_swap.
     """
 
     held: np.ndarray
     target: np.ndarray
+    assigned: np.ndarray
 
 
-def empty_goal_memory(spec: ObservationSpec, batch: int, robots: int) -> GoalMemory:
-    """No goal seen held yet, no target yet."""
+def empty_goal_memory(spec: ObservationSpec, batch: int, robots: int, rows: np.ndarray | None = None) -> GoalMemory:
+    """No goal seen held yet, no target yet; robot n (of `rows`, default 0..robots-1) holds goal n."""
+    rows = np.arange(robots) if rows is None else np.asarray(rows, dtype=np.int64)
     return GoalMemory(np.full((batch, robots, spec.memory_goals), -1, dtype=np.int64),
-                      np.full((batch, robots), -1, dtype=np.int64))
+                      np.full((batch, robots), -1, dtype=np.int64),
+                      np.broadcast_to(initial_goals(rows), (batch, robots)).copy())
 
 
 def _goal_features(spec, own, positions, goals, sensed, memory, disks):
+    if spec.goal_selection == "assigned":
+        return _assigned_goal_features(spec, own, goals, memory, disks)
     if spec.goal_selection == "nearest":
         chosen = nearest_within(own, goals, spec.n_goals)
         rel = _around(spec, gather_rows(goals, chosen.index) - own[:, :, None], disks)
@@ -220,6 +231,28 @@ def _goal_features(spec, own, positions, goals, sensed, memory, disks):
         memory.target[...] = np.where(np.take_along_axis(free, order[..., :1], -1)[..., 0], first, -1)
     rel = _around(spec, np.take_along_axis(goal_xy, order[..., None], axis=2) - own[:, :, None], disks)
     return _with_presence(saturate(rel, spec.feature_scale), np.take_along_axis(free, order, axis=-1))
+
+
+def _assigned_goal_features(spec, own, goals, memory, disks):
+    """Own goal of the swap assignment first, then the nearest other goals.
+
+    A robot with no goal of its own (more robots than goals, or no memory) sees
+    the nearest goals, as in `nearest`.
+    """
+    if memory is None:
+        raise ValueError("goal selection 'assigned' needs the goal memory (empty_goal_memory)")
+    own_goal = np.where(memory.assigned < goals.shape[1], memory.assigned, -1)  # B x Q
+    candidates = nearest_within(own, goals, spec.n_goals + 1)  # padded when there are fewer goals
+    others = candidates.valid & (candidates.index != own_goal[..., None])
+    order = np.argsort(~others, axis=-1, kind="stable")[..., : spec.n_goals - 1]
+    index = np.concatenate([np.maximum(own_goal, 0)[..., None], np.take_along_axis(candidates.index, order, -1)], -1)
+    present = np.concatenate([(own_goal >= 0)[..., None], np.take_along_axis(others, order, -1)], -1)
+    fallback = own_goal < 0  # no own goal: the plain nearest goals
+    index = np.where(fallback[..., None], candidates.index[..., : spec.n_goals], index)
+    present = np.where(fallback[..., None], candidates.valid[..., : spec.n_goals], present)
+    memory.target[...] = own_goal
+    rel = _around(spec, gather_rows(goals, index) - own[:, :, None], disks)
+    return _with_presence(saturate(rel, spec.feature_scale), present)
 
 
 def _around(spec, relative_goals, disks):

@@ -16,6 +16,7 @@ import numpy as np
 from gpg_core.docking import dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
+from gpg_core.goal_swap import apply_swaps, proposals
 from gpg_core.graph_filter import FilterWeights, policy_mean
 from gpg_core.observation import ObservationSpec, observe
 from gpg_core.safety import SafetySpec, shield
@@ -78,6 +79,19 @@ class ControllerConfig:
         observation = observe(self.observation, positions, goals, obstacles, velocities, rows, memory)
         return observation, graph_shift(positions, self.graph_k, self.comm_radius, rows)
 
+    def swap_goals(self, positions, goals, shift: GraphShift, memory) -> None:
+        """One step of the swap assignment for all robots at once (goal selection `assigned`).
+
+        `shift` is the graph of this step, as `observe` returned it; the new goals
+        (memory.assigned) apply from the next step, as they do for each robot of a
+        ROS run, which hears its neighbours' proposals only at the end of the step.
+        """
+        if self.observation.goal_selection != "assigned" or memory is None:
+            return
+        held = np.where(memory.assigned < goals.shape[1], memory.assigned, -1)
+        proposal = proposals(positions, goals, held, shift.index, shift.weight > 0)
+        memory.assigned[...] = apply_swaps(held, proposal)
+
     def final_approach(self, observation, action) -> np.ndarray:
         """The policy's action [B, Q, 2] with gpg_core.docking's final approach where it applies."""
         return dock(self.dynamics, self.observation, self.dock_radius, observation, action)
@@ -112,6 +126,7 @@ class Policy:
         row on its own (see graph_filter.LocalFilterPass).
         """
         observation, shift = self.config.observe(positions, velocities, goals, obstacles, memory=memory)
+        self.config.swap_goals(positions, goals, shift, memory)
         return self.config.final_approach(observation, policy_mean(self.weights, shift, observation))
 
     def save(self, folder: str | Path) -> Path:

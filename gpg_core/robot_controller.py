@@ -13,6 +13,14 @@ obstacles):
    (velocity m/s for the single integrator, acceleration m/s^2 for the
    point mass).
 
+With goal selection `assigned` (gpg_core.goal_swap) every message also
+carries the sender's goal and, from the second round on, its swap proposal
+(`outgoing_swap()`): the first round tells this robot its neighbours' goals,
+from which it makes its own proposal; the second brings theirs, and a mutual
+pair swaps in `finish_step`. Should a message be lost so that only one side of
+a pair swapped, that side sees its partner still holding the goal it took and
+takes its own back (`_undo_one_sided_swap`).
+
 With every neighbour heard, the commands equal those of the centralised
 `Policy.mean_action` + `ControllerConfig.command` of gpg-eval (float64, same
 operations per row), which is what makes a lockstep ROS run reproduce the
@@ -23,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from gpg_core.braking import velocities_from_positions
+from gpg_core.goal_swap import proposals, swapped
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy
@@ -42,8 +51,17 @@ class RobotController:
         self.config = policy.config
         self.robot_id = int(robot_id)
         self.robot_radius = self.config.robot_radius if robot_radius is None else float(robot_radius)
-        self.memory = empty_goal_memory(self.config.observation, 1, 1)
+        self.memory = empty_goal_memory(self.config.observation, 1, 1, rows=np.array([self.robot_id]))
+        self.swaps_goals = self.config.observation.goal_selection == "assigned"
+        if self.swaps_goals and self.rounds < 2:
+            raise ValueError(f"goal selection 'assigned' needs at least 2 exchange rounds per step, this policy has "
+                             f"{self.rounds}")
         self.neighbours: list[int] = []
+        self._round = 0
+        self._proposal = -1
+        self._neighbour_goals: dict[int, int] = {}
+        self._neighbour_proposals: dict[int, int] = {}
+        self._last_swap: tuple[int, int, int] | None = None  # (partner, goal given away, goal taken)
         self._pass: LocalFilterPass | None = None
         self._state = None
         self._observation = None
@@ -80,7 +98,20 @@ class RobotController:
         self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
         self._observation = observation
         self._state = (positions, velocities, obstacles)
+        self._goals = goals
+        self._neighbour_index, self._neighbour_valid = shift.index, valid[None, None]
+        self._round, self._proposal = 0, -1
+        self._neighbour_goals, self._neighbour_proposals = {}, {}
         return list(self.neighbours)
+
+    @property
+    def goal(self) -> int:
+        """The goal this robot holds in the swap assignment (-1: none, or not goal selection `assigned`)."""
+        return int(self.memory.assigned[0, 0]) if self.swaps_goals else -1
+
+    def outgoing_swap(self) -> tuple[int, int]:
+        """(own goal, swap proposal) sent with this round's vector; -1 for none / not yet known."""
+        return self.goal, (self._proposal if self._round >= 1 else -1)
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
         """[1, N, 2] velocities of the other robots from the last two poses, m/s (only the
@@ -106,11 +137,47 @@ class RobotController:
         """The vector this robot sends for the current round."""
         return self._pass.outgoing()
 
-    def absorb(self, received: dict[int, np.ndarray]) -> list[int]:
-        """Hear the current round: {neighbour id: vector}; returns the neighbours that were missed."""
+    def absorb(self, received: dict[int, np.ndarray], swaps: dict[int, tuple[int, int]] | None = None) -> list[int]:
+        """Hear the current round: {neighbour id: vector} and, for goal swaps, {neighbour id: (goal,
+        proposal)} as their `outgoing_swap()` gave them; returns the neighbours that were missed."""
         missed = [j for j in self.neighbours if j not in received]
         self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
+        if self.swaps_goals:
+            self._hear_swaps({j: fields for j, fields in (swaps or {}).items() if j in self._pass.neighbour_weights})
+        self._round += 1
         return missed
+
+    def _hear_swaps(self, swaps: dict[int, tuple[int, int]]) -> None:
+        goal_count = self._goals.shape[1]
+        if self._round == 0:
+            self._neighbour_goals = {j: int(g) for j, (g, _) in swaps.items() if 0 <= g < goal_count}
+            self._undo_one_sided_swap()
+            held = np.full((1, self._state[0].shape[1]), -1, dtype=np.int64)
+            for j, g in self._neighbour_goals.items():
+                held[0, j] = g
+            held[0, self.robot_id] = self.goal if self.goal < goal_count else -1
+            self._proposal = int(proposals(self._state[0], self._goals, held, self._neighbour_index,
+                                           self._neighbour_valid, rows=np.array([self.robot_id]))[0, 0])
+        elif self._round == 1:
+            self._neighbour_proposals = {j: int(p) for j, (_, p) in swaps.items()}
+
+    def _undo_one_sided_swap(self) -> None:
+        """Last step's partner still reports the goal this robot took from it: its half of the swap
+        was lost, so this robot takes back the goal it gave away (no goal is held twice)."""
+        if self._last_swap is None:
+            return
+        partner, given, taken = self._last_swap
+        self._last_swap = None
+        if self._neighbour_goals.get(partner) == taken and self.goal == taken:
+            self.memory.assigned[0, 0] = given
+
+    def _finish_swap(self) -> None:
+        partner = self._proposal
+        partner_goal = self._neighbour_goals.get(partner, -1)
+        new_goal = swapped(self.goal, self.robot_id, partner, partner_goal, self._neighbour_proposals.get(partner, -1))
+        if new_goal != self.goal:
+            self._last_swap = (partner, self.goal, new_goal)
+            self.memory.assigned[0, 0] = new_goal
 
     def finish_step(self, safe: bool = True) -> np.ndarray:
         """The command [2] of this step (m/s or m/s^2, see module docstring)."""
@@ -118,5 +185,7 @@ class RobotController:
         positions, velocities, obstacles = self._state
         command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
                                       safe=safe, robot_radius=self.robot_radius)
+        if self.swaps_goals:
+            self._finish_swap()
         self._pass = None
         return command[0, 0]

@@ -188,6 +188,7 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
         for _ in range(steps):
             positions = world.positions.numpy()
             observation, shift = controller.observe(positions, world.velocities.numpy(), goals, obstacles, memory=memory)
+            controller.swap_goals(positions, goals, shift, memory)
             obs_t = torch.from_numpy(observation)
             index_t, weight_t = torch.from_numpy(shift.index), torch.from_numpy(shift.weight)
             mean = policy.mean(obs_t, dense_shift(index_t, weight_t))

@@ -7,15 +7,17 @@ and `ros2 bag` handle the standard type as it is.
 
 Layout of `data` (all float64; integers are exact below 2^53):
 
-    data[0]  format version (1)
+    data[0]  format version (2)
     data[1]  sender robot id j
     data[2]  control step k
     data[3]  layer l (from 0)
     data[4]  hop h (from 1)
     data[5]  sender degree |N(j)| (the neighbours j itself listens to)
-    data[6:] the vector, F values
+    data[6]  goal j holds in the swap assignment (-1: none; gpg_core.goal_swap)
+    data[7]  j's swap proposal: the robot it would trade goals with (-1: none yet)
+    data[8:] the vector, F values
 
-`layout.data_offset` = 6 marks the header as padding in front of the array,
+`layout.data_offset` = 8 marks the header as padding in front of the array,
 and `layout.dim[0]` = ("features", F, F) describes the vector, so generic
 tools see a plain F-vector. The receiver i weighs the vector with its own row
 of the shift operator, S_ij = 1 / |neighbours heard|: nothing else from the
@@ -30,8 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-FORMAT_VERSION = 1
-HEADER_SIZE = 6
+FORMAT_VERSION = 2
+HEADER_SIZE = 8
 VECTOR_LABEL = "features"
 MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver is rejected
 
@@ -50,12 +52,15 @@ class FeatureMessage:
     hop: int
     sender_degree: int
     vector: np.ndarray
+    goal: int = -1
+    proposal: int = -1
 
 
 def encode(message: FeatureMessage) -> Float64MultiArray:
     """FeatureMessage -> Float64MultiArray."""
     vector = np.asarray(message.vector, dtype=np.float64).ravel()
-    header = [FORMAT_VERSION, message.sender, message.step, message.layer, message.hop, message.sender_degree]
+    header = [FORMAT_VERSION, message.sender, message.step, message.layer, message.hop, message.sender_degree,
+              message.goal, message.proposal]
     layout = MultiArrayLayout(dim=[MultiArrayDimension(label=VECTOR_LABEL, size=vector.size, stride=vector.size)],
                               data_offset=HEADER_SIZE)
     return Float64MultiArray(layout=layout, data=np.concatenate([np.asarray(header, dtype=np.float64), vector]).tolist())
@@ -79,12 +84,15 @@ def decode(
     data = np.asarray(msg.data, dtype=np.float64)
     if data.size < HEADER_SIZE:
         raise FeatureRejected(f"feature message of {data.size} values, shorter than its {HEADER_SIZE}-value header")
-    version, sender, step, layer, hop, degree = data[:HEADER_SIZE]
+    version, sender, step, layer, hop, degree, goal, proposal = data[:HEADER_SIZE]
     if version != FORMAT_VERSION:
         raise FeatureRejected(f"feature message format {version:g}, this node reads format {FORMAT_VERSION}")
     for name, value in (("sender", sender), ("step", step), ("layer", layer), ("hop", hop), ("degree", degree)):
         if not math.isfinite(value) or value != int(value) or value < 0:
             raise FeatureRejected(f"feature message {name} {value!r} is not a non-negative integer")
+    for name, value in (("goal", goal), ("proposal", proposal)):
+        if not math.isfinite(value) or value != int(value) or value < -1:
+            raise FeatureRejected(f"feature message {name} {value!r} is not an integer >= -1")
     sender, step, layer, hop, degree = int(sender), int(step), int(layer), int(hop), int(degree)
     if known_senders is not None and sender not in known_senders:
         raise FeatureRejected(f"feature message from unknown sender robot_{sender}")
@@ -100,4 +108,4 @@ def decode(
     if current_step is not None and step > current_step + max_steps_ahead:
         raise FeatureRejected(f"feature message from robot_{sender} is for step {step}, {step - current_step} steps "
                               f"ahead of this robot's step {current_step}")
-    return FeatureMessage(sender, step, layer, hop, degree, vector)
+    return FeatureMessage(sender, step, layer, hop, degree, vector, int(goal), int(proposal))

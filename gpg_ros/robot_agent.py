@@ -140,7 +140,7 @@ class RobotAgent(Node):
         self.last_step = -1
         self.round_started = 0.0
         self.step_started = 0.0
-        self.inbox: dict[tuple[int, int, int], dict[int, np.ndarray]] = {}
+        self.inbox: dict[tuple[int, int, int], dict[int, wire.FeatureMessage]] = {}
         self.step_window = (0,) if p["lockstep"] else (0, 1)
         self.subscriptions_by_neighbour: dict[int, object] = {}
         self.stats = {"hops_late": 0, "rejected": 0}
@@ -272,8 +272,10 @@ class RobotAgent(Node):
     def _start_round(self) -> None:
         while self.controller.exchanging:
             layer, hop = self.controller.current_round
+            goal, proposal = self.controller.outgoing_swap()
             self.feature_pub.publish(wire.encode(wire.FeatureMessage(
-                self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing())))
+                self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing(),
+                goal, proposal)))
             self.round_started = time.monotonic()
             heard = self._heard(layer, hop)
             if not all(j in heard for j in self.controller.neighbours):
@@ -281,8 +283,8 @@ class RobotAgent(Node):
             self._absorb(heard)
         self._finish_step()
 
-    def _heard(self, layer: int, hop: int) -> dict[int, np.ndarray]:
-        """Neighbours' vectors of this round: of this step; in real time, where missing, of the next
+    def _heard(self, layer: int, hop: int) -> dict[int, wire.FeatureMessage]:
+        """Neighbours' messages of this round: of this step; in real time, where missing, of the next
         (a robot whose clock phase put it on the newer poses already)."""
         heard = dict(self.inbox.get((self.step, layer, hop), {}))
         for offset in self.step_window[1:]:
@@ -290,8 +292,9 @@ class RobotAgent(Node):
                 heard.setdefault(j, vector)
         return heard
 
-    def _absorb(self, heard: dict[int, np.ndarray]) -> None:
-        missed = self.controller.absorb(heard)
+    def _absorb(self, heard: dict[int, wire.FeatureMessage]) -> None:
+        missed = self.controller.absorb({j: m.vector for j, m in heard.items()},
+                                        {j: (m.goal, m.proposal) for j, m in heard.items()})
         self.heard_total += len(self.controller.neighbours) - len(missed)
         if missed:
             self.stats["hops_late"] += 1
@@ -309,7 +312,7 @@ class RobotAgent(Node):
             return  # an old round (transient-local history)
         arrivals = self.arrivals_by_step.setdefault(message.step, {})
         arrivals[message.sender] = arrivals.get(message.sender, 0) + 1
-        self.inbox.setdefault((message.step, message.layer, message.hop), {})[message.sender] = message.vector
+        self.inbox.setdefault((message.step, message.layer, message.hop), {})[message.sender] = message
         if self.step is not None and message.step - self.step in self.step_window and self.controller.exchanging:
             layer, hop = self.controller.current_round
             heard = self._heard(layer, hop)

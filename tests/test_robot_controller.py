@@ -24,8 +24,9 @@ def distributed_rollout(policy, scenario, steps):
             robot.begin_step(positions, velocities[n], scenario.goals, scenario.obstacles, stamp=step * dt)
         while robots[0].exchanging:
             sent = {n: robot.outgoing() for n, robot in enumerate(robots)}
+            swaps = {n: robot.outgoing_swap() for n, robot in enumerate(robots)}
             for robot in robots:
-                assert not robot.absorb({j: sent[j] for j in robot.neighbours})
+                assert not robot.absorb({j: sent[j] for j in robot.neighbours}, {j: swaps[j] for j in robot.neighbours})
         commands = np.stack([robot.finish_step() for robot in robots])
         world.step(torch.from_numpy(commands[None]))
         trajectory.append(world.positions.numpy()[0].copy())

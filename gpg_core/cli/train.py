@@ -12,6 +12,7 @@ from dataclasses import fields
 
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.dynamics import DYNAMICS
+from gpg_core.observation import GOAL_SELECTIONS
 from gpg_core.training import ALGOS, TrainConfig, TrainingError, train
 
 
@@ -42,7 +43,8 @@ def parser() -> argparse.ArgumentParser:
     for name in ("gamma", "learning_rate", "init_log_std", "comm_radius", "mean_goal_weight", "coverage_weight", "goal_offset_max"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name))
     p.add_argument("--shield", action="store_true", help="train through the safety filter, as evaluation runs")
-    p.add_argument("--goal-selection", choices=("unclaimed", "nearest"), default=defaults.goal_selection)
+    p.add_argument("--goal-selection", choices=GOAL_SELECTIONS, default=defaults.goal_selection,
+                   help="unclaimed (default), assigned (swap assignment, gpg_core.goal_swap) or nearest (paper)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 
