@@ -73,3 +73,56 @@ class CdrTemplate:
             offset, fmt = self.offsets[name]
             struct.pack_into(fmt, self.data, offset, value)
         return bytes(self.data)
+
+
+def _pad(out: bytearray, size: int) -> None:
+    """Zero padding so that the next field (of `size` bytes) is aligned."""
+    out += b"\x00" * (_align(len(out), size) - len(out))
+
+
+def _put_string(out: bytearray, text: str) -> None:
+    _pad(out, 4)
+    raw = text.encode() + b"\x00"
+    out += struct.pack("<I", len(raw)) + raw
+
+
+def float64_multi_array_to_cdr(values: np.ndarray, label: str, data_offset: int) -> bytes:
+    """std_msgs/Float64MultiArray with one dimension (label, size = stride = len - data_offset) -> CDR bytes."""
+    values = np.ascontiguousarray(values, dtype="<f8").ravel()
+    size = values.size - data_offset
+    out = bytearray(b"\x00\x01\x00\x00")
+    out += struct.pack("<I", 1)  # one dimension
+    _put_string(out, label)
+    _pad(out, 4)
+    out += struct.pack("<IIII", size, size, data_offset, values.size)
+    if values.size:
+        _pad(out, 8)
+    out += values.tobytes()
+    return bytes(out)
+
+
+def float64_multi_array_from_cdr(data: bytes) -> np.ndarray:
+    """Serialized std_msgs/Float64MultiArray -> its `data` field as float64 (the layout is skipped)."""
+    try:
+        if data[1] != 1:
+            raise CdrError("not little-endian CDR")
+        (dims,) = struct.unpack_from("<I", data, ENCAPSULATION)
+        offset = ENCAPSULATION + 4
+        for _ in range(dims):
+            offset = _align(offset, 4)
+            (length,) = struct.unpack_from("<I", data, offset)
+            offset = _align(offset + 4 + length, 4) + 8  # label, size, stride
+        offset = _align(offset, 4) + 4  # data_offset
+        (count,) = struct.unpack_from("<I", data, offset)
+        offset = _align(offset + 4, 8) if count else offset + 4
+        values = np.frombuffer(data, dtype="<f8", count=count, offset=offset)
+    except (IndexError, struct.error, ValueError) as error:
+        raise CdrError(f"malformed Float64MultiArray ({error})") from None
+    return values.astype(np.float64)
+
+
+def string_to_cdr(text: str) -> bytes:
+    """std_msgs/String -> CDR bytes."""
+    out = bytearray(b"\x00\x01\x00\x00")
+    _put_string(out, text)
+    return bytes(out)

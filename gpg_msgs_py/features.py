@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
+from gpg_msgs_py import cdr
+
 FORMAT_VERSION = 2
 HEADER_SIZE = 8
 VECTOR_LABEL = "features"
@@ -58,12 +60,33 @@ class FeatureMessage:
 
 def encode(message: FeatureMessage) -> Float64MultiArray:
     """FeatureMessage -> Float64MultiArray."""
-    vector = np.asarray(message.vector, dtype=np.float64).ravel()
+    values = _values(message)
+    size = values.size - HEADER_SIZE
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label=VECTOR_LABEL, size=size, stride=size)],
+                              data_offset=HEADER_SIZE)
+    return Float64MultiArray(layout=layout, data=values.tolist())
+
+
+def _values(message: FeatureMessage) -> np.ndarray:
+    """Header then vector, as the float64 `data` of the message."""
     header = [FORMAT_VERSION, message.sender, message.step, message.layer, message.hop, message.sender_degree,
               message.goal, message.proposal]
-    layout = MultiArrayLayout(dim=[MultiArrayDimension(label=VECTOR_LABEL, size=vector.size, stride=vector.size)],
-                              data_offset=HEADER_SIZE)
-    return Float64MultiArray(layout=layout, data=np.concatenate([np.asarray(header, dtype=np.float64), vector]).tolist())
+    return np.concatenate([np.asarray(header, dtype=np.float64), np.asarray(message.vector, dtype=np.float64).ravel()])
+
+
+def encode_cdr(message: FeatureMessage) -> bytes:
+    """FeatureMessage -> the serialized Float64MultiArray `encode` gives, built directly (publish it raw)."""
+    return cdr.float64_multi_array_to_cdr(_values(message), VECTOR_LABEL, HEADER_SIZE)
+
+
+def decode_cdr(data: bytes, vector_sizes, known_senders=None, current_step=None,
+               max_steps_ahead: int = MAX_STEPS_AHEAD) -> FeatureMessage:
+    """`decode` of a message received raw (a serialized Float64MultiArray)."""
+    try:
+        values = cdr.float64_multi_array_from_cdr(data)
+    except cdr.CdrError as error:
+        raise FeatureRejected(f"feature message is not a Float64MultiArray: {error}") from None
+    return _validated(values, vector_sizes, known_senders, current_step, max_steps_ahead)
 
 
 def decode(
@@ -81,7 +104,11 @@ def decode(
         current_step: the receiver's control step; messages from more than
             `max_steps_ahead` steps ahead are rejected (None: no check).
     """
-    data = np.asarray(msg.data, dtype=np.float64)
+    return _validated(np.asarray(msg.data, dtype=np.float64), vector_sizes, known_senders, current_step,
+                      max_steps_ahead)
+
+
+def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_steps_ahead) -> FeatureMessage:
     if data.size < HEADER_SIZE:
         raise FeatureRejected(f"feature message of {data.size} values, shorter than its {HEADER_SIZE}-value header")
     version, sender, step, layer, hop, degree, goal, proposal = data[:HEADER_SIZE]

@@ -27,8 +27,8 @@ Topics (relative names, placed by the namespace): subscribes `odom`
 `/obstacles` (std_msgs/Float64MultiArray) and `/robot_<j>/gpg/features` of
 each current neighbour j; publishes `cmd_vel` (Twist, or TwistStamped with
 `twist_stamped:=true`), `gpg/features` and `gpg/diagnostics`
-(std_msgs/String, one JSON object per step: step, neighbours, heard (vectors
-used), received (feature messages of the step that arrived from its neighbours),
+(std_msgs/String, one JSON object per step: step, neighbours, goal (held in
+the swap assignment after the step, -1 without it), heard (vectors used), received (feature messages of the step that arrived from its neighbours),
 from_others (those that came from a robot that was a neighbour the step before,
 published before this robot switched subscriptions), rounds,
 hops_late, latency_s, rejected).
@@ -267,13 +267,13 @@ class RobotAgent(Node):
         for j in neighbours:
             if j not in self.subscriptions_by_neighbour:
                 self.subscriptions_by_neighbour[j] = self.create_subscription(
-                    Float64MultiArray, topics.features_topic(j), self._on_features, self.feature_qos)
+                    Float64MultiArray, topics.features_topic(j), self._on_features, self.feature_qos, raw=True)
 
     def _start_round(self) -> None:
         while self.controller.exchanging:
             layer, hop = self.controller.current_round
             goal, proposal = self.controller.outgoing_swap()
-            self.feature_pub.publish(wire.encode(wire.FeatureMessage(
+            self.feature_pub.publish(wire.encode_cdr(wire.FeatureMessage(
                 self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing(),
                 goal, proposal)))
             self.round_started = time.monotonic()
@@ -299,9 +299,10 @@ class RobotAgent(Node):
         if missed:
             self.stats["hops_late"] += 1
 
-    def _on_features(self, msg: Float64MultiArray) -> None:
+    def _on_features(self, data: bytes) -> None:
+        """A neighbour's feature message, decoded from its CDR bytes."""
         try:
-            message = wire.decode(msg, self.vector_sizes,
+            message = wire.decode_cdr(data, self.vector_sizes,
                                   known_senders=range(len(self.poses[1])) if self.poses is not None else None,
                                   current_step=self.step if self.step is not None else self.last_step)
         except wire.FeatureRejected as error:
@@ -333,11 +334,12 @@ class RobotAgent(Node):
         arrivals = self.arrivals_by_step.pop(self.step, {})
         self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
         latency = time.monotonic() - self.step_started
-        self.diag_pub.publish(String(data=json.dumps({
+        self.diag_pub.publish(cdr.string_to_cdr(json.dumps({
             "robot": self.robot_id, "step": self.step, "neighbours": self.controller.neighbours,
             "heard": self.heard_total, "received": sum(arrivals.get(j, 0) for j in self.controller.neighbours),
             "from_others": sum(n for j, n in arrivals.items() if j not in self.controller.neighbours),
-            "rounds": self.controller.rounds, "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
+            "goal": self.controller.goal, "rounds": self.controller.rounds,
+            "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
             "latency_s": round(latency, 6)})))
         self.last_step = self.step
         self.step = None

@@ -1,0 +1,86 @@
+"""The decentralised goal swaps: hand-solved pairs, one holder per goal, falling cost, lost messages."""
+import numpy as np
+
+from gpg_core.goal_swap import apply_swaps, initial_goals, proposals
+from gpg_core.graph import graph_shift
+from gpg_core.policy_folder import load_policy
+from gpg_core.robot_controller import RobotController
+
+
+def squared_cost(positions, goals, held):
+    return float(((positions - goals[held]) ** 2).sum())
+
+
+def test_two_robots_holding_each_others_goals_swap():
+    positions = np.array([[[0.0, 0.0], [1.0, 0.0]]])
+    goals = np.array([[[0.0, 5.0], [1.0, 5.0]]])
+    crossed = np.array([[1, 0]])  # robot 0 holds the goal above robot 1 and vice versa
+    neighbours, valid = np.array([[[1], [0]]]), np.ones((1, 2, 1), dtype=bool)
+    proposal = proposals(positions, goals, crossed, neighbours, valid)
+    np.testing.assert_array_equal(proposal, [[1, 0]])  # gain 2 (x0 - x1).(g0 - g1) = 2 m^2 each
+    np.testing.assert_array_equal(apply_swaps(crossed, proposal), [[0, 1]])
+    # Already straight: no gain, no proposal.
+    np.testing.assert_array_equal(proposals(positions, goals, np.array([[0, 1]]), neighbours, valid), [[-1, -1]])
+
+
+def test_only_mutual_proposals_swap():
+    held = np.array([[0, 1, 2]])
+    proposal = np.array([[1, 2, 1]])  # 0 -> 1, but 1 and 2 proposed each other
+    np.testing.assert_array_equal(apply_swaps(held, proposal), [[0, 2, 1]])
+
+
+def test_swaps_keep_one_holder_per_goal_and_never_raise_the_cost():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = int(rng.integers(5, 60))
+        positions = rng.uniform(0, 6, size=(1, n, 2))
+        goals = rng.uniform(10, 16, size=(1, n, 2))
+        held = rng.permutation(n)[None]
+        cost = squared_cost(positions[0], goals[0], held[0])
+        for _ in range(30):
+            shift = graph_shift(positions, 3, 3.0)
+            held = apply_swaps(held, proposals(positions, goals, held, shift.index, shift.weight > 0))
+            assert sorted(held[0]) == list(range(n))
+            new_cost = squared_cost(positions[0], goals[0], held[0])
+            assert new_cost <= cost + 1e-9
+            cost = new_cost
+
+
+def test_robots_without_a_goal_of_their_own_never_swap():
+    np.testing.assert_array_equal(initial_goals(np.arange(4), goal_count=2), [0, 1, -1, -1])
+    positions = np.array([[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]])
+    goals = np.array([[[5.0, 0.0], [-5.0, 0.0]]])
+    held = np.array([[0, 1, -1]])
+    neighbours = np.array([[[1, 2], [0, 2], [1, 0]]])
+    proposal = proposals(positions, goals, held, neighbours, np.ones((1, 3, 2), dtype=bool))
+    np.testing.assert_array_equal(proposal, [[1, 0, -1]])
+
+
+def test_a_lost_proposal_is_undone_so_no_goal_is_held_twice():
+    """Robot 1 hears robot 0's proposal but robot 0 misses robot 1's: robot 1 swaps alone, then
+    sees robot 0 still holding the goal it took and takes its own back."""
+    policy = load_policy("policies/single_integrator")
+    assert policy.config.observation.goal_selection == "assigned"
+    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])  # robot n starts with goal n: crossed
+    robots = [RobotController(policy, n) for n in range(2)]
+    for robot in robots:
+        assert robot.begin_step(positions, np.zeros(2), goals) == [1 - robot.robot_id]
+    sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+    for robot in robots:
+        j = 1 - robot.robot_id
+        robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
+    sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+    assert [s[1] for s in sent] == [(0, 1), (1, 0)]  # both propose
+    robots[0].absorb({1: sent[1][0]}, {})  # robot 0 misses robot 1's proposal
+    robots[1].absorb({0: sent[0][0]}, {0: sent[0][1]})
+    for robot in robots:
+        robot.finish_step()
+    assert [r.goal for r in robots] == [0, 0]  # robot 1 swapped alone
+    for robot in robots:
+        robot.begin_step(positions, np.zeros(2), goals)
+    sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+    for robot in robots:
+        j = 1 - robot.robot_id
+        robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
+    assert [r.goal for r in robots] == [0, 1]
