@@ -30,7 +30,7 @@ def distributed_rollout(policy, scenario, steps):
         commands = np.stack([robot.finish_step() for robot in robots])
         world.step(torch.from_numpy(commands[None]))
         trajectory.append(world.positions.numpy()[0].copy())
-    return np.stack(trajectory)
+    return np.stack(trajectory), [robot.goal for robot in robots]
 
 
 def pocket_scenario():
@@ -39,16 +39,27 @@ def pocket_scenario():
     return dataclasses.replace(scenario, obstacles=np.array([[4.0, 0.4, 0.375], [4.0, -0.4, 0.375], [5.5, 1.5, 0.3]]))
 
 
+def shuffled_goals(scenario, seed=1):
+    """The same scenario with its goal list in random order: robot n starts far from goal n, so
+    the swap assignment has work to do."""
+    order = np.random.default_rng(seed).permutation(scenario.num_robots)
+    return dataclasses.replace(scenario, goals=scenario.goals[order])
+
+
 def test_per_robot_controllers_reproduce_the_centralised_rollout():
-    """Also where the braking segments, the goal detour and the final approach decide (their
-    outputs move continuously, so rounding differences between the two forms do not grow)."""
-    cases = [("single_integrator", formation_scenario("ring", 10, "F1")),
+    """Also where goal swaps, the braking segments, the goal detour and the final approach decide
+    (swaps are decided on exact ids; the rest move continuously, so rounding differences between
+    the two forms do not grow)."""
+    cases = [("single_integrator", shuffled_goals(formation_scenario("ring", 30, "F1"))),
              ("double_integrator", formation_scenario("ring", 12, "F2")),
              ("single_integrator_obstacles", pocket_scenario())]
     for name, scenario in cases:
         policy = load_policy(f"policies/{name}")
         steps = 150
         reference = evaluate(policy, scenario, max_time=steps * policy.config.dynamics.dt, hold_time=1e9).positions
-        distributed = distributed_rollout(policy, scenario, steps)
+        distributed, goals_held = distributed_rollout(policy, scenario, steps)
+        if policy.config.observation.goal_selection == "assigned":
+            assert sorted(goals_held) == list(range(scenario.num_robots))
+            assert goals_held != list(range(scenario.num_robots))  # the robots did swap
         assert distributed.shape == reference.shape == (steps + 1, scenario.num_robots, 2)
         assert np.abs(distributed - reference).max() < 1e-9, name
