@@ -34,7 +34,7 @@ from gpg_core.braking import velocities_from_positions
 from gpg_core.goal_swap import proposals, swapped
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
-from gpg_core.policy_folder import Policy
+from gpg_core.policy_folder import Policy, PolicyError
 
 
 class RobotController:
@@ -54,8 +54,8 @@ class RobotController:
         self.memory = empty_goal_memory(self.config.observation, 1, 1, rows=np.array([self.robot_id]))
         self.swaps_goals = self.config.observation.goal_selection == "assigned"
         if self.swaps_goals and self.rounds < 2:
-            raise ValueError(f"goal selection 'assigned' needs at least 2 exchange rounds per step, this policy has "
-                             f"{self.rounds}")
+            raise PolicyError(f"goal selection 'assigned' needs at least 2 exchange rounds per step to carry the "
+                              f"goal swaps, this policy has {self.rounds} (a fully connected policy cannot run them)")
         self.neighbours: list[int] = []
         self._round = 0
         self._proposal = -1

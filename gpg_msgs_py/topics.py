@@ -6,10 +6,13 @@ listens to the feature topic of each of its graph neighbours by its absolute
 name, `features_topic(j)`.
 
 QoS:
-- FEATURES_LOCKSTEP: reliable, transient local, keep last 16. Lockstep must
+- FEATURES_LOCKSTEP: reliable, transient local, keep last 8. Lockstep must
   reproduce the centralized rollout exactly, so no exchange may be lost; the
   transient-local history lets a robot that has just subscribed to a new
-  neighbour still get the rounds that neighbour sent before the match.
+  neighbour still get the rounds that neighbour sent before the match. In
+  lockstep no robot is more than a step ahead of another, so two steps of the
+  largest shipped policy's 4 rounds suffice; each new match replays the whole
+  history, so a deeper one only costs.
 - FEATURES_REALTIME: best effort, volatile, keep last 4. In real-time mode a
   late vector is worth less than the next one; the per-hop deadline and the
   reweighting of S cover what is lost.
@@ -37,7 +40,7 @@ DIAGNOSTICS = "gpg/diagnostics"
 
 _ROBOT_NAME = re.compile(r"^robot_(0|[1-9][0-9]*)$")
 
-FEATURES_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=16, reliability=ReliabilityPolicy.RELIABLE,
+FEATURES_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=8, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
 FEATURES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4, reliability=ReliabilityPolicy.BEST_EFFORT,
                                durability=DurabilityPolicy.VOLATILE)

@@ -31,6 +31,7 @@ from std_msgs.msg import String
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import summary_table
 from gpg_core.policy_folder import load_policy
+from gpg_core.robot_controller import RobotController
 from gpg_core.scenario import load_scenario
 from gpg_msgs_py import runtime, topics
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
@@ -131,7 +132,7 @@ def stop_children(children: list[subprocess.Popen], grace: float = 5.0) -> None:
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     scenario = load_scenario(args.scenario)
-    load_policy(args.policy)  # a clear error now rather than N of them in the children
+    RobotController(load_policy(args.policy), 0)  # a clear error now rather than N of them in the children
     bag = Path(args.bag)
     if bag.exists():
         raise FileExistsError(f"{bag}: the bag folder exists already; choose a new --bag or remove it")

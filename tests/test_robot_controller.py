@@ -51,7 +51,7 @@ def test_per_robot_controllers_reproduce_the_centralised_rollout():
     (swaps are decided on exact ids; the rest move continuously, so rounding differences between
     the two forms do not grow)."""
     cases = [("single_integrator", shuffled_goals(formation_scenario("ring", 30, "F1"))),
-             ("double_integrator", formation_scenario("ring", 12, "F2")),
+             ("double_integrator", shuffled_goals(formation_scenario("ring", 12, "F2"))),
              ("single_integrator_obstacles", pocket_scenario())]
     for name, scenario in cases:
         policy = load_policy(f"policies/{name}")
