@@ -12,14 +12,35 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, PoseArray
+from geometry_msgs.msg import Pose, PoseArray, Twist, TwistStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+from gpg_msgs_py import cdr
 
 WORLD_FRAME = "world"
 
 
 class StateRejected(ValueError):
     """A state message that must not be used; str() is the reason, one line."""
+
+
+COMMAND_SENTINELS = {"sec": (1234567891, "<i"), "nanosec": (987654321, "<I"), "vx": (333.625, "<d"),
+                     "vy": (444.875, "<d"), "wz": (555.125, "<d")}
+
+
+def command_template(stamped: bool, frame_id: str = "") -> cdr.CdrTemplate:
+    """A velocity command (Twist, or TwistStamped in `frame_id`) serialized once; each step patches
+    linear x (vx), linear y (vy), angular z (wz) and, stamped, the stamp (sec, nanosec) into its bytes."""
+    twist = Twist()
+    twist.linear.x, twist.linear.y = COMMAND_SENTINELS["vx"][0], COMMAND_SENTINELS["vy"][0]
+    twist.angular.z = COMMAND_SENTINELS["wz"][0]
+    if not stamped:
+        return cdr.CdrTemplate(twist, {k: v for k, v in COMMAND_SENTINELS.items() if k in ("vx", "vy", "wz")})
+    msg = TwistStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = COMMAND_SENTINELS["sec"][0], COMMAND_SENTINELS["nanosec"][0]
+    msg.header.frame_id = frame_id
+    msg.twist = twist
+    return cdr.CdrTemplate(msg, COMMAND_SENTINELS)
 
 
 def seconds_to_stamp(seconds: float) -> Time:

@@ -151,6 +151,7 @@ class RobotAgent(Node):
         self.feature_qos = feature_qos
         self.feature_pub = self.create_publisher(Float64MultiArray, topics.FEATURES, feature_qos)
         self.cmd_type = TwistStamped if p["twist_stamped"] else Twist
+        self.cmd_template = state.command_template(p["twist_stamped"], f"{topics.robot_namespace(robot_id)}/base_link")
         self.cmd_pub = self.create_publisher(self.cmd_type, p["cmd_vel_topic"], topics.STATE)
         self.diag_pub = self.create_publisher(String, topics.DIAGNOSTICS, topics.STATE)
         self.create_subscription(Odometry, p["odom_topic"], self._on_odom, topics.STATE)
@@ -346,24 +347,20 @@ class RobotAgent(Node):
         self._try_begin_step()
 
     def _publish_command(self, velocity: np.ndarray, stamp: Time) -> None:
-        """Planar world velocity (m/s) -> cmd_vel in the robot's drive model."""
-        twist = Twist()
+        """Planar world velocity (m/s) -> cmd_vel in the robot's drive model (bytes patched into a
+        template serialized once: building a message object per step cost more than the policy)."""
         yaw = getattr(self, "yaw", 0.0)
         if self.params["drive_model"] == "unicycle":
-            v, omega = unicycle_from_planar(velocity, yaw, self.params["lookahead"], self.v_max,
-                                            self.params["max_angular_speed"])
-            twist.linear.x, twist.angular.z = v, omega
+            vx, omega = unicycle_from_planar(velocity, yaw, self.params["lookahead"], self.v_max,
+                                             self.params["max_angular_speed"])
+            vy = 0.0
         else:
-            body = body_from_world(velocity, yaw)
-            twist.linear.x, twist.linear.y = float(body[0]), float(body[1])
-        if self.cmd_type is TwistStamped:
-            msg = TwistStamped()
-            msg.header.stamp = stamp  # the stamp of the poses the command answers
-            msg.header.frame_id = f"{topics.robot_namespace(self.robot_id)}/base_link"
-            msg.twist = twist
-            self.cmd_pub.publish(msg)
-        else:
-            self.cmd_pub.publish(twist)
+            vx, vy = (float(v) for v in body_from_world(velocity, yaw))
+            omega = 0.0
+        fields = {"vx": float(vx), "vy": vy, "wz": float(omega)}
+        if self.params["twist_stamped"]:  # the stamp of the poses the command answers
+            fields.update(sec=stamp.sec, nanosec=stamp.nanosec)
+        self.cmd_pub.publish(self.cmd_template.render(**fields))
 
 
 def main(argv=None) -> int:

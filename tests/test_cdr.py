@@ -57,3 +57,15 @@ def test_feature_messages_built_as_bytes_equal_rclpy_serialisation():
         wire.decode_cdr(b"\x00\x01\x00\x00\x01", [18])
     for text in ("", "a", '{"robot": 3}'):
         assert deserialize_message(cdr.string_to_cdr(text), String).data == text
+
+
+def test_command_templates_render_what_rclpy_would_serialize():
+    from geometry_msgs.msg import Twist, TwistStamped
+
+    plain = deserialize_message(state.command_template(False).render(vx=0.5, vy=-0.25, wz=0.0), Twist)
+    assert (plain.linear.x, plain.linear.y, plain.linear.z, plain.angular.z) == (0.5, -0.25, 0.0, 0.0)
+    stamped = deserialize_message(state.command_template(True, "robot_2/base_link").render(
+        vx=0.1, vy=0.0, wz=-1.5, sec=3, nanosec=200_000_000), TwistStamped)
+    assert (stamped.header.stamp.sec, stamped.header.stamp.nanosec) == (3, 200_000_000)
+    assert stamped.header.frame_id == "robot_2/base_link"
+    assert (stamped.twist.linear.x, stamped.twist.angular.z) == (0.1, -1.5)
