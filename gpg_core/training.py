@@ -340,6 +340,7 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
         raise ValueError(f"policy {config.policy!r}, expected gcn or fc")
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
+    version = code_version()  # of the code that starts training (edits made while it runs do not count)
     torch.manual_seed(config.seed)
     controller = config.controller()
     policy = make_policy(config, controller.observation.size)
@@ -417,7 +418,7 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
     progress.close()
     record = asdict(config)
     record.update({"iterations": iteration, "episodes_seen": episodes_done, "wall_time_s": round(elapsed, 1),
-                   "interrupted": stop.requested, "code_version": code_version()})
+                   "interrupted": stop.requested, "code_version": version})
     trained = Policy(controller, policy.to_weights(), record)
     trained.save(out)
     return trained
