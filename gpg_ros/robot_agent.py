@@ -294,8 +294,10 @@ class RobotAgent(Node):
         return heard
 
     def _absorb(self, heard: dict[int, wire.FeatureMessage]) -> None:
+        # A next step's vector may stand in for this step's (real time), but a goal swap is agreed only
+        # on messages of the same step: a proposal of another step could make the swap one-sided.
         missed = self.controller.absorb({j: m.vector for j, m in heard.items()},
-                                        {j: (m.goal, m.proposal) for j, m in heard.items()})
+                                        {j: (m.goal, m.proposal) for j, m in heard.items() if m.step == self.step})
         self.heard_total += len(self.controller.neighbours) - len(missed)
         if missed:
             self.stats["hops_late"] += 1
