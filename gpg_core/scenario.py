@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +58,15 @@ class Scenario:
     @property
     def num_robots(self) -> int:
         return int(self.starts.shape[0])
+
+    def with_goals_shuffled(self, seed: int = 0) -> "Scenario":
+        """The same problem with its goal list in random order (name + '-shuffled').
+
+        The goals are unlabeled, so the problem is unchanged; what changes is which goal
+        robot n starts with in the swap assignment (goal n), which then no longer
+        follows the generator's order."""
+        order = np.random.default_rng(seed).permutation(self.goals.shape[0])
+        return replace(self, name=f"{self.name}-shuffled", goals=self.goals[order])
 
     def validate(self, source: str = "scenario", min_start_separation: float | None = None) -> None:
         """Raise ScenarioError unless the scenario is well formed.

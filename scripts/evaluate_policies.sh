@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Re-runs every evaluation quoted in the shipped model cards (then scripts/write_model_cards.sh OUT rewrites them).
-# Usage: scripts/evaluate_policies.sh [OUT]   (default runs/policy_eval; about 40 minutes on 2 cores)
+# Usage: scripts/evaluate_policies.sh [OUT]   (default runs/policy_eval; about 5 minutes on 2 cores)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-runs/policy_eval}
@@ -9,6 +9,7 @@ bin=.venv/bin
 si=policies/single_integrator
 $bin/gpg-eval --policy $si --scenario scenarios/n100/*.json --out $out/si_n100 --max-time 60
 $bin/gpg-eval --policy $si --scenario scenarios/n100/*.json --out $out/si_n100_no_shield --max-time 60 --no-shield
+$bin/gpg-eval --policy $si --scenario scenarios/n100_shuffled/*.json --out $out/si_n100_shuffled --max-time 60
 $bin/gpg-eval --policy $si --scenario scenarios/n300/*.json --out $out/si_n300 --max-time 90
 $bin/gpg-eval --policy $si --scenario scenarios/n1000/*.json --out $out/si_n1000 --max-time 60
 

@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 out=${1:-runs/policy_eval}
 card=.venv/bin/gpg-card
 si=policies/single_integrator
-$card $si --eval $out/si_n100 --eval $out/si_n100_no_shield --eval $out/si_n300 --eval $out/si_n1000 --eval $out/vpg_n100 \
+$card $si --eval $out/si_n100 --eval $out/si_n100_no_shield --eval $out/si_n100_shuffled --eval $out/si_n300 --eval $out/si_n1000 --eval $out/vpg_n100 \
   --compare "GPG (this policy)=$si/training_log.csv" \
   --compare "GPG, unclaimed goals (previous version)=$si/baselines/gpg_unclaimed_training_log.csv" \
   --compare "GPG K = 3 (first version)=$si/baselines/gpg_taps3_training_log.csv" \

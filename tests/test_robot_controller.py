@@ -39,19 +39,12 @@ def pocket_scenario():
     return dataclasses.replace(scenario, obstacles=np.array([[4.0, 0.4, 0.375], [4.0, -0.4, 0.375], [5.5, 1.5, 0.3]]))
 
 
-def shuffled_goals(scenario, seed=1):
-    """The same scenario with its goal list in random order: robot n starts far from goal n, so
-    the swap assignment has work to do."""
-    order = np.random.default_rng(seed).permutation(scenario.num_robots)
-    return dataclasses.replace(scenario, goals=scenario.goals[order])
-
-
 def test_per_robot_controllers_reproduce_the_centralised_rollout():
     """Also where goal swaps, the braking segments, the goal detour and the final approach decide
     (swaps are decided on exact ids; the rest move continuously, so rounding differences between
     the two forms do not grow)."""
-    cases = [("single_integrator", shuffled_goals(formation_scenario("ring", 30, "F1"))),
-             ("double_integrator", shuffled_goals(formation_scenario("ring", 12, "F2"))),
+    cases = [("single_integrator", formation_scenario("ring", 30, "F1").with_goals_shuffled(1)),
+             ("double_integrator", formation_scenario("ring", 12, "F2").with_goals_shuffled(1)),
              ("single_integrator_obstacles", pocket_scenario())]
     for name, scenario in cases:
         policy = load_policy(f"policies/{name}")

@@ -2,6 +2,7 @@
 
     gpg-scenarios --robots 100 --out scenarios/n100
     gpg-scenarios --robots 100 --obstacles 4 --out scenarios/n100_obstacles
+    gpg-scenarios --robots 100 --shuffle-goals --out scenarios/n100_shuffled
 """
 from __future__ import annotations
 
@@ -24,6 +25,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--distances", default=",".join(FORMATION_GAPS), help="comma list of F1, F2, F3")
     p.add_argument("--obstacles", type=int, default=0, metavar="M", help="disk obstacles between block and goals")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--shuffle-goals", action="store_true",
+                   help="goal lists in random order (seeded), so robot n does not start with a goal near it")
     return p
 
 
@@ -44,6 +47,8 @@ def main(argv=None) -> int:
                 scenario = obstacle_scenario(shape, args.robots, distance, args.obstacles, args.seed)
             else:
                 scenario = formation_scenario(shape, args.robots, distance, seed=args.seed)
+            if args.shuffle_goals:
+                scenario = scenario.with_goals_shuffled(args.seed)
             scenario.validate()
             save_scenario(scenario, out / f"{scenario.name}.json")
     print(f"gpg-scenarios: wrote {len(shapes) * len(distances)} scenarios to {out}")
