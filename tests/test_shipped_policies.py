@@ -26,3 +26,17 @@ def test_shipped_policy_covers_held_back_five_robot_scenarios(name, obstacles, l
                   shield=True)
     assert run.final_coverage >= least_coverage
     assert run.collision_rate == 0.0
+
+
+@pytest.mark.parametrize("shape", ["ring", "chevron", "two_groups"])
+def test_single_integrator_policy_covers_a_shuffled_formation_within_capt_time(shape):
+    """Zero-shot on 40 robots, goal list in random order: every goal covered, no collision, and
+    within 1.5 x the CAPT makespan (the swap assignment's promise)."""
+    from gpg_core.evaluation import evaluate
+    from gpg_core.formations import formation_scenario
+
+    policy = load_policy(POLICIES / "single_integrator")
+    run = evaluate(policy, formation_scenario(shape, 40, "F2").with_goals_shuffled(7), max_time=40.0)
+    assert run.metrics["final_coverage"] == 1.0
+    assert run.metrics["collisions"] == 0
+    assert run.metrics["time_ratio"] <= 1.5, run.metrics
