@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gpg_core.neighbors import gather_rows
+
 SWAP_MIN_GAIN = 1e-9  # m^2: no swap for a gain that rounding could flip
 
 
@@ -56,10 +58,11 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighb
     safe_neighbours = np.where(neighbour_valid, neighbours, 0)
     their_goal = np.take_along_axis(held, safe_neighbours.reshape(batch, -1), 1).reshape(safe_neighbours.shape)
     usable = neighbour_valid & (their_goal >= 0) & (own_goal[..., None] >= 0) & (safe_neighbours != rows[None, :, None])
-    goal_of = lambda index: np.take_along_axis(goals, np.maximum(index, 0).reshape(batch, -1, 1), 1).reshape(*index.shape, 2)
     own_xy = positions[:, rows]  # B x Q x 2
-    their_xy = np.take_along_axis(positions, safe_neighbours.reshape(batch, -1, 1), 1).reshape(*safe_neighbours.shape, 2)
-    gain = 2.0 * ((own_xy[:, :, None] - their_xy) * (goal_of(their_goal) - goal_of(own_goal)[:, :, None])).sum(-1)
+    their_xy = gather_rows(positions, safe_neighbours)  # B x Q x k x 2
+    their_goal_xy = gather_rows(goals, np.maximum(their_goal, 0))  # unusable entries are masked below
+    own_goal_xy = gather_rows(goals, np.maximum(own_goal, 0)[..., None])  # B x Q x 1 x 2
+    gain = 2.0 * ((own_xy[:, :, None] - their_xy) * (their_goal_xy - own_goal_xy)).sum(-1)
     gain = np.where(usable, gain, -np.inf)
     best = np.argmax(gain, axis=-1)  # first maximum: the nearest of equal gains
     best_gain = np.take_along_axis(gain, best[..., None], -1)[..., 0]

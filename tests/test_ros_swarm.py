@@ -24,10 +24,11 @@ def run(args, timeout=240, **kwargs):
 
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory):
-    """One 10-robot lockstep gpg-swarm run of 160 steps and the gpg-eval rollout of the same scenario."""
+    """One 10-robot lockstep gpg-swarm run of 160 steps and the gpg-eval rollout of the same scenario
+    (goal list shuffled, so the robots swap goals over DDS on the way)."""
     pytest.importorskip("rclpy")
     tmp = tmp_path_factory.mktemp("swarm")
-    scenario = save_scenario(formation_scenario("chevron", 10, "F3"), tmp / "chevron10.json")
+    scenario = save_scenario(formation_scenario("chevron", 10, "F3").with_goals_shuffled(1), tmp / "chevron10.json")
     with claimed_ros_domain() as variables:
         swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario), "--bag", str(tmp / "run_bag"),
                      "--lockstep", "--max-time", "16", "--quiet"], env={**os.environ, **variables})
@@ -43,7 +44,7 @@ def test_lockstep_run_reproduces_gpg_eval_at_every_step(lockstep_run):
     from gpg_ros.bag_analysis import read_bag
 
     recorded = read_bag(tmp / "run_bag").run.positions
-    reference = np.load(tmp / "eval" / "F3-chevron-10" / "trajectory.npz")["positions"]
+    reference = np.load(tmp / "eval" / "F3-chevron-10-shuffled" / "trajectory.npz")["positions"]
     assert recorded.shape == reference.shape and recorded.shape[0] >= 151
     assert np.abs(recorded - reference).max() < 1e-4
 
@@ -81,6 +82,9 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
             d = json.loads(reader.deserialize(raw, connection.msgtype).data)
             by_robot_step[d["robot"], d["step"]] = d
     assert len(by_robot_step) >= 10 * 150
+    last_step = max(step for _, step in by_robot_step)
+    final_goals = [by_robot_step[robot, last_step]["goal"] for robot in range(10)]
+    assert sorted(final_goals) == list(range(10)) and final_goals != list(range(10))  # swapped, one holder each
     for (robot, step), d in by_robot_step.items():
         assert d["received"] == len(d["neighbours"]) * d["rounds"], d
         assert d["hops_late"] == 0
