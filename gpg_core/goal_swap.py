@@ -81,3 +81,35 @@ def apply_swaps(held: np.ndarray, proposal: np.ndarray) -> np.ndarray:
     partner = np.maximum(proposal, 0)
     mutual = (proposal >= 0) & (np.take_along_axis(proposal, partner, 1) == np.arange(held.shape[1])[None])
     return np.where(mutual, held[batch, partner], held)
+
+
+def keeps_contested_goal(own_id: int, own_xy: np.ndarray, rival_ids, rival_xys: np.ndarray, goal_xy: np.ndarray) -> bool:
+    """Whether a robot keeps a goal that graph neighbours `rival_ids` hold too.
+
+    Never the case with every message delivered (each goal has one holder); after
+    lost messages, the holder nearest the goal keeps it (ties: the lower id). Every
+    holder decides from the same positions, so exactly one keeps it.
+    """
+    own = (float(np.linalg.norm(own_xy - goal_xy)), own_id)
+    return all(own < (float(np.linalg.norm(xy - goal_xy)), int(j)) for j, xy in zip(rival_ids, rival_xys))
+
+
+def replacement_goal(own_xy: np.ndarray, goals: np.ndarray, held_nearby: set[int], others_xy: np.ndarray,
+                     hold_radius: float, preferred: int = -1) -> int:
+    """The goal a robot takes after yielding a contested one (-1: none left that it knows to be free).
+
+    `preferred` (the goal it gave away in a swap its partner did not make, which nobody
+    holds) when it is not held nearby; else the nearest goal that no neighbour holds
+    and no other sensed robot (`others_xy`, m) stands on within `hold_radius` (m).
+    """
+    if 0 <= preferred < len(goals) and preferred not in held_nearby:
+        return int(preferred)
+    free = np.ones(len(goals), dtype=bool)
+    free[[g for g in held_nearby if 0 <= g < len(goals)]] = False
+    if len(others_xy):
+        standing = np.linalg.norm(goals[:, None] - others_xy[None], axis=-1).min(axis=1) <= hold_radius
+        free &= ~standing
+    if not free.any():
+        return -1
+    distance = np.where(free, np.linalg.norm(goals - own_xy, axis=-1), np.inf)
+    return int(np.argmin(distance))

@@ -18,8 +18,13 @@ carries the sender's goal and, from the second round on, its swap proposal
 (`outgoing_swap()`): the first round tells this robot its neighbours' goals,
 from which it makes its own proposal; the second brings theirs, and a mutual
 pair swaps in `finish_step`. Should a message be lost so that only one side of
-a pair swapped, that side sees its partner still holding the goal it took and
-takes its own back (`_undo_one_sided_swap`).
+a pair swapped, both then hold the same goal and the other one has no holder;
+once they hear each other (within UNDO_STEPS steps) the one nearer the shared
+goal keeps it and the other takes the one left free, which both remember
+(`_settle_contested_goal`; any other pair of neighbours holding the same goal
+settles it the same way, the yielding one taking the nearest goal it knows
+to be free). None of this happens when every message arrives, so lockstep
+runs are unaffected.
 
 With every neighbour heard, the commands equal those of the centralised
 `Policy.mean_action` + `ControllerConfig.command` of gpg-eval (float64, same
@@ -31,10 +36,13 @@ from __future__ import annotations
 import numpy as np
 
 from gpg_core.braking import velocities_from_positions
-from gpg_core.goal_swap import proposals, swapped
+from gpg_core.goal_swap import keeps_contested_goal, proposals, replacement_goal, swapped
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy, PolicyError
+
+
+UNDO_STEPS = 50  # steps an unconfirmed swap is remembered while its partner is not heard
 
 
 class RobotController:
@@ -61,7 +69,7 @@ class RobotController:
         self._proposal = -1
         self._neighbour_goals: dict[int, int] = {}
         self._neighbour_proposals: dict[int, int] = {}
-        self._last_swap: tuple[int, int, int] | None = None  # (partner, goal given away, goal taken)
+        self._unconfirmed: tuple[int, int, int, int] | None = None  # see _finish_swap
         self._pass: LocalFilterPass | None = None
         self._state = None
         self._observation = None
@@ -151,7 +159,11 @@ class RobotController:
         goal_count = self._goals.shape[1]
         if self._round == 0:
             self._neighbour_goals = {j: int(g) for j, (g, _) in swaps.items() if 0 <= g < goal_count}
-            self._undo_one_sided_swap()
+            announced = self.goal
+            self._settle_contested_goal()
+            if self.goal != announced:  # the neighbours heard the old goal: no swap on it this step
+                self._proposal = -1
+                return
             held = np.full((1, self._state[0].shape[1]), -1, dtype=np.int64)
             for j, g in self._neighbour_goals.items():
                 held[0, j] = g
@@ -161,23 +173,48 @@ class RobotController:
         elif self._round == 1:
             self._neighbour_proposals = {j: int(p) for j, (_, p) in swaps.items()}
 
-    def _undo_one_sided_swap(self) -> None:
-        """Last step's partner still reports the goal this robot took from it: its half of the swap
-        was lost, so this robot takes back the goal it gave away (no goal is held twice)."""
-        if self._last_swap is None:
+    def _settle_contested_goal(self) -> None:
+        """Neighbours that hold this robot's goal too (only after lost messages): the one nearest the
+        goal keeps it (gpg_core.goal_swap.keeps_contested_goal); the others take another. When the
+        rival is the partner of an unconfirmed swap, the goal the pair left without a holder is
+        known to both, and the one that yields takes it."""
+        goal = self.goal
+        rivals = [j for j, g in self._neighbour_goals.items() if g == goal]
+        pending, self._unconfirmed = self._unconfirmed, None
+        if pending is not None and pending[3] + 1 < UNDO_STEPS and not rivals:
+            partner = pending[0]
+            if partner not in self._neighbour_goals:  # not heard: keep waiting
+                self._unconfirmed = pending[:3] + (pending[3] + 1,)
             return
-        partner, given, taken = self._last_swap
-        self._last_swap = None
-        if self._neighbour_goals.get(partner) == taken and self.goal == taken:
-            self.memory.assigned[0, 0] = given
+        if goal < 0 or not rivals:
+            return
+        positions, goals = self._state[0][0], self._goals[0]
+        own_xy = positions[self.robot_id]
+        if keeps_contested_goal(self.robot_id, own_xy, rivals, positions[rivals], goals[goal]):
+            return
+        orphan = -1
+        if pending is not None and pending[0] in rivals and goal in pending[1:3]:
+            orphan = pending[2] if goal == pending[1] else pending[1]
+        sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
+        sensed[self.robot_id] = False
+        self.memory.assigned[0, 0] = replacement_goal(own_xy, goals, set(self._neighbour_goals.values()),
+                                                      positions[sensed], self.config.observation.hold_radius,
+                                                      orphan)
 
     def _finish_swap(self) -> None:
+        """Swap with the partner when the two proposed each other. A swap not known to be mutual on
+        both sides (this robot swapped, or proposed without hearing its partner's answer) is kept
+        as unconfirmed: (partner, own goal before, partner's goal before, steps waited)."""
         partner = self._proposal
         partner_goal = self._neighbour_goals.get(partner, -1)
-        new_goal = swapped(self.goal, self.robot_id, partner, partner_goal, self._neighbour_proposals.get(partner, -1))
-        if new_goal != self.goal:
-            self._last_swap = (partner, self.goal, new_goal)
-            self.memory.assigned[0, 0] = new_goal
+        if partner < 0 or partner_goal < 0:
+            return
+        answered = partner in self._neighbour_proposals
+        before = self.goal
+        self.memory.assigned[0, 0] = swapped(before, self.robot_id, partner, partner_goal,
+                                             self._neighbour_proposals.get(partner, -1))
+        if self.goal != before or not answered:
+            self._unconfirmed = (partner, before, partner_goal, 0)
 
     def finish_step(self, safe: bool = True) -> np.ndarray:
         """The command [2] of this step (m/s or m/s^2, see module docstring)."""

@@ -1,7 +1,7 @@
 """The decentralised goal swaps: hand-solved pairs, one holder per goal, falling cost, lost messages."""
 import numpy as np
 
-from gpg_core.goal_swap import apply_swaps, initial_goals, proposals
+from gpg_core.goal_swap import apply_swaps, initial_goals, keeps_contested_goal, proposals, replacement_goal
 from gpg_core.graph import graph_shift
 from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
@@ -56,9 +56,10 @@ def test_robots_without_a_goal_of_their_own_never_swap():
     np.testing.assert_array_equal(proposal, [[1, 0, -1]])
 
 
-def test_a_lost_proposal_is_undone_so_no_goal_is_held_twice():
-    """Robot 1 hears robot 0's proposal but robot 0 misses robot 1's: robot 1 swaps alone, then
-    sees robot 0 still holding the goal it took and takes its own back."""
+def test_a_swap_made_one_sided_by_a_lost_proposal_is_settled_next_step():
+    """Robot 1 hears robot 0's proposal but robot 0 misses robot 1's: robot 1 swaps alone, so both
+    hold goal 0 and goal 1 has no holder. Next step the one nearer goal 0 (robot 1) keeps it and
+    robot 0 takes goal 1, which both remember from the unconfirmed swap."""
     policy = load_policy("policies/single_integrator")
     assert policy.config.observation.goal_selection == "assigned"
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
@@ -83,4 +84,17 @@ def test_a_lost_proposal_is_undone_so_no_goal_is_held_twice():
     for robot in robots:
         j = 1 - robot.robot_id
         robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
-    assert [r.goal for r in robots] == [0, 1]
+    assert [r.goal for r in robots] == [1, 0]
+
+
+def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_one():
+    goal = np.array([0.0, 0.0])
+    xy = {0: np.array([1.0, 0.0]), 1: np.array([0.5, 0.0]), 2: np.array([0.0, 0.5])}  # 1 and 2 tie
+    keepers = [n for n in xy if keeps_contested_goal(n, xy[n], [j for j in xy if j != n],
+                                                     np.array([xy[j] for j in xy if j != n]), goal)]
+    assert keepers == [1]  # the tie goes to the lower id
+    goals = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [1.0, 3.0]])
+    # Goal 1 is held by a neighbour and a sensed robot stands on goal 3: the nearest free one is 2.
+    assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1}, np.array([[1.05, 3.0]]), 0.2) == 2
+    assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1}, np.zeros((0, 2)), 0.2, preferred=3) == 3
+    assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1, 2, 3}, np.zeros((0, 2)), 0.2) == -1
