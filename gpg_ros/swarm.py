@@ -176,6 +176,7 @@ def main(argv=None) -> int:
     print(summary_table([metrics]))
     print(f"simulated {status['sim_time_s']:.1f} s in {wall:.1f} s of wall time (ratio "
           f"{status['sim_time_s'] / wall if wall > 0 else math.inf:.2f}); command timeouts {status['command_timeouts']}; "
+          f"expired commands {status.get('commands_expired', 0)}; "
           f"bag {bag}")
     if not args.no_plots:
         written = write_plots(read_bag(bag), Path(f"{bag}_plots"))

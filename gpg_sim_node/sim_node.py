@@ -21,7 +21,9 @@ Modes:
   arrived (TwistStamped: stamp = t; Twist: the first command after the state
   of step k was published), or after `command_timeout` s, when missing robots
   hold still (single integrator) or brake (point mass) and are counted;
-- real time: a timer at 1 / dt steps with the newest command of each robot.
+- real time: a timer at 1 / dt steps with the newest command of each robot;
+  a command older than `command_max_age` s of wall time has expired, as on a
+  robot base with a cmd_vel watchdog, and that robot holds still (brakes).
 
 The run ends at `max_time` or once every goal has stayed covered for
 `hold_time`; the metrics (gpg_core.evaluation.RunMonitor, the same as
@@ -59,6 +61,8 @@ PARAMETERS = {
     "policy": ("", "policy folder whose policy.json gives the dynamics (kind, dt, limits)"),
     "lockstep": (True, "advance only once every robot's command of the step has arrived"),
     "command_timeout": (5.0, "s a lockstep step waits for missing commands"),
+    "command_max_age": (0.25, "real time: s of wall time after which a robot's last command expires and it holds "
+                              "still or brakes (a cmd_vel watchdog); 0: commands never expire"),
     "twist_stamped": (False, "robots publish geometry_msgs/TwistStamped instead of Twist"),
     "max_time": (60.0, "s of simulated time after which the run ends"),
     "hold_time": (2.0, "s every goal must stay covered to end the run early"),
@@ -108,8 +112,9 @@ class SimNode(Node):
         n = self.scenario.num_robots
         self.step = 0
         self.commands: dict[int, np.ndarray] = {}
-        self.latest: dict[int, np.ndarray] = {}
+        self.latest: dict[int, tuple[np.ndarray, float]] = {}  # robot -> (velocity, wall time received)
         self.timeouts = 0
+        self.expired = 0  # real time: robot-steps whose command had expired (or never came)
         self.done = False
         self.published_at = time.monotonic()
         self.wall_start = None
@@ -190,7 +195,7 @@ class SimNode(Node):
     def _status(self, done: bool) -> dict:
         status = {"done": done, "step": self.step, "sim_time_s": round(self.step * self.dynamics.dt, 6),
                   "coverage": float(self.monitor.covered[-1]), "collisions": len(self.monitor.pairs),
-                  "command_timeouts": self.timeouts}
+                  "command_timeouts": self.timeouts, "commands_expired": self.expired}
         if self.wall_start is not None:
             status["wall_time_s"] = round(time.monotonic() - self.wall_start, 3)
         if done:
@@ -204,7 +209,7 @@ class SimNode(Node):
         if not np.isfinite(velocity).all():
             self.get_logger().warning(f"robot_{robot}: ignoring a non-finite command")
             return
-        self.latest[robot] = velocity
+        self.latest[robot] = (velocity, time.monotonic())
         if not self.params["lockstep"] or self.done:
             return
         if isinstance(msg, TwistStamped):
@@ -245,7 +250,11 @@ class SimNode(Node):
     def _real_time_step(self) -> None:
         if self.done:
             return
-        self.commands = dict(self.latest)
+        max_age = self.params["command_max_age"]
+        now = time.monotonic()
+        self.commands = {robot: velocity for robot, (velocity, received) in self.latest.items()
+                         if max_age <= 0 or now - received <= max_age}
+        self.expired += self.scenario.num_robots - len(self.commands)
         self._advance()
 
     def _advance(self) -> None:

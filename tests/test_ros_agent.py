@@ -185,3 +185,38 @@ def test_node_overrides_keep_every_other_policy_setting():
     assert (configured.config.observation.sense_radius, configured.config.comm_radius, configured.config.graph_k) == (2.5, 2.0, 4)
     unchanged = _configured_policy(policy, 0.0, 0.0, 0).config
     assert unchanged == policy.config and unchanged.dock_radius > 0 and unchanged.observation.detour_clearance > 0
+
+
+def test_real_time_simulator_stops_a_robot_whose_command_expired(ros_domain, tmp_path):
+    """One command, then silence (an agent that hung): the robot moves for about command_max_age,
+    then holds still, as a robot base's cmd_vel watchdog would make it."""
+    from gpg_core.scenario import Scenario, save_scenario
+
+    scenario = save_scenario(Scenario("watchdog", starts=[[0.0, 0.0], [0.0, 2.0]], goals=[[9.0, 0.0], [9.0, 2.0]]),
+                             tmp_path / "watchdog.json")
+    sim = subprocess.Popen([sys.executable, "-m", "gpg_sim_node.sim_node", "--ros-args", "-p", f"scenario:={scenario}",
+                            "-p", f"policy:={SI}", "-p", "lockstep:=false", "-p", "max_time:=30.0",
+                            "-p", "wait_for_subscribers:=0", "-p", "command_max_age:=0.25"], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    test = RosPeer(ros_domain, "hung_agent")
+    try:
+        seen = []
+        test.node.create_subscription(PoseArray, topics.SWARM_POSES, lambda m: seen.append(
+            (time.monotonic(), state.decode_points(m)[0, 0])), topics.STATE)
+        commands = [test.node.create_publisher(Twist, f"/robot_{i}/cmd_vel", topics.STATE) for i in range(2)]
+        end = time.monotonic() + 30
+        while not seen and time.monotonic() < end:
+            test.spin_for(0.05)
+        assert seen, "the simulator published no poses"
+        command = Twist()
+        command.linear.x = 1.0
+        sent_at = time.monotonic()
+        commands[0].publish(command)
+        test.spin_for(2.0)
+        after = [x for t, x in seen if t > sent_at + 1.0]
+        moved = seen[-1][1]
+        assert 0.1 <= moved <= 0.6, moved  # about command_max_age (+ a step) at 1 m/s, not 2 m
+        assert after and max(after) - min(after) < 1e-9  # then held still
+    finally:
+        test.close()
+        stop(sim)
