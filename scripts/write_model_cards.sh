@@ -12,7 +12,7 @@ $card $si --eval $out/si_n100 --eval $out/si_n100_no_shield --eval $out/si_n100_
   --compare "GPG, unclaimed goals (previous version)=$si/baselines/gpg_unclaimed_training_log.csv" \
   --compare "GPG K = 3 (first version)=$si/baselines/gpg_taps3_training_log.csv" \
   --compare "VPG (fully connected, assigned goals)=$si/baselines/vpg_fc_training_log.csv" \
-  --compare "plain REINFORCE (paper)=$si/baselines/paper_reinforce_training_log.csv" \
+  --compare "plain REINFORCE (paper, assigned goals, no shield)=$si/baselines/paper_reinforce_training_log.csv" \
   --notes "$(cat $si/CARD_NOTES.md)"
 $card policies/double_integrator --eval $out/di_n100 --notes "$(cat policies/double_integrator/CARD_NOTES.md)"
 $card policies/single_integrator_obstacles --eval $out/obstacles_n100 --notes "$(cat policies/single_integrator_obstacles/CARD_NOTES.md)"
