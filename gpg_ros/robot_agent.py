@@ -79,7 +79,9 @@ PARAMETERS = {
     "sense_radius": (0.0, "m; robots and obstacles farther away are ignored; 0: the policy's"),
     "comm_radius": (0.0, "m; graph neighbours are at most this far; 0: the policy's"),
     "neighbours": (0, "graph neighbours k; 0: the policy's"),
-    "hop_deadline": (0.5, "s a round waits for its neighbours before leaving the missing ones out"),
+    "hop_deadline": (-1.0, "s a round waits for its neighbours before leaving the missing ones out; -1: 0.5 s in "
+                           "lockstep, dt / 4 in real time (a longer wait delays this robot's own messages, and "
+                           "its neighbours' rounds miss them in turn)"),
     "world_from_odom": ([0.0, 0.0, 0.0], "pose (x m, y m, yaw rad) of the odometry frame in the world frame"),
     "drive_model": ("holonomic", "holonomic (Twist x, y) or unicycle (look-ahead point: Twist v, omega)"),
     "lookahead": (0.1, "m ahead of the axle of the point a unicycle robot steers"),
@@ -158,7 +160,9 @@ class RobotAgent(Node):
         self.create_subscription(PoseArray, p["poses_topic"], self._on_poses, topics.STATE, raw=True)
         self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
         self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
-        self.create_timer(max(0.005, p["hop_deadline"] / 5), self._check_deadline)
+        if p["hop_deadline"] < 0:
+            p["hop_deadline"] = 0.5 if p["lockstep"] else self.dt / 4
+        self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline)  # a round waits 1-1.5 deadlines
         rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
         self.min_period = 0.0 if p["lockstep"] else 0.9 / rate  # real time: at most control_rate steps per s
         self.create_timer(1.0, self._try_begin_step)  # only warns while nothing has arrived

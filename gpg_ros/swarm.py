@@ -50,7 +50,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--process-per-robot", action="store_true")
     p.add_argument("--twist-stamped", action="store_true", help="commands as geometry_msgs/TwistStamped")
     p.add_argument("--hop-deadline", type=float, default=None, metavar="S",
-                   help="per-round wait for neighbours (default 5 s in lockstep, 0.05 s in real time)")
+                   help="per-round wait for neighbours (default 5 s in lockstep, the agents' dt / 4 in real time)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
@@ -76,7 +76,7 @@ def child_commands(args, num_robots: int) -> list[list[str]]:
     python = sys.executable
     lockstep = "true" if args.lockstep else "false"
     stamped = "true" if args.twist_stamped else "false"
-    deadline = args.hop_deadline if args.hop_deadline is not None else (5.0 if args.lockstep else 0.05)
+    deadline = args.hop_deadline if args.hop_deadline is not None else (5.0 if args.lockstep else -1.0)
     commands = [[python, "-m", "gpg_sim_node.sim_node", "--ros-args", "-p", f"scenario:={args.scenario}",
                  "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}", "-p", f"max_time:={args.max_time}",
                  "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2"]]
