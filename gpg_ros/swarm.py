@@ -38,6 +38,9 @@ from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.recorder import BagRecorder, run_topics
 
 
+EXPIRED_WARNING = 0.02  # share of expired commands above which a real-time run says the agents fell behind
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gpg-swarm", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -178,6 +181,11 @@ def main(argv=None) -> int:
           f"{status['sim_time_s'] / wall if wall > 0 else math.inf:.2f}); command timeouts {status['command_timeouts']}; "
           f"expired commands {status.get('commands_expired', 0)}; "
           f"bag {bag}")
+    expired_share = status.get("commands_expired", 0) / max(1, status.get("step", 0) * scenario.num_robots)
+    if not args.lockstep and expired_share > EXPIRED_WARNING:
+        print(f"gpg-swarm: warning: {expired_share:.0%} of the robots' commands had expired when the simulator "
+              f"stepped: the agents did not keep up with real time on this machine, and robots acting on old "
+              f"poses can collide. Run with --lockstep, or fewer robots.", file=sys.stderr)
     if not args.no_plots:
         written = write_plots(read_bag(bag), Path(f"{bag}_plots"))
         print(f"plots: {', '.join(str(p) for p in written)}")
