@@ -16,9 +16,12 @@ a step starts when the poses and the robot's odometry of the same stamp have
 both arrived; in real time each new poses message starts a step with the
 newest odometry (at most `control_rate` per second), a neighbour's vector of
 the next step stands in for one of this step, and the safety filter keeps
-an extra `safety_margin` (default v_max dt / 2) because a command acts on
-poses up to a step old (a full v_max dt would guarantee it, but robots then
-too fat to pass between two robots standing on goals 1 m apart). A neighbour that has not been heard `hop_deadline` seconds
+an extra `safety_margin` because a command acts on poses up to a step old:
+by default v_max dt / 2 (a full v_max dt would guarantee it, but robots then
+too fat to pass between two robots standing on goals 1 m apart) plus v_max
+times the age of the poses when the command leaves (gpg_ros.pose_age, at most
+MAX_POSE_AGE_S), which grows when agents fall behind or the network is slow.
+A neighbour that has not been heard `hop_deadline` seconds
 after a round began is left out of that round (its row of S is reweighted
 over those heard) and counted in the diagnostics; the node never blocks.
 
@@ -31,7 +34,8 @@ each current neighbour j; publishes `cmd_vel` (Twist, or TwistStamped with
 the swap assignment after the step, -1 without it), heard (vectors used), received (feature messages of the step that arrived from its neighbours),
 from_others (those that came from a robot that was a neighbour the step before,
 published before this robot switched subscriptions), rounds,
-hops_late, latency_s, rejected).
+hops_late, latency_s, pose_age_s (how old the poses were when the command
+left), rejected).
 
 Bad input never stops the node: NaN odometry, malformed poses, an empty goal
 list or a rejected feature message are logged in one line (each kind once per
@@ -60,9 +64,11 @@ from gpg_core.robot_controller import RobotController
 from gpg_msgs_py import cdr, runtime
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
+from gpg_ros.pose_age import PoseAge
 
 DRIVE_MODELS = ("holonomic", "unicycle")
 LOG_EVERY_S = 5.0  # one line per kind of bad input per this many seconds
+MAX_POSE_AGE_S = 0.5  # s: the safety margin grows with the poses' age up to this (v_max x 0.5 s)
 
 PARAMETERS = {
     # name: (default, description)
@@ -89,7 +95,7 @@ PARAMETERS = {
     "max_angular_speed": (2.0, "rad/s command limit of the unicycle model"),
     "robot_radius": (0.0, "m the safety filter keeps between robot centres / 2; 0: the policy's"),
     "safety_margin": (-1.0, "m added to robot_radius in the safety filter, for commands that act on poses a step "
-                            "old; -1: 0 in lockstep, v_max * dt / 2 in real time"),
+                            "old; -1: 0 in lockstep, v_max * (dt / 2 + the poses' age) in real time"),
     "shield": (True, "apply the decentralised safety filter"),
 }
 
@@ -129,8 +135,11 @@ class RobotAgent(Node):
         self.dt = policy.config.dynamics.dt
         self.v_max = p["max_speed"] if p["max_speed"] > 0 else policy.config.dynamics.v_max
         self.dynamics = policy.config.dynamics
+        self.adaptive_margin = p["safety_margin"] < 0 and not p["lockstep"]
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
-        self.controller = RobotController(policy, robot_id, (p["robot_radius"] or policy.config.robot_radius) + margin)
+        self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
+        self.controller = RobotController(policy, robot_id, self.protected_radius)
+        self.pose_age = PoseAge()
         self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
 
@@ -221,6 +230,7 @@ class RobotAgent(Node):
             self._warn("poses", f"ignoring swarm poses: entry {bad} is not finite")
             return
         stamp = Time(sec=sec, nanosec=nanosec)
+        self.pose_age.arrived(state.stamp_to_seconds(stamp), time.monotonic())
         self.poses = (state.step_of(stamp, self.dt), points, stamp)
         self._try_begin_step()
 
@@ -337,6 +347,9 @@ class RobotAgent(Node):
             self._start_round()
 
     def _finish_step(self) -> None:
+        age = self.pose_age.age(state.stamp_to_seconds(self.stamp), time.monotonic())
+        if self.adaptive_margin:  # the others may have moved v_max per second of age since the poses
+            self.controller.robot_radius = self.protected_radius + self.v_max * min(age, MAX_POSE_AGE_S)
         command = self.controller.finish_step(safe=self.params["shield"])
         arrivals = self.arrivals_by_step.pop(self.step, {})
         self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
@@ -347,7 +360,7 @@ class RobotAgent(Node):
             "from_others": sum(n for j, n in arrivals.items() if j not in self.controller.neighbours),
             "goal": self.controller.goal, "rounds": self.controller.rounds,
             "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
-            "latency_s": round(latency, 6)})))
+            "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
         self.last_step = self.step
         self.step = None
         self._try_begin_step()
