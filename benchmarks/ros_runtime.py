@@ -53,12 +53,12 @@ except BaseException:
 """
 
 
-def swarm_figures(n: int, sim_time: float, workdir: Path) -> dict:
+def swarm_figures(n: int, sim_time: float, workdir: Path, run: int = 0) -> dict:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
     scenario = save_scenario(formation_scenario("ring", n, "F2"), workdir / f"ring{n}.json")
-    bag = workdir / f"ring{n}_bag"
+    bag = workdir / f"ring{n}_run{run}_bag"
     result = subprocess.run([sys.executable, "-m", "gpg_ros.swarm", "--policy", str(POLICY), "--scenario", str(scenario),
                              "--bag", str(bag), "--lockstep", "--max-time", str(sim_time), "--quiet", "--no-plots"],
                             capture_output=True, text=True, cwd=ROOT, timeout=3600)
@@ -76,7 +76,14 @@ def swarm_figures(n: int, sim_time: float, workdir: Path) -> dict:
                 latencies.append(text["latency_s"])
     wall = status["wall_time_s"]
     return {"N": n, "steps": status["step"], "sim_s": status["sim_time_s"], "wall_s": wall,
-            "ratio": status["sim_time_s"] / wall, "steps_per_s": status["step"] / wall,
+            "ratio": status["sim_time_s"] / wall, "steps_per_s": status["step"] / wall, "latencies": latencies}
+
+
+def median_figures(runs: list[dict]) -> dict:
+    """Median ratio and step rate over the runs; latency percentiles over all their steps."""
+    latencies = [value for f in runs for value in f["latencies"]]
+    return {"steps": runs[0]["steps"], "ratio": statistics.median(f["ratio"] for f in runs),
+            "steps_per_s": statistics.median(f["steps_per_s"] for f in runs),
             "latency_median_ms": 1e3 * float(np.median(latencies)),
             "latency_p90_ms": 1e3 * float(np.percentile(latencies, 90))}
 
@@ -141,16 +148,17 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--sizes", default="10,30,100")
     p.add_argument("--sim-time", type=float, default=10.0, help="simulated seconds per run (default 10: 100 steps)")
+    p.add_argument("--repeats", type=int, default=1, help="runs per N; the table shows medians")
     args = p.parse_args()
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     print(f"DDS domain {os.environ['ROS_DOMAIN_ID']}, localhost discovery; lockstep gpg-swarm, ring at F2, "
-          f"{args.sim_time:g} s simulated, policy {POLICY.name}")
+          f"{args.sim_time:g} s simulated, policy {POLICY.name}, median of {args.repeats} run(s) per N")
     print("| N | steps | sim/wall | steps/s | agent step latency median [ms] | p90 [ms] |")
     print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(v) for v in args.sizes.split(",")):
-            f = swarm_figures(n, args.sim_time, Path(tmp))
+            f = median_figures([swarm_figures(n, args.sim_time, Path(tmp), run) for run in range(args.repeats)])
             print(f"| {n} | {f['steps']} | {f['ratio']:.2f} | {f['steps_per_s']:.1f} | {f['latency_median_ms']:.1f} | "
                   f"{f['latency_p90_ms']:.1f} |", flush=True)
     print(f"one-hop DDS round trip (two processes, 18 floats, median of 200): {dds_round_trip():.2f} ms")

@@ -178,9 +178,10 @@ def main(argv=None) -> int:
     wall = status.get("wall_time_s") or (time.monotonic() - started)
     print(summary_table([metrics]))
     print(f"simulated {status['sim_time_s']:.1f} s in {wall:.1f} s of wall time (ratio "
-          f"{status['sim_time_s'] / wall if wall > 0 else math.inf:.2f}); command timeouts {status['command_timeouts']}; "
-          f"expired commands {status.get('commands_expired', 0)}; "
-          f"bag {bag}")
+          f"{status['sim_time_s'] / wall if wall > 0 else math.inf:.2f}); "
+          + (f"command timeouts {status['command_timeouts']}; " if args.lockstep
+             else f"expired commands {status.get('commands_expired', 0)}; ")
+          + f"bag {bag}")
     expired_share = status.get("commands_expired", 0) / max(1, status.get("step", 0) * scenario.num_robots)
     if not args.lockstep and expired_share > EXPIRED_WARNING:
         print(f"gpg-swarm: warning: {expired_share:.0%} of the robots' commands had expired when the simulator "
