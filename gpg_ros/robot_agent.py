@@ -54,6 +54,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 
@@ -67,6 +68,10 @@ from gpg_msgs_py import state, topics
 from gpg_ros.pose_age import PoseAge
 
 DRIVE_MODELS = ("holonomic", "unicycle")
+# Feature subscriptions come and go with the neighbours and all use this node's own QoS, so they need no
+# QoS-event handlers (rclpy's default ones cost a wait-set entry each; other topics keep theirs, whose
+# incompatible-QoS warnings help when a real robot's odometry is published otherwise).
+NO_QOS_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 LOG_EVERY_S = 5.0  # one line per kind of bad input per this many seconds
 MAX_POSE_AGE_S = 0.5  # s: the safety margin grows with the poses' age up to this (v_max x 0.5 s)
 
@@ -282,7 +287,8 @@ class RobotAgent(Node):
         for j in neighbours:
             if j not in self.subscriptions_by_neighbour:
                 self.subscriptions_by_neighbour[j] = self.create_subscription(
-                    Float64MultiArray, topics.features_topic(j), self._on_features, self.feature_qos, raw=True)
+                    Float64MultiArray, topics.features_topic(j), self._on_features, self.feature_qos, raw=True,
+                    event_callbacks=NO_QOS_EVENTS)
 
     def _start_round(self) -> None:
         while self.controller.exchanging:
