@@ -35,7 +35,12 @@ SWAP_MIN_GAIN = 1e-9  # m^2: no swap for a gain that rounding could flip
 def initial_goals(rows: np.ndarray, goal_count: int | None = None) -> np.ndarray:
     """Robot n starts with goal n (-1 where n >= goal_count: no goal of its own)."""
     rows = np.asarray(rows, dtype=np.int64)
-    return rows.copy() if goal_count is None else np.where(rows < goal_count, rows, -1)
+    return rows.copy() if goal_count is None else held_goals(rows, goal_count)
+
+
+def held_goals(assigned: np.ndarray, goal_count: int) -> np.ndarray:
+    """Goal ids as held against a list of `goal_count` goals: ids past its end mean no goal (-1)."""
+    return np.where(assigned < goal_count, assigned, -1)
 
 
 def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighbours: np.ndarray,

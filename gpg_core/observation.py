@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from gpg_core.detour import bend_around_obstacles
-from gpg_core.goal_swap import initial_goals
+from gpg_core.goal_swap import held_goals, initial_goals
 from gpg_core.neighbors import gather_rows, nearest_within
 
 GOAL_SELECTIONS = ("unclaimed", "assigned", "nearest")
@@ -178,7 +178,7 @@ class GoalMemory:
 
     Attributes:
         held: [B, Q, memory_goals] goals seen held by another robot.
-        target: [B, Q] the goal it headed for last step; it stays the first
+        target: [B, Q] the goal it headed for last step (goal selection `unclaimed`); it stays the first
             candidate while it stays free, so a robot does not switch between
             goals of equal merit from one step to the next.
         assigned: [B, Q] the goal it holds in the swap assignment (goal
@@ -241,7 +241,7 @@ def _assigned_goal_features(spec, own, goals, memory, disks):
     """
     if memory is None:
         raise ValueError("goal selection 'assigned' needs the goal memory (empty_goal_memory)")
-    own_goal = np.where(memory.assigned < goals.shape[1], memory.assigned, -1)  # B x Q
+    own_goal = held_goals(memory.assigned, goals.shape[1])  # B x Q
     candidates = nearest_within(own, goals, spec.n_goals + 1)  # padded when there are fewer goals
     others = candidates.valid & (candidates.index != own_goal[..., None])
     order = np.argsort(~others, axis=-1, kind="stable")[..., : spec.n_goals - 1]
@@ -250,7 +250,6 @@ def _assigned_goal_features(spec, own, goals, memory, disks):
     fallback = own_goal < 0  # no own goal: the plain nearest goals
     index = np.where(fallback[..., None], candidates.index[..., : spec.n_goals], index)
     present = np.where(fallback[..., None], candidates.valid[..., : spec.n_goals], present)
-    memory.target[...] = own_goal
     rel = _around(spec, gather_rows(goals, index) - own[:, :, None], disks)
     return _with_presence(saturate(rel, spec.feature_scale), present)
 

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from gpg_core.braking import velocities_from_positions
-from gpg_core.goal_swap import keeps_contested_goal, proposals, replacement_goal, swapped
+from gpg_core.goal_swap import held_goals, keeps_contested_goal, proposals, replacement_goal, swapped
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy, PolicyError
@@ -167,7 +167,7 @@ class RobotController:
             held = np.full((1, self._state[0].shape[1]), -1, dtype=np.int64)
             for j, g in self._neighbour_goals.items():
                 held[0, j] = g
-            held[0, self.robot_id] = self.goal if self.goal < goal_count else -1
+            held[0, self.robot_id] = held_goals(np.array(self.goal), goal_count)
             self._proposal = int(proposals(self._state[0], self._goals, held, self._neighbour_index,
                                            self._neighbour_valid, rows=np.array([self.robot_id]))[0, 0])
         elif self._round == 1:
