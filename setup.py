@@ -35,6 +35,7 @@ setup(
             "ros-jazzy-nav-msgs==5.3.6",
             "ros-jazzy-visualization-msgs==5.3.6",
             "ros-jazzy-rosgraph-msgs==2.0.3",
+            "ros-jazzy-diagnostic-msgs==5.3.6",
             "rosbags==0.11.9",
             "mcap==1.6.0",
         ],

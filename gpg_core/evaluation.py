@@ -2,7 +2,9 @@
 
 A run steps the world with every robot's mean action (through the safety
 filter unless `shield=False`) and ends at `max_time` or once every goal has
-stayed covered for `hold_time` seconds. Metrics per scenario:
+stayed covered for `hold_time` seconds (of the last goal list, when the
+scenario changes its goals mid-run: each change starts a new assignment).
+Metrics per scenario:
 
 final_coverage        share of goals matched to distinct robots within the goal radius
 time_to_cover_all_s   first time from which every goal stayed covered to the end (None if never)
@@ -53,33 +55,63 @@ class RunMonitor:
         self.scenario = scenario
         self.dt = dt
         self.hold_steps = int(math.ceil(hold_time / dt - 1e-9))
+        self.goal_lists = scenario.goal_lists()
+        self.goals = scenario.goals  # the goal list in force
+        self.phase_starts = [0]  # step at which each goal list came into force
         self.trajectory = [scenario.starts.copy()]
         self.covered = [coverage(scenario.starts, scenario.goals, scenario.goal_radius)]
         self.pairs: set = set()
         self.hits: set = set()
         self.separation = min_separation(scenario.starts)
         self.covered_since = 0 if self.covered[0] >= 1.0 else None
+        self.phase_results: list[tuple[float, int | None]] = []  # finished lists: (final coverage, covered since)
 
     @property
     def steps(self) -> int:
         return len(self.trajectory) - 1
 
     def record(self, positions: np.ndarray) -> bool:
-        """Add the positions [N, 2] after one more step; True once every goal has stayed covered hold_time."""
+        """Add the positions [N, 2] after one more step; True once every goal of the last goal list has
+        stayed covered hold_time."""
         scenario = self.scenario
         self.trajectory.append(np.array(positions, dtype=np.float64))
-        self.covered.append(coverage(positions, scenario.goals, scenario.goal_radius))
+        phase = len(self.phase_starts) - 1
+        if scenario.goal_list_index(self.steps * self.dt) > phase:  # a new goal list from this step on
+            self.phase_results.append((self.covered[-1], self.covered_since))
+            self.phase_starts.append(self.steps)
+            self.goals = self.goal_lists[phase + 1][1]
+            self.covered_since = None
+        self.covered.append(coverage(positions, self.goals, scenario.goal_radius))
         self.pairs |= colliding_pairs(positions, scenario.robot_radius)
         self.hits |= obstacle_hits(positions, scenario.obstacles, scenario.robot_radius)
         self.separation = min(self.separation, min_separation(positions))
         if self.covered[-1] >= 1.0:
             self.covered_since = self.steps if self.covered_since is None else self.covered_since
-            return self.steps - self.covered_since >= self.hold_steps
+            last_list = len(self.phase_starts) == len(self.goal_lists)
+            return last_list and self.steps - self.covered_since >= self.hold_steps
         self.covered_since = None
         return False
 
+    def _goal_list_metrics(self, v_max: float) -> list[dict]:
+        """Per goal list: when it came, the coverage it reached before the next, its time against CAPT
+        from where the robots stood when it came."""
+        results = self.phase_results + [(self.covered[-1], self.covered_since)]
+        rows = []
+        for k, (start, (final, since)) in enumerate(zip(self.phase_starts, results)):
+            goals = self.goal_lists[k][1]
+            plan = capt_plan(self.trajectory[start], goals, v_max, self.scenario.robot_radius)
+            time_to_cover = None if since is None else round((since - start) * self.dt, 6)
+            rows.append({"t_s": round(start * self.dt, 6), "final_coverage": float(final),
+                         "time_to_cover_all_s": time_to_cover, "capt_makespan_s": round(plan.makespan, 4),
+                         "time_ratio": None if time_to_cover is None or plan.makespan <= 0
+                         else round(time_to_cover / plan.makespan, 4)})
+        return rows
+
     def run(self, v_max: float, shield: bool) -> Run:
-        """The Run so far, with its metrics against CAPT (v_max in m/s)."""
+        """The Run so far, with its metrics against CAPT (v_max in m/s). With goal changes, `goal_lists`
+        has the figures of each list; final_coverage is then the lowest any list reached,
+        time_ratio the largest (None if a list was never covered), and the time and CAPT makespan
+        those of the last list."""
         scenario = self.scenario
         positions = np.stack(self.trajectory)
         t = np.arange(len(positions)) * self.dt
@@ -103,6 +135,14 @@ class RunMonitor:
             "mean_path_length_m": round(float(lengths.mean()), 4),
             "max_path_length_m": round(float(lengths.max()), 4),
         }
+        if scenario.goal_changes:
+            lists = self._goal_list_metrics(v_max)
+            ratios = [row["time_ratio"] for row in lists]
+            metrics.update(goal_lists=lists, goal_lists_reached=len(lists),
+                           final_coverage=min(row["final_coverage"] for row in lists),
+                           time_to_cover_all_s=lists[-1]["time_to_cover_all_s"],
+                           capt_makespan_s=lists[-1]["capt_makespan_s"],
+                           time_ratio=None if None in ratios else max(ratios))
         return Run(scenario, t, positions, np.asarray(self.covered), metrics)
 
 
@@ -117,7 +157,12 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     max_steps = int(math.ceil(max_time / dynamics.dt - 1e-9))
     monitor = RunMonitor(scenario, dynamics.dt, hold_time)
     memory = empty_goal_memory(config.observation, 1, scenario.num_robots)
-    for _ in range(max_steps):
+    goal_list = 0
+    for step in range(max_steps):
+        if scenario.goal_list_index(step * dynamics.dt) != goal_list:  # a new goal list: a new assignment
+            goal_list = scenario.goal_list_index(step * dynamics.dt)
+            goals = scenario.goal_lists()[goal_list][1][None]
+            memory = empty_goal_memory(config.observation, 1, scenario.num_robots)
         positions = world.positions.numpy()
         velocities = world.velocities.numpy()
         action = policy.mean_action(positions, velocities, goals, obstacles, memory=memory)

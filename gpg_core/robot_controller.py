@@ -54,12 +54,14 @@ class RobotController:
         robot_radius: radius the safety filter protects, m (default the policy's).
     """
 
+    _unconfirmed: tuple[int, int, int, int] | None  # see _finish_swap
+
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None):
         self.policy = policy
         self.config = policy.config
         self.robot_id = int(robot_id)
         self.robot_radius = self.config.robot_radius if robot_radius is None else float(robot_radius)
-        self.memory = empty_goal_memory(self.config.observation, 1, 1, rows=np.array([self.robot_id]))
+        self.reset_assignment()
         self.swaps_goals = self.config.observation.goal_selection == "assigned"
         if self.swaps_goals and self.rounds < 2:
             raise PolicyError(f"goal selection 'assigned' needs at least 2 exchange rounds per step to carry the "
@@ -69,11 +71,16 @@ class RobotController:
         self._proposal = -1
         self._neighbour_goals: dict[int, int] = {}
         self._neighbour_proposals: dict[int, int] = {}
-        self._unconfirmed: tuple[int, int, int, int] | None = None  # see _finish_swap
         self._pass: LocalFilterPass | None = None
         self._state = None
         self._observation = None
         self._previous_poses: tuple[float | None, np.ndarray] | None = None
+
+    def reset_assignment(self) -> None:
+        """Forget the goals held and seen (a new goal list): robot n holds goal n again, as gpg-eval
+        restarts the assignment at a goal change."""
+        self.memory = empty_goal_memory(self.config.observation, 1, 1, rows=np.array([self.robot_id]))
+        self._unconfirmed = None
 
     @property
     def rounds(self) -> int:

@@ -8,6 +8,8 @@ The file format is the contract in ARCHITECTURE.md (JSON or YAML)::
     starts: [[x, y], ...]      # m, world frame, N rows
     goals:  [[x, y], ...]      # m, N rows
     obstacles: [[x, y, r], ...]  # optional, m
+    goal_changes:              # optional: new goal lists during the run
+      - {t: 60.0, goals: [[x, y], ...]}   # s of simulated time, N rows each
 
 `load_scenario` validates everything a user can get wrong and raises
 `ScenarioError` with one sentence that names the file and the problem.
@@ -37,6 +39,8 @@ class Scenario:
         robot_radius: m; two robots collide when centres are closer than 2 * radius.
         goal_radius: m; a goal is covered while a distinct robot's centre is within it.
         obstacles: [M, 3] disks (x, y, r), m; M may be 0.
+        goal_changes: [(t, goals [N, 2])] new goal lists from t seconds of simulated time on,
+            increasing t > 0; the simulator publishes each on /goals, gpg-eval plays them too.
     """
 
     name: str
@@ -45,6 +49,7 @@ class Scenario:
     robot_radius: float = 0.1
     goal_radius: float = 0.1
     obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    goal_changes: list = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.starts = np.asarray(self.starts, dtype=np.float64).reshape(-1, 2) if len(self.starts) else np.zeros((0, 2))
@@ -54,6 +59,19 @@ class Scenario:
             if self.obstacles is not None and len(self.obstacles)
             else np.zeros((0, 3))
         )
+        self.goal_changes = [(float(t), np.asarray(g, dtype=np.float64).reshape(-1, 2)) for t, g in self.goal_changes]
+
+    def goal_lists(self) -> list[tuple[float, np.ndarray]]:
+        """[(t, goals)]: the goal list in force from t seconds on, the first from 0."""
+        return [(0.0, self.goals)] + list(self.goal_changes)
+
+    def goal_list_index(self, t: float) -> int:
+        """Index into goal_lists() of the list in force at simulated time t (s)."""
+        index = 0
+        for k, (start, _) in enumerate(self.goal_lists()):
+            if t >= start - 1e-9:
+                index = k
+        return index
 
     @property
     def num_robots(self) -> int:
@@ -83,6 +101,16 @@ class Scenario:
             raise ScenarioError(
                 f"{where}: got {self.num_robots} starts and {self.goals.shape[0]} goals, expected equal counts"
             )
+        previous = 0.0
+        for k, (t, goals) in enumerate(self.goal_changes):
+            if not (math.isfinite(t) and t > previous):
+                raise ScenarioError(f"{where}: goal_changes[{k}] has t = {t}, expected times that increase from > 0 s")
+            if goals.shape[0] != self.num_robots:
+                raise ScenarioError(f"{where}: goal_changes[{k}] has {goals.shape[0]} goals for {self.num_robots} "
+                                    f"robots, expected equal counts")
+            if not np.all(np.isfinite(goals)):
+                raise ScenarioError(f"{where}: goal_changes[{k}] has a goal that is not finite")
+            previous = t
         for key, values in (("starts", self.starts), ("goals", self.goals), ("obstacles", self.obstacles)):
             if not np.all(np.isfinite(values)):
                 row = int(np.argwhere(~np.isfinite(values))[0][0])
@@ -120,6 +148,8 @@ class Scenario:
         }
         if self.obstacles.shape[0]:
             data["obstacles"] = np.round(self.obstacles, 6).tolist()
+        if self.goal_changes:
+            data["goal_changes"] = [{"t": t, "goals": np.round(g, 6).tolist()} for t, g in self.goal_changes]
         return data
 
 
@@ -172,6 +202,22 @@ def _as_rows(path: Path, data: dict, key: str, width: int, required: bool) -> np
     return rows
 
 
+def _goal_changes(path: Path, data: dict) -> list[tuple[float, np.ndarray]]:
+    changes = data.get("goal_changes") or []
+    if not isinstance(changes, list):
+        raise ScenarioError(f"{path}: 'goal_changes' must be a list of {{t, goals}} entries")
+    parsed = []
+    for k, change in enumerate(changes):
+        if not isinstance(change, dict) or "t" not in change or "goals" not in change:
+            raise ScenarioError(f"{path}: goal_changes[{k}] must be a mapping with 't' (s) and 'goals'")
+        try:
+            t = float(change["t"])
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{path}: goal_changes[{k}].t must be a number of seconds") from None
+        parsed.append((t, _as_rows(path, change, "goals", 2, True)))
+    return parsed
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file (JSON, or YAML by its .yaml/.yml suffix)."""
     path = Path(path)
@@ -195,6 +241,7 @@ def scenario_from_mapping(data: dict, source: str | Path = "scenario") -> Scenar
         robot_radius=robot_radius,
         goal_radius=goal_radius,
         obstacles=_as_rows(path, data, "obstacles", 3, False),
+        goal_changes=_goal_changes(path, data),
     )
     scenario.validate(source=str(path))
     return scenario

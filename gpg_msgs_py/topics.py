@@ -16,7 +16,10 @@ QoS:
 - FEATURES_REALTIME: best effort, volatile, keep last 4. In real-time mode a
   late vector is worth less than the next one; the per-hop deadline and the
   reweighting of S cover what is lost.
-- STATE: reliable, keep last 10 for odometry, poses and commands.
+- STATE: reliable, keep last 10 for odometry, poses and commands as published,
+  and as the agents take poses and odometry in lockstep.
+- SENSOR: best effort, keep last 1: how the agents take poses and odometry in
+  asynchronous runs (the newest, never a queue of stale ones).
 - LATCHED: reliable, transient local, keep last 1 for the goal list and the
   obstacles, which are published once and must reach late joiners.
 """
@@ -36,7 +39,9 @@ SCENARIO = "/swarm/scenario"  # std_msgs/String JSON: the scenario file, latched
 ODOM = "odom"
 CMD_VEL = "cmd_vel"
 FEATURES = "gpg/features"
-DIAGNOSTICS = "gpg/diagnostics"
+DIAGNOSTICS = "gpg/diagnostics"  # std_msgs/String JSON per step, for analysis
+ROS_DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray: OK / WARN / ERROR per robot (rqt_robot_monitor)
+ESTOP = "/swarm/estop"  # std_msgs/Bool, latched: true = every robot commands zero
 
 _ROBOT_NAME = re.compile(r"^robot_(0|[1-9][0-9]*)$")
 
@@ -46,6 +51,9 @@ FEATURES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4, reliabi
                                durability=DurabilityPolicy.VOLATILE)
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
+# Asynchronous runs: a robot acts on the newest poses and odometry, never on a queue of stale ones.
+SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

@@ -1,6 +1,6 @@
 """Host several robot_agent nodes in one process (what gpg-swarm starts when N is large).
 
-    python -m gpg_ros.agent_host --policy DIR --robots 0:50 [--lockstep] [--twist-stamped] [--param NAME=VALUE ...]
+    python -m gpg_ros.agent_host --policy DIR --robots 0:50|3,8,9 [--lockstep] [--twist-stamped] [--param NAME=VALUE ...]
 
 Each node is a full RobotAgent in namespace robot_<i>, with its own
 subscriptions and publishers; nodes of one process share one DDS participant
@@ -21,12 +21,12 @@ from gpg_msgs_py import runtime
 from gpg_ros.robot_agent import RobotAgent
 
 
-def robot_range(text: str) -> range:
-    """'0:50' -> range(0, 50); '7' -> range(7, 8)."""
+def robot_range(text: str) -> list[int]:
+    """'0:50' -> 0..49; '7' -> [7]; '3,8,9' -> [3, 8, 9]."""
     if ":" in text:
         start, stop = (int(v) for v in text.split(":"))
-        return range(start, stop)
-    return range(int(text), int(text) + 1)
+        return list(range(start, stop))
+    return [int(v) for v in text.split(",")]
 
 
 def main(argv=None) -> int:

@@ -2,7 +2,10 @@
 
 The bag holds `/swarm/scenario` (the scenario, so its radii), `/swarm/poses`
 (one PoseArray per simulated step, header stamp = sim time), the robots'
-diagnostics and `/swarm/status` (the live run's metrics). The trajectory is
+diagnostics and `/swarm/status` (the live run's metrics), and `/diagnostics`,
+whose robot-base statuses from the simulator say when each robot's commands
+stopped (gpg_ros.fault_report reads them). The achieved real-time factor is
+the poses' simulated span over their receive times' wall span. The trajectory is
 replayed through gpg_core.evaluation.RunMonitor, the bookkeeping gpg-eval and
 the simulator use, so the metrics of a bag equal those of the live run.
 """
@@ -35,6 +38,18 @@ class BagRun:
     latencies: dict[int, np.ndarray]  # robot id -> step latencies, s
     topic_types: dict[str, str]  # topic -> message type
     message_counts: dict[str, int]
+    final_goals: dict[int, int]  # robot id -> goal it held in its last step (-1: none)
+    last_step: dict[int, int]  # robot id -> its last step
+    base_levels: dict[int, list[tuple[float, int]]]  # robot id -> [(sim time s, level 0 OK / 1 WARN / 2 ERROR)]
+    rate_achieved: float | None  # simulated s per wall s, from the poses' stamps and receive times
+
+    def goals_held_twice(self, live: set[int] | None = None) -> dict[int, list[int]]:
+        """Goals that more than one (live) robot held at the end: goal -> robots."""
+        holders: dict[int, list[int]] = {}
+        for robot, goal in self.final_goals.items():
+            if goal >= 0 and (live is None or robot in live):
+                holders.setdefault(goal, []).append(robot)
+        return {goal: robots for goal, robots in holders.items() if len(robots) > 1}
 
 
 def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
@@ -43,24 +58,34 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
     if not (bag / "metadata.yaml").is_file():
         raise BagError(f"{bag}: not a rosbag2 bag folder (no metadata.yaml)")
     scenario_text, status, poses, latencies = None, None, {}, {}
+    received, final_goals, last_step, base_levels = {}, {}, {}, {}
     try:
         typestore = get_typestore(Stores.ROS2_JAZZY)
         with Reader(bag) as reader:  # rosbag2 directly: AnyReader takes folders named *.bag for ROS 1 bags
             types = {c.topic: c.msgtype for c in reader.connections}
             counts = {c.topic: c.msgcount for c in reader.connections}
             wanted = [c for c in reader.connections
-                      if c.topic in (topics.SCENARIO, topics.STATUS, topics.SWARM_POSES) or c.topic.endswith(topics.DIAGNOSTICS)]
-            for connection, _timestamp, raw in reader.messages(connections=wanted):
+                      if c.topic in (topics.SCENARIO, topics.STATUS, topics.SWARM_POSES, topics.ROS_DIAGNOSTICS)
+                      or c.topic.endswith(topics.DIAGNOSTICS)]
+            for connection, timestamp, raw in reader.messages(connections=wanted):
                 msg = typestore.deserialize_cdr(raw, connection.msgtype)
                 if connection.topic == topics.SCENARIO:
                     scenario_text = msg.data
                 elif connection.topic == topics.STATUS:
                     status = json.loads(msg.data)
                 elif connection.topic == topics.SWARM_POSES:
-                    poses[state.stamp_to_seconds(msg.header.stamp)] = np.array([[p.position.x, p.position.y] for p in msg.poses], dtype=np.float64)
+                    stamp = state.stamp_to_seconds(msg.header.stamp)
+                    poses[stamp] = np.array([[p.position.x, p.position.y] for p in msg.poses], dtype=np.float64)
+                    received[stamp] = timestamp * 1e-9
+                elif connection.topic == topics.ROS_DIAGNOSTICS:
+                    _read_base_levels(msg, base_levels)
                 else:
                     diagnostic = json.loads(msg.data)
-                    latencies.setdefault(int(diagnostic["robot"]), []).append(float(diagnostic["latency_s"]))
+                    robot = int(diagnostic["robot"])
+                    latencies.setdefault(robot, []).append(float(diagnostic["latency_s"]))
+                    if diagnostic["step"] >= last_step.get(robot, -1):
+                        last_step[robot] = int(diagnostic["step"])
+                        final_goals[robot] = int(diagnostic.get("goal", -1))
     except (OSError, ValueError, KeyError) as error:
         raise BagError(f"{bag}: cannot read the bag ({error})") from None
     if scenario_text is None:
@@ -76,8 +101,22 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
     for stamp in stamps[1:]:  # the first pose is the start
         monitor.record(poses[stamp])
     shield = True if status is None else bool(status.get("metrics", {}).get("shield", True))
+    wall_span = received[stamps[-1]] - received[stamps[0]] if len(stamps) > 1 else 0.0
+    rate = (stamps[-1] - stamps[0]) / wall_span if wall_span > 0 else None
     return BagRun(scenario, monitor.run(v_max, shield), status, {r: np.array(v) for r, v in latencies.items()},
-                  types, counts)
+                  types, counts, final_goals, last_step, base_levels, rate)
+
+
+LEVELS = {b"\x00": 0, b"\x01": 1, b"\x02": 2, b"\x03": 3}
+
+
+def _read_base_levels(msg, base_levels: dict[int, list[tuple[float, int]]]) -> None:
+    """The simulator's robot-base statuses ('robot_<i>: base') of one DiagnosticArray."""
+    t = state.stamp_to_seconds(msg.header.stamp)
+    for status in msg.status:
+        if status.name.endswith(": base"):
+            level = status.level if isinstance(status.level, int) else LEVELS.get(bytes(status.level), 0)
+            base_levels.setdefault(topics.robot_id_from_name(status.hardware_id), []).append((t, int(level)))
 
 
 def write_plots(bag_run: BagRun, out: Path) -> list[Path]:

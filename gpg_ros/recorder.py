@@ -22,7 +22,8 @@ from rclpy.node import Node
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, String
+from diagnostic_msgs.msg import DiagnosticArray
+from std_msgs.msg import Bool, Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
 from gpg_msgs_py import topics
@@ -45,6 +46,8 @@ def run_topics(num_robots: int, twist_stamped: bool, lockstep: bool) -> list[tup
         (topics.MARKERS, MarkerArray, topics.LATCHED),
         (topics.STATUS, String, topics.LATCHED),
         (topics.SCENARIO, String, topics.LATCHED),
+        (topics.ROS_DIAGNOSTICS, DiagnosticArray, topics.STATE),
+        (topics.ESTOP, Bool, topics.LATCHED),
     ]
     cmd_type = TwistStamped if twist_stamped else Twist
     per_robot = []
@@ -78,10 +81,13 @@ class BagRecorder(Node):
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 msg_class, topic, lambda data, c=connection, t=topic: self._write(c, t, data), qos, raw=True)
 
-    def hears_agents(self) -> bool:
-        """Every robot topic an agent publishes (cmd_vel, features, diagnostics) has a matched publisher."""
+    def hears_agents(self, absent: set[int] = frozenset()) -> bool:
+        """Every robot topic an agent publishes (cmd_vel, features, diagnostics) has a matched publisher,
+        but those of the robots `absent` (agents that start later)."""
+        skipped = tuple(f"/{topics.robot_namespace(i)}/" for i in absent)
         agent_topics = [t for t in self.subscriptions_by_topic
-                        if t.endswith((f"/{topics.CMD_VEL}", f"/{topics.FEATURES}", f"/{topics.DIAGNOSTICS}"))]
+                        if t.endswith((f"/{topics.CMD_VEL}", f"/{topics.FEATURES}", f"/{topics.DIAGNOSTICS}"))
+                        and not t.startswith(skipped or ("\0",))]
         return all(self.subscriptions_by_topic[t].get_publisher_count() >= 1 for t in agent_topics)
 
     def _write(self, connection, topic: str, data: bytes) -> None:

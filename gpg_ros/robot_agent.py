@@ -37,6 +37,32 @@ published before this robot switched subscriptions), rounds,
 hops_late, latency_s, pose_age_s (how old the poses were when the command
 left), rejected).
 
+Time: every control timing (rate limit, hop deadlines, pose ages, receive
+delays) is on the node clock, which is simulated time under `use_sim_time`
+(gpg-swarm's asynchronous runs, at any `--rate`) and the system clock
+otherwise; wall time is only measured (latency_s), never acted on. In
+asynchronous runs poses and odometry are taken best effort, keep last 1
+(topics.SENSOR): always the newest, never a queue of stale ones.
+
+Faults and safety: `/swarm/estop` (std_msgs/Bool, latched) true makes the
+robot command zero at once and at every control period until it is false (a
+step under way is abandoned; the point mass brakes). On exit (SIGINT, SIGTERM)
+the node commands zero before it goes. `receive_delay` +- `receive_jitter`
+(s of the node clock) holds every poses, odometry and feature message before it
+is used (gpg_ros.delay_line: the latency the kernels here cannot add);
+`drop_features` loses each feature message with that probability, seeded by
+`drop_seed` (unit tests). `max_speed` and `shield` can be set while the node
+runs (`ros2 param set`); every other parameter is read-only.
+
+`/diagnostics` (diagnostic_msgs/DiagnosticArray, once per second of the node
+clock): one status `robot_<i>: agent`, OK, WARN (e-stop held; more than
+LATE_WARNING of the period's rounds short of a neighbour; poses older than two
+steps) or ERROR (no poses or no goals for a second), with the period's steps,
+neighbours heard, rounds late, pose age, goal and e-stop as values.
+
+A new goal list (a different `/goals` message) restarts the assignment: robot
+n holds goal n again, as gpg-eval does at a scenario's goal change.
+
 Bad input never stops the node: NaN odometry, malformed poses, an empty goal
 list or a rejected feature message are logged in one line (each kind once per
 few seconds) and the robot holds still or leaves the message out.
@@ -51,20 +77,24 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Bool, Float64MultiArray, String
 
 from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_from_planar
-from gpg_core.dynamics import velocity_from_command
+from gpg_core.dynamics import clip_norm, velocity_from_command
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
 from gpg_core.robot_controller import RobotController
 from gpg_msgs_py import cdr, runtime
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
+from gpg_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array, diagnostic_status
+from gpg_ros.delay_line import DelayLine, SeededDrop
 from gpg_ros.pose_age import PoseAge
 
 DRIVE_MODELS = ("holonomic", "unicycle")
@@ -74,6 +104,11 @@ DRIVE_MODELS = ("holonomic", "unicycle")
 NO_QOS_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 LOG_EVERY_S = 5.0  # one line per kind of bad input per this many seconds
 MAX_POSE_AGE_S = 0.5  # s: the safety margin grows with the poses' age up to this (v_max x 0.5 s)
+DIAGNOSTICS_PERIOD_S = 1.0  # s of the node clock between /diagnostics arrays
+LATE_WARNING = 0.2  # share of a period's rounds short of a neighbour above which the agent reports WARN
+SILENT_ERROR_S = 1.0  # s without poses (or goals) after which the agent reports ERROR
+EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command to be acknowledged
+RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
 
 PARAMETERS = {
     # name: (default, description)
@@ -102,6 +137,10 @@ PARAMETERS = {
     "safety_margin": (-1.0, "m added to robot_radius in the safety filter, for commands that act on poses a step "
                             "old; -1: 0 in lockstep, v_max * (dt / 2 + the poses' age) in real time"),
     "shield": (True, "apply the decentralised safety filter"),
+    "receive_delay": (0.0, "s (node clock) every poses, odometry and feature message is held before it is used"),
+    "receive_jitter": (0.0, "s: half-width of the uniform jitter on receive_delay (at most receive_delay)"),
+    "drop_features": (0.0, "probability with which each received feature message is lost (seeded, for tests)"),
+    "drop_seed": (0, "seed of drop_features and of the delay jitter"),
 }
 
 
@@ -126,7 +165,8 @@ class RobotAgent(Node):
         super().__init__(node_name, namespace=namespace, parameter_overrides=parameter_overrides or [],
                          context=context)
         for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, read_only=name not in RUNTIME_PARAMETERS))
         p = {name: self.get_parameter(name).value for name in PARAMETERS}
         policy_path = p["policy"]
         if not policy_path:
@@ -138,8 +178,8 @@ class RobotAgent(Node):
         self.params = p
         self.robot_id = robot_id
         self.dt = policy.config.dynamics.dt
-        self.v_max = p["max_speed"] if p["max_speed"] > 0 else policy.config.dynamics.v_max
         self.dynamics = policy.config.dynamics
+        self.v_max = self._speed_limit(p["max_speed"])
         self.adaptive_margin = p["safety_margin"] < 0 and not p["lockstep"]
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
@@ -155,11 +195,17 @@ class RobotAgent(Node):
         self.step: int | None = None  # the step being computed
         self.last_step = -1
         self.round_started = 0.0
-        self.step_started = 0.0
+        self.step_started = -math.inf  # node clock, s
+        self.step_wall_started = 0.0
         self.inbox: dict[tuple[int, int, int], dict[int, wire.FeatureMessage]] = {}
         self.step_window = (0,) if p["lockstep"] else (0, 1)
         self.subscriptions_by_neighbour: dict[int, object] = {}
         self.stats = {"hops_late": 0, "rejected": 0}
+        self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0}
+        self.estop = False
+        self.last_poses_at: float | None = None  # node clock, s
+        self.delay_line = DelayLine(p["receive_delay"], p["receive_jitter"], p["drop_seed"])
+        self.feature_drop = SeededDrop(p["drop_features"], p["drop_seed"])
         self.arrivals_by_step: dict[int, dict[int, int]] = {}  # step -> sender -> feature messages that arrived
         self._last_log: dict[str, float] = {}
 
@@ -170,10 +216,18 @@ class RobotAgent(Node):
         self.cmd_template = state.command_template(p["twist_stamped"], f"{topics.robot_namespace(robot_id)}/base_link")
         self.cmd_pub = self.create_publisher(self.cmd_type, p["cmd_vel_topic"], topics.STATE)
         self.diag_pub = self.create_publisher(String, topics.DIAGNOSTICS, topics.STATE)
-        self.create_subscription(Odometry, p["odom_topic"], self._on_odom, topics.STATE)
-        self.create_subscription(PoseArray, p["poses_topic"], self._on_poses, topics.STATE, raw=True)
+        self.ros_diag_pub = self.create_publisher(DiagnosticArray, topics.ROS_DIAGNOSTICS, topics.STATE)
+        sensed = topics.STATE if p["lockstep"] else topics.SENSOR  # asynchronous: the newest, not a queue
+        self.create_subscription(Odometry, p["odom_topic"], self._delayed(self._on_odom), sensed)
+        self.create_subscription(PoseArray, p["poses_topic"], self._delayed(self._on_poses), sensed, raw=True)
         self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
         self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
+        self.create_subscription(Bool, topics.ESTOP, self._on_estop, topics.LATCHED)
+        self._receive_features = self._delayed(self._on_features)
+        if self.delay_line.active:
+            self.create_timer(self.dt / 10, lambda: self.delay_line.release(self._now()))
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         if p["hop_deadline"] < 0:
             p["hop_deadline"] = 0.5 if p["lockstep"] else self.dt / 4
         self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline)  # a round waits 1-1.5 deadlines
@@ -183,9 +237,41 @@ class RobotAgent(Node):
         self.get_logger().info(f"robot_{robot_id}: policy {policy_path}, {self.controller.rounds} exchange rounds "
                                f"per step, {'lockstep' if p['lockstep'] else 'real time'}")
 
+    # ----- time, parameters -----
+    def _now(self) -> float:
+        """The node clock, s: simulated time under use_sim_time. All control timing uses it."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _speed_limit(self, max_speed: float) -> float:
+        """m/s: `max_speed` when set (> 0) and below the policy's v_max, else v_max."""
+        return min(max_speed, self.dynamics.v_max) if max_speed > 0 else self.dynamics.v_max
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """max_speed (m/s, >= 0; 0: the policy's) and shield, while the node runs."""
+        for parameter in parameters:
+            if parameter.name == "max_speed" and not (isinstance(parameter.value, (int, float)) and parameter.value >= 0):
+                return SetParametersResult(successful=False, reason="max_speed must be a number of m/s >= 0")
+            if parameter.name == "shield" and not isinstance(parameter.value, bool):
+                return SetParametersResult(successful=False, reason="shield must be true or false")
+        for parameter in parameters:
+            if parameter.name == "max_speed":
+                self.params["max_speed"] = float(parameter.value)
+                self.v_max = self._speed_limit(float(parameter.value))
+                self.get_logger().info(f"max_speed now {self.v_max:g} m/s")
+            elif parameter.name == "shield":
+                self.params["shield"] = parameter.value
+                self.get_logger().info(f"safety filter {'on' if parameter.value else 'OFF'}")
+        return SetParametersResult(successful=True)
+
+    def _delayed(self, callback):
+        """`callback`, or `callback` behind the receive delay line when one is set."""
+        if not self.delay_line.active:
+            return callback
+        return lambda message: self.delay_line.push(self._now(), callback, message)
+
     # ----- logging -----
     def _warn(self, kind: str, text: str) -> None:
-        now = time.monotonic()
+        now = time.monotonic()  # rate limit of log lines only, never control
         if now - self._last_log.get(kind, -math.inf) >= LOG_EVERY_S:
             self._last_log[kind] = now
             self.get_logger().warning(text)
@@ -193,9 +279,25 @@ class RobotAgent(Node):
     # ----- inputs -----
     def _on_goals(self, msg: PoseArray) -> None:
         try:
-            self.goals = state.decode_points(msg, "goal")
+            goals = state.decode_points(msg, "goal")
         except state.StateRejected as error:
             self._warn("goals", f"ignoring the goal list: {error}")
+            return
+        if self.goals is not None and (goals.shape != self.goals.shape or not np.array_equal(goals, self.goals)):
+            self.controller.reset_assignment()
+            self.get_logger().info(f"new goal list of {len(goals)} goals: the assignment starts again")
+        self.goals = goals
+
+    def _on_estop(self, msg: Bool) -> None:
+        """E-stop: zero now (a step under way is abandoned) and every control period while it holds."""
+        if bool(msg.data) == self.estop:
+            return
+        self.estop = bool(msg.data)
+        self.get_logger().warning("e-stop: commanding zero" if self.estop else "e-stop released: resuming")
+        if self.estop:
+            if self.step is not None:
+                self.last_step, self.step = self.step, None
+            self._publish_command(np.zeros(2), self.poses[2] if self.poses is not None else Time())
 
     def _on_obstacles(self, msg: Float64MultiArray) -> None:
         try:
@@ -235,7 +337,8 @@ class RobotAgent(Node):
             self._warn("poses", f"ignoring swarm poses: entry {bad} is not finite")
             return
         stamp = Time(sec=sec, nanosec=nanosec)
-        self.pose_age.arrived(state.stamp_to_seconds(stamp), time.monotonic())
+        self.last_poses_at = self._now()
+        self.pose_age.arrived(state.stamp_to_seconds(stamp), self.last_poses_at)
         self.poses = (state.step_of(stamp, self.dt), points, stamp)
         self._try_begin_step()
 
@@ -248,7 +351,11 @@ class RobotAgent(Node):
                 self._warn("poses", f"waiting for swarm poses on {self.params['poses_topic']}")
             return
         step, points, stamp = self.poses
-        if step <= self.last_step or time.monotonic() - self.step_started < self.min_period:
+        if step <= self.last_step or self._now() - self.step_started < self.min_period:
+            return
+        if self.estop:
+            self._publish_command(np.zeros(2), stamp)
+            self.last_step, self.step_started = step, self._now()
             return
         if self.odom is None:
             return
@@ -267,7 +374,8 @@ class RobotAgent(Node):
             return
         points = points.copy()
         points[self.robot_id] = position
-        self.step_started = time.monotonic()
+        self.step_started = self._now()
+        self.step_wall_started = time.perf_counter()  # measured (latency_s), never acted on
         self.step = step
         self.stamp = stamp
         self.yaw = yaw
@@ -287,7 +395,7 @@ class RobotAgent(Node):
         for j in neighbours:
             if j not in self.subscriptions_by_neighbour:
                 self.subscriptions_by_neighbour[j] = self.create_subscription(
-                    Float64MultiArray, topics.features_topic(j), self._on_features, self.feature_qos, raw=True,
+                    Float64MultiArray, topics.features_topic(j), self._receive_features, self.feature_qos, raw=True,
                     event_callbacks=NO_QOS_EVENTS)
 
     def _start_round(self) -> None:
@@ -297,7 +405,7 @@ class RobotAgent(Node):
             self.feature_pub.publish(wire.encode_cdr(wire.FeatureMessage(
                 self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing(),
                 goal, proposal)))
-            self.round_started = time.monotonic()
+            self.round_started = self._now()
             heard = self._heard(layer, hop)
             if not all(j in heard for j in self.controller.neighbours):
                 return  # wait for messages or the deadline
@@ -319,11 +427,17 @@ class RobotAgent(Node):
         missed = self.controller.absorb({j: m.vector for j, m in heard.items()},
                                         {j: (m.goal, m.proposal) for j, m in heard.items() if m.step == self.step})
         self.heard_total += len(self.controller.neighbours) - len(missed)
+        self.period["rounds"] += 1
+        self.period["heard"] += len(self.controller.neighbours) - len(missed)
+        self.period["expected"] += len(self.controller.neighbours)
         if missed:
             self.stats["hops_late"] += 1
+            self.period["late_rounds"] += 1
 
     def _on_features(self, data: bytes) -> None:
         """A neighbour's feature message, decoded from its CDR bytes."""
+        if self.feature_drop():
+            return
         try:
             message = wire.decode_cdr(data, self.vector_sizes,
                                   known_senders=range(len(self.poses[1])) if self.poses is not None else None,
@@ -347,19 +461,21 @@ class RobotAgent(Node):
     def _check_deadline(self) -> None:
         if self.step is None or not self.controller.exchanging:
             return
-        if time.monotonic() - self.round_started >= self.params["hop_deadline"]:
+        if self._now() - self.round_started >= self.params["hop_deadline"] - 1e-9:
             layer, hop = self.controller.current_round
             self._absorb(self._heard(layer, hop))
             self._start_round()
 
     def _finish_step(self) -> None:
-        age = self.pose_age.age(state.stamp_to_seconds(self.stamp), time.monotonic())
+        age = self.pose_age.age(state.stamp_to_seconds(self.stamp), self._now())
         if self.adaptive_margin:  # the others may have moved v_max per second of age since the poses
             self.controller.robot_radius = self.protected_radius + self.v_max * min(age, MAX_POSE_AGE_S)
         command = self.controller.finish_step(safe=self.params["shield"])
         arrivals = self.arrivals_by_step.pop(self.step, {})
         self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
-        latency = time.monotonic() - self.step_started
+        latency = time.perf_counter() - self.step_wall_started
+        self.period["steps"] += 1
+        self.period["pose_age_s"] = max(self.period["pose_age_s"], age)
         self.diag_pub.publish(cdr.string_to_cdr(json.dumps({
             "robot": self.robot_id, "step": self.step, "neighbours": self.controller.neighbours,
             "heard": self.heard_total, "received": sum(arrivals.get(j, 0) for j in self.controller.neighbours),
@@ -375,6 +491,7 @@ class RobotAgent(Node):
         """Planar world velocity (m/s) -> cmd_vel in the robot's drive model (bytes patched into a
         template serialized once: building a message object per step cost more than the policy)."""
         yaw = getattr(self, "yaw", 0.0)
+        velocity = clip_norm(np.asarray(velocity, dtype=np.float64), self.v_max)  # max_speed, settable at run time
         if self.params["drive_model"] == "unicycle":
             vx, omega = unicycle_from_planar(velocity, yaw, self.params["lookahead"], self.v_max,
                                              self.params["max_angular_speed"])
@@ -386,6 +503,35 @@ class RobotAgent(Node):
         if self.params["twist_stamped"]:  # the stamp of the poses the command answers
             fields.update(sec=stamp.sec, nanosec=stamp.nanosec)
         self.cmd_pub.publish(self.cmd_template.render(**fields))
+
+    def _publish_diagnostics(self) -> None:
+        """This agent's /diagnostics status over the last period (see the module docstring)."""
+        now, period = self._now(), self.period
+        silent = self.last_poses_at is None or now - self.last_poses_at > SILENT_ERROR_S
+        late_share = period["late_rounds"] / period["rounds"] if period["rounds"] else 0.0
+        if silent or self.goals is None:
+            level, message = ERROR, ("no swarm poses for a second" if silent else "no goal list")
+        elif self.estop:
+            level, message = WARN, "e-stop: commanding zero"
+        elif late_share > LATE_WARNING:
+            level, message = WARN, f"{late_share:.0%} of the rounds short of a neighbour"
+        elif period["pose_age_s"] > 2 * self.dt:
+            level, message = WARN, f"acting on poses {period['pose_age_s']:.2f} s old"
+        else:
+            level, message = OK, "running"
+        name = topics.robot_namespace(self.robot_id)
+        self.ros_diag_pub.publish(diagnostic_array(now, [diagnostic_status(
+            f"{name}: agent", name, level, message, steps=period["steps"], rounds=period["rounds"],
+            rounds_late=period["late_rounds"], neighbours_heard=f"{period['heard']}/{period['expected']}",
+            pose_age_s=round(period["pose_age_s"], 3), goal=self.controller.goal, estop=self.estop,
+            features_dropped=self.feature_drop.dropped, rejected=self.stats["rejected"])]))
+        self.period = {key: 0 for key in period} | {"pose_age_s": 0.0}
+
+    def close(self) -> None:
+        """On exit: command zero, and give it a moment to be acknowledged (runtime.shutdown calls this)."""
+        stamp = self.poses[2] if self.poses is not None else Time()
+        self._publish_command(np.zeros(2), stamp)
+        self.cmd_pub.wait_for_all_acked(Duration(nanoseconds=int(EXIT_ACK_TIMEOUT_S * 1e9)))
 
 
 def main(argv=None) -> int:

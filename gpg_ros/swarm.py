@@ -12,6 +12,20 @@ SIGTERM stops the run and still closes the bag.
 
 Every child process inherits the environment, so ROS_DOMAIN_ID and
 ROS_AUTOMATIC_DISCOVERY_RANGE choose the DDS domain of the whole run.
+
+Asynchronous runs (no --lockstep) and the network laboratory:
+- `--rate R`: the simulator steps R simulated seconds per wall second and
+  publishes /clock; every agent runs on it (use_sim_time), so 100 agents on 2
+  cores at R = 0.25 behave as 100 agents on computers of their own;
+- `--hosts H`: H agent hosts in network namespaces on one bridge, plus host 0
+  for the simulator, the recorder and this launcher (gpg_ros.netlab), DDS over
+  UDPv4 with subnet discovery; `--loss`, `--bandwidth` and `--partition` are
+  the hosts' kernels' doing;
+- `--kill`, `--join`, `--estop`, `--delay`: gpg_ros.fault_plan; a killed or
+  joining robot's agent runs in a process of its own.
+Fault times are simulated seconds, played against /clock. The summary names
+dead and cut-off agents and tells them apart from an overloaded machine
+(gpg_ros.fault_report).
 """
 from __future__ import annotations
 
@@ -23,18 +37,23 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from rclpy.node import Node
-from std_msgs.msg import String
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Bool, String
 
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import summary_table
 from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
 from gpg_core.scenario import load_scenario
-from gpg_msgs_py import runtime, topics
+from gpg_msgs_py import runtime, state, topics
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
+from gpg_ros.fault_plan import Event, FaultPlan, FaultPlanError, fault_plan, host_of_robot
+from gpg_ros.fault_report import fault_lines
+from gpg_ros.netlab import LabUnavailable, NetworkLab
 from gpg_ros.recorder import BagRecorder, run_topics
 
 
@@ -56,17 +75,39 @@ def parser() -> argparse.ArgumentParser:
                    help="per-round wait for neighbours (default 5 s in lockstep, the agents' dt / 4 in real time)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    lab = p.add_argument_group("asynchronous runs and the network laboratory (times in simulated s)")
+    lab.add_argument("--rate", type=float, default=1.0, metavar="R",
+                     help="simulated s per wall s without --lockstep (real-time factor, default 1)")
+    lab.add_argument("--hosts", type=int, default=0, metavar="H",
+                     help="spread the agents over H network namespaces on a bridge (needs root and ip)")
+    lab.add_argument("--loss", type=float, default=0.0, metavar="P",
+                     help="drop each UDP packet into each agent host with probability P (nftables)")
+    lab.add_argument("--bandwidth", type=float, default=None, metavar="MBIT", help="cap each agent host's link")
+    lab.add_argument("--delay", default=None, metavar="D[:J]", help="agents see every message D +- J s late")
+    lab.add_argument("--partition", action="append", default=[], metavar="H:T0:T1",
+                     help="cut agent host H off from T0 to T1 (repeatable)")
+    lab.add_argument("--kill", action="append", default=[], metavar="I:T",
+                     help="SIGKILL robot I's agent at T (repeatable)")
+    lab.add_argument("--join", action="append", default=[], metavar="I:T",
+                     help="start robot I's agent at T (repeatable)")
+    lab.add_argument("--estop", action="append", default=[], metavar="T0:T1", help="/swarm/estop true from T0 to T1")
     return p
 
 
 class StatusListener(Node):
-    """Keeps the newest /swarm/status."""
+    """Keeps the newest /swarm/status and /clock (simulated s), and asserts /swarm/estop."""
 
     def __init__(self):
         super().__init__("gpg_swarm_status")
         self.status: dict | None = None
         self.received = 0
+        self.sim_time = 0.0
         self.create_subscription(String, topics.STATUS, self._on_status, topics.LATCHED)
+        self.create_subscription(Clock, topics.CLOCK, self._on_clock, topics.STATE)
+        self.estop_pub = self.create_publisher(Bool, topics.ESTOP, topics.LATCHED)
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.sim_time = max(self.sim_time, state.stamp_to_seconds(msg.clock))
 
 
     def _on_status(self, msg: String) -> None:
@@ -74,35 +115,65 @@ class StatusListener(Node):
         self.received += 1
 
 
-def child_commands(args, num_robots: int) -> list[list[str]]:
-    """The command lines of the simulator and the agent processes."""
-    python = sys.executable
+@dataclass
+class AgentProcess:
+    """One agent process to start: its robots, its host (0: no laboratory), its command line."""
+
+    robots: list[int]
+    host: int
+    command: list[str]
+    popen: subprocess.Popen | None = None
+
+
+def simulator_command(args, plan: FaultPlan) -> list[str]:
+    """The simulator's command line."""
     lockstep = "true" if args.lockstep else "false"
     stamped = "true" if args.twist_stamped else "false"
+    command = [sys.executable, "-m", "gpg_sim_node.sim_node", "--ros-args", "-p", f"scenario:={args.scenario}",
+               "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}", "-p", f"max_time:={args.max_time}",
+               "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2", "-p", f"rate:={args.rate}"]
+    if plan.joins:  # a string of ids ("3,7"; an empty value cannot be passed as a ROS argument)
+        command += ["-p", f"late_robots:={','.join(str(r) for r in sorted(plan.joins))},"]
+    return command
+
+
+def agent_parameters(args, plan: FaultPlan) -> dict:
+    """Parameters every agent of the run gets (as YAML-readable values)."""
     deadline = args.hop_deadline if args.hop_deadline is not None else (5.0 if args.lockstep else -1.0)
-    commands = [[python, "-m", "gpg_sim_node.sim_node", "--ros-args", "-p", f"scenario:={args.scenario}",
-                 "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}", "-p", f"max_time:={args.max_time}",
-                 "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2"]]
-    if args.process_per_robot:
-        for robot in range(num_robots):
-            commands.append([python, "-m", "gpg_ros.robot_agent", "--ros-args", "-r", f"__ns:=/robot_{robot}",
-                             "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}",
-                             "-p", f"twist_stamped:={stamped}", "-p", f"hop_deadline:={deadline}"])
-        return commands
-    per_process = max(1, args.robots_per_process)
-    for start in range(0, num_robots, per_process):
-        command = [python, "-m", "gpg_ros.agent_host", "--policy", args.policy,
-                   "--robots", f"{start}:{min(num_robots, start + per_process)}", "--param", f"hop_deadline={deadline}"]
+    params = {"hop_deadline": deadline, "use_sim_time": not args.lockstep}
+    if plan.delay:
+        params.update(receive_delay=plan.delay, receive_jitter=plan.jitter)
+    return params
+
+
+def agent_processes(args, plan: FaultPlan, num_robots: int) -> list[AgentProcess]:
+    """The agent processes: robots grouped per host into processes of --robots-per-process (one per
+    robot with --process-per-robot, and for every killed or joining robot)."""
+    params = agent_parameters(args, plan)
+    per_process = 1 if args.process_per_robot else max(1, args.robots_per_process)
+    groups: list[tuple[list[int], int]] = []
+    for host in sorted({host_of_robot(r, num_robots, plan.hosts) for r in range(num_robots)}):
+        robots = [r for r in range(num_robots) if host_of_robot(r, num_robots, plan.hosts) == host]
+        shared = [r for r in robots if r not in plan.own_process]
+        groups += [([r], host) for r in robots if r in plan.own_process]
+        groups += [(shared[k:k + per_process], host) for k in range(0, len(shared), per_process)]
+    processes = []
+    for robots, host in groups:
+        command = [sys.executable, "-m", "gpg_ros.agent_host", "--policy", args.policy,
+                   "--robots", ",".join(str(r) for r in robots)]
+        command += [item for name, value in params.items() for item in ("--param", f"{name}={json.dumps(value)}")]
         command += ["--lockstep"] if args.lockstep else []
         command += ["--twist-stamped"] if args.twist_stamped else []
-        commands.append(command)
-    return commands
+        processes.append(AgentProcess(robots, host, command))
+    return sorted(processes, key=lambda process: process.robots[0])
 
 
-def wait_until_recorded(executor, recorder: BagRecorder, agents: list[subprocess.Popen], timeout: float = 120.0) -> None:
-    """Spin until the recorder hears a publisher on every agent topic (cmd_vel, features, diagnostics)."""
+def wait_until_recorded(executor, recorder: BagRecorder, agents: list[subprocess.Popen], absent: set[int],
+                        timeout: float = 120.0) -> None:
+    """Spin until the recorder hears a publisher on every agent topic (cmd_vel, features, diagnostics)
+    but those of the robots `absent` (joining later)."""
     end = time.monotonic() + timeout
-    while time.monotonic() < end and not recorder.hears_agents():
+    while time.monotonic() < end and not recorder.hears_agents(absent):
         if any(agent.poll() is not None for agent in agents):
             return  # an agent process failed; the run reports it
         executor.spin_once(timeout_sec=0.05)
@@ -131,66 +202,205 @@ def stop_children(children: list[subprocess.Popen], grace: float = 5.0) -> None:
             child.wait()
 
 
-@reports_user_errors("gpg-swarm", BagError)
+class FaultPlayer:
+    """Plays a FaultPlan's events against the simulated time (see gpg_ros.fault_plan)."""
+
+    def __init__(self, plan: FaultPlan, lab: NetworkLab | None, listener: StatusListener,
+                 processes: list[AgentProcess], start):
+        self.pending = plan.events()
+        self.lab, self.listener, self.start = lab, listener, start
+        self.process_of = {robot: process for process in processes for robot in process.robots}
+        self.done: list[str] = []  # what was carried out, for the summary
+        self.killed: dict[int, float] = {}
+
+    def play(self, now: float) -> None:
+        """Carry out every event due at simulated time `now` (s)."""
+        while self.pending and self.pending[0].t <= now + 1e-9:
+            self._carry_out(self.pending.pop(0), now)
+
+    def _carry_out(self, event: Event, now: float) -> None:
+        if event.kind == "kill":
+            process = self.process_of[event.target].popen
+            if process is not None and process.poll() is None:
+                process.send_signal(signal.SIGKILL)
+            self.killed[event.target] = now
+        elif event.kind == "join":
+            self.start(self.process_of[event.target])
+        elif event.kind in ("cut", "heal"):
+            self.lab.set_link(event.target, up=event.kind == "heal")
+        else:
+            self.listener.estop_pub.publish(Bool(data=event.kind == "estop"))
+        what = {"kill": f"robot_{event.target} killed", "join": f"robot_{event.target} joined",
+                "cut": f"host {event.target} cut off", "heal": f"host {event.target} reconnected",
+                "estop": "e-stop asserted", "release": "e-stop released"}[event.kind]
+        self.done.append(f"t = {now:.2f} s: {what}")
+
+
+def build_lab(plan: FaultPlan) -> NetworkLab | None:
+    """The laboratory of --hosts (this process moved into host 0), or None without it."""
+    if not plan.hosts:
+        return None
+    lab = NetworkLab(plan.hosts)
+    lab.create()
+    try:
+        for host in range(1, plan.hosts + 1):
+            if plan.loss:
+                lab.set_loss(host, plan.loss)
+            if plan.bandwidth_mbit:
+                lab.set_bandwidth(host, plan.bandwidth_mbit)
+        lab.enter(0)  # the recorder, the status listener and the fault player live on host 0
+        os.environ.update(NetworkLab.environment())
+    except BaseException:
+        lab.close()
+        raise
+    return lab
+
+
+def describe_layout(plan: FaultPlan, processes: list[AgentProcess], lab: NetworkLab | None) -> str:
+    if lab is None:
+        return f"{len(processes)} agent processes"
+    hosts = ", ".join(f"host {h} ({lab.address(h)}): robots "
+                      f"{min(r for p in processes if p.host == h for r in p.robots)}.."
+                      f"{max(r for p in processes if p.host == h for r in p.robots)}"
+                      for h in range(1, plan.hosts + 1) if any(p.host == h for p in processes))
+    faults = []
+    if plan.loss:
+        faults.append(f"loss {plan.loss:g}")
+    if plan.bandwidth_mbit:
+        faults.append(f"{plan.bandwidth_mbit:g} Mbit/s")
+    return (f"laboratory: host 0 ({lab.address(0)}): simulator and recorder; {hosts}"
+            + (f"; {', '.join(faults)} per agent host" if faults else ""))
+
+
+@reports_user_errors("gpg-swarm", BagError, FaultPlanError, LabUnavailable)
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     scenario = load_scenario(args.scenario)
     RobotController(load_policy(args.policy), 0)  # a clear error now rather than N of them in the children
+    if not args.rate > 0:
+        raise FaultPlanError(f"--rate {args.rate}: expected a positive real-time factor")
+    if args.lockstep and args.rate != 1.0:
+        raise FaultPlanError("--rate is for asynchronous runs; lockstep runs as fast as the agents allow")
+    if args.hosts < 0:
+        raise FaultPlanError(f"--hosts {args.hosts}: expected a number of hosts >= 1")
+    plan = fault_plan(scenario.num_robots, args.hosts, args.kill, args.join, args.partition, args.estop, args.delay,
+                      args.loss, args.bandwidth, args.lockstep)
     bag = Path(args.bag)
     if bag.exists():
         raise FileExistsError(f"{bag}: the bag folder exists already; choose a new --bag or remove it")
     bag.parent.mkdir(parents=True, exist_ok=True)
+    lab = build_lab(plan)
+    try:
+        return run_swarm(args, scenario, plan, lab, bag)
+    finally:
+        if lab is not None:
+            lab.close()
+
+
+def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path) -> int:
     stop = runtime.init([])
     recorder = BagRecorder(bag, run_topics(scenario.num_robots, args.twist_stamped, args.lockstep))
     listener = StatusListener()
     executor = runtime.make_executor()
     executor.add_node(recorder)
     executor.add_node(listener)
-    simulator, *agents = child_commands(args, scenario.num_robots)
-    children = [subprocess.Popen(command, env=os.environ.copy()) for command in agents]
-    wait_until_recorded(executor, recorder, children)  # so the bag has the agents' topics from step 0
-    children.insert(0, subprocess.Popen(simulator, env=os.environ.copy()))
+    processes = agent_processes(args, plan, scenario.num_robots)
+    env = os.environ.copy()
+
+    def start(process: AgentProcess) -> None:
+        command = lab.command(process.host, process.command) if lab is not None else process.command
+        process.popen = subprocess.Popen(command, env=env)
+
+    for process in processes:
+        if not set(process.robots) & set(plan.joins):
+            start(process)
+    if not args.quiet:
+        print(f"gpg-swarm: {scenario.num_robots} robots, {describe_layout(plan, processes, lab)}", file=sys.stderr)
+    running = [p.popen for p in processes if p.popen is not None]
+    wait_until_recorded(executor, recorder, running, set(plan.joins))  # the bag has the agents' topics from step 0
+    simulator_command_line = simulator_command(args, plan)
+    simulator = subprocess.Popen(lab.command(0, simulator_command_line) if lab is not None else simulator_command_line,
+                                 env=env)
+    player = FaultPlayer(plan, lab, listener, processes, start)
     started = time.monotonic()
     shown = 0.0
     try:
         while not stop:
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.02)
+            player.play(listener.sim_time)
             status = listener.status
             if status and status.get("done"):
                 flush_recorder(executor, recorder, listener, status)
                 break
-            if children[0].poll() is not None:
-                print(f"gpg-swarm: error: the simulator exited with code {children[0].returncode}", file=sys.stderr)
+            if simulator.poll() is not None:
+                print(f"gpg-swarm: error: the simulator exited with code {simulator.returncode}", file=sys.stderr)
                 break
             if not args.quiet and status and time.monotonic() - shown > 1.0:
                 shown = time.monotonic()
                 print(f"gpg-swarm: t = {status['sim_time_s']:.1f} s of {args.max_time:g}, coverage "
                       f"{status['coverage']:.2f}, wall {time.monotonic() - started:.0f} s", file=sys.stderr, flush=True)
     finally:
-        stop_children(children)
+        stop_children([p.popen for p in processes if p.popen is not None] + [simulator])
         runtime.shutdown(executor, [recorder, listener])
     status = listener.status or {}
     if not status.get("done"):
         print(f"gpg-swarm: stopped before the run ended ({stop.signal_name or 'simulator gone'}); the bag "
               f"{bag} is closed and readable", file=sys.stderr)
         return 130 if stop else 1
-    metrics = status["metrics"]
-    wall = status.get("wall_time_s") or (time.monotonic() - started)
-    print(summary_table([metrics]))
-    print(f"simulated {status['sim_time_s']:.1f} s in {wall:.1f} s of wall time (ratio "
-          f"{status['sim_time_s'] / wall if wall > 0 else math.inf:.2f}); "
-          + (f"command timeouts {status['command_timeouts']}; " if args.lockstep
-             else f"expired commands {status.get('commands_expired', 0)}; ")
-          + f"bag {bag}")
-    expired_share = status.get("commands_expired", 0) / max(1, status.get("step", 0) * scenario.num_robots)
-    if not args.lockstep and expired_share > EXPIRED_WARNING:
-        print(f"gpg-swarm: warning: {expired_share:.0%} of the robots' commands had expired when the simulator "
-              f"stepped: the agents did not keep up with real time on this machine, and robots acting on old "
-              f"poses can collide. Run with --lockstep, or fewer robots.", file=sys.stderr)
-    if not args.no_plots:
-        written = write_plots(read_bag(bag), Path(f"{bag}_plots"))
-        print(f"plots: {', '.join(str(p) for p in written)}")
+    report(args, scenario, plan, lab, status, player, processes, bag)
     return 0
+
+
+def report(args, scenario, plan: FaultPlan, lab: NetworkLab | None, status: dict, player: FaultPlayer,
+           processes: list[AgentProcess], bag: Path) -> None:
+    """The metrics, the run's pace, what the faults did and which agents were lost, the plots."""
+    metrics = status["metrics"]
+    wall = status.get("wall_time_s") or 0.0
+    print(summary_table([metrics]))
+    pace = (f"simulated {status['sim_time_s']:.1f} s in {wall:.1f} s of wall time (ratio "
+            f"{status['sim_time_s'] / wall if wall > 0 else math.inf:.2f}")
+    pace += f", asked {args.rate:g}); " if not args.lockstep else "); "
+    pace += (f"command timeouts {status['command_timeouts']}; " if args.lockstep
+             else f"expired commands {status.get('commands_expired', 0)}; ")
+    print(pace + f"bag {bag}")
+    for line in player.done:
+        print(f"  {line}")
+    if lab is not None and plan.loss:
+        for host in range(1, plan.hosts + 1):
+            seen, dropped = lab.udp_counters(host)
+            print(f"  host {host}: the kernel dropped {dropped} of {seen} incoming UDP datagrams "
+                  f"({dropped / seen if seen else 0:.1%})")
+    bag_run = read_bag(bag)
+    dead = {robot: f"killed by --kill at {t:.1f} s" for robot, t in player.killed.items()}
+    for process in processes:
+        code = process.popen.returncode if process.popen is not None else None
+        for robot in process.robots:
+            if code not in (None, 0, -signal.SIGINT, -signal.SIGKILL) and robot not in dead:
+                dead[robot] = f"its agent process exited with code {code}"
+    known = dict(dead)
+    for host, t0, t1 in plan.partitions:
+        for robot in range(scenario.num_robots):
+            if host_of_robot(robot, scenario.num_robots, plan.hosts) == host and robot not in known:
+                known[robot] = f"host {host} cut off by --partition from {t0:g} to {t1:g} s"
+    for robot, t in plan.joins.items():
+        known.setdefault(robot, f"joins at {t:g} s (--join)")
+    expired = {int(k): v for k, v in status.get("expired_by_robot", {}).items()}
+    for line in fault_lines(bag_run.base_levels, expired, status.get("step", 0), scenario.num_robots,
+                            status["sim_time_s"], known):
+        print(f"gpg-swarm: {line}", file=sys.stderr)
+    live = {r for r in range(scenario.num_robots) if r not in dead}
+    twice = bag_run.goals_held_twice(live)
+    if twice:
+        print(f"gpg-swarm: warning: goals held by more than one live robot at the end: "
+              + "; ".join(f"goal {g}: robots {robots}" for g, robots in sorted(twice.items())), file=sys.stderr)
+    expired_share = status.get("commands_expired", 0) / max(1, status.get("step", 0) * scenario.num_robots)
+    if not args.lockstep and not dead and not plan.partitions and expired_share > EXPIRED_WARNING:
+        print(f"gpg-swarm: warning: {expired_share:.0%} of the robots' commands had expired when the simulator "
+              f"stepped: the agents did not keep up on this machine, and robots acting on old poses can collide. "
+              f"Run with a lower --rate, --lockstep, or fewer robots.", file=sys.stderr)
+    if not args.no_plots:
+        written = write_plots(bag_run, Path(f"{bag}_plots"))
+        print(f"plots: {', '.join(str(p) for p in written)}")
 
 
 if __name__ == "__main__":

@@ -21,9 +21,25 @@ Modes:
   arrived (TwistStamped: stamp = t; Twist: the first command after the state
   of step k was published), or after `command_timeout` s, when missing robots
   hold still (single integrator) or brake (point mass) and are counted;
-- real time: a timer at 1 / dt steps with the newest command of each robot;
-  a command older than `command_max_age` s of wall time has expired, as on a
-  robot base with a cmd_vel watchdog, and that robot holds still (brakes).
+- real time, scaled (`rate` R, Gazebo's real-time factor): a steady timer
+  steps the world every dt / R s of wall time, so R simulated seconds pass per
+  wall second, and publishes `/clock` `clock_ticks` times per step; agents run
+  on that clock (`use_sim_time`), so their control rate, hop deadlines and
+  pose ages are simulated seconds whatever R is. Each step applies the newest
+  command of each robot; a command older than `command_max_age` simulated
+  seconds has expired, as on a robot base with a cmd_vel watchdog, and that
+  robot holds still (brakes). The achieved factor (simulated / wall time) is
+  in the status: below R, the simulator itself could not keep up.
+
+Robots listed in `late_robots` (agents started later, `gpg-swarm --join`) are
+not waited for at the start; they stand at their starts until their agent
+sends commands. A scenario's `goal_changes` are published on `/goals` (stamp =
+the time of the change) at their time, and coverage is then over the new list.
+`/diagnostics` (diagnostic_msgs/DiagnosticArray, every `diagnostics_period`
+simulated s) carries the simulator's own status (achieved rate, expired
+commands) and one status per robot base: OK while its commands arrive, WARN
+once one expired in the period, ERROR while it has had none for longer than
+SILENT_AFTER_S (its agent dead, cut off or not started: the watchdog holds it).
 
 The run ends at `max_time` or once every goal has stayed covered for
 `hold_time`; the metrics (gpg_core.evaluation.RunMonitor, the same as
@@ -43,6 +59,8 @@ import torch
 from geometry_msgs.msg import Point, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -54,6 +72,7 @@ from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.scenario import ScenarioError, load_scenario
 from gpg_core.world import World
 from gpg_msgs_py import cdr, runtime, state, topics
+from gpg_msgs_py.diagnostics import ERROR, OK, WARN, DiagnosticArray, diagnostic_array, diagnostic_status
 
 
 PARAMETERS = {
@@ -61,8 +80,12 @@ PARAMETERS = {
     "policy": ("", "policy folder whose policy.json gives the dynamics (kind, dt, limits)"),
     "lockstep": (True, "advance only once every robot's command of the step has arrived"),
     "command_timeout": (5.0, "s a lockstep step waits for missing commands"),
-    "command_max_age": (0.25, "real time: s of wall time after which a robot's last command expires and it holds "
+    "command_max_age": (0.25, "real time: simulated s after which a robot's last command expires and it holds "
                               "still or brakes (a cmd_vel watchdog); 0: commands never expire"),
+    "rate": (1.0, "real time: simulated s per wall s (real-time factor)"),
+    "clock_ticks": (5, "real time: /clock messages per step (agents' timers resolve dt / clock_ticks)"),
+    "late_robots": ("", "comma-separated ids of robots whose agents start later: not waited for at the start"),
+    "diagnostics_period": (1.0, "simulated s between /diagnostics arrays (0: none)"),
     "twist_stamped": (False, "robots publish geometry_msgs/TwistStamped instead of Twist"),
     "max_time": (60.0, "s of simulated time after which the run ends"),
     "hold_time": (2.0, "s every goal must stay covered to end the run early"),
@@ -72,6 +95,8 @@ PARAMETERS = {
     "start_timeout": (60.0, "s of wall time to wait for them before starting anyway"),
 }
 
+
+SILENT_AFTER_S = 1.0  # simulated s without a command after which a robot base reports ERROR
 
 ODOM_SENTINELS = {"sec": (1234567891, "<i"), "nanosec": (987654321, "<I"), "x": (111.125, "<d"),
                   "y": (222.375, "<d"), "vx": (333.625, "<d"), "vy": (444.875, "<d")}
@@ -110,11 +135,20 @@ class SimNode(Node):
         self.monitor = RunMonitor(self.scenario, self.dynamics.dt, p["hold_time"])
         self.max_steps = int(math.ceil(p["max_time"] / self.dynamics.dt - 1e-9))
         n = self.scenario.num_robots
+        if not p["rate"] > 0:
+            raise ValueError(f"rate {p['rate']}: expected a positive real-time factor")
+        if p["clock_ticks"] < 1:
+            raise ValueError(f"clock_ticks {p['clock_ticks']}: expected at least 1")
+        self.late_robots = parse_robot_ids(p["late_robots"], n)
         self.step = 0
+        self.tick = 0  # real time: /clock ticks since the step's state was published
+        self.goal_list = 0
         self.commands: dict[int, np.ndarray] = {}
-        self.latest: dict[int, tuple[np.ndarray, float]] = {}  # robot -> (velocity, wall time received)
+        self.latest: dict[int, tuple[np.ndarray, float]] = {}  # robot -> (velocity, simulated s received)
         self.timeouts = 0
         self.expired = 0  # real time: robot-steps whose command had expired (or never came)
+        self.expired_by_robot = np.zeros(n, dtype=np.int64)
+        self.expired_at_last_diagnostics = np.zeros(n, dtype=np.int64)
         self.done = False
         self.published_at = time.monotonic()
         self.wall_start = None
@@ -125,6 +159,7 @@ class SimNode(Node):
         self.obstacles_pub = self.create_publisher(state.Float64MultiArray, topics.OBSTACLES, topics.LATCHED)
         self.markers_pub = self.create_publisher(MarkerArray, topics.MARKERS, topics.LATCHED)
         self.status_pub = self.create_publisher(String, topics.STATUS, topics.LATCHED)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.ROS_DIAGNOSTICS, topics.STATE)
         self.odom_pubs = [self.create_publisher(Odometry, topics.robot_topic(i, topics.ODOM), topics.STATE) for i in range(n)]
         self.odom_templates = [odometry_template(i) for i in range(n)]
         cmd_type = TwistStamped if p["twist_stamped"] else Twist
@@ -138,18 +173,36 @@ class SimNode(Node):
         self.goals_pub.publish(state.encode_points(self.scenario.goals))
         self.obstacles_pub.publish(state.encode_obstacles(self.scenario.obstacles))
         self._publish_markers()
-        self.create_timer(1.0, self._publish_progress)
+        self.wall_clock = RclpyClock(clock_type=ClockType.STEADY_TIME)  # the simulator's own pace, never sim time
+        self.create_timer(1.0, self._publish_progress, clock=self.wall_clock)
         self.created_at = time.monotonic()
-        self._start_timer = self.create_timer(0.05, self._first_step)
+        self._start_timer = self.create_timer(0.05, self._first_step, clock=self.wall_clock)
         if p["lockstep"]:
             self.create_timer(0.01, self._check_timeout)
         self.get_logger().info(f"{self.scenario.name}: {n} robots, {self.dynamics.kind}, dt {self.dynamics.dt} s, "
                                f"{'lockstep' if p['lockstep'] else 'real time'}")
 
+    # ----- time -----
+    def sim_time(self) -> float:
+        """Simulated time now, s: the step's time plus the /clock ticks published since."""
+        return (self.step + self.tick / self.params["clock_ticks"]) * self.dynamics.dt
+
+    def achieved_rate(self) -> float | None:
+        """Simulated s per wall s since the first step (None before it)."""
+        if self.wall_start is None:
+            return None
+        wall = time.monotonic() - self.wall_start
+        return self.sim_time() / wall if wall > 0 else None
+
     # ----- publishing -----
     def _publish_state(self) -> None:
         t = self.step * self.dynamics.dt
         stamp = state.seconds_to_stamp(t)
+        goal_list = self.scenario.goal_list_index(t)
+        if goal_list != self.goal_list:  # a new goal list comes into force with this step
+            self.goal_list = goal_list
+            self.goals_pub.publish(state.encode_points(self.scenario.goal_lists()[goal_list][1], stamp))
+            self.get_logger().info(f"t = {t:.1f} s: goal list {goal_list} published")
         self.clock_pub.publish(Clock(clock=stamp))
         positions = self.world.positions.numpy()[0]
         velocities = self.world.velocities.numpy()[0]
@@ -160,6 +213,9 @@ class SimNode(Node):
         self.poses_pub.publish(state.encode_points(positions, stamp))
         if self.params["marker_period"] > 0 and self.step % max(1, round(self.params["marker_period"] / self.dynamics.dt)) == 0:
             self._publish_markers()
+        period = self.params["diagnostics_period"]
+        if period > 0 and self.step % max(1, round(period / self.dynamics.dt)) == 0:
+            self._publish_diagnostics()
         self.published_at = time.monotonic()
 
     def _publish_markers(self) -> None:
@@ -168,7 +224,7 @@ class SimNode(Node):
         markers = MarkerArray()
         for marker_id, (points, ns, colour, diameter) in enumerate((
                 (positions, "robots", (0.1, 0.4, 0.9, 1.0), 2 * r),
-                (self.scenario.goals, "goals", (0.9, 0.2, 0.2, 0.6), 2 * self.scenario.goal_radius))):
+                (self.monitor.goals, "goals", (0.9, 0.2, 0.2, 0.6), 2 * self.scenario.goal_radius))):
             marker = Marker(ns=ns, id=marker_id, type=Marker.SPHERE_LIST, action=Marker.ADD)
             marker.header.frame_id = state.WORLD_FRAME
             marker.scale.x = marker.scale.y = marker.scale.z = float(diameter)
@@ -192,12 +248,57 @@ class SimNode(Node):
         if not self.done:
             self.status_pub.publish(String(data=json.dumps(self._status(False))))
 
+    def _command_ages(self) -> np.ndarray:
+        """[N] simulated s since each robot's last command (since the start when none came yet)."""
+        now = self.sim_time()
+        return np.array([now - self.latest[i][1] if i in self.latest else now
+                         for i in range(self.scenario.num_robots)])
+
+    def _publish_diagnostics(self) -> None:
+        """The simulator's status and one per robot base (see the module docstring)."""
+        now = self.sim_time()
+        rate = self.achieved_rate()
+        lockstep = self.params["lockstep"]
+        behind = not lockstep and rate is not None and now > 2.0 and rate < 0.9 * self.params["rate"]
+        statuses = [diagnostic_status(
+            "sim_node", "simulator", WARN if behind else OK,
+            f"behind the asked rate ({rate:.2f} of {self.params['rate']:g})" if behind else "stepping",
+            step=self.step, sim_time_s=round(now, 3), rate_asked=self.params["rate"],
+            rate_achieved=None if rate is None else round(rate, 3), commands_expired=self.expired,
+            command_timeouts=self.timeouts)]
+        ages = self._command_ages()
+        fresh_expiries = self.expired_by_robot - self.expired_at_last_diagnostics
+        self.expired_at_last_diagnostics = self.expired_by_robot.copy()
+        for robot in range(self.scenario.num_robots):
+            age = ages[robot]
+            if not lockstep and age > SILENT_AFTER_S:
+                level = ERROR
+                message = (f"no command yet after {age:.1f} s: the watchdog holds it" if robot not in self.latest
+                           else f"no command for {age:.1f} s: the watchdog holds it")
+            elif fresh_expiries[robot]:
+                level, message = WARN, f"{fresh_expiries[robot]} commands expired"
+            else:
+                level, message = OK, "commands arriving"
+            statuses.append(diagnostic_status(
+                f"{topics.robot_namespace(robot)}: base", topics.robot_namespace(robot), level, message,
+                commands_expired=int(self.expired_by_robot[robot]),
+                last_command_age_s=round(float(age), 3)))
+        self.diagnostics_pub.publish(diagnostic_array(now, statuses))
+
     def _status(self, done: bool) -> dict:
         status = {"done": done, "step": self.step, "sim_time_s": round(self.step * self.dynamics.dt, 6),
                   "coverage": float(self.monitor.covered[-1]), "collisions": len(self.monitor.pairs),
-                  "command_timeouts": self.timeouts, "commands_expired": self.expired}
+                  "command_timeouts": self.timeouts, "commands_expired": self.expired,
+                  "goal_list": self.goal_list}
         if self.wall_start is not None:
             status["wall_time_s"] = round(time.monotonic() - self.wall_start, 3)
+        if not self.params["lockstep"]:
+            rate = self.achieved_rate()
+            status["rate_asked"] = self.params["rate"]
+            status["rate_achieved"] = None if rate is None else round(rate, 4)
+            status["expired_by_robot"] = {str(i): int(n) for i, n in enumerate(self.expired_by_robot) if n}
+            ages = self._command_ages()
+            status["silent_robots"] = [int(i) for i in np.flatnonzero(ages > SILENT_AFTER_S)]
         if done:
             status["metrics"] = self.monitor.run(self.dynamics.v_max, shield=True).metrics
         return status
@@ -209,7 +310,7 @@ class SimNode(Node):
         if not np.isfinite(velocity).all():
             self.get_logger().warning(f"robot_{robot}: ignoring a non-finite command")
             return
-        self.latest[robot] = (velocity, time.monotonic())
+        self.latest[robot] = (velocity, self.sim_time())
         if not self.params["lockstep"] or self.done:
             return
         if isinstance(msg, TwistStamped):
@@ -222,8 +323,9 @@ class SimNode(Node):
     def _ready(self) -> bool:
         """Every robot's agent (and recorder) is connected."""
         wanted = self.params["wait_for_subscribers"]
-        return (all(pub.get_subscription_count() >= wanted for pub in self.odom_pubs)
-                and all(sub.get_publisher_count() >= 1 for sub in self.cmd_subs))
+        present = [i for i in range(self.scenario.num_robots) if i not in self.late_robots]
+        return (all(self.odom_pubs[i].get_subscription_count() >= wanted for i in present)
+                and all(self.cmd_subs[i].get_publisher_count() >= 1 for i in present))
 
     def _first_step(self) -> None:
         waited = time.monotonic() - self.created_at
@@ -235,7 +337,8 @@ class SimNode(Node):
         self.wall_start = time.monotonic()
         self._publish_state()
         if not self.params["lockstep"]:
-            self.create_timer(self.dynamics.dt, self._real_time_step)
+            period = self.dynamics.dt / (self.params["rate"] * self.params["clock_ticks"])
+            self.create_timer(period, self._tick, clock=self.wall_clock)
 
     def _check_timeout(self) -> None:
         if self.done or self.wall_start is None:
@@ -247,14 +350,27 @@ class SimNode(Node):
                                       f"{self.params['command_timeout']} s; they hold still")
             self._advance()
 
-    def _real_time_step(self) -> None:
+    def _tick(self) -> None:
+        """Real time: one /clock tick; every clock_ticks-th ends the step."""
         if self.done:
             return
+        self.tick += 1
+        if self.tick < self.params["clock_ticks"]:
+            self.clock_pub.publish(Clock(clock=state.seconds_to_stamp(self.sim_time())))
+            return
+        self._real_time_step()
+
+    def _real_time_step(self) -> None:
+        """Apply each robot's newest command unless it expired (command_max_age, simulated s)."""
         max_age = self.params["command_max_age"]
-        now = time.monotonic()
+        now = self.sim_time()  # = (step + 1) dt: the end of the step
         self.commands = {robot: velocity for robot, (velocity, received) in self.latest.items()
-                         if max_age <= 0 or now - received <= max_age}
+                         if max_age <= 0 or now - received <= max_age + 1e-9}
+        for robot in range(self.scenario.num_robots):
+            if robot not in self.commands:
+                self.expired_by_robot[robot] += 1
         self.expired += self.scenario.num_robots - len(self.commands)
+        self.tick = 0
         self._advance()
 
     def _advance(self) -> None:
@@ -283,6 +399,18 @@ class SimNode(Node):
         m = status["metrics"]
         self.get_logger().info(f"done at t = {status['sim_time_s']} s: coverage {m['final_coverage']:.3f}, "
                                f"collisions {m['collisions']}, command timeouts {self.timeouts}")
+
+
+def parse_robot_ids(text: str, num_robots: int) -> set[int]:
+    """'3, 7' -> {3, 7}; ValueError naming the entry that is not a robot id of this scenario."""
+    ids = set()
+    for item in (part.strip() for part in text.split(",")):
+        if not item:
+            continue
+        if not item.isdigit() or int(item) >= num_robots:
+            raise ValueError(f"late_robots: {item!r} is not a robot id 0..{num_robots - 1}")
+        ids.add(int(item))
+    return ids
 
 
 def main(argv=None) -> int:
