@@ -130,13 +130,18 @@ class RobotController:
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
         """[1, N, 2] velocities of the other robots from the last two poses, m/s (only the
-        point mass's safety filter uses them; zeros otherwise or until two poses are known)."""
-        previous, self._previous_poses = self._previous_poses, (stamp, positions)
+        point mass's safety filter uses them; zeros otherwise or until two poses are known). The
+        same poses again (a step on the newest poses when a frame was lost) keep the last estimate."""
+        previous = self._previous_poses
+        if previous is not None and stamp is not None and previous[0] == stamp and previous[1].shape == positions.shape:
+            return self._previous_velocities.copy()
+        self._previous_poses = (stamp, positions)
         known = (self.config.dynamics.kind == "double_integrator" and previous is not None and stamp is not None
                  and previous[0] is not None and previous[1].shape == positions.shape and stamp > previous[0])
-        if not known:
-            return np.zeros_like(positions)
-        return velocities_from_positions(previous[1], positions, stamp - previous[0])
+        velocities = (velocities_from_positions(previous[1], positions, stamp - previous[0]) if known
+                      else np.zeros_like(positions))
+        self._previous_velocities = velocities
+        return velocities.copy()
 
     @property
     def exchanging(self) -> bool:

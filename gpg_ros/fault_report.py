@@ -30,8 +30,10 @@ def silences(levels: list[tuple[float, int]], end: float) -> list[tuple[float, f
 
 
 def fault_lines(base_levels: dict[int, list[tuple[float, int]]], expired_by_robot: dict[int, int], steps: int,
-                num_robots: int, end: float, known: dict[int, str] | None = None) -> list[str]:
-    """Findings, one line each: silent robots (with what the launcher `known`s of them), then overload."""
+                num_robots: int, end: float, known: dict[int, str] | None = None,
+                network_faults: str | None = None) -> list[str]:
+    """Findings, one line each: silent robots (with what the launcher `known`s of them), then expired
+    commands spread over many robots: overload, or with `network_faults` (e.g. 'loss 0.3') lost poses."""
     known = known or {}
     lines, silent = [], set()
     for robot in sorted(base_levels):
@@ -50,6 +52,8 @@ def fault_lines(base_levels: dict[int, list[tuple[float, int]]], expired_by_robo
         share = expired / (steps * len(others))
         touched = sum(1 for r in others if expired_by_robot.get(r, 0))
         if share > OVERLOAD_SHARE:
+            cause = (f"with {network_faults}, commands that waited on lost or late messages (or an overloaded "
+                     f"machine)" if network_faults else "the machine did not keep up (overloaded)")
             lines.append(f"{share:.1%} of the commands of {len(others)} robots never silent for long expired, spread "
-                         f"over {touched} of them: the machine did not keep up (overloaded), no agent died")
+                         f"over {touched} of them: {cause}, no agent died")
     return lines

@@ -108,6 +108,7 @@ DIAGNOSTICS_PERIOD_S = 1.0  # s of the node clock between /diagnostics arrays
 LATE_WARNING = 0.2  # share of a period's rounds short of a neighbour above which the agent reports WARN
 SILENT_ERROR_S = 1.0  # s without poses (or goals) after which the agent reports ERROR
 EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command to be acknowledged
+STALE_STEP_AFTER = 0.5  # real time: steps of dt after a step is due at which it starts on the newest poses it has
 RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
 
 PARAMETERS = {
@@ -141,6 +142,8 @@ PARAMETERS = {
     "receive_jitter": (0.0, "s: half-width of the uniform jitter on receive_delay (at most receive_delay)"),
     "drop_features": (0.0, "probability with which each received feature message is lost (seeded, for tests)"),
     "drop_seed": (0, "seed of drop_features and of the delay jitter"),
+    "feature_repeats": (0, "times each feature message is published (best-effort links lose each copy "
+                           "independently); 0: 1 in lockstep, 2 in real time"),
 }
 
 
@@ -206,6 +209,7 @@ class RobotAgent(Node):
         self.last_poses_at: float | None = None  # node clock, s
         self.delay_line = DelayLine(p["receive_delay"], p["receive_jitter"], p["drop_seed"])
         self.feature_drop = SeededDrop(p["drop_features"], p["drop_seed"])
+        self.feature_repeats = p["feature_repeats"] if p["feature_repeats"] > 0 else (1 if p["lockstep"] else 2)
         self.arrivals_by_step: dict[int, dict[int, int]] = {}  # step -> sender -> feature messages that arrived
         self._last_log: dict[str, float] = {}
 
@@ -234,6 +238,8 @@ class RobotAgent(Node):
         rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
         self.min_period = 0.0 if p["lockstep"] else 0.9 / rate  # real time: at most control_rate steps per s
         self.create_timer(1.0, self._try_begin_step)  # only warns while nothing has arrived
+        if not p["lockstep"]:
+            self.create_timer(self.dt / 4, self._step_on_time)
         self.get_logger().info(f"robot_{robot_id}: policy {policy_path}, {self.controller.rounds} exchange rounds "
                                f"per step, {'lockstep' if p['lockstep'] else 'real time'}")
 
@@ -343,7 +349,18 @@ class RobotAgent(Node):
         self._try_begin_step()
 
     # ----- the step -----
-    def _try_begin_step(self) -> None:
+    def _step_on_time(self) -> None:
+        """Real time: a step whose poses were lost (best effort) starts anyway, STALE_STEP_AFTER dt after it
+        was due, on the newest poses this robot has; their age widens the safety margin (pose_age), and
+        the step number k = floor(t / dt) of the node clock is the one the neighbours that got the poses use."""
+        if self.step is not None or self.poses is None:
+            return
+        now = self._now()
+        due = int(math.floor(now / self.dt + 1e-6))
+        if due > self.last_step and due > self.poses[0] and now - due * self.dt >= STALE_STEP_AFTER * self.dt - 1e-9:
+            self._try_begin_step(due)
+
+    def _try_begin_step(self, step_on_time: int | None = None) -> None:
         if self.step is not None:
             return
         if self.poses is None:
@@ -351,6 +368,7 @@ class RobotAgent(Node):
                 self._warn("poses", f"waiting for swarm poses on {self.params['poses_topic']}")
             return
         step, points, stamp = self.poses
+        step = step if step_on_time is None else step_on_time
         if step <= self.last_step or self._now() - self.step_started < self.min_period:
             return
         if self.estop:
@@ -402,9 +420,11 @@ class RobotAgent(Node):
         while self.controller.exchanging:
             layer, hop = self.controller.current_round
             goal, proposal = self.controller.outgoing_swap()
-            self.feature_pub.publish(wire.encode_cdr(wire.FeatureMessage(
+            data = wire.encode_cdr(wire.FeatureMessage(
                 self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing(),
-                goal, proposal)))
+                goal, proposal))
+            for _ in range(self.feature_repeats):
+                self.feature_pub.publish(data)
             self.round_started = self._now()
             heard = self._heard(layer, hop)
             if not all(j in heard for j in self.controller.neighbours):
@@ -448,9 +468,12 @@ class RobotAgent(Node):
             return
         if message.step < (self.step if self.step is not None else self.last_step + 1):
             return  # an old round (transient-local history)
+        round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})
+        if message.sender in round_inbox:
+            return  # a repeat (feature_repeats) of a message already here
         arrivals = self.arrivals_by_step.setdefault(message.step, {})
         arrivals[message.sender] = arrivals.get(message.sender, 0) + 1
-        self.inbox.setdefault((message.step, message.layer, message.hop), {})[message.sender] = message
+        round_inbox[message.sender] = message
         if self.step is not None and message.step - self.step in self.step_window and self.controller.exchanging:
             layer, hop = self.controller.current_round
             heard = self._heard(layer, hop)

@@ -385,8 +385,10 @@ def report(args, scenario, plan: FaultPlan, lab: NetworkLab | None, status: dict
     for robot, t in plan.joins.items():
         known.setdefault(robot, f"joins at {t:g} s (--join)")
     expired = {int(k): v for k, v in status.get("expired_by_robot", {}).items()}
+    network = ", ".join(f for f in (f"loss {plan.loss:g}" if plan.loss else "",
+                                    f"delay {plan.delay:g} s" if plan.delay else "") if f) or None
     for line in fault_lines(bag_run.base_levels, expired, status.get("step", 0), scenario.num_robots,
-                            status["sim_time_s"], known):
+                            status["sim_time_s"], known, network):
         print(f"gpg-swarm: {line}", file=sys.stderr)
     live = {r for r in range(scenario.num_robots) if r not in dead}
     twice = bag_run.goals_held_twice(live)
@@ -394,7 +396,7 @@ def report(args, scenario, plan: FaultPlan, lab: NetworkLab | None, status: dict
         print(f"gpg-swarm: warning: goals held by more than one live robot at the end: "
               + "; ".join(f"goal {g}: robots {robots}" for g, robots in sorted(twice.items())), file=sys.stderr)
     expired_share = status.get("commands_expired", 0) / max(1, status.get("step", 0) * scenario.num_robots)
-    if not args.lockstep and not dead and not plan.partitions and expired_share > EXPIRED_WARNING:
+    if not args.lockstep and not dead and not plan.partitions and not network and expired_share > EXPIRED_WARNING:
         print(f"gpg-swarm: warning: {expired_share:.0%} of the robots' commands had expired when the simulator "
               f"stepped: the agents did not keep up on this machine, and robots acting on old poses can collide. "
               f"Run with a lower --rate, --lockstep, or fewer robots.", file=sys.stderr)
