@@ -100,15 +100,11 @@ def keeps_contested_goal(own_id: int, own_xy: np.ndarray, rival_ids, rival_xys: 
 
 
 def replacement_goal(own_xy: np.ndarray, goals: np.ndarray, held_nearby: set[int], others_xy: np.ndarray,
-                     hold_radius: float, preferred: int = -1) -> int:
-    """The goal a robot takes after yielding a contested one (-1: none left that it knows to be free).
-
-    `preferred` (the goal it gave away in a swap its partner did not make, which nobody
-    holds) when it is not held nearby; else the nearest goal that no neighbour holds
-    and no other sensed robot (`others_xy`, m) stands on within `hold_radius` (m).
+                     hold_radius: float) -> int:
+    """The goal a robot takes after yielding a contested one (-1: none left that it knows to be free):
+    the nearest goal that no neighbour holds and no other sensed robot (`others_xy`, m) stands on
+    within `hold_radius` (m).
     """
-    if 0 <= preferred < len(goals) and preferred not in held_nearby:
-        return int(preferred)
     free = np.ones(len(goals), dtype=bool)
     free[[g for g in held_nearby if 0 <= g < len(goals)]] = False
     if len(others_xy):

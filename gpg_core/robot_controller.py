@@ -17,14 +17,18 @@ With goal selection `assigned` (gpg_core.goal_swap) every message also
 carries the sender's goal and, from the second round on, its swap proposal
 (`outgoing_swap()`): the first round tells this robot its neighbours' goals,
 from which it makes its own proposal; the second brings theirs, and a mutual
-pair swaps in `finish_step`. Should a message be lost so that only one side of
-a pair swapped, both then hold the same goal and the other one has no holder;
-once they hear each other (within UNDO_STEPS steps) the one nearer the shared
-goal keeps it and the other takes the one left free, which both remember
-(`_settle_contested_goal`; any other pair of neighbours holding the same goal
-settles it the same way, the yielding one taking the nearest goal it knows
-to be free). None of this happens when every message arrives, so lockstep
-runs are unaffected.
+pair swaps in `finish_step`. A lost second-round message can make a swap
+one-sided: robot a heard b's proposal and took b's goal, b did not hear a's and
+kept its own. Such a swap is completed, never undone (`_resolve_pending_swap`):
+each of the two keeps a pending record, and while its partner is a graph
+neighbour it proposes no other swap until it has heard the partner's goal in
+a later first round; b, seeing a hold b's old goal, then takes a's old goal,
+and a, seeing b still hold it, waits for that. Goals held twice for other
+reasons (a record that ran out after UNDO_STEPS steps unheard) are settled
+between neighbours: the one nearer the goal keeps it and the other takes the
+nearest goal it knows to be free (`_settle_contested_goal`). None of this
+changes anything when every message arrives, so lockstep runs equal the
+batched rollout.
 
 With every neighbour heard, the commands equal those of the centralised
 `Policy.mean_action` + `ControllerConfig.command` of gpg-eval (float64, same
@@ -54,7 +58,7 @@ class RobotController:
         robot_radius: radius the safety filter protects, m (default the policy's).
     """
 
-    _unconfirmed: tuple[int, int, int, int] | None  # see _finish_swap
+    _unconfirmed: tuple[int, int, int, int, bool] | None  # see _finish_swap
 
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None):
         self.policy = policy
@@ -172,8 +176,9 @@ class RobotController:
         if self._round == 0:
             self._neighbour_goals = {j: int(g) for j, (g, _) in swaps.items() if 0 <= g < goal_count}
             announced = self.goal
+            locked = self._resolve_pending_swap()
             self._settle_contested_goal()
-            if self.goal != announced:  # the neighbours heard the old goal: no swap on it this step
+            if self.goal != announced or locked:  # neighbours heard the old goal, or a swap is still open
                 self._proposal = -1
                 return
             held = np.full((1, self._state[0].shape[1]), -1, dtype=np.int64)
@@ -185,38 +190,55 @@ class RobotController:
         elif self._round == 1:
             self._neighbour_proposals = {j: int(p) for j, (_, p) in swaps.items()}
 
+    def _resolve_pending_swap(self) -> bool:
+        """Close the swap of an earlier step that may be one-sided, from the partner's goal heard now.
+        Returns True while it stays open with the partner a graph neighbour (no new proposal then).
+
+        Record (partner, own goal before, partner's goal before, steps waited, swapped):
+        - swapped (this robot took the partner's goal): done once the partner holds another goal
+          than that one; while it still holds it, the partner has yet to complete: wait;
+        - not swapped (proposed, partner's answer not heard): the partner holding this robot's
+          old goal means it swapped, so complete (take the partner's old goal); any other goal
+          means it did not: done.
+        Unheard, the record waits UNDO_STEPS steps."""
+        if self._unconfirmed is None:
+            return False
+        partner, before, partner_before, waited, took = self._unconfirmed
+        heard = self._neighbour_goals.get(partner)
+        if heard is None:
+            self._unconfirmed = (partner, before, partner_before, waited + 1, took) if waited + 1 < UNDO_STEPS else None
+            return self._unconfirmed is not None and partner in self.neighbours
+        if took:
+            if heard == partner_before and self.goal == partner_before:
+                self._unconfirmed = (partner, before, partner_before, waited + 1, took) if waited + 1 < UNDO_STEPS else None
+                return self._unconfirmed is not None
+        elif heard == before and self.goal == before:
+            self.memory.assigned[0, 0] = partner_before
+        self._unconfirmed = None
+        return False
+
     def _settle_contested_goal(self) -> None:
-        """Neighbours that hold this robot's goal too (only after lost messages): the one nearest the
-        goal keeps it (gpg_core.goal_swap.keeps_contested_goal); the others take another. When the
-        rival is the partner of an unconfirmed swap, the goal the pair left without a holder is
-        known to both, and the one that yields takes it."""
+        """Neighbours that hold this robot's goal too (only after lost messages, past an open swap's
+        record): the one nearest the goal keeps it (gpg_core.goal_swap.keeps_contested_goal); the
+        others take the nearest goal they know to be free."""
         goal = self.goal
-        rivals = [j for j, g in self._neighbour_goals.items() if g == goal]
-        pending, self._unconfirmed = self._unconfirmed, None
-        if pending is not None and pending[3] + 1 < UNDO_STEPS and not rivals:
-            partner = pending[0]
-            if partner not in self._neighbour_goals:  # not heard: keep waiting
-                self._unconfirmed = pending[:3] + (pending[3] + 1,)
-            return
+        open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
+        rivals = [j for j, g in self._neighbour_goals.items() if g == goal and j != open_partner]
         if goal < 0 or not rivals:
             return
         positions, goals = self._state[0][0], self._goals[0]
         own_xy = positions[self.robot_id]
         if keeps_contested_goal(self.robot_id, own_xy, rivals, positions[rivals], goals[goal]):
             return
-        orphan = -1
-        if pending is not None and pending[0] in rivals and goal in pending[1:3]:
-            orphan = pending[2] if goal == pending[1] else pending[1]
         sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
         sensed[self.robot_id] = False
         self.memory.assigned[0, 0] = replacement_goal(own_xy, goals, set(self._neighbour_goals.values()),
-                                                      positions[sensed], self.config.observation.hold_radius,
-                                                      orphan)
+                                                      positions[sensed], self.config.observation.hold_radius)
 
     def _finish_swap(self) -> None:
         """Swap with the partner when the two proposed each other. A swap not known to be mutual on
-        both sides (this robot swapped, or proposed without hearing its partner's answer) is kept
-        as unconfirmed: (partner, own goal before, partner's goal before, steps waited)."""
+        both sides (this robot swapped, or proposed without hearing its partner's answer) stays open:
+        (partner, own goal before, partner's goal before, steps waited, swapped)."""
         partner = self._proposal
         partner_goal = self._neighbour_goals.get(partner, -1)
         if partner < 0 or partner_goal < 0:
@@ -226,7 +248,7 @@ class RobotController:
         self.memory.assigned[0, 0] = swapped(before, self.robot_id, partner, partner_goal,
                                              self._neighbour_proposals.get(partner, -1))
         if self.goal != before or not answered:
-            self._unconfirmed = (partner, before, partner_goal, 0)
+            self._unconfirmed = (partner, before, partner_goal, 0, self.goal != before)
 
     def finish_step(self, safe: bool = True) -> np.ndarray:
         """The command [2] of this step (m/s or m/s^2, see module docstring)."""

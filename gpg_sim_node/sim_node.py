@@ -83,7 +83,7 @@ PARAMETERS = {
     "command_max_age": (0.25, "real time: simulated s after which a robot's last command expires and it holds "
                               "still or brakes (a cmd_vel watchdog); 0: commands never expire"),
     "rate": (1.0, "real time: simulated s per wall s (real-time factor)"),
-    "clock_ticks": (5, "real time: /clock messages per step (agents' timers resolve dt / clock_ticks)"),
+    "clock_ticks": (10, "real time: /clock messages per step (agents' timers resolve dt / clock_ticks)"),
     "late_robots": ("", "comma-separated ids of robots whose agents start later: not waited for at the start"),
     "diagnostics_period": (1.0, "simulated s between /diagnostics arrays (0: none)"),
     "twist_stamped": (False, "robots publish geometry_msgs/TwistStamped instead of Twist"),

@@ -56,10 +56,11 @@ def test_robots_without_a_goal_of_their_own_never_swap():
     np.testing.assert_array_equal(proposal, [[1, 0, -1]])
 
 
-def test_a_swap_made_one_sided_by_a_lost_proposal_is_settled_next_step():
+def test_a_swap_made_one_sided_by_a_lost_proposal_is_completed_next_step():
     """Robot 1 hears robot 0's proposal but robot 0 misses robot 1's: robot 1 swaps alone, so both
-    hold goal 0 and goal 1 has no holder. Next step the one nearer goal 0 (robot 1) keeps it and
-    robot 0 takes goal 1, which both remember from the unconfirmed swap."""
+    hold goal 0 and goal 1 has no holder. Next step robot 0 hears robot 1 hold its old goal and
+    completes the swap (takes goal 1); robot 1, hearing robot 0 still announce goal 0, waits and
+    proposes nothing meanwhile."""
     policy = load_policy("policies/single_integrator")
     assert policy.config.observation.goal_selection == "assigned"
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
@@ -85,6 +86,38 @@ def test_a_swap_made_one_sided_by_a_lost_proposal_is_settled_next_step():
         j = 1 - robot.robot_id
         robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
     assert [r.goal for r in robots] == [1, 0]
+    assert [r.outgoing_swap()[1] for r in robots] == [-1, -1]  # neither starts another swap this step
+
+
+def test_an_open_swap_whose_partner_is_not_heard_blocks_new_proposals_and_is_completed_later():
+    """Robot 1 swapped alone; then robot 0 hears nothing for two steps (both wait, proposing
+    nothing), then both hear each other and robot 0 completes the swap."""
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
+    robots = [RobotController(policy, n) for n in range(2)]
+
+    def step(delivered_to):  # delivered_to: which robots hear the other, per round
+        for robot in robots:
+            robot.begin_step(positions, np.zeros(2), goals)
+        for round_ in range(2):
+            sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+            for robot in robots:
+                j = 1 - robot.robot_id
+                heard = robot.robot_id in delivered_to[round_]
+                robot.absorb({j: sent[j][0]} if heard else {}, {j: sent[j][1]} if heard else {})
+        proposals_sent = [r.outgoing_swap()[1] for r in robots]
+        for robot in robots:
+            robot.finish_step()
+        return proposals_sent
+
+    step([{0, 1}, {1}])  # robot 0 misses robot 1's proposal
+    assert [r.goal for r in robots] == [0, 0]
+    for _ in range(2):
+        assert step([{1}, {1}]) == [-1, -1]  # robot 0 hears nothing: both wait, no new proposals
+        assert [r.goal for r in robots] == [0, 0]
+    step([{0, 1}, {0, 1}])
+    assert [r.goal for r in robots] == [1, 0]
 
 
 def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_one():
@@ -96,5 +129,4 @@ def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_on
     goals = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [1.0, 3.0]])
     # Goal 1 is held by a neighbour and a sensed robot stands on goal 3: the nearest free one is 2.
     assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1}, np.array([[1.05, 3.0]]), 0.2) == 2
-    assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1}, np.zeros((0, 2)), 0.2, preferred=3) == 3
     assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1, 2, 3}, np.zeros((0, 2)), 0.2) == -1
