@@ -189,7 +189,8 @@ class RobotAgent(Node):
         self.adaptive_margin = p["safety_margin"] < 0 and not p["lockstep"]
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
-        self.controller = RobotController(policy, robot_id, self.protected_radius)
+        # Real time: swap proposals ride one step later in every message (any copy of any round will do).
+        self.controller = RobotController(policy, robot_id, self.protected_radius, pipelined_swaps=not p["lockstep"])
         self.pose_age = PoseAge()
         self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
