@@ -73,6 +73,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--twist-stamped", action="store_true", help="commands as geometry_msgs/TwistStamped")
     p.add_argument("--hop-deadline", type=float, default=None, metavar="S",
                    help="per-round wait for neighbours (default 5 s in lockstep, the agents' dt / 4 in real time)")
+    p.add_argument("--agent-param", action="append", default=[], metavar="NAME=VALUE", type=agent_param,
+                   help="a robot_agent parameter for every agent, e.g. feature_repeats=1 (repeatable)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     lab = p.add_argument_group("asynchronous runs and the network laboratory (times in simulated s)")
@@ -92,6 +94,16 @@ def parser() -> argparse.ArgumentParser:
                      help="start robot I's agent at T (repeatable)")
     lab.add_argument("--estop", action="append", default=[], metavar="T0:T1", help="/swarm/estop true from T0 to T1")
     return p
+
+
+def agent_param(text: str) -> tuple[str, object]:
+    """'feature_repeats=1' -> ('feature_repeats', 1) (the value read as YAML)."""
+    import yaml
+
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE")
+    return name, yaml.safe_load(value)
 
 
 class StatusListener(Node):
@@ -141,6 +153,7 @@ def agent_parameters(args, plan: FaultPlan) -> dict:
     """Parameters every agent of the run gets (as YAML-readable values)."""
     deadline = args.hop_deadline if args.hop_deadline is not None else (5.0 if args.lockstep else -1.0)
     params = {"hop_deadline": deadline, "use_sim_time": not args.lockstep}
+    params.update(dict(args.agent_param))
     if plan.delay:
         params.update(receive_delay=plan.delay, receive_jitter=plan.jitter)
     return params
