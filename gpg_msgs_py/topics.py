@@ -13,9 +13,13 @@ QoS:
   lockstep no robot is more than a step ahead of another, so two steps of the
   largest shipped policy's 4 rounds suffice; each new match replays the whole
   history, so a deeper one only costs.
-- FEATURES_REALTIME: best effort, volatile, keep last 4. In real-time mode a
+- FEATURES_REALTIME: best effort, volatile, keep last 16. In real-time mode a
   late vector is worth less than the next one; the per-hop deadline and the
-  reweighting of S cover what is lost.
+  reweighting of S cover what is lost. The depth is that of the reader's
+  queue: each neighbour sends rounds x feature_repeats messages per step
+  (4 for the shipped policy), and a process hosting many agents may fall a
+  few steps behind; keep last 4 then dropped a step's messages before they
+  were read, which made goal swaps one-sided on a loaded machine.
 - STATE: reliable, keep last 10 for odometry, poses and commands as published,
   and as the agents take poses and odometry in lockstep.
 - SENSOR: best effort, keep last 1: how the agents take poses and odometry in
@@ -47,7 +51,7 @@ _ROBOT_NAME = re.compile(r"^robot_(0|[1-9][0-9]*)$")
 
 FEATURES_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=8, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
-FEATURES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4, reliability=ReliabilityPolicy.BEST_EFFORT,
+FEATURES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=16, reliability=ReliabilityPolicy.BEST_EFFORT,
                                durability=DurabilityPolicy.VOLATILE)
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
