@@ -4,7 +4,10 @@
 
 Prints the metrics table replayed from the recorded poses (the same
 bookkeeping as gpg-eval and the live run) beside the live run's own figures,
-lists the topics with their types and message counts, and writes the plots
+the achieved real-time factor, the robots whose commands stopped (dead or cut
+off) told apart from an overloaded machine (gpg_ros.fault_report), goals held
+by more than one robot at the end, lists the topics with their types and
+message counts, and writes the plots
 (trajectories, coverage over time, per-robot latency) into DIR (default
 `<bag>_plots`).
 """
@@ -18,6 +21,7 @@ from pathlib import Path
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import summary_table
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
+from gpg_ros.fault_report import fault_lines
 
 COMPARED = ("final_coverage", "time_to_cover_all_s", "collisions", "obstacle_hits", "min_separation_m")
 
@@ -44,6 +48,16 @@ def main(argv=None) -> int:
               f"{'the same' if same else 'DIFFERENT'} from the bag")
     else:
         print("the bag has no final /swarm/status (the run was stopped before it ended)")
+    status = bag_run.live_status or {}
+    if bag_run.rate_achieved is not None:
+        print(f"simulated {bag_run.run.t[-1]:.1f} s at {bag_run.rate_achieved:.2f} x real time (from the poses' "
+              f"stamps and receive times)")
+    expired = {int(k): v for k, v in status.get("expired_by_robot", {}).items()}
+    for line in fault_lines(bag_run.base_levels, expired, status.get("step", 0), bag_run.scenario.num_robots,
+                            float(bag_run.run.t[-1])):
+        print(line)
+    for goal, robots in sorted(bag_run.goals_held_twice().items()):
+        print(f"goal {goal} held by robots {robots} at the end")
     for topic in sorted(bag_run.topic_types):
         if bag_run.message_counts[topic]:
             print(f"  {topic}  {bag_run.topic_types[topic]}  {bag_run.message_counts[topic]}")
