@@ -56,6 +56,23 @@ def test_robots_without_a_goal_of_their_own_never_swap():
     np.testing.assert_array_equal(proposal, [[1, 0, -1]])
 
 
+def pair_step(robots, positions, goals, delivered_to) -> list[int]:
+    """One control step of two robots' controllers; delivered_to[r]: the robots that hear the other in
+    round r. Returns the swap proposals each sent in the last round."""
+    for robot in robots:
+        robot.begin_step(positions, np.zeros(2), goals)
+    for round_ in range(2):
+        sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+        for robot in robots:
+            j = 1 - robot.robot_id
+            heard = robot.robot_id in delivered_to[round_]
+            robot.absorb({j: sent[j][0]} if heard else {}, {j: sent[j][1]} if heard else {})
+    proposals_sent = [r.outgoing_swap()[1] for r in robots]
+    for robot in robots:
+        robot.finish_step()
+    return proposals_sent
+
+
 def test_a_swap_made_one_sided_by_a_lost_proposal_is_completed_next_step():
     """Robot 1 hears robot 0's proposal but robot 0 misses robot 1's: robot 1 swaps alone, so both
     hold goal 0 and goal 1 has no holder. Next step robot 0 hears robot 1 hold its old goal and
@@ -97,19 +114,8 @@ def test_an_open_swap_whose_partner_is_not_heard_blocks_new_proposals_and_is_com
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])
     robots = [RobotController(policy, n) for n in range(2)]
 
-    def step(delivered_to):  # delivered_to: which robots hear the other, per round
-        for robot in robots:
-            robot.begin_step(positions, np.zeros(2), goals)
-        for round_ in range(2):
-            sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
-            for robot in robots:
-                j = 1 - robot.robot_id
-                heard = robot.robot_id in delivered_to[round_]
-                robot.absorb({j: sent[j][0]} if heard else {}, {j: sent[j][1]} if heard else {})
-        proposals_sent = [r.outgoing_swap()[1] for r in robots]
-        for robot in robots:
-            robot.finish_step()
-        return proposals_sent
+    def step(delivered_to):
+        return pair_step(robots, positions, goals, delivered_to)
 
     step([{0, 1}, {1}])  # robot 0 misses robot 1's proposal
     assert [r.goal for r in robots] == [0, 0]
@@ -144,16 +150,7 @@ def test_pipelined_swaps_agree_on_any_round_and_complete_a_one_sided_swap():
         robots = [RobotController(policy, n, pipelined_swaps=True) for n in range(2)]
         history = []
         for delivered_to in deliveries:
-            for robot in robots:
-                robot.begin_step(positions, np.zeros(2), goals)
-            for round_ in range(2):
-                sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
-                for robot in robots:
-                    j = 1 - robot.robot_id
-                    heard = robot.robot_id in delivered_to[round_]
-                    robot.absorb({j: sent[j][0]} if heard else {}, {j: sent[j][1]} if heard else {})
-            for robot in robots:
-                robot.finish_step()
+            pair_step(robots, positions, goals, delivered_to)
             history.append([r.goal for r in robots])
         return history
 
