@@ -132,3 +132,15 @@ def test_each_goal_list_is_covered_and_reported_on_its_own():
     for positions in run.positions[1:]:
         monitor.record(positions)
     assert monitor.run(1.0, True).metrics["goal_lists"] == run.metrics["goal_lists"]  # the bag's bookkeeping
+
+
+def test_without_root_the_laboratory_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("rclpy")
+    from gpg_ros import swarm
+
+    monkeypatch.setattr("os.geteuid", lambda: 1000)
+    scenario = save_scenario(formation_scenario("ring", 4, "F1"), tmp_path / "ring4.json")
+    code = swarm.main(["--policy", SI, "--scenario", str(scenario), "--bag", str(tmp_path / "bag"), "--hosts", "2"])
+    assert code == 2
+    assert capsys.readouterr().err.strip() == ("gpg-swarm: error: the network laboratory (--hosts) needs root, to "
+                                               "create network namespaces")
