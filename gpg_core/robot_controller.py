@@ -60,11 +60,8 @@ class RobotController:
 
     _unconfirmed: tuple[int, int, int, int, bool] | None  # see _finish_swap
 
-    def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
-                 pipelined_swaps: bool = False):
+    def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None):
         self.policy = policy
-        self.pipelined_swaps = pipelined_swaps
-        self._standing: tuple[int, int, int] | None = None  # pipelined: (partner, own goal, its goal) proposed
         self.config = policy.config
         self.robot_id = int(robot_id)
         self.robot_radius = self.config.robot_radius if robot_radius is None else float(robot_radius)
@@ -88,7 +85,6 @@ class RobotController:
         restarts the assignment at a goal change."""
         self.memory = empty_goal_memory(self.config.observation, 1, 1, rows=np.array([self.robot_id]))
         self._unconfirmed = None
-        self._standing = None
 
     @property
     def rounds(self) -> int:
@@ -133,10 +129,7 @@ class RobotController:
         return int(self.memory.assigned[0, 0]) if self.swaps_goals else -1
 
     def outgoing_swap(self) -> tuple[int, int]:
-        """(own goal, swap proposal) sent with this round's vector; -1 for none / not yet known. Pipelined,
-        every round carries the proposal made in the previous step."""
-        if self.pipelined_swaps:
-            return self.goal, (self._standing[0] if self._standing is not None else -1)
+        """(own goal, swap proposal) sent with this round's vector; -1 for none / not yet known."""
         return self.goal, (self._proposal if self._round >= 1 else -1)
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
@@ -180,11 +173,6 @@ class RobotController:
 
     def _hear_swaps(self, swaps: dict[int, tuple[int, int]]) -> None:
         goal_count = self._goals.shape[1]
-        if self.pipelined_swaps:  # any round of the step will do: the fields are the same in each
-            for j, (g, proposal) in swaps.items():
-                if 0 <= g < goal_count:
-                    self._neighbour_goals[j], self._neighbour_proposals[j] = int(g), int(proposal)
-            return
         if self._round == 0:
             self._neighbour_goals = {j: int(g) for j, (g, _) in swaps.items() if 0 <= g < goal_count}
             announced = self.goal
@@ -205,33 +193,6 @@ class RobotController:
         held[0, self.robot_id] = held_goals(np.array(self.goal), self._goals.shape[1])
         return int(proposals(self._state[0], self._goals, held, self._neighbour_index, self._neighbour_valid,
                              rows=np.array([self.robot_id]))[0, 0])
-
-    def _finish_pipelined_swap(self) -> None:
-        """Pipelined swaps (real time): the proposals of step k ride in every message of step k + 1,
-        so a lost or late round costs nothing while any copy of any round arrives. At the end of a
-        step, robot n takes partner j's goal when n proposed j last step, j's messages of this step
-        say j proposed n, and both still hold the goals the proposals were about. A swap that is
-        still one-sided after that is completed as in the same-step protocol (_resolve_pending_swap);
-        a robot that swapped, or has a swap open, proposes nothing this step."""
-        announced = self.goal
-        locked = self._resolve_pending_swap()
-        self._settle_contested_goal()
-        standing, self._standing = self._standing, None
-        if standing is not None and self.goal == announced:
-            partner, own_then, partner_then = standing
-            heard = self._neighbour_goals.get(partner)
-            if heard is None and partner in self.neighbours:  # its answer is lost: it may have swapped
-                self._unconfirmed = (partner, own_then, partner_then, 0, False)
-            elif (heard == partner_then and own_then == self.goal
-                  and self._neighbour_proposals.get(partner) == self.robot_id):
-                self.memory.assigned[0, 0] = partner_then
-                self._unconfirmed = (partner, own_then, partner_then, 0, True)
-                return
-        if self.goal != announced or locked or self._unconfirmed is not None:
-            return
-        partner = self._best_proposal()
-        if partner >= 0:
-            self._standing = (partner, self.goal, self._neighbour_goals[partner])
 
     def _resolve_pending_swap(self) -> bool:
         """Close the swap of an earlier step that may be one-sided, from the partner's goal heard now.
@@ -300,6 +261,6 @@ class RobotController:
         command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
                                       safe=safe, robot_radius=self.robot_radius)
         if self.swaps_goals:
-            self._finish_pipelined_swap() if self.pipelined_swaps else self._finish_swap()
+            self._finish_swap()
         self._pass = None
         return command[0, 0]

@@ -145,10 +145,6 @@ PARAMETERS = {
     "receive_jitter": (0.0, "s: half-width of the uniform jitter on receive_delay (at most receive_delay)"),
     "drop_features": (0.0, "probability with which each received feature message is lost (seeded, for tests)"),
     "drop_seed": (0, "seed of drop_features and of the delay jitter"),
-    "pipelined_swaps": (False, "real time, experimental: swap proposals ride one step later in every message "
-                               "(RobotController); measured slower than the same-step agreement (30 robots, clean "
-                               "links: 1.38 x CAPT against 1.04 x), since a robot a step behind finds its partner's "
-                               "messages waiting while its partner missed its own, which makes swaps one-sided"),
     "feature_repeats": (0, "times each feature message is published (best-effort links lose each copy "
                            "independently); 0: 1 in lockstep, 2 in real time"),
 }
@@ -193,7 +189,7 @@ class RobotAgent(Node):
         self.adaptive_margin = p["safety_margin"] < 0 and not p["lockstep"]
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
-        self.controller = RobotController(policy, robot_id, self.protected_radius, pipelined_swaps=p["pipelined_swaps"] and not p["lockstep"])
+        self.controller = RobotController(policy, robot_id, self.protected_radius)
         self.pose_age = PoseAge()
         self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])

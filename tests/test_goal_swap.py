@@ -136,25 +136,3 @@ def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_on
     # Goal 1 is held by a neighbour and a sensed robot stands on goal 3: the nearest free one is 2.
     assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1}, np.array([[1.05, 3.0]]), 0.2) == 2
     assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1, 2, 3}, np.zeros((0, 2)), 0.2) == -1
-
-
-def test_pipelined_swaps_agree_on_any_round_and_complete_a_one_sided_swap():
-    """Real time: the proposals of a step ride in every message of the next. Losing a whole round
-    costs nothing; losing everything robot 0 hears in the step they swap makes it one-sided, and
-    robot 0 completes it when it next hears robot 1."""
-    policy = load_policy("policies/single_integrator")
-    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
-    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
-
-    def run(deliveries):
-        robots = [RobotController(policy, n, pipelined_swaps=True) for n in range(2)]
-        history = []
-        for delivered_to in deliveries:
-            pair_step(robots, positions, goals, delivered_to)
-            history.append([r.goal for r in robots])
-        return history
-
-    everyone = [{0, 1}, {0, 1}]
-    assert run([everyone, everyone]) == [[0, 1], [1, 0]]  # proposed in step 1, swapped in step 2
-    assert run([everyone, [{0, 1}, set()]]) == [[0, 1], [1, 0]]  # round 2 lost for both: still agreed
-    assert run([everyone, [{1}, {1}], everyone, everyone]) == [[0, 1], [0, 0], [1, 0], [1, 0]]
