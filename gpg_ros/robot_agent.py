@@ -23,9 +23,7 @@ times the age of the poses when the command leaves (gpg_ros.pose_age, at most
 MAX_POSE_AGE_S), which grows when agents fall behind or the network is slow.
 A neighbour that has not been heard `hop_deadline` seconds
 after a round began is left out of that round (its row of S is reweighted
-over those heard) and counted in the diagnostics; the node never blocks. In
-real time the deadline is learnt from how late the neighbours' messages
-arrive (gpg_ros.hop_deadline), so a delayed link is waited for, within a step.
+over those heard) and counted in the diagnostics; the node never blocks.
 
 Topics (relative names, placed by the namespace): subscribes `odom`
 (nav_msgs/Odometry), `/swarm/poses`, `/goals` (geometry_msgs/PoseArray),
@@ -33,7 +31,7 @@ Topics (relative names, placed by the namespace): subscribes `odom`
 each current neighbour j; publishes `cmd_vel` (Twist, or TwistStamped with
 `twist_stamped:=true`), `gpg/features` and `gpg/diagnostics`
 (std_msgs/String, one JSON object per step: step, neighbours, goal (held in
-the swap assignment after the step, -1 without it), heard (vectors used), received (feature messages of the step that arrived from its neighbours), deadline_s (the hop deadline in force),
+the swap assignment after the step, -1 without it), heard (vectors used), received (feature messages of the step that arrived from its neighbours),
 from_others (those that came from a robot that was a neighbour the step before,
 published before this robot switched subscriptions), rounds,
 hops_late, latency_s, pose_age_s (how old the poses were when the command
@@ -97,7 +95,6 @@ from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array, diagnostic_status
 from gpg_ros.delay_line import DelayLine, SeededDrop
-from gpg_ros.hop_deadline import AdaptiveDeadline
 from gpg_ros.pose_age import PoseAge
 
 DRIVE_MODELS = ("holonomic", "unicycle")
@@ -130,8 +127,9 @@ PARAMETERS = {
     "comm_radius": (0.0, "m; graph neighbours are at most this far; 0: the policy's"),
     "neighbours": (0, "graph neighbours k; 0: the policy's"),
     "hop_deadline": (-1.0, "s a round waits for its neighbours before leaving the missing ones out; -1: 0.5 s in "
-                           "lockstep; in real time learnt from the neighbours' lags, between dt / 4 and 0.8 dt "
-                           "(gpg_ros.hop_deadline)"),
+                           "lockstep, dt / 4 in real time (a longer wait ages the poses the command answers, which "
+                           "widens the safety margin: with 30 ms link delays, waiting for them made the robots "
+                           "too wide to pass between robots on goals 1 m apart)"),
     "world_from_odom": ([0.0, 0.0, 0.0], "pose (x m, y m, yaw rad) of the odometry frame in the world frame"),
     "drive_model": ("holonomic", "holonomic (Twist x, y) or unicycle (look-ahead point: Twist v, omega)"),
     "lookahead": (0.1, "m ahead of the axle of the point a unicycle robot steers"),
@@ -235,10 +233,8 @@ class RobotAgent(Node):
             self.create_timer(self.dt / 10, lambda: self.delay_line.release(self._now()))
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.adaptive_deadline = AdaptiveDeadline(self.dt / 4, 0.8 * self.dt) if p["hop_deadline"] < 0 and not p["lockstep"] else None
         if p["hop_deadline"] < 0:
             p["hop_deadline"] = 0.5 if p["lockstep"] else self.dt / 4
-        self.round_starts: dict[tuple[int, int, int], float] = {}  # (step, layer, hop) -> node time it began
         self.create_timer(max(0.005, min(p["hop_deadline"], self.dt / 4) / 2), self._check_deadline)
         rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
         self.min_period = 0.0 if p["lockstep"] else 0.9 / rate  # real time: at most control_rate steps per s
@@ -407,7 +403,6 @@ class RobotAgent(Node):
                                                 stamp=state.stamp_to_seconds(stamp))
         self._follow(neighbours)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
-        self.round_starts = {key: t for key, t in self.round_starts.items() if key[0] >= step - 1}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
         self.heard_total = 0
         self._start_round()
@@ -432,11 +427,7 @@ class RobotAgent(Node):
             for _ in range(self.feature_repeats):
                 self.feature_pub.publish(data)
             self.round_started = self._now()
-            self.round_starts[(self.step, layer, hop)] = self.round_started
             heard = self._heard(layer, hop)
-            if self.adaptive_deadline is not None:
-                for _ in heard:
-                    self.adaptive_deadline.heard(0.0)  # already there
             if not all(j in heard for j in self.controller.neighbours):
                 return  # wait for messages or the deadline
             self._absorb(heard)
@@ -484,9 +475,6 @@ class RobotAgent(Node):
         arrivals = self.arrivals_by_step.setdefault(message.step, {})
         arrivals[message.sender] = arrivals.get(message.sender, 0) + 1
         round_inbox[message.sender] = message
-        began = self.round_starts.get((message.step, message.layer, message.hop))
-        if self.adaptive_deadline is not None and began is not None:
-            self.adaptive_deadline.heard(self._now() - began)
         if self.step is not None and message.step - self.step in self.step_window and self.controller.exchanging:
             layer, hop = self.controller.current_round
             heard = self._heard(layer, hop)
@@ -494,14 +482,10 @@ class RobotAgent(Node):
                 self._absorb(heard)
                 self._start_round()
 
-    def _deadline(self) -> float:
-        """s a round waits now (node clock)."""
-        return self.adaptive_deadline.seconds if self.adaptive_deadline is not None else self.params["hop_deadline"]
-
     def _check_deadline(self) -> None:
         if self.step is None or not self.controller.exchanging:
             return
-        if self._now() - self.round_started >= self._deadline() - 1e-9:
+        if self._now() - self.round_started >= self.params["hop_deadline"] - 1e-9:
             layer, hop = self.controller.current_round
             self._absorb(self._heard(layer, hop))
             self._start_round()
@@ -522,7 +506,7 @@ class RobotAgent(Node):
             "from_others": sum(n for j, n in arrivals.items() if j not in self.controller.neighbours),
             "goal": self.controller.goal, "rounds": self.controller.rounds,
             "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
-            "latency_s": round(latency, 6), "pose_age_s": round(age, 6), "deadline_s": round(self._deadline(), 4)})))
+            "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
         self.last_step = self.step
         self.step = None
         self._try_begin_step()
@@ -563,8 +547,7 @@ class RobotAgent(Node):
         self.ros_diag_pub.publish(diagnostic_array(now, [diagnostic_status(
             f"{name}: agent", name, level, message, steps=period["steps"], rounds=period["rounds"],
             rounds_late=period["late_rounds"], neighbours_heard=f"{period['heard']}/{period['expected']}",
-            pose_age_s=round(period["pose_age_s"], 3), hop_deadline_s=round(self._deadline(), 4),
-            goal=self.controller.goal, estop=self.estop,
+            pose_age_s=round(period["pose_age_s"], 3), goal=self.controller.goal, estop=self.estop,
             features_dropped=self.feature_drop.dropped, rejected=self.stats["rejected"])]))
         self.period = {key: 0 for key in period} | {"pose_age_s": 0.0}
 

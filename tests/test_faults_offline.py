@@ -14,7 +14,6 @@ from gpg_core.scenario import ScenarioError, load_scenario, save_scenario, scena
 from gpg_ros.delay_line import DelayLine, SeededDrop
 from gpg_ros.fault_plan import FaultPlanError, fault_plan, host_of_robot
 from gpg_ros.fault_report import fault_lines, silences
-from gpg_ros.hop_deadline import AdaptiveDeadline
 
 ROOT = Path(__file__).resolve().parents[1]
 SI = str(ROOT / "policies" / "single_integrator")
@@ -88,20 +87,6 @@ def test_seeded_drop_loses_the_same_messages_every_time_at_the_rate_asked():
     a = [first() for _ in range(5000)]
     assert a == [second() for _ in range(5000)]
     assert abs(sum(a) / 5000 - 0.3) < 0.02 and first.dropped == sum(a)
-
-
-def test_adaptive_deadline_follows_the_neighbours_lags_within_its_bounds():
-    deadline = AdaptiveDeadline(0.025, 0.08)
-    assert deadline.seconds == 0.025
-    for lag in np.linspace(0.01, 0.05, 100):
-        deadline.heard(lag)
-    assert 0.045 < deadline.seconds < 0.06  # 75th percentile (0.04) + 10 ms
-    for _ in range(200):
-        deadline.heard(0.5)
-    assert deadline.seconds == 0.08
-    for _ in range(200):
-        deadline.heard(0.0)
-    assert deadline.seconds == 0.025
 
 
 def test_goal_changes_are_validated_and_round_trip(tmp_path):
