@@ -47,7 +47,6 @@ from gpg_core.policy_folder import Policy, PolicyError
 
 
 UNDO_STEPS = 50  # steps an unconfirmed swap is remembered while its partner is not heard
-OCCUPIED_STEPS = 10  # lossy links: steps another robot stands on this robot's goal before it gives the goal up
 
 
 class RobotController:
@@ -57,17 +56,12 @@ class RobotController:
         policy: the trained policy.
         robot_id: this robot's index in the swarm poses.
         robot_radius: radius the safety filter protects, m (default the policy's).
-        lossy_links: messages may be lost or late (real time): an open swap blocks new proposals even
-            while its partner is out of reach, and a goal another robot stands on is given up
-            (`_yield_occupied_goal`). Off in lockstep, where the batched rollout is reproduced.
     """
 
     _unconfirmed: tuple[int, int, int, int, bool] | None  # see _finish_swap
 
-    def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None, lossy_links: bool = False):
+    def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None):
         self.policy = policy
-        self.lossy_links = lossy_links
-        self._occupied_steps = 0
         self.config = policy.config
         self.robot_id = int(robot_id)
         self.robot_radius = self.config.robot_radius if robot_radius is None else float(robot_radius)
@@ -91,7 +85,6 @@ class RobotController:
         restarts the assignment at a goal change."""
         self.memory = empty_goal_memory(self.config.observation, 1, 1, rows=np.array([self.robot_id]))
         self._unconfirmed = None
-        self._occupied_steps = 0
 
     @property
     def rounds(self) -> int:
@@ -185,8 +178,6 @@ class RobotController:
             announced = self.goal
             locked = self._resolve_pending_swap()
             self._settle_contested_goal()
-            if self.lossy_links and not locked:
-                self._yield_occupied_goal()
             if self.goal != announced or locked:  # neighbours heard the old goal, or a swap is still open
                 self._proposal = -1
                 return
@@ -220,7 +211,7 @@ class RobotController:
         heard = self._neighbour_goals.get(partner)
         if heard is None:
             self._unconfirmed = (partner, before, partner_before, waited + 1, took) if waited + 1 < UNDO_STEPS else None
-            return self._unconfirmed is not None and (partner in self.neighbours or self.lossy_links)
+            return self._unconfirmed is not None and partner in self.neighbours
         if took:
             if heard == partner_before and self.goal == partner_before:
                 self._unconfirmed = (partner, before, partner_before, waited + 1, took) if waited + 1 < UNDO_STEPS else None
@@ -229,31 +220,6 @@ class RobotController:
             self.memory.assigned[0, 0] = partner_before
         self._unconfirmed = None
         return False
-
-    def _yield_occupied_goal(self) -> None:
-        """Lossy links only: a goal this robot holds on which another sensed robot has stood for
-        OCCUPIED_STEPS steps, while this robot is farther than 2 hold radii from it, is that robot's
-        (two holders that are not graph neighbours, after lost messages): take the nearest goal no
-        neighbour holds and no sensed robot stands on. In the end game those are the goals left
-        without a holder. Never the case when every message arrives (one holder per goal)."""
-        goal = self.goal
-        if goal < 0:
-            return
-        positions, goals = self._state[0][0], self._goals[0]
-        own_xy, radius = positions[self.robot_id], self.config.observation.hold_radius
-        distance = np.linalg.norm(positions - goals[goal], axis=-1)
-        distance[self.robot_id] = np.inf
-        occupied = distance.min() <= radius and np.linalg.norm(own_xy - goals[goal]) > 2 * radius
-        self._occupied_steps = self._occupied_steps + 1 if occupied else 0
-        if self._occupied_steps < OCCUPIED_STEPS:
-            return
-        self._occupied_steps = 0
-        sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
-        sensed[self.robot_id] = False
-        replacement = replacement_goal(own_xy, goals, set(self._neighbour_goals.values()) | {goal},
-                                       positions[sensed], radius)
-        if replacement >= 0:
-            self.memory.assigned[0, 0] = replacement
 
     def _settle_contested_goal(self) -> None:
         """Neighbours that hold this robot's goal too (only after lost messages, past an open swap's

@@ -109,7 +109,6 @@ LATE_WARNING = 0.2  # share of a period's rounds short of a neighbour above whic
 SILENT_ERROR_S = 1.0  # s without poses (or goals) after which the agent reports ERROR
 EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command to be acknowledged
 STALE_STEP_AFTER = 0.5  # real time: steps of dt after a step is due at which it starts on the newest poses it has
-ODOM_WAIT_STEPS = 0.25  # real time: steps of dt a step waits for the odometry of its poses' stamp
 RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
 
 PARAMETERS = {
@@ -188,7 +187,7 @@ class RobotAgent(Node):
         self.adaptive_margin = p["safety_margin"] < 0 and not p["lockstep"]
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
-        self.controller = RobotController(policy, robot_id, self.protected_radius, lossy_links=not p["lockstep"])
+        self.controller = RobotController(policy, robot_id, self.protected_radius)
         self.pose_age = PoseAge()
         self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
@@ -330,7 +329,8 @@ class RobotAgent(Node):
                                                       self.params["lookahead"])
         velocity = body_from_world(body_velocity, -yaw)  # body -> world
         self.odom = (state.step_of(msg.header.stamp, self.dt), position, yaw, velocity)
-        self._try_begin_step()  # the odometry of the poses' step may come after them
+        if self.params["lockstep"]:
+            self._try_begin_step()  # in real time the newest odometry is used when poses arrive
 
     def _on_poses(self, data: bytes) -> None:
         """Swarm poses, decoded from their CDR bytes (every agent gets every pose, every step)."""
@@ -355,9 +355,6 @@ class RobotAgent(Node):
         was due, on the newest poses this robot has; their age widens the safety margin (pose_age), and
         the step number k = floor(t / dt) of the node clock is the one the neighbours that got the poses use."""
         if self.step is not None or self.poses is None:
-            return
-        self._try_begin_step()  # poses waiting for their odometry (ODOM_WAIT_STEPS)
-        if self.step is not None:
             return
         now = self._now()
         due = int(math.floor(now / self.dt + 1e-6))
@@ -384,12 +381,6 @@ class RobotAgent(Node):
         odom_step, position, yaw, velocity = self.odom
         if self.params["lockstep"] and odom_step != step:
             return  # wait for the odometry of the same step
-        if not self.params["lockstep"] and odom_step < self.poses[0]:
-            if self._now() - self.last_poses_at < ODOM_WAIT_STEPS * self.dt and step_on_time is None:
-                return  # real time: the odometry of the same step is usually a moment behind the poses
-            # still older: where the robot is now, from its last odometry and velocity (single integrator:
-            # exact while the command is unchanged); a step-old own position overshoots the final approach
-            position = position + velocity * self.dt * min(self.poses[0] - odom_step, 2)
         if self.robot_id >= len(points):
             self._warn("id", f"robot_{self.robot_id} is not in the swarm poses ({len(points)} robots): holding still")
             self._publish_command(np.zeros(2), stamp)
