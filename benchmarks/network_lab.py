@@ -56,9 +56,12 @@ def traffic_and_rounds(bag: Path) -> dict:
         for connection, _, raw in reader.messages(connections=wanted):
             data = json.loads(typestore.deserialize_cdr(raw, connection.msgtype).data)
             if connection.topic == "/swarm/status":
-                status = data
+                if status is None or not status.get("done"):  # the final status, whatever came after it
+                    status = data
             elif data["step"] >= last.get(data["robot"], {}).get("step", -1):
                 last[data["robot"]] = data
+    if not status or "metrics" not in status:
+        raise RuntimeError(f"{bag}: no final /swarm/status in the bag")
     robots, sim = status["metrics"]["robots"], status["sim_time_s"]
     rounds = sum(d["rounds"] * (d["step"] + 1) for d in last.values())
     return {"msgs_per_robot_s": messages / robots / sim, "bytes_per_robot_s": size / robots / sim,
@@ -105,6 +108,7 @@ def main() -> int:
     p.add_argument("--max-time", type=float, default=40.0)
     p.add_argument("--bandwidth", type=float, default=1.0, help="Mbit/s per host link in the bandwidth run")
     p.add_argument("--suite", default="table,faults")
+    p.add_argument("--only", default=None, help="comma-separated row names of the table to run (default all)")
     args = p.parse_args()
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
     suites = args.suite.split(",")
@@ -121,6 +125,8 @@ def main() -> int:
                                 ("loss 0.5", ["--loss", "0.5"]), ("delay 0.03 +- 0.02", ["--delay", "0.03:0.02"]),
                                 ("delay 0.1", ["--delay", "0.1"]),
                                 ("loss 0.1, delay 0.03 +- 0.02", ["--loss", "0.1", "--delay", "0.03:0.02"])):
+                if args.only and name not in args.only.split(","):
+                    continue
                 figures, _ = run_swarm(name.replace(" ", "_").replace(",", ""), flags, args, scenario, workdir)
                 print(row(name, figures, f"goals held twice: {figures['goals_held_twice']}"), flush=True)
         if "faults" in suites:
