@@ -72,7 +72,8 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
                 if connection.topic == topics.SCENARIO:
                     scenario_text = msg.data
                 elif connection.topic == topics.STATUS:
-                    status = json.loads(msg.data)
+                    if status is None or not status.get("done"):  # the final status, whatever came after it
+                        status = json.loads(msg.data)
                 elif connection.topic == topics.SWARM_POSES:
                     stamp = state.stamp_to_seconds(msg.header.stamp)
                     poses[stamp] = np.array([[p.position.x, p.position.y] for p in msg.poses], dtype=np.float64)
