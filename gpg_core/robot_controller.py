@@ -56,12 +56,16 @@ class RobotController:
         policy: the trained policy.
         robot_id: this robot's index in the swarm poses.
         robot_radius: radius the safety filter protects, m (default the policy's).
+        approach_gain: share of the gap the final approach closes per step (gpg_core.docking); 1, as
+            in gpg-eval, unless the robot acts on positions a step old (asynchronous runs: 0.5).
     """
 
     _unconfirmed: tuple[int, int, int, int, bool] | None  # see _finish_swap
 
-    def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None):
+    def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
+                 approach_gain: float = 1.0):
         self.policy = policy
+        self.approach_gain = approach_gain
         self.config = policy.config
         self.robot_id = int(robot_id)
         self.robot_radius = self.config.robot_radius if robot_radius is None else float(robot_radius)
@@ -256,7 +260,8 @@ class RobotController:
 
     def finish_step(self, safe: bool = True) -> np.ndarray:
         """The command [2] of this step (m/s or m/s^2, see module docstring)."""
-        action = self.config.final_approach(self._observation, self._pass.mean_action()[None, None])
+        action = self.config.final_approach(self._observation, self._pass.mean_action()[None, None],
+                                            self.approach_gain)
         positions, velocities, obstacles = self._state
         command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
                                       safe=safe, robot_radius=self.robot_radius)

@@ -143,6 +143,9 @@ PARAMETERS = {
     "receive_jitter": (0.0, "s: half-width of the uniform jitter on receive_delay (at most receive_delay)"),
     "drop_features": (0.0, "probability with which each received feature message is lost (seeded, for tests)"),
     "drop_seed": (0, "seed of drop_features and of the delay jitter"),
+    "approach_gain": (-1.0, "share of the gap to the goal the final approach closes per step; -1: 1 in lockstep "
+                            "(as gpg-eval), 0.5 in real time, where the robot's own odometry can be a step old "
+                            "and the full step overshoots and circles the goal (gpg_core.docking)"),
     "feature_repeats": (0, "times each feature message is published (best-effort links lose each copy "
                            "independently); 0: 1 in lockstep, 2 in real time"),
 }
@@ -187,7 +190,8 @@ class RobotAgent(Node):
         self.adaptive_margin = p["safety_margin"] < 0 and not p["lockstep"]
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
-        self.controller = RobotController(policy, robot_id, self.protected_radius)
+        approach_gain = p["approach_gain"] if p["approach_gain"] > 0 else (1.0 if p["lockstep"] else 0.5)
+        self.controller = RobotController(policy, robot_id, self.protected_radius, approach_gain=approach_gain)
         self.pose_age = PoseAge()
         self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
