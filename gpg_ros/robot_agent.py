@@ -203,6 +203,7 @@ class RobotAgent(Node):
         self.step: int | None = None  # the step being computed
         self.last_step = -1
         self.round_started = 0.0
+        self.own_lag = 0.0
         self.step_started = -math.inf  # node clock, s
         self.step_wall_started = 0.0
         self.inbox: dict[tuple[int, int, int], dict[int, wire.FeatureMessage]] = {}
@@ -403,6 +404,7 @@ class RobotAgent(Node):
         self.stamp = stamp
         self.yaw = yaw
         self.velocity = velocity
+        self.own_lag = max(0, self.poses[0] - odom_step) * self.dt  # s: own odometry older than the poses
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
                                                 stamp=state.stamp_to_seconds(stamp))
         self._follow(neighbours)
@@ -496,8 +498,9 @@ class RobotAgent(Node):
 
     def _finish_step(self) -> None:
         age = self.pose_age.age(state.stamp_to_seconds(self.stamp), self._now())
-        if self.adaptive_margin:  # the others may have moved v_max per second of age since the poses
-            self.controller.robot_radius = self.protected_radius + self.v_max * min(age, MAX_POSE_AGE_S)
+        if self.adaptive_margin:  # the others may have moved v_max per second of age since the poses, and this
+            # robot since its odometry when that is older than the poses (lost or late)
+            self.controller.robot_radius = self.protected_radius + self.v_max * min(age + self.own_lag, MAX_POSE_AGE_S)
         command = self.controller.finish_step(safe=self.params["shield"])
         arrivals = self.arrivals_by_step.pop(self.step, {})
         self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
