@@ -159,8 +159,9 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     memory = empty_goal_memory(config.observation, 1, scenario.num_robots)
     goal_list = 0
     for step in range(max_steps):
-        if scenario.goal_list_index(step * dynamics.dt) != goal_list:  # a new goal list: a new assignment
-            goal_list = scenario.goal_list_index(step * dynamics.dt)
+        in_force = scenario.goal_list_index(step * dynamics.dt)
+        if in_force != goal_list:  # a new goal list: a new assignment
+            goal_list = in_force
             goals = scenario.goal_lists()[goal_list][1][None]
             memory = empty_goal_memory(config.observation, 1, scenario.num_robots)
         positions = world.positions.numpy()

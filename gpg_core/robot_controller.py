@@ -213,13 +213,14 @@ class RobotController:
             return False
         partner, before, partner_before, waited, took = self._unconfirmed
         heard = self._neighbour_goals.get(partner)
+        waiting = (partner, before, partner_before, waited + 1, took) if waited + 1 < UNDO_STEPS else None
         if heard is None:
-            self._unconfirmed = (partner, before, partner_before, waited + 1, took) if waited + 1 < UNDO_STEPS else None
-            return self._unconfirmed is not None and partner in self.neighbours
+            self._unconfirmed = waiting
+            return waiting is not None and partner in self.neighbours
         if took:
             if heard == partner_before and self.goal == partner_before:
-                self._unconfirmed = (partner, before, partner_before, waited + 1, took) if waited + 1 < UNDO_STEPS else None
-                return self._unconfirmed is not None
+                self._unconfirmed = waiting
+                return waiting is not None
         elif heard == before and self.goal == before:
             self.memory.assigned[0, 0] = partner_before
         self._unconfirmed = None

@@ -53,8 +53,7 @@ def main(argv=None) -> int:
         print(f"simulated {bag_run.run.t[-1]:.1f} s at {bag_run.rate_achieved:.2f} x real time (from the poses' "
               f"stamps and receive times)")
     expired = {int(k): v for k, v in status.get("expired_by_robot", {}).items()}
-    for line in fault_lines(bag_run.base_levels, expired, status.get("step", 0), bag_run.scenario.num_robots,
-                            float(bag_run.run.t[-1])):
+    for line in fault_lines(bag_run.base_levels, expired, status.get("step", 0), bag_run.scenario.num_robots):
         print(line)
     for goal, robots in sorted(bag_run.goals_held_twice().items()):
         print(f"goal {goal} held by robots {robots} at the end")

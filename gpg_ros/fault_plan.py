@@ -49,6 +49,12 @@ class FaultPlan:
         """Robots whose agent must run in a process of its own (killed or joining)."""
         return set(self.kills) | set(self.joins)
 
+    def network_faults(self) -> str | None:
+        """The link faults of the plan in words ('loss 0.1, delay 0.03 s, 3 Mbit/s'), None without any."""
+        parts = [f"loss {self.loss:g}" if self.loss else "", f"delay {self.delay:g} s" if self.delay else "",
+                 f"{self.bandwidth_mbit:g} Mbit/s" if self.bandwidth_mbit else ""]
+        return ", ".join(part for part in parts if part) or None
+
     def events(self) -> list[Event]:
         """Every scheduled action, in time order."""
         events = [Event(t, "kill", robot) for robot, t in self.kills.items()]

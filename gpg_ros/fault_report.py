@@ -15,8 +15,8 @@ from __future__ import annotations
 OVERLOAD_SHARE = 0.02  # share of expired commands, over robots never silent, above which the machine fell behind
 
 
-def silences(levels: list[tuple[float, int]], end: float) -> list[tuple[float, float | None]]:
-    """[(t0, t1)] spans in which a robot base reported ERROR (t1 None: until the end, `end` s)."""
+def silences(levels: list[tuple[float, int]]) -> list[tuple[float, float | None]]:
+    """[(t0, t1)] spans in which a robot base reported ERROR (t1 None: until the end)."""
     spans, start = [], None
     for t, level in sorted(levels):
         if level >= 2 and start is None:
@@ -26,18 +26,18 @@ def silences(levels: list[tuple[float, int]], end: float) -> list[tuple[float, f
             start = None
     if start is not None:
         spans.append((start, None))
-    return [(t0, t1) for t0, t1 in spans if t1 is None or t1 > t0] if end >= 0 else spans
+    return spans
 
 
 def fault_lines(base_levels: dict[int, list[tuple[float, int]]], expired_by_robot: dict[int, int], steps: int,
-                num_robots: int, end: float, known: dict[int, str] | None = None,
+                num_robots: int, known: dict[int, str] | None = None,
                 network_faults: str | None = None) -> list[str]:
     """Findings, one line each: silent robots (with what the launcher `known`s of them), then expired
     commands spread over many robots: overload, or with `network_faults` (e.g. 'loss 0.3') lost poses."""
     known = known or {}
     lines, silent = [], set()
     for robot in sorted(base_levels):
-        spans = silences(base_levels[robot], end)
+        spans = silences(base_levels[robot])
         if not spans:
             continue
         silent.add(robot)

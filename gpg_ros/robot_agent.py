@@ -240,7 +240,7 @@ class RobotAgent(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if p["hop_deadline"] < 0:
             p["hop_deadline"] = 0.5 if p["lockstep"] else self.dt / 4
-        self.create_timer(max(0.005, min(p["hop_deadline"], self.dt / 4) / 2), self._check_deadline)
+        self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline)  # a round waits 1-1.5 deadlines
         rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
         self.min_period = 0.0 if p["lockstep"] else 0.9 / rate  # real time: at most control_rate steps per s
         self.create_timer(1.0, self._try_begin_step)  # only warns while nothing has arrived

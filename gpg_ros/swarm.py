@@ -276,13 +276,9 @@ def describe_layout(plan: FaultPlan, processes: list[AgentProcess], lab: Network
                       f"{min(r for p in processes if p.host == h for r in p.robots)}.."
                       f"{max(r for p in processes if p.host == h for r in p.robots)}"
                       for h in range(1, plan.hosts + 1) if any(p.host == h for p in processes))
-    faults = []
-    if plan.loss:
-        faults.append(f"loss {plan.loss:g}")
-    if plan.bandwidth_mbit:
-        faults.append(f"{plan.bandwidth_mbit:g} Mbit/s")
+    faults = plan.network_faults()
     return (f"laboratory: host 0 ({lab.address(0)}): simulator and recorder; {hosts}"
-            + (f"; {', '.join(faults)} per agent host" if faults else ""))
+            + (f"; {faults}" if faults else ""))
 
 
 @reports_user_errors("gpg-swarm", BagError, FaultPlanError, LabUnavailable)
@@ -320,9 +316,11 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
     processes = agent_processes(args, plan, scenario.num_robots)
     env = os.environ.copy()
 
+    def launch(host: int, argv: list[str]) -> subprocess.Popen:
+        return subprocess.Popen(lab.command(host, argv) if lab is not None else argv, env=env)
+
     def start(process: AgentProcess) -> None:
-        command = lab.command(process.host, process.command) if lab is not None else process.command
-        process.popen = subprocess.Popen(command, env=env)
+        process.popen = launch(process.host, process.command)
 
     for process in processes:
         if not set(process.robots) & set(plan.joins):
@@ -331,9 +329,7 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
         print(f"gpg-swarm: {scenario.num_robots} robots, {describe_layout(plan, processes, lab)}", file=sys.stderr)
     running = [p.popen for p in processes if p.popen is not None]
     wait_until_recorded(executor, recorder, running, set(plan.joins))  # the bag has the agents' topics from step 0
-    simulator_command_line = simulator_command(args, plan)
-    simulator = subprocess.Popen(lab.command(0, simulator_command_line) if lab is not None else simulator_command_line,
-                                 env=env)
+    simulator = launch(0, simulator_command(args, plan))
     player = FaultPlayer(plan, lab, listener, processes, start)
     started = time.monotonic()
     shown = 0.0
@@ -398,10 +394,9 @@ def report(args, scenario, plan: FaultPlan, lab: NetworkLab | None, status: dict
     for robot, t in plan.joins.items():
         known.setdefault(robot, f"joins at {t:g} s (--join)")
     expired = {int(k): v for k, v in status.get("expired_by_robot", {}).items()}
-    network = ", ".join(f for f in (f"loss {plan.loss:g}" if plan.loss else "",
-                                    f"delay {plan.delay:g} s" if plan.delay else "") if f) or None
+    network = plan.network_faults()
     for line in fault_lines(bag_run.base_levels, expired, status.get("step", 0), scenario.num_robots,
-                            status["sim_time_s"], known, network):
+                            known, network):
         print(f"gpg-swarm: {line}", file=sys.stderr)
     live = {r for r in range(scenario.num_robots) if r not in dead}
     twice = bag_run.goals_held_twice(live)

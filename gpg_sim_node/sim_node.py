@@ -146,8 +146,7 @@ class SimNode(Node):
         self.commands: dict[int, np.ndarray] = {}
         self.latest: dict[int, tuple[np.ndarray, float]] = {}  # robot -> (velocity, simulated s received)
         self.timeouts = 0
-        self.expired = 0  # real time: robot-steps whose command had expired (or never came)
-        self.expired_by_robot = np.zeros(n, dtype=np.int64)
+        self.expired_by_robot = np.zeros(n, dtype=np.int64)  # real time: steps whose command expired (or never came)
         self.expired_at_last_diagnostics = np.zeros(n, dtype=np.int64)
         self.done = False
         self.published_at = time.monotonic()
@@ -181,6 +180,11 @@ class SimNode(Node):
             self.create_timer(0.01, self._check_timeout)
         self.get_logger().info(f"{self.scenario.name}: {n} robots, {self.dynamics.kind}, dt {self.dynamics.dt} s, "
                                f"{'lockstep' if p['lockstep'] else 'real time'}")
+
+    @property
+    def expired(self) -> int:
+        """Real time: robot-steps whose command had expired (or never came)."""
+        return int(self.expired_by_robot.sum())
 
     # ----- time -----
     def sim_time(self) -> float:
@@ -297,8 +301,6 @@ class SimNode(Node):
             status["rate_asked"] = self.params["rate"]
             status["rate_achieved"] = None if rate is None else round(rate, 4)
             status["expired_by_robot"] = {str(i): int(n) for i, n in enumerate(self.expired_by_robot) if n}
-            ages = self._command_ages()
-            status["silent_robots"] = [int(i) for i in np.flatnonzero(ages > SILENT_AFTER_S)]
         if done:
             status["metrics"] = self.monitor.run(self.dynamics.v_max, shield=True).metrics
         return status
@@ -369,7 +371,6 @@ class SimNode(Node):
         for robot in range(self.scenario.num_robots):
             if robot not in self.commands:
                 self.expired_by_robot[robot] += 1
-        self.expired += self.scenario.num_robots - len(self.commands)
         self.tick = 0
         self._advance()
 

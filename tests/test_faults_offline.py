@@ -61,13 +61,13 @@ def test_fault_report_tells_a_dead_and_a_cut_off_agent_from_an_overloaded_machin
     levels = {0: [(t, ok) for t in range(10)],
               1: [(t, ok if t < 4 else error) for t in range(10)],  # silent from 4 s to the end
               2: [(t, error if 5 <= t < 8 else ok) for t in range(10)]}  # silent 5-8 s, then back
-    lines = fault_lines(levels, {0: 2}, steps=100, num_robots=3, end=10.0, known={1: "killed by --kill at 3.5 s"})
+    lines = fault_lines(levels, {0: 2}, steps=100, num_robots=3, known={1: "killed by --kill at 3.5 s"})
     assert lines == ["robot_1: no commands from 4.0 s to the end (stopped by the watchdog): killed by --kill at 3.5 s",
                      "robot_2: no commands from 5.0 to 8.0 s (stopped by the watchdog): cut off or stalled, then back"]
     overloaded = fault_lines({r: [(t, ok) for t in range(10)] for r in range(4)}, {0: 5, 1: 4, 2: 6, 3: 3},
-                             steps=100, num_robots=4, end=10.0)
+                             steps=100, num_robots=4)
     assert len(overloaded) == 1 and "overloaded" in overloaded[0] and "no agent died" in overloaded[0]
-    assert silences([(0.0, 0), (1.0, 2), (2.0, 2), (3.0, 1)], 3.0) == [(1.0, 3.0)]
+    assert silences([(0.0, 0), (1.0, 2), (2.0, 2), (3.0, 1)]) == [(1.0, 3.0)]
 
 
 def test_delay_line_holds_each_message_its_delay_and_jitter_reorders_within_bounds():
