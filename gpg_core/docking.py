@@ -19,8 +19,17 @@ never pulls a robot towards a goal next to its own.
 step old (asynchronous robots), the deadbeat approach x' = x - (x_prev - g) has
 its poles on the unit circle (z^2 - z + 1 = 0) and circles the goal for good;
 gain 1/2 (z^2 - z + 1/2 = 0, |z| = 0.71) settles. gpg-eval and lockstep runs use 1.
+
+`in_flight` (m, asynchronous robots) is how far the robot's own commands already
+sent will still move it before this one acts (its odometry is older than the
+next step of its base): the approach aims from there, a Smith predictor. Without
+it, a robot whose commands act two steps after the position they answer
+(delayed links) comes in at full speed from 0.2 m and crosses its goal back and
+forth at v_max.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -31,12 +40,15 @@ DOCK_TIME = 0.5  # s: the point mass closes the remaining gap by dt / DOCK_TIME 
 
 
 def dock(dynamics: Dynamics, spec: ObservationSpec, dock_radius: float, observation: np.ndarray, action: np.ndarray,
-         gain: float = 1.0):
+         gain: float = 1.0, in_flight=None):
     """Actions [..., 2] with the final approach applied where the target is within `dock_radius` (m);
-    `gain`: share of the remaining gap the single integrator closes per step."""
+    `gain`: share of the remaining gap the single integrator closes per step; `in_flight` [..., 2]:
+    own displacement (m) still to come from commands already sent (None: none)."""
     if dock_radius <= 0:
         return action
     target = observation[..., 0:2] * spec.feature_scale  # exact within the saturation distance
+    if in_flight is not None:
+        target = target - in_flight
     radius = min(dock_radius, spec.feature_scale)
     share = np.clip(2 * (radius - np.linalg.norm(target, axis=-1)) / radius, 0.0, 1.0)  # 1 within radius / 2
     share = np.where(observation[..., 2] > 0, share, 0.0)
@@ -48,3 +60,26 @@ def dock(dynamics: Dynamics, spec: ObservationSpec, dock_radius: float, observat
         velocity = observation[..., -2:] * spec.v_max  # the point mass observes its own velocity last
         approach = (target / DOCK_TIME - velocity) / (dynamics.dt * dynamics.a_max)
     return action + share[..., None] * (approach - action)
+
+
+def commands_in_flight(sent, state_step: int, now: float, dt: float) -> np.ndarray:
+    """m: how far commands already sent still move a robot between the state of step `state_step`
+    (the time of its newest odometry) and the base's step at which a command sent `now` first acts.
+
+    The base steps at t = b dt and then applies the newest command it has (gpg_sim_node; a real base
+    acting at once moves less, so this is the most the robot can be ahead): state b = state b - 1 +
+    dt v_b, v_b the newest command sent before b dt. A command sent now acts from step
+    B = floor(now / dt) + 1, so the states state_step + 1 .. B - 1 are already decided.
+
+    Args:
+        sent: [(time sent s, velocity [2] m/s)] in the order sent (the same clock as `now`).
+        state_step: step of the state the robot's position is from.
+        now: s.
+        dt: s.
+    """
+    moved = np.zeros(2)
+    for b in range(state_step + 1, math.floor(now / dt + 1e-6) + 1):
+        before = [velocity for at, velocity in sent if at < b * dt - 1e-9]
+        if before:
+            moved += dt * np.asarray(before[-1], dtype=np.float64)
+    return moved

@@ -92,9 +92,9 @@ class ControllerConfig:
         proposal = proposals(positions, goals, held, shift.index, shift.weight > 0)
         memory.assigned[...] = apply_swaps(held, proposal)
 
-    def final_approach(self, observation, action, gain: float = 1.0) -> np.ndarray:
+    def final_approach(self, observation, action, gain: float = 1.0, in_flight=None) -> np.ndarray:
         """The policy's action [B, Q, 2] with gpg_core.docking's final approach where it applies."""
-        return dock(self.dynamics, self.observation, self.dock_radius, observation, action, gain)
+        return dock(self.dynamics, self.observation, self.dock_radius, observation, action, gain, in_flight)
 
     def command(self, action, positions, velocities, obstacles, rows=None, safe: bool = True,
                 robot_radius: float | None = None) -> np.ndarray:

@@ -60,7 +60,7 @@ class RobotController:
             in gpg-eval, unless the robot acts on positions a step old (asynchronous runs: 0.5).
     """
 
-    _unconfirmed: tuple[int, int, int, int, bool] | None  # see _finish_swap
+    _unconfirmed: tuple[int, int, int, int, bool, int] | None  # see _finish_swap
 
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
                  approach_gain: float = 1.0):
@@ -83,12 +83,14 @@ class RobotController:
         self._state = None
         self._observation = None
         self._previous_poses: tuple[float | None, np.ndarray] | None = None
+        self.step = -1
 
     def reset_assignment(self) -> None:
         """Forget the goals held and seen (a new goal list): robot n holds goal n again, as gpg-eval
         restarts the assignment at a goal change."""
         self.memory = empty_goal_memory(self.config.observation, 1, 1, rows=np.array([self.robot_id]))
         self._unconfirmed = None
+        self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
 
     @property
     def rounds(self) -> int:
@@ -96,7 +98,8 @@ class RobotController:
         return self.policy.weights.exchange_rounds
 
     def begin_step(self, positions: np.ndarray, velocity: np.ndarray, goals: np.ndarray,
-                   obstacles: np.ndarray | None = None, stamp: float | None = None) -> list[int]:
+                   obstacles: np.ndarray | None = None, stamp: float | None = None,
+                   step: int | None = None) -> list[int]:
         """Start a control step; returns the neighbour ids N(n) whose vectors this robot needs.
 
         Args:
@@ -107,7 +110,9 @@ class RobotController:
             stamp: time of `positions`, s. The point mass's safety filter needs the
                 other robots' velocities: they are the differences of consecutive
                 poses (zero until two have been seen).
+            step: the step number k all robots acting on these poses share (default: the last + 1).
         """
+        self.step = self.step + 1 if step is None else int(step)
         positions = np.asarray(positions, dtype=np.float64)[None]
         velocities = self._sensed_velocities(positions, stamp)
         velocities[0, self.robot_id] = velocity
@@ -169,11 +174,22 @@ class RobotController:
         """Hear the current round: {neighbour id: vector} and, for goal swaps, {neighbour id: (goal,
         proposal)} as their `outgoing_swap()` gave them; returns the neighbours that were missed."""
         missed = [j for j in self.neighbours if j not in received]
+        for j, (goal, _) in (swaps or {}).items():
+            self.hear_goal(j, self.step, self.current_round, goal)
         self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
         if self.swaps_goals:
             self._hear_swaps({j: fields for j, fields in (swaps or {}).items() if j in self._pass.neighbour_weights})
         self._round += 1
         return missed
+
+    def hear_goal(self, sender: int, step: int, round_: tuple[int, int], goal: int) -> None:
+        """The goal `sender` announced in its message of `step`, round (layer, hop), whenever that
+        message came: late ones too, and those of robots that are no graph neighbour now. An open
+        swap is closed from the partner's newest goal (`_resolve_pending_swap`), so a late message
+        is not lost."""
+        order = (int(step), tuple(round_))
+        if order > self._latest_goals.get(sender, ((-1, ()), -1))[0]:
+            self._latest_goals[sender] = (order, int(goal))
 
     def _hear_swaps(self, swaps: dict[int, tuple[int, int]]) -> None:
         goal_count = self._goals.shape[1]
@@ -202,7 +218,10 @@ class RobotController:
         """Close the swap of an earlier step that may be one-sided, from the partner's goal heard now.
         Returns True while it stays open with the partner a graph neighbour (no new proposal then).
 
-        Record (partner, own goal before, partner's goal before, steps waited, swapped):
+        The partner's goal is the newest it announced after the step of the swap, in any message
+        (`hear_goal`: this step's first round, or a late or early one).
+
+        Record (partner, own goal before, partner's goal before, steps waited, swapped, step):
         - swapped (this robot took the partner's goal): done once the partner holds another goal
           than that one; while it still holds it, the partner has yet to complete: wait;
         - not swapped (proposed, partner's answer not heard): the partner holding this robot's
@@ -211,9 +230,11 @@ class RobotController:
         Unheard, the record waits UNDO_STEPS steps."""
         if self._unconfirmed is None:
             return False
-        partner, before, partner_before, waited, took = self._unconfirmed
-        heard = self._neighbour_goals.get(partner)
-        waiting = (partner, before, partner_before, waited + 1, took) if waited + 1 < UNDO_STEPS else None
+        partner, before, partner_before, waited, took, made = self._unconfirmed
+        (announced_step, _), heard = self._latest_goals.get(partner, ((-1, ()), None))
+        if announced_step <= made:
+            heard = None  # nothing the partner said after the swap's step yet
+        waiting = (partner, before, partner_before, waited + 1, took, made) if waited + 1 < UNDO_STEPS else None
         if heard is None:
             self._unconfirmed = waiting
             return waiting is not None and partner in self.neighbours
@@ -247,7 +268,7 @@ class RobotController:
     def _finish_swap(self) -> None:
         """Swap with the partner when the two proposed each other. A swap not known to be mutual on
         both sides (this robot swapped, or proposed without hearing its partner's answer) stays open:
-        (partner, own goal before, partner's goal before, steps waited, swapped)."""
+        (partner, own goal before, partner's goal before, steps waited, swapped, step)."""
         partner = self._proposal
         partner_goal = self._neighbour_goals.get(partner, -1)
         if partner < 0 or partner_goal < 0:
@@ -257,12 +278,15 @@ class RobotController:
         self.memory.assigned[0, 0] = swapped(before, self.robot_id, partner, partner_goal,
                                              self._neighbour_proposals.get(partner, -1))
         if self.goal != before or not answered:
-            self._unconfirmed = (partner, before, partner_goal, 0, self.goal != before)
+            self._unconfirmed = (partner, before, partner_goal, 0, self.goal != before, self.step)
 
-    def finish_step(self, safe: bool = True) -> np.ndarray:
-        """The command [2] of this step (m/s or m/s^2, see module docstring)."""
+    def finish_step(self, safe: bool = True, in_flight: np.ndarray | None = None) -> np.ndarray:
+        """The command [2] of this step (m/s or m/s^2, see module docstring); `in_flight` [2]: own
+        displacement (m) that commands already sent will still make (asynchronous robots: the final
+        approach aims from there, gpg_core.docking)."""
         action = self.config.final_approach(self._observation, self._pass.mean_action()[None, None],
-                                            self.approach_gain)
+                                            self.approach_gain,
+                                            None if in_flight is None else np.asarray(in_flight)[None, None])
         positions, velocities, obstacles = self._state
         command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
                                       safe=safe, robot_radius=self.robot_radius)

@@ -11,6 +11,7 @@ out (a bag) is closed by its `close()` before that.
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -35,8 +36,25 @@ class StopFlag:
         return self._event.is_set()
 
 
+DOMAIN_ID_MAX = 232  # Fast DDS: above it the UDP port numbers of a domain pass 65535
+
+
+class DomainError(ValueError):
+    """ROS_DOMAIN_ID is not a domain DDS can use."""
+
+
+def check_domain_id() -> None:
+    """Raise DomainError (one line) when ROS_DOMAIN_ID is set to anything but 0..DOMAIN_ID_MAX."""
+    value = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if value and not (value.isdigit() and int(value) <= DOMAIN_ID_MAX):
+        raise DomainError(f"ROS_DOMAIN_ID={value}: expected a whole number from 0 to {DOMAIN_ID_MAX} "
+                          f"(0-101 is the safe range on Linux)")
+
+
 def init(args=None) -> StopFlag:
-    """rclpy.init without rclpy's signal handlers; returns the flag the signals set."""
+    """rclpy.init without rclpy's signal handlers; returns the flag the signals set.
+    Raises DomainError for an unusable ROS_DOMAIN_ID."""
+    check_domain_id()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopFlag()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -80,7 +98,11 @@ def shutdown(executor: Executor, nodes) -> None:
 def run_node(program: str, make_node, user_errors: tuple[type[Exception], ...], argv=None) -> int:
     """main() of a one-node process: build the node (a user error is one line and exit 2), spin it
     until SIGINT / SIGTERM, shut down cleanly, exit 0."""
-    stop = init(argv)
+    try:
+        stop = init(argv)
+    except DomainError as error:
+        print(f"{program}: {error}", file=sys.stderr)
+        return 2
     try:
         node = make_node()
     except user_errors as error:

@@ -21,6 +21,9 @@ by default v_max dt / 2 (a full v_max dt would guarantee it, but robots then
 too fat to pass between two robots standing on goals 1 m apart) plus v_max
 times the age of the poses when the command leaves (gpg_ros.pose_age, at most
 MAX_POSE_AGE_S), which grows when agents fall behind or the network is slow.
+Its final approach aims from where the commands it has already sent will
+still take it (gpg_core.docking.commands_in_flight), not from its odometry,
+which is older than the step its command will act in.
 A neighbour that has not been heard `hop_deadline` seconds
 after a round began is left out of that round (its row of S is reweighted
 over those heard) and counted in the diagnostics; the node never blocks.
@@ -69,6 +72,7 @@ few seconds) and the robot holds still or leaves the message out.
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import json
 import math
@@ -86,6 +90,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray, String
 
+from gpg_core.docking import commands_in_flight
 from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_from_planar
 from gpg_core.dynamics import clip_norm, velocity_from_command
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
@@ -110,6 +115,7 @@ SILENT_ERROR_S = 1.0  # s without poses (or goals) after which the agent reports
 EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command to be acknowledged
 STALE_STEP_AFTER = 0.5  # real time: steps of dt after a step is due at which it starts on the newest poses it has
 RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
+COMMAND_LOG = 32  # commands remembered for the in-flight displacement (3 s at 10 Hz)
 
 PARAMETERS = {
     # name: (default, description)
@@ -217,6 +223,7 @@ class RobotAgent(Node):
         self.feature_drop = SeededDrop(p["drop_features"], p["drop_seed"])
         self.feature_repeats = p["feature_repeats"] if p["feature_repeats"] > 0 else (1 if p["lockstep"] else 2)
         self.arrivals_by_step: dict[int, dict[int, int]] = {}  # step -> sender -> feature messages that arrived
+        self.sent_commands = collections.deque(maxlen=COMMAND_LOG)  # (node clock s, world velocity m/s)
         self._last_log: dict[str, float] = {}
 
         feature_qos = topics.FEATURES_LOCKSTEP if p["lockstep"] else topics.FEATURES_REALTIME
@@ -349,6 +356,8 @@ class RobotAgent(Node):
             self._warn("poses", f"ignoring swarm poses: entry {bad} is not finite")
             return
         stamp = Time(sec=sec, nanosec=nanosec)
+        if self.poses is not None and (self.poses[2].sec, self.poses[2].nanosec) == (sec, nanosec):
+            return  # a repeat (the simulator's sensor_repeats) of the poses already here
         self.last_poses_at = self._now()
         self.pose_age.arrived(state.stamp_to_seconds(stamp), self.last_poses_at)
         self.poses = (state.step_of(stamp, self.dt), points, stamp)
@@ -405,8 +414,9 @@ class RobotAgent(Node):
         self.yaw = yaw
         self.velocity = velocity
         self.own_lag = max(0, self.poses[0] - odom_step) * self.dt  # s: own odometry older than the poses
+        self.odom_step = odom_step
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
-                                                stamp=state.stamp_to_seconds(stamp))
+                                                stamp=state.stamp_to_seconds(stamp), step=step)
         self._follow(neighbours)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
@@ -473,8 +483,9 @@ class RobotAgent(Node):
             self.stats["rejected"] += 1
             self._warn(f"features: {error}", f"rejected a feature message: {error}")
             return
+        self.controller.hear_goal(message.sender, message.step, (message.layer, message.hop), message.goal)
         if message.step < (self.step if self.step is not None else self.last_step + 1):
-            return  # an old round (transient-local history)
+            return  # a late message: only its goal counts (it may close an open swap)
         round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})
         if message.sender in round_inbox:
             return  # a repeat (feature_repeats) of a message already here
@@ -501,7 +512,9 @@ class RobotAgent(Node):
         if self.adaptive_margin:  # the others may have moved v_max per second of age since the poses, and this
             # robot since its odometry when that is older than the poses (lost or late)
             self.controller.robot_radius = self.protected_radius + self.v_max * min(age + self.own_lag, MAX_POSE_AGE_S)
-        command = self.controller.finish_step(safe=self.params["shield"])
+        in_flight = None if self.params["lockstep"] else commands_in_flight(self.sent_commands, self.odom_step,
+                                                                             self._now(), self.dt)
+        command = self.controller.finish_step(safe=self.params["shield"], in_flight=in_flight)
         arrivals = self.arrivals_by_step.pop(self.step, {})
         self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
         latency = time.perf_counter() - self.step_wall_started
@@ -523,6 +536,7 @@ class RobotAgent(Node):
         template serialized once: building a message object per step cost more than the policy)."""
         yaw = getattr(self, "yaw", 0.0)
         velocity = clip_norm(np.asarray(velocity, dtype=np.float64), self.v_max)  # max_speed, settable at run time
+        self.sent_commands.append((self._now(), velocity))
         if self.params["drive_model"] == "unicycle":
             vx, omega = unicycle_from_planar(velocity, yaw, self.params["lookahead"], self.v_max,
                                              self.params["max_angular_speed"])

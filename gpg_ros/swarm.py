@@ -281,9 +281,10 @@ def describe_layout(plan: FaultPlan, processes: list[AgentProcess], lab: Network
             + (f"; {faults}" if faults else ""))
 
 
-@reports_user_errors("gpg-swarm", BagError, FaultPlanError, LabUnavailable)
+@reports_user_errors("gpg-swarm", BagError, FaultPlanError, LabUnavailable, runtime.DomainError)
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
+    runtime.check_domain_id()
     scenario = load_scenario(args.scenario)
     RobotController(load_policy(args.policy), 0)  # a clear error now rather than N of them in the children
     if not args.rate > 0:

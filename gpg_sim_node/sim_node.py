@@ -9,7 +9,9 @@ policy was trained on; the simulator never runs the policy.
 Each step k (sim time t = k dt) it publishes `/clock`, every robot's
 `/robot_<i>/odom` (nav_msgs/Odometry: world-frame position, zero heading,
 velocity in the body frame = world frame), then `/swarm/poses`
-(geometry_msgs/PoseArray, index = robot id, stamp = t); `/goals` and
+(geometry_msgs/PoseArray, index = robot id, stamp = t), the two
+`sensor_repeats` times (3 in real time: kernel loss in the laboratory then
+models the links between robots rather than blinding robots); `/goals` and
 `/obstacles` and `/swarm/scenario` (std_msgs/String, the scenario file as
 JSON plus the simulated dynamics, so a bag carries its radii and limits) are latched; `/swarm/markers` (visualization_msgs/MarkerArray:
 robots, goals, obstacles) every `marker_period` s. It takes each robot's
@@ -85,6 +87,9 @@ PARAMETERS = {
     "rate": (1.0, "real time: simulated s per wall s (real-time factor)"),
     "clock_ticks": (10, "real time: /clock messages per step (agents' timers resolve dt / clock_ticks)"),
     "late_robots": ("", "comma-separated ids of robots whose agents start later: not waited for at the start"),
+    "sensor_repeats": (0, "times each step's odometry and poses are published (a best-effort link loses each copy "
+                          "independently, as with a motion-capture system publishing faster than the robots "
+                          "act); 0: 1 in lockstep, 3 in real time"),
     "diagnostics_period": (1.0, "simulated s between /diagnostics arrays (0: none)"),
     "twist_stamped": (False, "robots publish geometry_msgs/TwistStamped instead of Twist"),
     "max_time": (60.0, "s of simulated time after which the run ends"),
@@ -140,6 +145,9 @@ class SimNode(Node):
         if p["clock_ticks"] < 1:
             raise ValueError(f"clock_ticks {p['clock_ticks']}: expected at least 1")
         self.late_robots = parse_robot_ids(p["late_robots"], n)
+        if p["sensor_repeats"] < 0:
+            raise ValueError(f"sensor_repeats {p['sensor_repeats']}: expected 0 (the mode's default) or more")
+        self.sensor_repeats = p["sensor_repeats"] or (1 if p["lockstep"] else 3)
         self.step = 0
         self.tick = 0  # real time: /clock ticks since the step's state was published
         self.goal_list = 0
@@ -210,11 +218,14 @@ class SimNode(Node):
         self.clock_pub.publish(Clock(clock=stamp))
         positions = self.world.positions.numpy()[0]
         velocities = self.world.velocities.numpy()[0]
-        for i, pub in enumerate(self.odom_pubs):
-            pub.publish(self.odom_templates[i].render(sec=stamp.sec, nanosec=stamp.nanosec,
-                                                      x=float(positions[i, 0]), y=float(positions[i, 1]),
-                                                      vx=float(velocities[i, 0]), vy=float(velocities[i, 1])))
-        self.poses_pub.publish(state.encode_points(positions, stamp))
+        odometry = [template.render(sec=stamp.sec, nanosec=stamp.nanosec, x=float(positions[i, 0]),
+                                    y=float(positions[i, 1]), vx=float(velocities[i, 0]), vy=float(velocities[i, 1]))
+                    for i, template in enumerate(self.odom_templates)]
+        poses = state.encode_points(positions, stamp)
+        for _ in range(self.sensor_repeats):
+            for pub, message in zip(self.odom_pubs, odometry):
+                pub.publish(message)
+            self.poses_pub.publish(poses)
         if self.params["marker_period"] > 0 and self.step % max(1, round(self.params["marker_period"] / self.dynamics.dt)) == 0:
             self._publish_markers()
         period = self.params["diagnostics_period"]

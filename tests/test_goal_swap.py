@@ -126,6 +126,26 @@ def test_an_open_swap_whose_partner_is_not_heard_blocks_new_proposals_and_is_com
     assert [r.goal for r in robots] == [1, 0]
 
 
+def test_a_late_message_closes_an_open_swap_although_its_round_is_over():
+    """Robot 1 swapped alone; next step robot 0 misses robot 1's messages by the deadline, but one
+    arrives during the step after (delayed links): its goal alone completes the swap, where waiting
+    for an on-time message kept both robots locked for as long as the delays lasted."""
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
+    robots = [RobotController(policy, n) for n in range(2)]
+    pair_step(robots, positions, goals, [{0, 1}, {1}])  # step 0: robot 0 misses robot 1's proposal
+    assert [r.goal for r in robots] == [0, 0]
+    pair_step(robots, positions, goals, [{1}, {1}])  # step 1: robot 0 hears nothing in time
+    late_goal = robots[1].goal  # what robot 1 announced in step 1, arriving during step 2
+    robots[0].hear_goal(1, step=1, round_=(0, 1), goal=late_goal)
+    pair_step(robots, positions, goals, [{1}, {1}])  # step 2: still nothing on time
+    assert [r.goal for r in robots] == [1, 0]
+    robots[0].hear_goal(1, step=0, round_=(0, 1), goal=1)  # an even older message changes nothing
+    pair_step(robots, positions, goals, [{1}, {1}])
+    assert [r.goal for r in robots] == [1, 0]
+
+
 def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_one():
     goal = np.array([0.0, 0.0])
     xy = {0: np.array([1.0, 0.0]), 1: np.array([0.5, 0.0]), 2: np.array([0.0, 0.5])}  # 1 and 2 tie

@@ -56,3 +56,36 @@ def test_per_robot_controllers_reproduce_the_centralised_rollout():
             assert goals_held != list(range(scenario.num_robots))  # the robots did swap
         assert distributed.shape == reference.shape == (steps + 1, scenario.num_robots, 2)
         assert np.abs(distributed - reference).max() < 1e-9, name
+
+
+def _docking_with_late_commands(aim_from_in_flight: bool, late: float = 0.25, steps: int = 80) -> np.ndarray:
+    """A robot 1 m from its goal whose every command leaves `late` s after the state it answers, on a base
+    that steps at multiples of dt with the newest command (gpg_sim_node): distance to the goal after each step."""
+    from gpg_core.docking import commands_in_flight
+
+    policy = load_policy("policies/single_integrator")
+    dt = policy.config.dynamics.dt
+    goals = np.array([[0.0, 0.0]])
+    robot = RobotController(policy, 0, approach_gain=0.5)
+    state, sent, distance = np.array([1.0, 0.3]), [], []
+    for k in range(steps):
+        now = k * dt + late
+        robot.begin_step(state[None], np.zeros(2), goals, step=k)
+        while robot.exchanging:
+            robot.absorb({})
+        in_flight = commands_in_flight(sent, k, now, dt) if aim_from_in_flight else None
+        sent.append((now, robot.finish_step(in_flight=in_flight)))
+        acting = [velocity for at, velocity in sent if at < (k + 1) * dt - 1e-9]
+        state = state + dt * (acting[-1] if acting else np.zeros(2))
+        distance.append(float(np.linalg.norm(state)))
+    return np.array(distance)
+
+
+def test_final_approach_from_where_the_commands_in_flight_take_the_robot_settles_on_the_goal():
+    """Commands acting about three steps after the position they answer (delayed links): aimed from
+    the measured position the robot crosses its goal for good; aimed from where the commands already
+    sent will take it, it settles."""
+    plain = _docking_with_late_commands(False)
+    predicted = _docking_with_late_commands(True)
+    assert plain[40:].max() > 0.1  # circles outside the goal radius
+    assert predicted[20:].max() < 1e-3

@@ -1,5 +1,6 @@
 """robot_agent on its own over real DDS: real odometry with a unicycle robot, bad input, a missing policy."""
 import math
+import os
 import subprocess
 import sys
 import time
@@ -172,6 +173,19 @@ def test_a_missing_policy_folder_is_one_clear_exit_message(ros_domain):
                             capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert result.returncode == 2
     assert result.stderr.strip() == "robot_agent: /no/such/policy: no such policy folder"
+
+
+@pytest.mark.parametrize("module", ["gpg_ros.robot_agent", "gpg_ros.swarm"])
+def test_a_domain_id_dds_cannot_use_is_one_clear_exit_message(module):
+    """Fast DDS fails past domain 232 with its own port error and nothing of ours."""
+    args = ["--ros-args", "-p", f"policy:={SI}"] if module.endswith("agent") else [
+        "--policy", SI, "--scenario", str(ROOT / "scenarios" / "n100" / "F2-ring-100.json"), "--bag", "/nonexistent/b"]
+    result = subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=ROOT,
+                            timeout=60, env={**os.environ, "ROS_DOMAIN_ID": "240"})
+    assert result.returncode == 2
+    assert result.stderr.strip().endswith("ROS_DOMAIN_ID=240: expected a whole number from 0 to 232 "
+                                          "(0-101 is the safe range on Linux)"), result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
 
 
 def test_node_overrides_keep_every_other_policy_setting():

@@ -144,3 +144,20 @@ def test_real_time_run_drives_the_robots_to_their_goals(tmp_path, ros_domain):
     metrics = read_bag(tmp_path / "rt_bag").run.metrics
     assert metrics["final_coverage"] >= 0.6, metrics
     assert metrics["min_separation_m"] > 0.1, metrics  # nobody drove through anybody
+    # In real time the simulator sends each step's poses three times (a lossy link loses each copy on its
+    # own); an agent acts once per step all the same.
+    from rosbags.highlevel import AnyReader
+
+    copies, steps = {}, {}
+    with AnyReader([tmp_path / "rt_bag"]) as reader:
+        wanted = [c for c in reader.connections if c.topic in ("/swarm/poses", "/robot_0/gpg/diagnostics")]
+        for connection, _, raw in reader.messages(connections=wanted):
+            msg = reader.deserialize(raw, connection.msgtype)
+            if connection.topic == "/swarm/poses":
+                stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+                copies[stamp] = copies.get(stamp, 0) + 1
+            else:
+                step = json.loads(msg.data)["step"]
+                steps[step] = steps.get(step, 0) + 1
+    assert sorted(set(copies.values())) == [3], sorted(set(copies.values()))
+    assert len(steps) > 30 and set(steps.values()) == {1}
