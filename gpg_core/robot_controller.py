@@ -20,10 +20,11 @@ from which it makes its own proposal; the second brings theirs, and a mutual
 pair swaps in `finish_step`. A lost second-round message can make a swap
 one-sided: robot a heard b's proposal and took b's goal, b did not hear a's and
 kept its own. Such a swap is completed, never undone (`_resolve_pending_swap`):
-each of the two keeps a pending record, and while its partner is a graph
-neighbour it proposes no other swap until it has heard the partner's goal in
-a later first round; b, seeing a hold b's old goal, then takes a's old goal,
-and a, seeing b still hold it, waits for that. Goals held twice for other
+each of the two keeps a pending record, listens to its partner (neighbour or
+not) and proposes no other swap until the record closes; b closes it when a's
+proposal of that step arrives after all (late messages count, `hear`), or when
+it sees a hold b's old goal, and then takes a's old goal; a, seeing b still
+hold it, waits for that. Goals held twice for other
 reasons (a record that ran out after UNDO_STEPS steps unheard) are settled
 between neighbours: the one nearer the goal keeps it and the other takes the
 nearest goal it knows to be free (`_settle_contested_goal`). None of this
@@ -47,6 +48,8 @@ from gpg_core.policy_folder import Policy, PolicyError
 
 
 UNDO_STEPS = 50  # steps an unconfirmed swap is remembered while its partner is not heard
+SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours before one holder yields it
+HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
 
 
 class RobotController:
@@ -84,13 +87,16 @@ class RobotController:
         self._observation = None
         self._previous_poses: tuple[float | None, np.ndarray] | None = None
         self.step = -1
+        self._first_round = LocalFilterPass(policy.weights, np.zeros(policy.weights.input_size), {}).current_round
 
     def reset_assignment(self) -> None:
         """Forget the goals held and seen (a new goal list): robot n holds goal n again, as gpg-eval
         restarts the assignment at a goal change."""
         self.memory = empty_goal_memory(self.config.observation, 1, 1, rows=np.array([self.robot_id]))
         self._unconfirmed = None
+        self._contested: tuple[int, int] | None = None  # (goal, step it was first seen held twice)
         self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
+        self._proposals_heard: dict[tuple[int, int], int] = {}  # (robot, step) -> its swap proposal then
 
     @property
     def rounds(self) -> int:
@@ -124,6 +130,9 @@ class RobotController:
         self.neighbours = [int(j) for j in shift.index[0, 0][valid]]
         weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
         self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
+        self._first_round = self._pass.current_round
+        self._proposals_heard = {key: p for key, p in self._proposals_heard.items()
+                                 if self.step - key[1] <= UNDO_STEPS}
         self._observation = observation
         self._state = (positions, velocities, obstacles)
         self._goals = goals
@@ -170,26 +179,48 @@ class RobotController:
         """The vector this robot sends for the current round."""
         return self._pass.outgoing()
 
+    @property
+    def open_partner(self) -> int:
+        """The partner of a swap this robot has not seen completed (-1: none)."""
+        return self._unconfirmed[0] if self._unconfirmed is not None else -1
+
+    @property
+    def awaited(self) -> list[int]:
+        """Robots whose message of the current round this robot needs: its graph neighbours and, in the
+        first round, the partner of an open swap that is no neighbour now (its goal closes the swap)."""
+        partner = self.open_partner
+        first = self._pass is not None and not self._pass.done and self.current_round == self._first_round
+        return self.neighbours + ([partner] if first and partner >= 0 and partner not in self.neighbours else [])
+
+    @property
+    def listening(self) -> list[int]:
+        """Robots whose messages this robot takes in this step: the graph neighbours and an open swap's partner."""
+        partner = self.open_partner
+        return self.neighbours + ([partner] if partner >= 0 and partner not in self.neighbours else [])
+
     def absorb(self, received: dict[int, np.ndarray], swaps: dict[int, tuple[int, int]] | None = None) -> list[int]:
-        """Hear the current round: {neighbour id: vector} and, for goal swaps, {neighbour id: (goal,
-        proposal)} as their `outgoing_swap()` gave them; returns the neighbours that were missed."""
+        """Hear the current round: {neighbour id: vector} and, for goal swaps, {robot id: (goal,
+        proposal)} as their `outgoing_swap()` gave them (the neighbours', and an open swap's
+        partner's); returns the neighbours that were missed."""
         missed = [j for j in self.neighbours if j not in received]
-        for j, (goal, _) in (swaps or {}).items():
-            self.hear_goal(j, self.step, self.current_round, goal)
+        for j, (goal, proposal) in (swaps or {}).items():
+            self.hear(j, self.step, self.current_round, goal, proposal)
         self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
         if self.swaps_goals:
             self._hear_swaps({j: fields for j, fields in (swaps or {}).items() if j in self._pass.neighbour_weights})
         self._round += 1
         return missed
 
-    def hear_goal(self, sender: int, step: int, round_: tuple[int, int], goal: int) -> None:
-        """The goal `sender` announced in its message of `step`, round (layer, hop), whenever that
-        message came: late ones too, and those of robots that are no graph neighbour now. An open
-        swap is closed from the partner's newest goal (`_resolve_pending_swap`), so a late message
-        is not lost."""
+    def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int) -> None:
+        """The swap fields of `sender`'s message of `step`, round (layer, hop), whenever that message
+        came: late ones too, and those of robots that are no graph neighbour now. An open swap is
+        closed from them (`_resolve_pending_swap`), so a late message is not lost: the partner's
+        proposal of the swap's step, or its newest goal."""
         order = (int(step), tuple(round_))
         if order > self._latest_goals.get(sender, ((-1, ()), -1))[0]:
             self._latest_goals[sender] = (order, int(goal))
+        if tuple(round_) != self._first_round and 0 <= self.step - step <= UNDO_STEPS:
+            self._proposals_heard[(int(sender), int(step))] = int(proposal)  # first rounds carry none
 
     def _hear_swaps(self, swaps: dict[int, tuple[int, int]]) -> None:
         goal_count = self._goals.shape[1]
@@ -216,54 +247,80 @@ class RobotController:
 
     def _resolve_pending_swap(self) -> bool:
         """Close the swap of an earlier step that may be one-sided, from the partner's goal heard now.
-        Returns True while it stays open with the partner a graph neighbour (no new proposal then).
+        Returns True while it stays open (no new proposal then: a robot that traded the goal on
+        before its partner completed would leave that goal with two holders). The partner is
+        listened to (`listening`, `awaited`) until the swap closes, neighbour or not.
 
-        The partner's goal is the newest it announced after the step of the swap, in any message
-        (`hear_goal`: this step's first round, or a late or early one).
+        What this robot heard of the partner comes from any message (`hear`: this step's first round,
+        or a late or early one): its proposal of the swap's step, or else its newest goal announced
+        after that step.
 
         Record (partner, own goal before, partner's goal before, steps waited, swapped, step):
         - swapped (this robot took the partner's goal): done once the partner holds another goal
           than that one; while it still holds it, the partner has yet to complete: wait;
-        - not swapped (proposed, partner's answer not heard): the partner holding this robot's
-          old goal means it swapped, so complete (take the partner's old goal); any other goal
-          means it did not: done.
+        - not swapped (proposed, partner's answer not heard in time): the answer arriving late
+          decides as it would have on time (the partner decides from the same two proposals):
+          it proposed this robot, so complete (take the partner's old goal), or it did not: done.
+          Without it, the partner holding this robot's old goal means it swapped, so complete;
+          the partner still holding its own means nothing yet (it may itself be waiting for this
+          robot's proposal, and complete once that arrives): wait.
         Unheard, the record waits UNDO_STEPS steps."""
         if self._unconfirmed is None:
             return False
         partner, before, partner_before, waited, took, made = self._unconfirmed
+        answer = self._proposals_heard.get((partner, made))
+        if not took and answer is not None:  # the partner's proposal of that step came after all: the two
+            if answer == self.robot_id and self.goal == before:  # proposals decide the swap on both sides
+                self.memory.assigned[0, 0] = partner_before
+            self._unconfirmed = None
+            return False
         (announced_step, _), heard = self._latest_goals.get(partner, ((-1, ()), None))
         if announced_step <= made:
             heard = None  # nothing the partner said after the swap's step yet
         waiting = (partner, before, partner_before, waited + 1, took, made) if waited + 1 < UNDO_STEPS else None
         if heard is None:
             self._unconfirmed = waiting
-            return waiting is not None and partner in self.neighbours
+            return waiting is not None
         if took:
             if heard == partner_before and self.goal == partner_before:
                 self._unconfirmed = waiting
                 return waiting is not None
         elif heard == before and self.goal == before:
             self.memory.assigned[0, 0] = partner_before
+        elif self.goal == before:  # the partner still holds its own goal: it may be waiting for this
+            self._unconfirmed = waiting  # robot's proposal as this robot waits for its answer
+            return waiting is not None
         self._unconfirmed = None
         return False
 
     def _settle_contested_goal(self) -> None:
         """Neighbours that hold this robot's goal too (only after lost messages, past an open swap's
-        record): the one nearest the goal keeps it (gpg_core.goal_swap.keeps_contested_goal); the
-        others take the nearest goal they know to be free."""
+        record) for SETTLE_AFTER_STEPS steps in a row (a swap left one-sided by a late message is
+        completed sooner, and settling it instead moved the second holder to a goal held by a robot it
+        had not heard: 64 steps with a goal held twice where completion takes 1-3): the one nearest
+        the goal keeps it (gpg_core.goal_swap.keeps_contested_goal); the others take the nearest goal
+        they know to be free (no robot heard in the last HELD_MEMORY_STEPS steps holds it)."""
         goal = self.goal
         open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
         rivals = [j for j, g in self._neighbour_goals.items() if g == goal and j != open_partner]
         if goal < 0 or not rivals:
+            self._contested = None
             return
+        if self._contested is None or self._contested[0] != goal:
+            self._contested = (goal, self.step)
+        if self.step - self._contested[1] < SETTLE_AFTER_STEPS:
+            return
+        self._contested = None
         positions, goals = self._state[0][0], self._goals[0]
         own_xy = positions[self.robot_id]
         if keeps_contested_goal(self.robot_id, own_xy, rivals, positions[rivals], goals[goal]):
             return
         sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
         sensed[self.robot_id] = False
-        self.memory.assigned[0, 0] = replacement_goal(own_xy, goals, set(self._neighbour_goals.values()),
-                                                      positions[sensed], self.config.observation.hold_radius)
+        held = set(self._neighbour_goals.values()) | {g for (order, g) in self._latest_goals.values()
+                                                       if self.step - order[0] <= HELD_MEMORY_STEPS}
+        self.memory.assigned[0, 0] = replacement_goal(own_xy, goals, held, positions[sensed],
+                                                      self.config.observation.hold_radius)
 
     def _finish_swap(self) -> None:
         """Swap with the partner when the two proposed each other. A swap not known to be mutual on

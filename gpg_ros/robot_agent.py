@@ -113,7 +113,7 @@ DIAGNOSTICS_PERIOD_S = 1.0  # s of the node clock between /diagnostics arrays
 LATE_WARNING = 0.2  # share of a period's rounds short of a neighbour above which the agent reports WARN
 SILENT_ERROR_S = 1.0  # s without poses (or goals) after which the agent reports ERROR
 EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command to be acknowledged
-STALE_STEP_AFTER = 0.5  # real time: steps of dt after a step is due at which it starts on the newest poses it has
+STALE_STEP_AFTER = 0.75  # real time: steps of dt after a step is due at which it starts on the newest poses it has
 RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
 COMMAND_LOG = 32  # commands remembered for the in-flight displacement (3 s at 10 Hz)
 
@@ -417,14 +417,14 @@ class RobotAgent(Node):
         self.odom_step = odom_step
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
                                                 stamp=state.stamp_to_seconds(stamp), step=step)
-        self._follow(neighbours)
+        self._follow(self.controller.listening)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
         self.heard_total = 0
         self._start_round()
 
     def _follow(self, neighbours: list[int]) -> None:
-        """Subscribe to the feature topics of exactly the current neighbours."""
+        """Subscribe to the feature topics of exactly these robots (the neighbours, and an open swap's partner)."""
         for j in [j for j in self.subscriptions_by_neighbour if j not in neighbours]:
             self.destroy_subscription(self.subscriptions_by_neighbour.pop(j))
         for j in neighbours:
@@ -444,7 +444,7 @@ class RobotAgent(Node):
                 self.feature_pub.publish(data)
             self.round_started = self._now()
             heard = self._heard(layer, hop)
-            if not all(j in heard for j in self.controller.neighbours):
+            if not all(j in heard for j in self.controller.awaited):
                 return  # wait for messages or the deadline
             self._absorb(heard)
         self._finish_step()
@@ -483,7 +483,8 @@ class RobotAgent(Node):
             self.stats["rejected"] += 1
             self._warn(f"features: {error}", f"rejected a feature message: {error}")
             return
-        self.controller.hear_goal(message.sender, message.step, (message.layer, message.hop), message.goal)
+        self.controller.hear(message.sender, message.step, (message.layer, message.hop), message.goal,
+                             message.proposal)
         if message.step < (self.step if self.step is not None else self.last_step + 1):
             return  # a late message: only its goal counts (it may close an open swap)
         round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})
@@ -495,7 +496,7 @@ class RobotAgent(Node):
         if self.step is not None and message.step - self.step in self.step_window and self.controller.exchanging:
             layer, hop = self.controller.current_round
             heard = self._heard(layer, hop)
-            if (message.layer, message.hop) == (layer, hop) and all(j in heard for j in self.controller.neighbours):
+            if (message.layer, message.hop) == (layer, hop) and all(j in heard for j in self.controller.awaited):
                 self._absorb(heard)
                 self._start_round()
 

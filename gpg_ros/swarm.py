@@ -3,8 +3,8 @@
     gpg-swarm --policy policies/single_integrator --scenario scenarios/n100/F1-ring-100.json --bag runs/ring.bag --lockstep
 
 Starts the simulator node and N robot_agent nodes (in processes of
-`--robots-per-process` nodes each, or one process per robot with
-`--process-per-robot`), records every topic of the run into a rosbag2 MCAP
+`--robots-per-process` nodes each, by default spread over the CPU cores, or one
+process per robot with `--process-per-robot`), records every topic of the run into a rosbag2 MCAP
 bag, waits until the simulator reports the run done (`--max-time`, or every
 goal covered for 2 s), prints the metrics and writes the plots (trajectories,
 coverage, per-robot latency) into `<bag>_plots/` beside the bag. Ctrl-C or
@@ -23,6 +23,9 @@ Asynchronous runs (no --lockstep) and the network laboratory:
   the hosts' kernels' doing;
 - `--kill`, `--join`, `--estop`, `--delay`: gpg_ros.fault_plan; a killed or
   joining robot's agent runs in a process of its own.
+In the laboratory agents send every feature message twice and the simulator
+its odometry and poses three times (best-effort links lose each copy on its
+own); on one machine, with no link to lose them, once.
 Fault times are simulated seconds, played against /clock. The summary names
 dead and cut-off agents and tells them apart from an overloaded machine
 (gpg_ros.fault_report).
@@ -57,6 +60,7 @@ from gpg_ros.netlab import LabUnavailable, NetworkLab
 from gpg_ros.recorder import BagRecorder, run_topics
 
 
+MAX_ROBOTS_PER_PROCESS = 50  # default cap: one Python process runs its agents on one core
 EXPIRED_WARNING = 0.02  # share of expired commands above which a real-time run says the agents fell behind
 
 
@@ -68,7 +72,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--bag", required=True, metavar="DIR", help="new bag folder (must not exist)")
     p.add_argument("--lockstep", action="store_true", help="advance a step only once every robot's command arrived")
     p.add_argument("--max-time", type=float, default=60.0, metavar="S", help="simulated seconds (default 60)")
-    p.add_argument("--robots-per-process", type=int, default=50, metavar="M")
+    p.add_argument("--robots-per-process", type=int, default=None, metavar="M",
+                   help="agents per process (default: the robots spread over the CPU cores, at most "
+                        f"{MAX_ROBOTS_PER_PROCESS} per process)")
     p.add_argument("--process-per-robot", action="store_true")
     p.add_argument("--twist-stamped", action="store_true", help="commands as geometry_msgs/TwistStamped")
     p.add_argument("--hop-deadline", type=float, default=None, metavar="S",
@@ -144,6 +150,8 @@ def simulator_command(args, plan: FaultPlan) -> list[str]:
     command = [sys.executable, "-m", "gpg_sim_node.sim_node", "--ros-args", "-p", f"scenario:={args.scenario}",
                "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}", "-p", f"max_time:={args.max_time}",
                "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2", "-p", f"rate:={args.rate}"]
+    if not plan.hosts:
+        command += ["-p", "sensor_repeats:=1"]  # as the agents' feature_repeats (agent_parameters)
     if plan.joins:  # a string of ids ("3,7"; an empty value cannot be passed as a ROS argument)
         command += ["-p", f"late_robots:={','.join(str(r) for r in sorted(plan.joins))},"]
     return command
@@ -153,17 +161,27 @@ def agent_parameters(args, plan: FaultPlan) -> dict:
     """Parameters every agent of the run gets (as YAML-readable values)."""
     deadline = args.hop_deadline if args.hop_deadline is not None else (5.0 if args.lockstep else -1.0)
     params = {"hop_deadline": deadline, "use_sim_time": not args.lockstep}
+    if not plan.hosts:  # copies guard against lossy links; one machine's loopback has none to lose
+        params["feature_repeats"] = 1
     params.update(dict(args.agent_param))
     if plan.delay:
         params.update(receive_delay=plan.delay, receive_jitter=plan.jitter)
     return params
 
 
+def default_robots_per_process(num_robots: int) -> int:
+    """Agents per process when --robots-per-process is not given: the robots spread over the CPU cores
+    (one process runs Python on one core: 30 agents at rate 1 kept one core at 82 % and acted on poses
+    0.10 s old, in two processes 0.05 s), at most MAX_ROBOTS_PER_PROCESS."""
+    return min(MAX_ROBOTS_PER_PROCESS, max(1, math.ceil(num_robots / (os.cpu_count() or 1))))
+
+
 def agent_processes(args, plan: FaultPlan, num_robots: int) -> list[AgentProcess]:
     """The agent processes: robots grouped per host into processes of --robots-per-process (one per
     robot with --process-per-robot, and for every killed or joining robot)."""
     params = agent_parameters(args, plan)
-    per_process = 1 if args.process_per_robot else max(1, args.robots_per_process)
+    per_process = 1 if args.process_per_robot else max(1, args.robots_per_process or default_robots_per_process(
+        num_robots))
     groups: list[tuple[list[int], int]] = []
     for host in sorted({host_of_robot(r, num_robots, plan.hosts) for r in range(num_robots)}):
         robots = [r for r in range(num_robots) if host_of_robot(r, num_robots, plan.hosts) == host]

@@ -1,5 +1,6 @@
 """The decentralised goal swaps: hand-solved pairs, one holder per goal, falling cost, lost messages."""
 import numpy as np
+import pytest
 
 from gpg_core.goal_swap import apply_swaps, initial_goals, keeps_contested_goal, proposals, replacement_goal
 from gpg_core.graph import graph_shift
@@ -138,12 +139,41 @@ def test_a_late_message_closes_an_open_swap_although_its_round_is_over():
     assert [r.goal for r in robots] == [0, 0]
     pair_step(robots, positions, goals, [{1}, {1}])  # step 1: robot 0 hears nothing in time
     late_goal = robots[1].goal  # what robot 1 announced in step 1, arriving during step 2
-    robots[0].hear_goal(1, step=1, round_=(0, 1), goal=late_goal)
+    robots[0].hear(1, step=1, round_=(0, 1), goal=late_goal, proposal=-1)
     pair_step(robots, positions, goals, [{1}, {1}])  # step 2: still nothing on time
     assert [r.goal for r in robots] == [1, 0]
-    robots[0].hear_goal(1, step=0, round_=(0, 1), goal=1)  # an even older message changes nothing
+    robots[0].hear(1, step=0, round_=(0, 1), goal=1, proposal=-1)  # an even older message changes nothing
     pair_step(robots, positions, goals, [{1}, {1}])
     assert [r.goal for r in robots] == [1, 0]
+
+
+@pytest.mark.parametrize("answer", [0, -1])
+def test_a_late_answer_decides_an_open_swap_as_it_would_have_on_time(answer):
+    """Both robots propose; robot 0 misses robot 1's answer by the deadline, so robot 1 swaps alone
+    (answer 0: it proposed robot 0) and robot 0 waits. The answer arriving during the next step
+    decides robot 0's side the way it would have on time: take goal 1 when robot 1 had proposed it,
+    else nothing (and robot 0 is free to propose again at once)."""
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
+    robots = [RobotController(policy, n) for n in range(2)]
+    for robot in robots:
+        robot.begin_step(positions, np.zeros(2), goals, step=0)
+    sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+    for robot in robots:
+        robot.absorb({1 - robot.robot_id: sent[1 - robot.robot_id][0]}, {1 - robot.robot_id: sent[1 - robot.robot_id][1]})
+    second_round = robots[1].current_round
+    sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+    robots[0].absorb({}, {})  # robot 0 hears nothing by the deadline
+    robots[1].absorb({0: sent[0][0]}, {0: sent[0][1]} if answer == 0 else {0: (0, -1)})
+    for robot in robots:
+        robot.finish_step()
+    assert robots[0].goal == 0
+    robots[0].hear(1, step=0, round_=second_round, goal=1, proposal=answer)  # late, during step 1
+    robots[0].begin_step(positions, np.zeros(2), goals, step=1)
+    robots[0].absorb({}, {})  # step 1's messages late as well
+    assert robots[0].goal == (1 if answer == 0 else 0)
+    assert robots[0]._unconfirmed is None  # no longer waiting
 
 
 def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_one():

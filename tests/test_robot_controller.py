@@ -12,7 +12,8 @@ from gpg_core.world import World
 
 
 def distributed_rollout(policy, scenario, steps):
-    """Every robot runs its own RobotController; vectors pass between them by hand."""
+    """Every robot runs its own RobotController; vectors pass between them by hand, each round to the
+    robots that await them."""
     robots = [RobotController(policy, n, scenario.robot_radius) for n in range(scenario.num_robots)]
     world = World(policy.config.dynamics, robot_radius=scenario.robot_radius, goal_radius=scenario.goal_radius)
     world.reset(scenarios=[scenario])
@@ -26,7 +27,8 @@ def distributed_rollout(policy, scenario, steps):
             sent = {n: robot.outgoing() for n, robot in enumerate(robots)}
             swaps = {n: robot.outgoing_swap() for n, robot in enumerate(robots)}
             for robot in robots:
-                assert not robot.absorb({j: sent[j] for j in robot.neighbours}, {j: swaps[j] for j in robot.neighbours})
+                awaited = robot.awaited  # the neighbours, and an open swap's partner in the first round
+                assert not robot.absorb({j: sent[j] for j in awaited}, {j: swaps[j] for j in awaited})
         commands = np.stack([robot.finish_step() for robot in robots])
         world.step(torch.from_numpy(commands[None]))
         trajectory.append(world.positions.numpy()[0].copy())
