@@ -47,7 +47,9 @@ from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy, PolicyError
 
 
-UNDO_STEPS = 50  # steps an unconfirmed swap is remembered while its partner is not heard
+UNDO_STEPS = 10  # steps an open swap waits for word from its partner, proposing nothing meanwhile (1 s: ten
+# times the late messages seen; with 50, a pair whose answers were both lost stood locked for 5 s, and 50 %
+# loss left 3 of 30 goals uncovered at 40 s)
 SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours before one holder yields it
 HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
 
@@ -264,7 +266,7 @@ class RobotController:
           Without it, the partner holding this robot's old goal means it swapped, so complete;
           the partner still holding its own means nothing yet (it may itself be waiting for this
           robot's proposal, and complete once that arrives): wait.
-        Unheard, the record waits UNDO_STEPS steps."""
+        Without a decision the record waits UNDO_STEPS steps, then closes as it stands."""
         if self._unconfirmed is None:
             return False
         partner, before, partner_before, waited, took, made = self._unconfirmed

@@ -33,6 +33,7 @@ dead and cut-off agents and tells them apart from an overloaded machine
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import math
 import os
@@ -60,6 +61,7 @@ from gpg_ros.netlab import LabUnavailable, NetworkLab
 from gpg_ros.recorder import BagRecorder, run_topics
 
 
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 MAX_ROBOTS_PER_PROCESS = 50  # default cap: one Python process runs its agents on one core
 EXPIRED_WARNING = 0.02  # share of expired commands above which a real-time run says the agents fell behind
 
@@ -219,6 +221,14 @@ def flush_recorder(executor, recorder: BagRecorder, listener: StatusListener, st
         executor.spin_once(timeout_sec=0.02)
 
 
+def die_with_parent() -> None:
+    """In a child, before exec: SIGTERM it when the launcher dies, also by SIGKILL or a timeout that
+    signals only the launcher (Linux prctl PR_SET_PDEATHSIG), so no agent or simulator outlives its
+    run on the run's DDS domain."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+
+
 def stop_children(children: list[subprocess.Popen], grace: float = 5.0) -> None:
     """SIGINT, then SIGKILL whatever has not exited after `grace` s."""
     for child in children:
@@ -336,7 +346,8 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
     env = os.environ.copy()
 
     def launch(host: int, argv: list[str]) -> subprocess.Popen:
-        return subprocess.Popen(lab.command(host, argv) if lab is not None else argv, env=env)
+        return subprocess.Popen(lab.command(host, argv) if lab is not None else argv, env=env,
+                                preexec_fn=die_with_parent)
 
     def start(process: AgentProcess) -> None:
         process.popen = launch(process.host, process.command)

@@ -186,3 +186,31 @@ def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_on
     # Goal 1 is held by a neighbour and a sensed robot stands on goal 3: the nearest free one is 2.
     assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1}, np.array([[1.05, 3.0]]), 0.2) == 2
     assert replacement_goal(np.array([1.0, 1.0]), goals, {0, 1, 2, 3}, np.zeros((0, 2)), 0.2) == -1
+
+
+def test_a_goal_held_twice_is_settled_after_a_few_steps_onto_a_goal_no_robot_was_heard_holding():
+    """Robots 0 and 1 both hold goal 0 (messages were lost). Robot 1, the farther, yields only after
+    SETTLE_AFTER_STEPS steps of it (a one-sided swap completes sooner), and then passes over goal 2,
+    the nearest, because robot 2 was heard holding it a while ago although it is no neighbour now."""
+    from gpg_core.robot_controller import SETTLE_AFTER_STEPS
+
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.2, 0.0], [1.0, 0.0], [100.0, 0.0]])
+    goals = np.array([[0.0, 0.0], [5.0, 0.0], [1.5, 0.0]])
+    robots = [RobotController(policy, n) for n in range(2)]
+    robots[1].memory.assigned[0, 0] = 0
+    robots[1].hear(2, step=0, round_=(0, 1), goal=2, proposal=-1)  # robot 2, long out of range
+    held = []
+    for step in range(1, SETTLE_AFTER_STEPS + 3):
+        for robot in robots:
+            robot.begin_step(positions, np.zeros(2), goals, step=step)
+        while robots[0].exchanging:
+            sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+            for robot in robots:
+                j = 1 - robot.robot_id
+                robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
+        for robot in robots:
+            robot.finish_step()
+        held.append(robots[1].goal)
+    assert held[:SETTLE_AFTER_STEPS] == [0] * SETTLE_AFTER_STEPS
+    assert held[-1] == 1 and robots[0].goal == 0

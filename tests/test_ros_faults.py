@@ -1,5 +1,6 @@
 """Behaviour a robot owner relies on, over real DDS: the e-stop, zero on exit, deadlines in simulated
 time, a killed agent reported by name."""
+import os
 import subprocess
 import sys
 import time
@@ -130,3 +131,41 @@ def test_a_killed_agent_is_reported_by_name_and_the_bag_survives(tmp_path, ros_d
     assert all(levels[-1][1] == 0 for robot, levels in bag_run.base_levels.items() if robot != 2)
     killed_at = bag_run.last_step[2] * 0.1
     assert 0.8 <= killed_at <= 1.3, killed_at
+
+
+def _processes_on_domain(domain: int) -> list[int]:
+    """Pids of the processes whose environment sets ROS_DOMAIN_ID to `domain`, this one excepted."""
+    marker = f"ROS_DOMAIN_ID={domain}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and int(entry.name) != os.getpid():
+            try:
+                if marker in (entry / "environ").read_bytes().split(b"\0"):
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
+def test_a_launcher_killed_outright_leaves_no_agent_or_simulator_behind(tmp_path, ros_domain):
+    """SIGKILL (or a timeout that signals only gpg-swarm) gives the launcher no chance to stop its children:
+    they go with it, rather than live on in the run's DDS domain and meet the next run there."""
+    from gpg_core.formations import formation_scenario
+    from gpg_core.scenario import save_scenario
+
+    scenario = save_scenario(formation_scenario("ring", 4, "F1"), tmp_path / "ring4.json")
+    launcher = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario),
+                                 "--bag", str(tmp_path / "bag"), "--lockstep", "--max-time", "600", "--quiet",
+                                 "--no-plots"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        end = time.monotonic() + 60
+        while time.monotonic() < end and len(_processes_on_domain(ros_domain)) < 3:  # launcher, agents, simulator
+            time.sleep(0.2)
+        assert len(_processes_on_domain(ros_domain)) >= 3
+    finally:
+        launcher.kill()
+        launcher.wait()
+    end = time.monotonic() + 10
+    while time.monotonic() < end and _processes_on_domain(ros_domain):
+        time.sleep(0.2)
+    assert _processes_on_domain(ros_domain) == []
