@@ -48,8 +48,8 @@ from gpg_core.policy_folder import Policy, PolicyError
 
 
 UNDO_STEPS = 10  # steps an open swap waits for word from its partner, proposing nothing meanwhile (1 s: ten
-# times the late messages seen; with 50, a pair whose answers were both lost stood locked for 5 s, and 50 %
-# loss left 3 of 30 goals uncovered at 40 s)
+# times the late messages seen; with 50 a pair whose answers were both lost stood locked for 5 s; the lab's
+# 30-robot ring at 50 % loss, one run each: 50 steps, 0.900 covered at 40 s; 10 steps, covered at 1.69 x CAPT)
 SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours before one holder yields it
 HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
 
