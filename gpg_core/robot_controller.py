@@ -89,6 +89,7 @@ class RobotController:
         self._observation = None
         self._previous_poses: tuple[float | None, np.ndarray] | None = None
         self.step = -1
+        # (layer, hop) of every step's first exchange round, whose messages carry no swap proposal yet
         self._first_round = LocalFilterPass(policy.weights, np.zeros(policy.weights.input_size), {}).current_round
 
     def reset_assignment(self) -> None:
@@ -132,7 +133,6 @@ class RobotController:
         self.neighbours = [int(j) for j in shift.index[0, 0][valid]]
         weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
         self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
-        self._first_round = self._pass.current_round
         self._proposals_heard = {key: p for key, p in self._proposals_heard.items()
                                  if self.step - key[1] <= UNDO_STEPS}
         self._observation = observation
@@ -190,9 +190,8 @@ class RobotController:
     def awaited(self) -> list[int]:
         """Robots whose message of the current round this robot needs: its graph neighbours and, in the
         first round, the partner of an open swap that is no neighbour now (its goal closes the swap)."""
-        partner = self.open_partner
         first = self._pass is not None and not self._pass.done and self.current_round == self._first_round
-        return self.neighbours + ([partner] if first and partner >= 0 and partner not in self.neighbours else [])
+        return self.listening if first else list(self.neighbours)
 
     @property
     def listening(self) -> list[int]:

@@ -486,7 +486,7 @@ class RobotAgent(Node):
         self.controller.hear(message.sender, message.step, (message.layer, message.hop), message.goal,
                              message.proposal)
         if message.step < (self.step if self.step is not None else self.last_step + 1):
-            return  # a late message: only its goal counts (it may close an open swap)
+            return  # a late message: only its swap fields count (they may close an open swap)
         round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})
         if message.sender in round_inbox:
             return  # a repeat (feature_repeats) of a message already here
