@@ -19,6 +19,7 @@ from pathlib import Path
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
@@ -28,7 +29,15 @@ from visualization_msgs.msg import MarkerArray
 
 from gpg_msgs_py import topics
 
+RECORD_DEPTH = 1000  # messages a topic's reader queues while the recorder is busy: with the publishers' depth
+# (10 poses) a 10-robot lockstep bag lost 1-4 steps' poses in 4 of 16 runs on a loaded machine
 
+
+def recording_qos(qos: QoSProfile) -> QoSProfile:
+    """`qos` with a queue of RECORD_DEPTH: the recorder takes what its publisher offers, and loses nothing
+    to a moment when its process is busy (writing a chunk of the bag, another node of the executor)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH, reliability=qos.reliability,
+                      durability=qos.durability)
 
 def _type_name(msg_class) -> str:
     """geometry_msgs.msg.PoseArray -> 'geometry_msgs/msg/PoseArray'."""
@@ -79,7 +88,8 @@ class BagRecorder(Node):
             connection = self.writer.add_connection(topic, _type_name(msg_class), typestore=typestore)
             self.counts[topic] = 0
             self.subscriptions_by_topic[topic] = self.create_subscription(
-                msg_class, topic, lambda data, c=connection, t=topic: self._write(c, t, data), qos, raw=True)
+                msg_class, topic, lambda data, c=connection, t=topic: self._write(c, t, data), recording_qos(qos),
+                raw=True)
 
     def hears_agents(self, absent: set[int] = frozenset()) -> bool:
         """Every robot topic an agent publishes (cmd_vel, features, diagnostics) has a matched publisher,

@@ -215,7 +215,7 @@ class RobotAgent(Node):
         self.inbox: dict[tuple[int, int, int], dict[int, wire.FeatureMessage]] = {}
         self.step_window = (0,) if p["lockstep"] else (0, 1)
         self.subscriptions_by_neighbour: dict[int, object] = {}
-        self.stats = {"hops_late": 0, "rejected": 0}
+        self.stats = {"hops_late": 0, "rejected": 0, "steps_cut": 0}
         self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0}
         self.estop = False
         self.last_poses_at: float | None = None  # node clock, s
@@ -306,6 +306,8 @@ class RobotAgent(Node):
             self.controller.reset_assignment()
             self.get_logger().info(f"new goal list of {len(goals)} goals: the assignment starts again")
         self.goals = goals
+        if self.params["lockstep"]:
+            self._try_begin_step()  # a step may have waited for the goals
 
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: zero now (a step under way is abandoned) and every control period while it holds."""
@@ -361,7 +363,24 @@ class RobotAgent(Node):
         self.last_poses_at = self._now()
         self.pose_age.arrived(state.stamp_to_seconds(stamp), self.last_poses_at)
         self.poses = (state.step_of(stamp, self.dt), points, stamp)
+        if self.params["lockstep"] and self.step is not None and self.poses[0] > self.step:
+            self._cut_step()
         self._try_begin_step()
+
+    def _cut_step(self) -> None:
+        """Lockstep: poses of a newer step came while this one still waits for neighbours, so the
+        simulator gave up on this step (command_timeout): end it now with what was heard, as its hop
+        deadlines would, and let the next start on the new poses. Without this an agent that fell
+        behind once (a neighbour that started late) stayed behind: its neighbours' messages of the
+        newer steps were too far ahead to keep, every round then ran to its deadline, and the run crawled
+        at one step per command_timeout."""
+        self.stats["steps_cut"] += 1
+        self._warn("cut", f"step {self.step} cut short: the simulator is at step {self.poses[0]} already")
+        while self.controller.exchanging:
+            self._absorb(self._heard(*self.controller.current_round))
+            if self.controller.exchanging:
+                self._send_round()
+        self._finish_step(publish=False)
 
     # ----- the step -----
     def _step_on_time(self) -> None:
@@ -400,6 +419,11 @@ class RobotAgent(Node):
             self._publish_command(np.zeros(2), stamp)
             self.last_step = step
             return
+        if self.goals is None and self.params["lockstep"]:  # the simulator waits for this robot's command: a
+            # step without the goals would hold it still and leave its neighbours without its messages
+            if self._now() - self.last_poses_at >= SILENT_ERROR_S:  # (the 1 s timer retries)
+                self._warn("goals", f"waiting for the goal list on {self.params['goals_topic']}")
+            return
         if self.goals is None or len(self.goals) == 0:
             self._warn("goals", "the goal list is empty or has not arrived: holding still")
             self._publish_command(np.zeros(2), stamp)
@@ -433,17 +457,21 @@ class RobotAgent(Node):
                     Float64MultiArray, topics.features_topic(j), self._receive_features, self.feature_qos, raw=True,
                     event_callbacks=NO_QOS_EVENTS)
 
+    def _send_round(self) -> None:
+        """Publish this robot's message of the current round (feature_repeats copies)."""
+        layer, hop = self.controller.current_round
+        goal, proposal = self.controller.outgoing_swap()
+        data = wire.encode_cdr(wire.FeatureMessage(
+            self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing(),
+            goal, proposal))
+        for _ in range(self.feature_repeats):
+            self.feature_pub.publish(data)
+        self.round_started = self._now()
+
     def _start_round(self) -> None:
         while self.controller.exchanging:
-            layer, hop = self.controller.current_round
-            goal, proposal = self.controller.outgoing_swap()
-            data = wire.encode_cdr(wire.FeatureMessage(
-                self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing(),
-                goal, proposal))
-            for _ in range(self.feature_repeats):
-                self.feature_pub.publish(data)
-            self.round_started = self._now()
-            heard = self._heard(layer, hop)
+            self._send_round()
+            heard = self._heard(*self.controller.current_round)
             if not all(j in heard for j in self.controller.awaited):
                 return  # wait for messages or the deadline
             self._absorb(heard)
@@ -508,7 +536,9 @@ class RobotAgent(Node):
             self._absorb(self._heard(layer, hop))
             self._start_round()
 
-    def _finish_step(self) -> None:
+    def _finish_step(self, publish: bool = True) -> None:
+        """End the step: the command (published unless the simulator has moved past the step), the
+        swap's outcome, the step's diagnostics."""
         age = self.pose_age.age(state.stamp_to_seconds(self.stamp), self._now())
         if self.adaptive_margin:  # the others may have moved v_max per second of age since the poses, and this
             # robot since its odometry when that is older than the poses (lost or late)
@@ -517,7 +547,8 @@ class RobotAgent(Node):
                                                                              self._now(), self.dt)
         command = self.controller.finish_step(safe=self.params["shield"], in_flight=in_flight)
         arrivals = self.arrivals_by_step.pop(self.step, {})
-        self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
+        if publish:  # a cut step's command would answer poses the simulator has left behind
+            self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
         latency = time.perf_counter() - self.step_wall_started
         self.period["steps"] += 1
         self.period["pose_age_s"] = max(self.period["pose_age_s"], age)
@@ -527,7 +558,7 @@ class RobotAgent(Node):
             "from_others": sum(n for j, n in arrivals.items() if j not in self.controller.neighbours),
             "goal": self.controller.goal, "rounds": self.controller.rounds,
             "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
-            "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
+            "steps_cut": self.stats["steps_cut"], "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
         self.last_step = self.step
         self.step = None
         self._try_begin_step()

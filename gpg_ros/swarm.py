@@ -63,6 +63,7 @@ from gpg_ros.recorder import BagRecorder, run_topics
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 MAX_ROBOTS_PER_PROCESS = 50  # default cap: one Python process runs its agents on one core
+LOCKSTEP_COMMAND_TIMEOUT_S = 5.0  # wall s a lockstep step waits for missing commands (sim_node command_timeout)
 EXPIRED_WARNING = 0.02  # share of expired commands above which a real-time run says the agents fell behind
 
 
@@ -80,7 +81,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--process-per-robot", action="store_true")
     p.add_argument("--twist-stamped", action="store_true", help="commands as geometry_msgs/TwistStamped")
     p.add_argument("--hop-deadline", type=float, default=None, metavar="S",
-                   help="per-round wait for neighbours (default 5 s in lockstep, the agents' dt / 4 in real time)")
+                   help="per-round wait for neighbours (default in lockstep: 5 s / (rounds + 1), the rounds of a step "
+                        "ending before the simulator's 5 s wait for commands; the agents' dt / 4 in real time)")
     p.add_argument("--agent-param", action="append", default=[], metavar="NAME=VALUE", type=agent_param,
                    help="a robot_agent parameter for every agent, e.g. feature_repeats=1 (repeatable)")
     p.add_argument("--no-plots", action="store_true")
@@ -151,7 +153,8 @@ def simulator_command(args, plan: FaultPlan) -> list[str]:
     stamped = "true" if args.twist_stamped else "false"
     command = [sys.executable, "-m", "gpg_sim_node.sim_node", "--ros-args", "-p", f"scenario:={args.scenario}",
                "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}", "-p", f"max_time:={args.max_time}",
-               "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2", "-p", f"rate:={args.rate}"]
+               "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2", "-p", f"rate:={args.rate}",
+               "-p", f"command_timeout:={LOCKSTEP_COMMAND_TIMEOUT_S}"]
     if not plan.hosts:
         command += ["-p", "sensor_repeats:=1"]  # as the agents' feature_repeats (agent_parameters)
     if plan.joins:  # a string of ids ("3,7"; an empty value cannot be passed as a ROS argument)
@@ -161,7 +164,8 @@ def simulator_command(args, plan: FaultPlan) -> list[str]:
 
 def agent_parameters(args, plan: FaultPlan) -> dict:
     """Parameters every agent of the run gets (as YAML-readable values)."""
-    deadline = args.hop_deadline if args.hop_deadline is not None else (5.0 if args.lockstep else -1.0)
+    deadline = args.hop_deadline if args.hop_deadline is not None else (
+        lockstep_hop_deadline(load_policy(args.policy).weights.exchange_rounds) if args.lockstep else -1.0)
     params = {"hop_deadline": deadline, "use_sim_time": not args.lockstep}
     if not plan.hosts:  # copies guard against lossy links; one machine's loopback has none to lose
         params["feature_repeats"] = 1
@@ -169,6 +173,14 @@ def agent_parameters(args, plan: FaultPlan) -> dict:
     if plan.delay:
         params.update(receive_delay=plan.delay, receive_jitter=plan.jitter)
     return params
+
+
+def lockstep_hop_deadline(rounds: int) -> float:
+    """Wall s a lockstep round waits for a missing neighbour: the step's rounds end before the simulator
+    stops waiting for the step's commands (LOCKSTEP_COMMAND_TIMEOUT_S), so a robot beside a silent one
+    still acts. When the simulator gave up first, every round of its neighbours ran to the deadline in
+    the steps after too."""
+    return LOCKSTEP_COMMAND_TIMEOUT_S / (rounds + 1)
 
 
 def default_robots_per_process(num_robots: int) -> int:

@@ -96,11 +96,14 @@ PARAMETERS = {
     "hold_time": (2.0, "s every goal must stay covered to end the run early"),
     "marker_period": (0.5, "s of simulated time between RViz marker updates (0: never)"),
     "wait_for_subscribers": (1, "start once every robot's odom has this many subscribers "
-                                "(its agent, plus a recorder) and every cmd_vel a publisher"),
+                                "(its agent, plus a recorder), every cmd_vel a publisher, and the poses and "
+                                "/goals one per robot plus the recorders; 0: start at once"),
     "start_timeout": (60.0, "s of wall time to wait for them before starting anyway"),
 }
 
 
+READY_GRACE_S = 0.5  # wall s between every reader matched at the simulator and its first step: discovery is
+# asymmetric, a reader may match the simulator's writers a moment after they matched it (and drop what came first)
 SILENT_AFTER_S = 1.0  # simulated s without a command after which a robot base reports ERROR
 
 ODOM_SENTINELS = {"sec": (1234567891, "<i"), "nanosec": (987654321, "<I"), "x": (111.125, "<d"),
@@ -183,6 +186,7 @@ class SimNode(Node):
         self.wall_clock = RclpyClock(clock_type=ClockType.STEADY_TIME)  # the simulator's own pace, never sim time
         self.create_timer(1.0, self._publish_progress, clock=self.wall_clock)
         self.created_at = time.monotonic()
+        self.ready_at: float | None = None  # wall s when _ready() first held
         self._start_timer = self.create_timer(0.05, self._first_step, clock=self.wall_clock)
         if p["lockstep"]:
             self.create_timer(0.01, self._check_timeout)
@@ -334,18 +338,27 @@ class SimNode(Node):
             self._advance()
 
     def _ready(self) -> bool:
-        """Every robot's agent (and recorder) is connected."""
+        """Every robot's agent (and recorder) is connected: to its odometry and command, and to the
+        poses and the goal list (the agents, plus wait_for_subscribers - 1 recorders). Checking the
+        odometry alone, a recorder missed the first poses and an agent the goal list now and then."""
         wanted = self.params["wait_for_subscribers"]
         present = [i for i in range(self.scenario.num_robots) if i not in self.late_robots]
+        readers = len(present) + wanted - 1 if wanted > 0 else 0
         return (all(self.odom_pubs[i].get_subscription_count() >= wanted for i in present)
-                and all(self.cmd_subs[i].get_publisher_count() >= 1 for i in present))
+                and all(self.cmd_subs[i].get_publisher_count() >= 1 for i in present)
+                and self.poses_pub.get_subscription_count() >= readers
+                and self.goals_pub.get_subscription_count() >= readers)
 
     def _first_step(self) -> None:
         waited = time.monotonic() - self.created_at
         if not self._ready():
+            self.ready_at = None
             if waited < self.params["start_timeout"]:
                 return
             self.get_logger().warning(f"starting without every robot connected after {waited:.0f} s")
+        elif self.ready_at is None or time.monotonic() - self.ready_at < READY_GRACE_S:
+            self.ready_at = self.ready_at or time.monotonic()
+            return
         self._start_timer.cancel()
         self.wall_start = time.monotonic()
         self._publish_state()
