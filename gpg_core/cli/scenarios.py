@@ -3,6 +3,7 @@
     gpg-scenarios --robots 100 --out scenarios/n100
     gpg-scenarios --robots 100 --obstacles 4 --out scenarios/n100_obstacles
     gpg-scenarios --robots 100 --shuffle-goals --out scenarios/n100_shuffled
+    gpg-scenarios --robots 100 --dense uniform,gaussian,clusters,circle,two_lines --seeds 3 --out scenarios/dense_n100
 """
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import sys
 from pathlib import Path
 
 from gpg_core.cli.errors import reports_user_errors
+from gpg_core.dense_scenes import DENSE_KINDS, dense_scenario
 from gpg_core.formations import FORMATION_GAPS, SHAPES, formation_scenario, obstacle_scenario
 from gpg_core.scenario import save_scenario
 
@@ -27,7 +29,16 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--shuffle-goals", action="store_true",
                    help="goal lists in random order (seeded), so robot n does not start with a goal near it")
+    p.add_argument("--dense", default="", metavar="KINDS",
+                   help=f"instead of formations: dense scenes, robots starting among their goals (comma list of "
+                        f"{', '.join(DENSE_KINDS)}; gpg_core.dense_scenes)")
+    p.add_argument("--seeds", type=int, default=1, metavar="S", help="dense scenes: seeds --seed .. --seed + S - 1")
     return p
+
+
+def dense_suite(args, kinds: list[str]) -> list:
+    """The dense scenes of --dense: every kind at every seed."""
+    return [dense_scenario(kind, args.robots, seed) for kind in kinds for seed in range(args.seed, args.seed + args.seeds)]
 
 
 @reports_user_errors("gpg-scenarios")
@@ -41,6 +52,17 @@ def main(argv=None) -> int:
     if args.robots < 1:
         parser().error("--robots must be at least 1")
     out = Path(args.out)
+    if args.dense:
+        kinds = [k for k in args.dense.split(",") if k]
+        unknown = [k for k in kinds if k not in DENSE_KINDS]
+        if unknown or args.seeds < 1:
+            parser().error(f"unknown dense scenes: {', '.join(unknown)}" if unknown else "--seeds must be at least 1")
+        scenes = dense_suite(args, kinds)
+        for scenario in scenes:
+            scenario.validate()
+            save_scenario(scenario, out / f"{scenario.name}.json")
+        print(f"gpg-scenarios: wrote {len(scenes)} dense scenes to {out}")
+        return 0
     for shape in shapes:
         for distance in distances:
             if args.obstacles:
