@@ -9,15 +9,22 @@ CAPT's assignment by
     gain_nj = |x_n - g_n|^2 + |x_j - g_j|^2 - |x_n - g_j|^2 - |x_j - g_n|^2
             = 2 (x_n - x_j) . (g_j - g_n)                          [m^2]
 
-(x: positions, g_n: the goal robot n holds). Each step, robot n hears the
-goals of its graph neighbours N(n) (first exchange round), proposes the
-neighbour with the largest gain above SWAP_MIN_GAIN (ties: the one listed
-first, i.e. the nearest), and hears their proposals (second round). Robots
-n and j swap when each proposed the other, so proposals form a matching,
-every goal keeps exactly one holder and the summed squared distance only
-falls. A swap-stable assignment is locally CAPT-optimal: no neighbouring pair
-would rather trade. From a random start, 100 robots moving straight at v_max
-end within 5 % of CAPT's makespan on the n100 formation suite.
+(x: positions, g_n: the goal robot n holds). Robot n's swap partners are
+C(n) = N(n) + {j : n in N(j)}: its graph neighbours and the robots that have
+it as one (`swap_candidates`; every first-round message lists its sender's
+neighbours, so n learns who listens to it). Each step, robot n hears the
+goals of C(n) (first exchange round), proposes the candidate with the
+largest gain above SWAP_MIN_GAIN (ties: the nearest, then the lower id), and
+hears the proposal of the one it proposed (second round). Robots n and j
+swap when each proposed the other, so proposals form a matching, every goal
+keeps exactly one holder and the summed squared distance only falls. A
+swap-stable assignment is locally CAPT-optimal: no neighbouring pair would
+rather trade. From a random start, 100 robots moving straight at v_max end
+within 5 % of CAPT's makespan on the n100 formation suite. The k-nearest
+graph is directed: with N(n) alone a robot never traded with one that lists
+it but is not among its own k nearest, and on the dense scenes
+(gpg_core.dense_scenes, 100 robots, 3 seeds) the shipped single-integrator
+policy took a median 2.05 x CAPT (worst 5.0 x); with C(n), 1.58 x (worst 2.2 x).
 
 Everything is numpy over [B, Q] rows, so `gpg-eval` and training (all rows at
 once) and `RobotController` (one row, neighbours' goals from messages) run the
@@ -41,6 +48,62 @@ def initial_goals(rows: np.ndarray, goal_count: int | None = None) -> np.ndarray
 def held_goals(assigned: np.ndarray, goal_count: int) -> np.ndarray:
     """Goal ids as held against a list of `goal_count` goals: ids past its end mean no goal (-1)."""
     return np.where(assigned < goal_count, assigned, -1)
+
+
+def swap_candidates(positions: np.ndarray, index: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """C(n) = N(n) + {j : n in N(j)} of every robot, nearest first (ties: lower id).
+
+    Args:
+        positions: [B, N, 2] robot positions, m.
+        index, valid: [B, N, k] the graph neighbours N(n) of every robot (GraphShift index, weight > 0).
+    Returns:
+        (candidates [B, N, C] int64, valid [B, N, C] bool), C the largest |C(n)| (at least 1).
+    """
+    batch, num_robots, _ = index.shape
+    b, n, slot = np.nonzero(valid)
+    j = index[b, n, slot]
+    keys = np.unique(((np.concatenate([b, b]) * num_robots + np.concatenate([n, j])) * num_robots
+                      + np.concatenate([j, n])))
+    b, n, j = keys // (num_robots * num_robots), (keys // num_robots) % num_robots, keys % num_robots
+    distance = candidate_distance(positions[b, n], positions[b, j])
+    order = np.lexsort((j, distance, n, b))
+    b, n, j = b[order], n[order], j[order]
+    group = b * num_robots + n
+    starts = np.searchsorted(group, group, side="left")
+    rank = np.arange(len(group)) - starts
+    width = int(rank.max()) + 1 if len(rank) else 1
+    candidates = np.zeros((batch, num_robots, width), dtype=np.int64)
+    present = np.zeros((batch, num_robots, width), dtype=bool)
+    candidates[b, n, rank], present[b, n, rank] = j, True
+    return candidates, present
+
+
+def candidate_distance(own_xy: np.ndarray, other_xy: np.ndarray) -> np.ndarray:
+    """Squared distance (m^2) that orders swap candidates, over the last axis; one formula for the batched
+    and the per-robot form, so both order equal distances alike."""
+    return ((own_xy - other_xy) ** 2).sum(-1)
+
+
+def robot_candidates(own_id: int, positions: np.ndarray, neighbours, listeners) -> list[int]:
+    """One robot's C(n): its `neighbours` N(n) and the `listeners` that list it, nearest first (ties: lower id)."""
+    ids = sorted(set(int(j) for j in neighbours) | set(int(j) for j in listeners))
+    own_xy = positions[own_id]
+    return sorted(ids, key=lambda j: (float(candidate_distance(own_xy, positions[j])), j))
+
+
+def possible_listeners(own_id: int, positions: np.ndarray, k: int, comm_radius: float, sense_radius: float) -> list[int]:
+    """Robots that may have robot `own_id` among their k nearest within `comm_radius` (a superset of
+    {j : own_id in N(j)}), from the robots it senses alone: j within comm_radius of it with fewer than k
+    sensed robots nearer to j than it is. Robots it cannot sense are only ever missing from the count,
+    so no robot that lists it is left out. Their first-round messages say whether they do."""
+    own_xy = positions[own_id]
+    gap = np.linalg.norm(positions - own_xy, axis=-1)
+    sensed = np.flatnonzero(gap <= sense_radius)
+    sensed = sensed[sensed != own_id]
+    near = sensed[gap[sensed] <= comm_radius]
+    between = np.linalg.norm(positions[near][:, None] - positions[sensed][None], axis=-1)  # [near, sensed]
+    nearer = (between < gap[near][:, None]).sum(axis=1) - 1  # less each robot itself (distance 0)
+    return [int(j) for j in near[nearer < k]]
 
 
 def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighbours: np.ndarray,

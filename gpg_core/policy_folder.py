@@ -16,7 +16,7 @@ import numpy as np
 from gpg_core.docking import dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
-from gpg_core.goal_swap import apply_swaps, held_goals, proposals
+from gpg_core.goal_swap import apply_swaps, held_goals, proposals, swap_candidates
 from gpg_core.graph_filter import FilterWeights, policy_mean
 from gpg_core.observation import ObservationSpec, observe
 from gpg_core.safety import SafetySpec, shield
@@ -89,7 +89,7 @@ class ControllerConfig:
         if self.observation.goal_selection != "assigned" or memory is None:
             return
         held = held_goals(memory.assigned, goals.shape[1])
-        proposal = proposals(positions, goals, held, shift.index, shift.weight > 0)
+        proposal = proposals(positions, goals, held, *swap_candidates(positions, shift.index, shift.weight > 0))
         memory.assigned[...] = apply_swaps(held, proposal)
 
     def final_approach(self, observation, action, gain: float = 1.0, in_flight=None) -> np.ndarray:

@@ -41,7 +41,8 @@ from __future__ import annotations
 import numpy as np
 
 from gpg_core.braking import velocities_from_positions
-from gpg_core.goal_swap import held_goals, keeps_contested_goal, proposals, replacement_goal, swapped
+from gpg_core.goal_swap import (held_goals, keeps_contested_goal, possible_listeners, proposals, replacement_goal,
+                                robot_candidates, swapped)
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy, PolicyError
@@ -63,13 +64,17 @@ class RobotController:
         robot_radius: radius the safety filter protects, m (default the policy's).
         approach_gain: share of the gap the final approach closes per step (gpg_core.docking); 1, as
             in gpg-eval, unless the robot acts on positions a step old (asynchronous runs: 0.5).
+        await_listeners: wait in the first round for every robot that may list this one (lockstep: all
+            messages come, and the run must equal gpg-eval); False in real time, where a round waits for
+            the graph neighbours only and a listener's message late for it costs a swap, not the step.
     """
 
     _unconfirmed: tuple[int, int, int, int, bool, int] | None  # see _finish_swap
 
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
-                 approach_gain: float = 1.0):
+                 approach_gain: float = 1.0, await_listeners: bool = True):
         self.policy = policy
+        self.await_listeners = await_listeners
         self.approach_gain = approach_gain
         self.config = policy.config
         self.robot_id = int(robot_id)
@@ -80,6 +85,8 @@ class RobotController:
             raise PolicyError(f"goal selection 'assigned' needs at least 2 exchange rounds per step to carry the "
                               f"goal swaps, this policy has {self.rounds} (a fully connected policy cannot run them)")
         self.neighbours: list[int] = []
+        self.possible_listeners: list[int] = []  # robots that may list this one as a neighbour (not N(n))
+        self._listeners: list[int] = []  # those that do, from their first-round messages
         self._round = 0
         self._proposal = -1
         self._neighbour_goals: dict[int, int] = {}
@@ -138,7 +145,10 @@ class RobotController:
         self._observation = observation
         self._state = (positions, velocities, obstacles)
         self._goals = goals
-        self._neighbour_index, self._neighbour_valid = shift.index, valid[None, None]
+        self.possible_listeners = [] if not self.swaps_goals else [
+            j for j in possible_listeners(self.robot_id, positions[0], self.config.graph_k, self.config.comm_radius,
+                                          self.config.observation.sense_radius) if j not in weights]
+        self._listeners, self._candidates = [], []
         self._round, self._proposal = 0, -1
         self._neighbour_goals, self._neighbour_proposals = {}, {}
         return list(self.neighbours)
@@ -148,9 +158,10 @@ class RobotController:
         """The goal this robot holds in the swap assignment (-1: none, or not goal selection `assigned`)."""
         return int(self.memory.assigned[0, 0]) if self.swaps_goals else -1
 
-    def outgoing_swap(self) -> tuple[int, int]:
-        """(own goal, swap proposal) sent with this round's vector; -1 for none / not yet known."""
-        return self.goal, (self._proposal if self._round >= 1 else -1)
+    def outgoing_swap(self) -> tuple[int, int, list[int]]:
+        """(own goal, swap proposal, own graph neighbours N(n)) sent with this round's vector; -1 for none /
+        not yet known. N(n) tells the robots it lists that it listens to them (goal_swap.swap_candidates)."""
+        return self.goal, (self._proposal if self._round >= 1 else -1), list(self.neighbours)
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
         """[1, N, 2] velocities of the other robots from the last two poses, m/s (only the
@@ -188,27 +199,41 @@ class RobotController:
 
     @property
     def awaited(self) -> list[int]:
-        """Robots whose message of the current round this robot needs: its graph neighbours and, in the
-        first round, the partner of an open swap that is no neighbour now (its goal closes the swap)."""
-        first = self._pass is not None and not self._pass.done and self.current_round == self._first_round
-        return self.listening if first else list(self.neighbours)
+        """Robots whose message of the current round this robot needs: its graph neighbours; in the first
+        round also the robots that may list it (their goals, and whether they do) and the partner of an
+        open swap that is no neighbour now (its goal closes the swap); in the second the robot it proposed
+        (its answer), neighbour or not."""
+        if self._pass is None or self._pass.done:
+            return list(self.neighbours)
+        if self._round == 0:
+            return self.listening if self.await_listeners else self._neighbours_and_partner()
+        if self._round == 1 and self._proposal >= 0 and self._proposal not in self.neighbours:
+            return self.neighbours + [self._proposal]
+        return list(self.neighbours)
 
-    @property
-    def listening(self) -> list[int]:
-        """Robots whose messages this robot takes in this step: the graph neighbours and an open swap's partner."""
+    def _neighbours_and_partner(self) -> list[int]:
         partner = self.open_partner
         return self.neighbours + ([partner] if partner >= 0 and partner not in self.neighbours else [])
 
-    def absorb(self, received: dict[int, np.ndarray], swaps: dict[int, tuple[int, int]] | None = None) -> list[int]:
+    @property
+    def listening(self) -> list[int]:
+        """Robots whose messages this robot takes in this step: the graph neighbours, the robots that may
+        list it and an open swap's partner."""
+        partner = self.open_partner
+        extra = self.possible_listeners + ([partner] if partner >= 0 and partner not in self.neighbours else [])
+        return self.neighbours + [j for j in dict.fromkeys(extra) if j not in self.neighbours]
+
+    def absorb(self, received: dict[int, np.ndarray], swaps: dict[int, tuple] | None = None) -> list[int]:
         """Hear the current round: {neighbour id: vector} and, for goal swaps, {robot id: (goal,
-        proposal)} as their `outgoing_swap()` gave them (the neighbours', and an open swap's
-        partner's); returns the neighbours that were missed."""
+        proposal, neighbours)} as their `outgoing_swap()` gave them (of the robots `listening`);
+        returns the graph neighbours that were missed."""
         missed = [j for j in self.neighbours if j not in received]
-        for j, (goal, proposal) in (swaps or {}).items():
+        swaps = swaps or {}
+        for j, (goal, proposal, _) in swaps.items():
             self.hear(j, self.step, self.current_round, goal, proposal)
         self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
         if self.swaps_goals:
-            self._hear_swaps({j: fields for j, fields in (swaps or {}).items() if j in self._pass.neighbour_weights})
+            self._hear_swaps(swaps)
         self._round += 1
         return missed
 
@@ -223,10 +248,16 @@ class RobotController:
         if tuple(round_) != self._first_round and 0 <= self.step - step <= UNDO_STEPS:
             self._proposals_heard[(int(sender), int(step))] = int(proposal)  # first rounds carry none
 
-    def _hear_swaps(self, swaps: dict[int, tuple[int, int]]) -> None:
+    def _hear_swaps(self, swaps: dict[int, tuple]) -> None:
+        """First round: the candidates C(n) (graph neighbours, and the robots whose list names this one), their
+        goals, this robot's proposal; second round: the candidates' proposals."""
         goal_count = self._goals.shape[1]
         if self._round == 0:
-            self._neighbour_goals = {j: int(g) for j, (g, _) in swaps.items() if 0 <= g < goal_count}
+            self._listeners = [j for j, (_, _, listed) in swaps.items()
+                               if j not in self._pass.neighbour_weights and self.robot_id in listed]
+            self._candidates = robot_candidates(self.robot_id, self._state[0][0], self.neighbours, self._listeners)
+            self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
+                                     if j in swaps and 0 <= swaps[j][0] < goal_count}
             announced = self.goal
             locked = self._resolve_pending_swap()
             self._settle_contested_goal()
@@ -235,15 +266,18 @@ class RobotController:
                 return
             self._proposal = self._best_proposal()
         elif self._round == 1:
-            self._neighbour_proposals = {j: int(p) for j, (_, p) in swaps.items()}
+            self._neighbour_proposals = {j: int(p) for j, (_, p, _) in swaps.items() if j in self._candidates}
 
     def _best_proposal(self) -> int:
-        """The neighbour this robot would trade goals with, from the goals heard this step (-1: none)."""
+        """The candidate this robot would trade goals with, from the goals heard this step (-1: none)."""
+        if not self._candidates:
+            return -1
         held = np.full((1, self._state[0].shape[1]), -1, dtype=np.int64)
         for j, g in self._neighbour_goals.items():
             held[0, j] = g
         held[0, self.robot_id] = held_goals(np.array(self.goal), self._goals.shape[1])
-        return int(proposals(self._state[0], self._goals, held, self._neighbour_index, self._neighbour_valid,
+        candidates = np.array(self._candidates, dtype=np.int64)[None, None]
+        return int(proposals(self._state[0], self._goals, held, candidates, np.ones_like(candidates, dtype=bool),
                              rows=np.array([self.robot_id]))[0, 0])
 
     def _resolve_pending_swap(self) -> bool:

@@ -7,17 +7,18 @@ and `ros2 bag` handle the standard type as it is.
 
 Layout of `data` (all float64; integers are exact below 2^53):
 
-    data[0]  format version (2)
+    data[0]  format version (3)
     data[1]  sender robot id j
     data[2]  control step k
     data[3]  layer l (from 0)
     data[4]  hop h (from 1)
-    data[5]  sender degree |N(j)| (the neighbours j itself listens to)
+    data[5]  sender degree d = |N(j)| (the neighbours j itself listens to)
     data[6]  goal j holds in the swap assignment (-1: none; gpg_core.goal_swap)
     data[7]  j's swap proposal: the robot it would trade goals with (-1: none yet)
-    data[8:] the vector, F values
+    data[8:8+d]  N(j), the ids j listens to (a robot it lists may swap goals with it)
+    data[8+d:]   the vector, F values
 
-`layout.data_offset` = 8 marks the header as padding in front of the array,
+`layout.data_offset` = 8 + d marks the header as padding in front of the array,
 and `layout.dim[0]` = ("features", F, F) describes the vector, so generic
 tools see a plain F-vector. The receiver i weighs the vector with its own row
 of the shift operator, S_ij = 1 / |neighbours heard|: nothing else from the
@@ -34,8 +35,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from gpg_msgs_py import cdr
 
-FORMAT_VERSION = 2
-HEADER_SIZE = 8
+FORMAT_VERSION = 3
+HEADER_SIZE = 8  # values before the neighbour list
 VECTOR_LABEL = "features"
 MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver is rejected
 
@@ -52,31 +53,36 @@ class FeatureMessage:
     step: int
     layer: int
     hop: int
-    sender_degree: int
+    listed: tuple[int, ...]  # N(sender), the robots the sender listens to
     vector: np.ndarray
     goal: int = -1
     proposal: int = -1
+
+    @property
+    def sender_degree(self) -> int:
+        return len(self.listed)
 
 
 def encode(message: FeatureMessage) -> Float64MultiArray:
     """FeatureMessage -> Float64MultiArray."""
     values = _values(message)
-    size = values.size - HEADER_SIZE
+    offset = HEADER_SIZE + message.sender_degree
+    size = values.size - offset
     layout = MultiArrayLayout(dim=[MultiArrayDimension(label=VECTOR_LABEL, size=size, stride=size)],
-                              data_offset=HEADER_SIZE)
+                              data_offset=offset)
     return Float64MultiArray(layout=layout, data=values.tolist())
 
 
 def _values(message: FeatureMessage) -> np.ndarray:
-    """Header then vector, as the float64 `data` of the message."""
+    """Header, neighbour list, vector, as the float64 `data` of the message."""
     header = [FORMAT_VERSION, message.sender, message.step, message.layer, message.hop, message.sender_degree,
-              message.goal, message.proposal]
+              message.goal, message.proposal, *message.listed]
     return np.concatenate([np.asarray(header, dtype=np.float64), np.asarray(message.vector, dtype=np.float64).ravel()])
 
 
 def encode_cdr(message: FeatureMessage) -> bytes:
     """FeatureMessage -> the serialized Float64MultiArray `encode` gives, built directly (publish it raw)."""
-    return cdr.float64_multi_array_to_cdr(_values(message), VECTOR_LABEL, HEADER_SIZE)
+    return cdr.float64_multi_array_to_cdr(_values(message), VECTOR_LABEL, HEADER_SIZE + message.sender_degree)
 
 
 def decode_cdr(data: bytes, vector_sizes, known_senders=None, current_step=None,
@@ -125,7 +131,12 @@ def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_
         raise FeatureRejected(f"feature message from unknown sender robot_{sender}")
     if layer >= len(vector_sizes):
         raise FeatureRejected(f"feature message from robot_{sender} is for layer {layer}, the policy has {len(vector_sizes)}")
-    vector = data[HEADER_SIZE:]
+    if data.size < HEADER_SIZE + degree:
+        raise FeatureRejected(f"feature message from robot_{sender} lists fewer than its {degree} neighbours")
+    listed = data[HEADER_SIZE:HEADER_SIZE + degree]
+    if not (np.isfinite(listed).all() and (listed == np.round(listed)).all() and (listed >= 0).all()):
+        raise FeatureRejected(f"feature message from robot_{sender} lists a neighbour that is no robot id")
+    vector = data[HEADER_SIZE + degree:]
     if vector.size != vector_sizes[layer]:
         raise FeatureRejected(f"feature message from robot_{sender} has {vector.size} values, expected {vector_sizes[layer]}")
     if not np.isfinite(vector).all():
@@ -135,4 +146,4 @@ def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_
     if current_step is not None and step > current_step + max_steps_ahead:
         raise FeatureRejected(f"feature message from robot_{sender} is for step {step}, {step - current_step} steps "
                               f"ahead of this robot's step {current_step}")
-    return FeatureMessage(sender, step, layer, hop, degree, vector, int(goal), int(proposal))
+    return FeatureMessage(sender, step, layer, hop, tuple(int(j) for j in listed), vector, int(goal), int(proposal))

@@ -197,7 +197,8 @@ class RobotAgent(Node):
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
         approach_gain = p["approach_gain"] if p["approach_gain"] > 0 else (1.0 if p["lockstep"] else 0.5)
-        self.controller = RobotController(policy, robot_id, self.protected_radius, approach_gain=approach_gain)
+        self.controller = RobotController(policy, robot_id, self.protected_radius, approach_gain=approach_gain,
+                                          await_listeners=p["lockstep"])
         self.pose_age = PoseAge()
         self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
@@ -441,14 +442,16 @@ class RobotAgent(Node):
         self.odom_step = odom_step
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
                                                 stamp=state.stamp_to_seconds(stamp), step=step)
-        self._follow(self.controller.listening)
+        self.followed = self.controller.listening
+        self._follow(self.followed)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
         self.heard_total = 0
         self._start_round()
 
     def _follow(self, neighbours: list[int]) -> None:
-        """Subscribe to the feature topics of exactly these robots (the neighbours, and an open swap's partner)."""
+        """Subscribe to the feature topics of exactly these robots (RobotController.listening: the neighbours,
+        the robots that may list this one, an open swap's partner)."""
         for j in [j for j in self.subscriptions_by_neighbour if j not in neighbours]:
             self.destroy_subscription(self.subscriptions_by_neighbour.pop(j))
         for j in neighbours:
@@ -460,10 +463,9 @@ class RobotAgent(Node):
     def _send_round(self) -> None:
         """Publish this robot's message of the current round (feature_repeats copies)."""
         layer, hop = self.controller.current_round
-        goal, proposal = self.controller.outgoing_swap()
-        data = wire.encode_cdr(wire.FeatureMessage(
-            self.robot_id, self.step, layer, hop, len(self.controller.neighbours), self.controller.outgoing(),
-            goal, proposal))
+        goal, proposal, listed = self.controller.outgoing_swap()
+        data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, tuple(listed),
+                                                   self.controller.outgoing(), goal, proposal))
         for _ in range(self.feature_repeats):
             self.feature_pub.publish(data)
         self.round_started = self._now()
@@ -490,7 +492,7 @@ class RobotAgent(Node):
         # A next step's vector may stand in for this step's (real time), but a goal swap is agreed only
         # on messages of the same step: a proposal of another step could make the swap one-sided.
         missed = self.controller.absorb({j: m.vector for j, m in heard.items()},
-                                        {j: (m.goal, m.proposal) for j, m in heard.items() if m.step == self.step})
+                                        {j: (m.goal, m.proposal, m.listed) for j, m in heard.items() if m.step == self.step})
         self.heard_total += len(self.controller.neighbours) - len(missed)
         self.period["rounds"] += 1
         self.period["heard"] += len(self.controller.neighbours) - len(missed)
@@ -554,8 +556,9 @@ class RobotAgent(Node):
         self.period["pose_age_s"] = max(self.period["pose_age_s"], age)
         self.diag_pub.publish(cdr.string_to_cdr(json.dumps({
             "robot": self.robot_id, "step": self.step, "neighbours": self.controller.neighbours,
+            "listening": self.followed,
             "heard": self.heard_total, "received": sum(arrivals.get(j, 0) for j in self.controller.neighbours),
-            "from_others": sum(n for j, n in arrivals.items() if j not in self.controller.neighbours),
+            "from_others": sum(n for j, n in arrivals.items() if j not in self.followed),
             "goal": self.controller.goal, "rounds": self.controller.rounds,
             "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
             "steps_cut": self.stats["steps_cut"], "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))

@@ -91,7 +91,7 @@ def test_a_swap_made_one_sided_by_a_lost_proposal_is_completed_next_step():
         j = 1 - robot.robot_id
         robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
     sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
-    assert [s[1] for s in sent] == [(0, 1), (1, 0)]  # both propose
+    assert [s[1][:2] for s in sent] == [(0, 1), (1, 0)]  # both propose
     robots[0].absorb({1: sent[1][0]}, {})  # robot 0 misses robot 1's proposal
     robots[1].absorb({0: sent[0][0]}, {0: sent[0][1]})
     for robot in robots:
@@ -165,7 +165,7 @@ def test_a_late_answer_decides_an_open_swap_as_it_would_have_on_time(answer):
     second_round = robots[1].current_round
     sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
     robots[0].absorb({}, {})  # robot 0 hears nothing by the deadline
-    robots[1].absorb({0: sent[0][0]}, {0: sent[0][1]} if answer == 0 else {0: (0, -1)})
+    robots[1].absorb({0: sent[0][0]}, {0: sent[0][1]} if answer == 0 else {0: (0, -1, [1])})
     for robot in robots:
         robot.finish_step()
     assert robots[0].goal == 0
@@ -214,3 +214,23 @@ def test_a_goal_held_twice_is_settled_after_a_few_steps_onto_a_goal_no_robot_was
         held.append(robots[1].goal)
     assert held[:SETTLE_AFTER_STEPS] == [0] * SETTLE_AFTER_STEPS
     assert held[-1] == 1 and robots[0].goal == 0
+
+
+def test_swap_candidates_are_the_neighbours_and_the_robots_that_list_them():
+    """C(n) = N(n) + {j : n in N(j)}, nearest first, the same batched and per robot; the robots a robot
+    computes from its sensing as possibly listing it include every one that does."""
+    from gpg_core.dense_scenes import dense_scenario
+    from gpg_core.goal_swap import possible_listeners, robot_candidates, swap_candidates
+    from gpg_core.graph import graph_shift
+
+    positions = dense_scenario("gaussian", 150, seed=2).starts
+    shift = graph_shift(positions[None], 3, 3.0)
+    candidates, valid = swap_candidates(positions[None], shift.index, shift.weight > 0)
+    lists = [[int(j) for j, w in zip(shift.index[0, n], shift.weight[0, n]) if w > 0] for n in range(150)]
+    for n in range(150):
+        listeners = [j for j in range(150) if n in lists[j]]
+        expected = robot_candidates(n, positions, lists[n], listeners)
+        assert sorted(expected) == sorted(set(lists[n]) | set(listeners))
+        assert [int(j) for j, ok in zip(candidates[0, n], valid[0, n]) if ok] == expected
+        assert set(listeners) <= set(possible_listeners(n, positions, 3, 3.0, 3.0))
+    assert (valid.sum(-1) > 3).any()  # some robot is listed by robots beyond its own 3 neighbours

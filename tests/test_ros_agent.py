@@ -146,9 +146,9 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
         phase(1.5)
         goals_pub.publish(state.encode_points(np.array([[3.0, 0.0], [0.6, 0.0]])))
         phase(1.5)
-        bad_length = wire.encode(wire.FeatureMessage(1, 10**9, 0, 1, 1, np.zeros(5)))
+        bad_length = wire.encode(wire.FeatureMessage(1, 10**9, 0, 1, (0,), np.zeros(5)))
         bad_length.data[2] = 0.0  # step 0: not from the future
-        unknown = wire.encode(wire.FeatureMessage(7, 0, 0, 1, 1, np.zeros(18)))
+        unknown = wire.encode(wire.FeatureMessage(7, 0, 0, 1, (0,), np.zeros(18)))
         for _ in range(5):
             neighbour_pub.publish(bad_length)
             neighbour_pub.publish(unknown)

@@ -88,10 +88,10 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
     for (robot, step), d in by_robot_step.items():
         assert d["received"] == len(d["neighbours"]) * d["rounds"], d
         assert d["hops_late"] == 0
-        if d["from_others"]:  # only right after a neighbour change: an early vector of a former neighbour, or
-            # of a swap partner listened to for a step after it stopped being one (robot_controller.listening)
+        if d["from_others"]:  # only right after a change of the robots listened to (robot_controller.listening:
+            # neighbours, robots that may list it, a swap partner): an early message of one it left
             earlier = [by_robot_step.get((robot, step - k)) for k in (1, 2)]
-            assert any(e is not None and set(e["neighbours"]) != set(d["neighbours"]) for e in earlier), d
+            assert any(e is not None and set(e["listening"]) != set(d["listening"]) for e in earlier), d
 
 
 def test_robot_agent_never_imports_torch():

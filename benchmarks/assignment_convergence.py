@@ -1,0 +1,112 @@
+"""How fast the decentralised swap assignment converges, and what a step of it costs.
+
+    .venv/bin/python benchmarks/assignment_convergence.py [--robots 100,300,1000] [--seed 0]
+
+For each N and dense scene kind (gpg_core.dense_scenes: robots start among or
+beside their goals, robot n holding goal n of a list in random order) this runs
+`gpg-eval`'s rollout of the shipped single-integrator policy and watches the
+assignment step (ControllerConfig.swap_goals, wrapped here): the step of the last
+swap (after it no pair of swap candidates would trade), the summed squared
+distance robot-to-held-goal at the start and at that step against CAPT's from the
+same positions, the time to cover every goal against CAPT's makespan, and the wall
+time of the assignment per robot-step (swap candidates, proposals, swaps; median
+over the run's steps). Prints one table; medians per N at the end.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from gpg_core.capt import capt_assignment  # noqa: E402
+from gpg_core.dense_scenes import DENSE_KINDS, dense_scenario  # noqa: E402
+from gpg_core.evaluation import evaluate  # noqa: E402
+from gpg_core.policy_folder import ControllerConfig, load_policy  # noqa: E402
+
+POLICY = ROOT / "policies" / "single_integrator"
+
+
+class AssignmentWatch:
+    """Wraps ControllerConfig.swap_goals: per step, the swaps made, the cost against CAPT, the wall time."""
+
+    def __init__(self):
+        self.original = ControllerConfig.swap_goals
+        self.steps: list[dict] = []
+
+    def __enter__(self):
+        watch = self
+
+        def swap_goals(config, positions, goals, shift, memory):
+            before = memory.assigned.copy()
+            started = time.perf_counter()
+            watch.original(config, positions, goals, shift, memory)
+            elapsed = time.perf_counter() - started
+            watch.steps.append({"swaps": int((memory.assigned != before).sum()) // 2, "seconds": elapsed,
+                                "cost": summed_squares(positions[0], goals[0], memory.assigned[0]),
+                                "optimal": summed_squares(positions[0], goals[0],
+                                                          capt_assignment(positions[0], goals[0]))})
+
+        ControllerConfig.swap_goals = swap_goals
+        return self
+
+    def __exit__(self, *exc):
+        ControllerConfig.swap_goals = self.original
+
+
+def summed_squares(positions: np.ndarray, goals: np.ndarray, held: np.ndarray) -> float:
+    """sum_n |x_n - g_held(n)|^2, m^2."""
+    return float(((positions - goals[held]) ** 2).sum())
+
+
+def measure(policy, kind: str, robots: int, seed: int) -> dict:
+    scenario = dense_scenario(kind, robots, seed)
+    with AssignmentWatch() as watch:
+        run = evaluate(policy, scenario, max_time=120.0)
+    steps = watch.steps
+    last_swap = max((k for k, s in enumerate(steps) if s["swaps"]), default=-1)
+    settled = steps[min(last_swap + 1, len(steps) - 1)]
+    return {"kind": kind, "robots": robots, "last_swap_step": last_swap + 1, "swaps": sum(s["swaps"] for s in steps),
+            "start_cost": steps[0]["cost"] / steps[0]["optimal"],
+            "settled_cost": settled["cost"] / max(settled["optimal"], 1e-12),
+            "time_ratio": run.metrics["time_ratio"], "coverage": run.metrics["final_coverage"],
+            "collisions": run.metrics["collisions"],
+            "us_per_robot_step": statistics.median(s["seconds"] for s in steps) / robots * 1e6}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--robots", default="100,300,1000", help="comma list of N")
+    p.add_argument("--kinds", default=",".join(DENSE_KINDS))
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    policy = load_policy(POLICY)
+    print("| N | scene | steps to the last swap | swaps | cost / CAPT at start | at the last swap | "
+          "time / CAPT | coverage | collisions | assignment us / robot-step |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for robots in [int(n) for n in args.robots.split(",") if n]:
+        for kind in [k for k in args.kinds.split(",") if k]:
+            row = measure(policy, kind, robots, args.seed)
+            rows.append(row)
+            ratio = "-" if row["time_ratio"] is None else f"{row['time_ratio']:.3f}"
+            print(f"| {robots} | {kind} | {row['last_swap_step']} | {row['swaps']} | {row['start_cost']:.2f} | "
+                  f"{row['settled_cost']:.3f} | {ratio} | {row['coverage']:.3f} | {row['collisions']} | "
+                  f"{row['us_per_robot_step']:.1f} |", flush=True)
+    for robots in sorted({r["robots"] for r in rows}):
+        mine = [r for r in rows if r["robots"] == robots]
+        ratios = [r["time_ratio"] if r["time_ratio"] is not None else float("inf") for r in mine]
+        print(f"N = {robots}: median steps to the last swap {statistics.median(r['last_swap_step'] for r in mine)}, "
+              f"median time / CAPT {statistics.median(ratios):.3f}, "
+              f"median {statistics.median(r['us_per_robot_step'] for r in mine):.1f} us per robot-step")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
