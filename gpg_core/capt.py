@@ -25,7 +25,7 @@ from gpg_core.scenario import closest_pair
 @dataclass
 class CaptPlan:
     """Attributes:
-        assignment: [N] goal index of each robot.
+        assignment: [N] goal index of each robot (-1: none, a robot beyond the min(N, M) pairs).
         makespan: T, s.
         precondition_holds: whether the collision-freedom guarantee applies.
         precondition_message: which pair breaks the precondition ('' when it holds).
@@ -41,14 +41,16 @@ class CaptPlan:
     def positions(self, t: float) -> np.ndarray:
         """[N, 2] robot positions at time t (s)."""
         share = 1.0 if self.makespan <= 0 else min(max(t / self.makespan, 0.0), 1.0)
-        return self.starts + (self.goals[self.assignment] - self.starts) * share
+        targets = np.where(self.assignment[:, None] >= 0, self.goals[np.maximum(self.assignment, 0)], self.starts)
+        return self.starts + (targets - self.starts) * share
 
 
 def capt_assignment(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """[N] goal index per robot minimising the sum of squared distances."""
+    """[N] goal index per robot minimising the sum of squared distances over min(N, M) robot-goal pairs
+    (the rectangular assignment; -1 for the robots left without one when N > M)."""
     cost = ((starts[:, None, :] - goals[None, :, :]) ** 2).sum(-1)
     rows, cols = linear_sum_assignment(cost)
-    assignment = np.empty(starts.shape[0], dtype=np.int64)
+    assignment = np.full(starts.shape[0], -1, dtype=np.int64)
     assignment[rows] = cols
     return assignment
 
@@ -65,10 +67,11 @@ def capt_precondition(starts: np.ndarray, goals: np.ndarray, robot_radius: float
 
 
 def capt_plan(starts: np.ndarray, goals: np.ndarray, v_max: float, robot_radius: float) -> CaptPlan:
-    """Assignment, makespan (s) and precondition check for robots moving at most v_max (m/s)."""
-    if starts.shape != goals.shape:
-        raise ValueError(f"got {starts.shape} starts and {goals.shape} goals, expected equal shapes")
+    """Assignment, makespan (s) over the assigned pairs and precondition check for robots moving at most
+    v_max (m/s); starts [N, 2] and goals [M, 2] in any numbers."""
     assignment = capt_assignment(starts, goals)
-    makespan = float(np.linalg.norm(goals[assignment] - starts, axis=-1).max() / v_max) if len(starts) else 0.0
+    paired = assignment >= 0
+    makespan = (float(np.linalg.norm(goals[assignment[paired]] - starts[paired], axis=-1).max() / v_max)
+                if paired.any() else 0.0)
     holds, message = capt_precondition(starts, goals, robot_radius)
     return CaptPlan(starts, goals, assignment, makespan, holds, message)

@@ -72,33 +72,38 @@ def cluster_radius(count: int, spacing: float) -> float:
     return spacing * math.sqrt(2.0 * count / CLUSTERS / math.pi) * 1.3
 
 
-def dense_scenario(kind: str, count: int, seed: int = 0, robot_radius: float = 0.1) -> Scenario:
-    """A dense scene of `count` robots and goals (see the module docstring), named '<kind>-<count>-s<seed>'."""
+def dense_scenario(kind: str, count: int, seed: int = 0, robot_radius: float = 0.1,
+                   goal_count: int | None = None) -> Scenario:
+    """A dense scene of `count` robots and `goal_count` goals (default `count`; see the module docstring), named
+    '<kind>-<count>-s<seed>' or '<kind>-<count>x<goal_count>-s<seed>'. The field is sized for the larger."""
     if kind not in DENSE_KINDS:
         raise ValueError(f"unknown dense scene {kind!r}, expected one of {DENSE_KINDS}")
     rng = np.random.default_rng(seed)
-    side = math.sqrt(count) * FIELD_CELL
+    goal_count = count if goal_count is None else goal_count
+    larger = max(count, goal_count)
+    side = math.sqrt(larger) * FIELD_CELL
     if kind == "uniform":
         starts = spaced_points(count, _square(side), START_SPACING, rng)
-        goals = spaced_points(count, _square(side), GOAL_SPACING, rng)
+        goals = spaced_points(goal_count, _square(side), GOAL_SPACING, rng)
     elif kind == "gaussian":
         starts = spaced_points(count, lambda r, n: r.normal(0.0, side / 5, (n, 2)), START_SPACING, rng)
-        goals = spaced_points(count, _square(side), GOAL_SPACING, rng)
+        goals = spaced_points(goal_count, _square(side), GOAL_SPACING, rng)
     elif kind == "clusters":  # starts about the field's quadrant centres, goals about its edge midpoints
-        quarter = max(side / 4, 1.1 * cluster_radius(count, GOAL_SPACING) * math.sqrt(2))
+        quarter = max(side / 4, 1.1 * cluster_radius(larger, GOAL_SPACING) * math.sqrt(2))
         jitter = lambda: rng.uniform(-0.1, 0.1, (CLUSTERS, 2)) * quarter
         corners = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], dtype=np.float64) * quarter
         edges = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.float64) * quarter * math.sqrt(2)
         starts = _clusters(count, START_SPACING, corners + jitter(), rng)
-        goals = _clusters(count, GOAL_SPACING, edges + jitter(), rng)
+        goals = _clusters(goal_count, GOAL_SPACING, edges + jitter(), rng)
     elif kind == "circle":
         radius = max(side / 2, START_SPACING / (2 * math.sin(math.pi / count)))  # neighbours a chord >= 0.5 m apart
         angle = 2 * math.pi * np.arange(count) / count
         starts = radius * np.stack([np.cos(angle), np.sin(angle)], -1)
-        goals = spaced_points(count, _disk(radius - GOAL_SPACING / 2), GOAL_SPACING, rng)
+        goals = spaced_points(goal_count, _disk(radius - GOAL_SPACING / 2), GOAL_SPACING, rng)
     else:  # two_lines
-        length = max(count * GOAL_SPACING, side)
+        length = max(larger * GOAL_SPACING, side)
         starts = np.stack([np.full(count, -side / 4), np.linspace(-length / 2, length / 2, count)], -1)
-        goals = np.stack([np.full(count, side / 4), np.linspace(-length / 2, length / 2, count)], -1)
-    return Scenario(name=f"{kind}-{count}-s{seed}", starts=starts[rng.permutation(count)], goals=goals[rng.permutation(count)],
-                    robot_radius=robot_radius, goal_radius=0.1)
+        goals = np.stack([np.full(goal_count, side / 4), np.linspace(-length / 2, length / 2, goal_count)], -1)
+    counts = f"{count}" if goal_count == count else f"{count}x{goal_count}"
+    return Scenario(name=f"{kind}-{counts}-s{seed}", starts=starts[rng.permutation(count)],
+                    goals=goals[rng.permutation(goal_count)], robot_radius=robot_radius, goal_radius=0.1)

@@ -104,16 +104,18 @@ def formation(shape: str, count: int, spacing: float = GOAL_SPACING, seed: int =
 
 def formation_scenario(
     shape: str, count: int, distance: str = "F2", goal_spacing: float = GOAL_SPACING, seed: int = 0,
-    robot_radius: float = 0.1, start_spacing: float = START_SPACING,
+    robot_radius: float = 0.1, start_spacing: float = START_SPACING, goal_count: int | None = None,
 ) -> Scenario:
-    """Start block at the origin, formation `shape` to its +x side at gap FORMATION_GAPS[distance]."""
+    """Start block of `count` robots at the origin, formation `shape` of `goal_count` goals (default
+    `count`) to its +x side at gap FORMATION_GAPS[distance]; named F2-ring-100, or F2-ring-110x100."""
     if distance not in FORMATION_GAPS:
         raise ValueError(f"unknown distance {distance!r}, expected one of {list(FORMATION_GAPS)}")
+    goal_count = count if goal_count is None else goal_count
     starts = start_block(count, start_spacing)
-    goals = formation(shape, count, goal_spacing, seed)
+    goals = formation(shape, goal_count, goal_spacing, seed)
     shift = starts[:, 0].max() + FORMATION_GAPS[distance] - goals[:, 0].min()
     return Scenario(
-        name=f"{distance}-{shape}-{count}",
+        name=f"{distance}-{shape}-{count}" + ("" if goal_count == count else f"x{goal_count}"),
         starts=starts,
         goals=goals + [shift, 0.0],
         robot_radius=robot_radius,

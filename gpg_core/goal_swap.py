@@ -37,6 +37,8 @@ import numpy as np
 from gpg_core.neighbors import gather_rows
 
 SWAP_MIN_GAIN = 1e-9  # m^2: no swap for a gain that rounding could flip
+NO_GOAL = -1  # a robot known to hold no goal (a spare: more robots than goals)
+UNKNOWN = -2  # a robot whose goal this robot has not heard (per-robot form only)
 
 
 def initial_goals(rows: np.ndarray, goal_count: int | None = None) -> np.ndarray:
@@ -46,8 +48,8 @@ def initial_goals(rows: np.ndarray, goal_count: int | None = None) -> np.ndarray
 
 
 def held_goals(assigned: np.ndarray, goal_count: int) -> np.ndarray:
-    """Goal ids as held against a list of `goal_count` goals: ids past its end mean no goal (-1)."""
-    return np.where(assigned < goal_count, assigned, -1)
+    """Goal ids as held against a list of `goal_count` goals: ids past its end mean no goal (NO_GOAL)."""
+    return np.where(assigned < goal_count, assigned, NO_GOAL)
 
 
 def swap_candidates(positions: np.ndarray, index: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -110,10 +112,14 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighb
               neighbour_valid: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
     """Each robot's swap proposal: the neighbour it would trade goals with, -1 for none.
 
+    A robot holding no goal (a spare) counts 0 for its cost, so a holder hands its goal to a spare
+    candidate that is nearer to it (gain |x_n - g_n|^2 - |x_j - g_n|^2): the summed squared distance of
+    the robots that hold goals, which the rectangular CAPT assignment minimises, only falls.
+
     Args:
         positions: [B, N, 2] robot positions, m.
         goals: [B, G, 2] goal list, m.
-        held: [B, N] goal each robot holds (-1: none or not known to the caller).
+        held: [B, N] goal each robot holds (NO_GOAL: none; UNKNOWN: not heard by the caller).
         neighbours: [B, Q, k] graph neighbour ids of robots `rows`.
         neighbour_valid: [B, Q, k] which of those are real neighbours.
         rows: [Q] the proposing robots (default all N).
@@ -125,12 +131,18 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighb
     own_goal = held[:, rows]  # B x Q
     safe_neighbours = np.where(neighbour_valid, neighbours, 0)
     their_goal = np.take_along_axis(held, safe_neighbours.reshape(batch, -1), 1).reshape(safe_neighbours.shape)
-    usable = neighbour_valid & (their_goal >= 0) & (own_goal[..., None] >= 0) & (safe_neighbours != rows[None, :, None])
+    mine = own_goal[..., None] >= 0  # B x Q x 1
+    theirs = their_goal >= 0
+    usable = (neighbour_valid & (their_goal >= NO_GOAL) & (own_goal[..., None] >= NO_GOAL) & (mine | theirs)
+              & (safe_neighbours != rows[None, :, None]))
     own_xy = positions[:, rows]  # B x Q x 2
     their_xy = gather_rows(positions, safe_neighbours)  # B x Q x k x 2
     their_goal_xy = gather_rows(goals, np.maximum(their_goal, 0))  # unusable entries are masked below
     own_goal_xy = gather_rows(goals, np.maximum(own_goal, 0)[..., None])  # B x Q x 1 x 2
-    gain = 2.0 * ((own_xy[:, :, None] - their_xy) * (their_goal_xy - own_goal_xy)).sum(-1)
+    traded = 2.0 * ((own_xy[:, :, None] - their_xy) * (their_goal_xy - own_goal_xy)).sum(-1)
+    given = ((own_xy[:, :, None] - own_goal_xy) ** 2).sum(-1) - ((their_xy - own_goal_xy) ** 2).sum(-1)
+    taken = ((their_xy - their_goal_xy) ** 2).sum(-1) - ((own_xy[:, :, None] - their_goal_xy) ** 2).sum(-1)
+    gain = np.where(mine & theirs, traded, np.where(mine, given, taken))
     gain = np.where(usable, gain, -np.inf)
     best = np.argmax(gain, axis=-1)  # first maximum: the nearest of equal gains
     best_gain = np.take_along_axis(gain, best[..., None], -1)[..., 0]
@@ -140,7 +152,7 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighb
 
 def swapped(own_goal: int, own_id: int, partner: int, partner_goal: int, partner_proposal: int) -> int:
     """One robot's goal after the step: its partner's when the two proposed each other."""
-    return partner_goal if partner >= 0 and partner_proposal == own_id and partner_goal >= 0 else own_goal
+    return partner_goal if partner >= 0 and partner_proposal == own_id and partner_goal >= NO_GOAL else own_goal
 
 
 def apply_swaps(held: np.ndarray, proposal: np.ndarray) -> np.ndarray:

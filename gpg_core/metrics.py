@@ -2,7 +2,8 @@
 
 coverage: the share of goals matched to distinct robots within the goal radius
 (a maximum bipartite matching on the robot-goal pairs closer than the radius),
-so that one robot sitting between two goals covers only one of them.
+so that one robot sitting between two goals covers only one of them; out of
+min(robots, goals), so spare robots or free goals do not count against a run.
 """
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from scipy.spatial import cKDTree
 
 
 def coverage(positions: np.ndarray, goals: np.ndarray, goal_radius: float) -> float:
-    """Share of goals [G, 2] covered by distinct robots [N, 2] within goal_radius (m)."""
+    """Share of min(N, G) covered by distinct robots [N, 2] within goal_radius (m) of goals [G, 2]: with
+    fewer robots than goals a run is complete when every robot stands on a goal of its own."""
     pairs = cKDTree(goals).query_ball_point(positions, r=goal_radius, return_sorted=False)
     rows = np.repeat(np.arange(len(pairs)), [len(p) for p in pairs])
     if rows.size == 0:
@@ -21,7 +23,7 @@ def coverage(positions: np.ndarray, goals: np.ndarray, goal_radius: float) -> fl
     cols = np.concatenate([np.asarray(p, dtype=np.int64) for p in pairs])
     graph = csr_matrix((np.ones(rows.size), (rows, cols)), shape=(positions.shape[0], goals.shape[0]))
     matched = maximum_bipartite_matching(graph, perm_type="column")
-    return float((matched >= 0).sum() / goals.shape[0])
+    return float((matched >= 0).sum() / min(goals.shape[0], positions.shape[0]))
 
 
 def colliding_pairs(positions: np.ndarray, robot_radius: float) -> set[tuple[int, int]]:

@@ -236,8 +236,11 @@ def _goal_features(spec, own, positions, goals, sensed, memory, disks):
 def _assigned_goal_features(spec, own, goals, memory, disks):
     """Own goal of the swap assignment first, then the nearest other goals.
 
-    A robot with no goal of its own (more robots than goals, or no memory) sees
-    the nearest goals, as in `nearest`.
+    A robot with no goal of its own (a spare: more robots than goals) sees its own position first, so it
+    stands by where it is (the final approach holds it there), then the nearest goals. A spare in a
+    holder's way is nearer to that goal and takes it over (goal_swap.proposals). Standing by 0.5 m off
+    the nearest goal instead, spares kept holders 0.4 m short of their goals (uniform 110 robots / 100
+    goals: 0.97 covered in 60 s; standing still: 1.000 at 1.71 x CAPT).
     """
     if memory is None:
         raise ValueError("goal selection 'assigned' needs the goal memory (empty_goal_memory)")
@@ -247,10 +250,14 @@ def _assigned_goal_features(spec, own, goals, memory, disks):
     order = np.argsort(~others, axis=-1, kind="stable")[..., : spec.n_goals - 1]
     index = np.concatenate([np.maximum(own_goal, 0)[..., None], np.take_along_axis(candidates.index, order, -1)], -1)
     present = np.concatenate([(own_goal >= 0)[..., None], np.take_along_axis(others, order, -1)], -1)
-    fallback = own_goal < 0  # no own goal: the plain nearest goals
-    index = np.where(fallback[..., None], candidates.index[..., : spec.n_goals], index)
-    present = np.where(fallback[..., None], candidates.valid[..., : spec.n_goals], present)
-    rel = _around(spec, gather_rows(goals, index) - own[:, :, None], disks)
+    spare = own_goal < 0
+    index = np.where(spare[..., None], np.concatenate([index[..., :1], candidates.index[..., : spec.n_goals - 1]], -1),
+                     index)
+    present = np.where(spare[..., None], np.concatenate([spare[..., None], candidates.valid[..., : spec.n_goals - 1]],
+                                                        -1), present)
+    targets = gather_rows(goals, index)
+    targets[..., 0, :] = np.where(spare[..., None], own, targets[..., 0, :])
+    rel = _around(spec, targets - own[:, :, None], disks)
     return _with_presence(saturate(rel, spec.feature_scale), present)
 
 

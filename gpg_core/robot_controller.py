@@ -41,8 +41,8 @@ from __future__ import annotations
 import numpy as np
 
 from gpg_core.braking import velocities_from_positions
-from gpg_core.goal_swap import (held_goals, keeps_contested_goal, possible_listeners, proposals, replacement_goal,
-                                robot_candidates, swapped)
+from gpg_core.goal_swap import (NO_GOAL, UNKNOWN, held_goals, keeps_contested_goal, possible_listeners, proposals,
+                                replacement_goal, robot_candidates, swapped)
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy, PolicyError
@@ -133,6 +133,7 @@ class RobotController:
         velocities = self._sensed_velocities(positions, stamp)
         velocities[0, self.robot_id] = velocity
         goals = np.asarray(goals, dtype=np.float64)[None]
+        self.memory.assigned[...] = held_goals(self.memory.assigned, goals.shape[1])  # robot n >= M: a spare
         obstacles = np.zeros((1, 0, 3)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(1, -1, 3)
         rows = np.array([self.robot_id])
         observation, shift = self.config.observe(positions, velocities, goals, obstacles, rows=rows, memory=self.memory)
@@ -257,7 +258,7 @@ class RobotController:
                                if j not in self._pass.neighbour_weights and self.robot_id in listed]
             self._candidates = robot_candidates(self.robot_id, self._state[0][0], self.neighbours, self._listeners)
             self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
-                                     if j in swaps and 0 <= swaps[j][0] < goal_count}
+                                     if j in swaps and NO_GOAL <= swaps[j][0] < goal_count}
             announced = self.goal
             locked = self._resolve_pending_swap()
             self._settle_contested_goal()
@@ -272,7 +273,7 @@ class RobotController:
         """The candidate this robot would trade goals with, from the goals heard this step (-1: none)."""
         if not self._candidates:
             return -1
-        held = np.full((1, self._state[0].shape[1]), -1, dtype=np.int64)
+        held = np.full((1, self._state[0].shape[1]), UNKNOWN, dtype=np.int64)
         for j, g in self._neighbour_goals.items():
             held[0, j] = g
         held[0, self.robot_id] = held_goals(np.array(self.goal), self._goals.shape[1])
@@ -362,8 +363,8 @@ class RobotController:
         both sides (this robot swapped, or proposed without hearing its partner's answer) stays open:
         (partner, own goal before, partner's goal before, steps waited, swapped, step)."""
         partner = self._proposal
-        partner_goal = self._neighbour_goals.get(partner, -1)
-        if partner < 0 or partner_goal < 0:
+        partner_goal = self._neighbour_goals.get(partner, UNKNOWN)
+        if partner < 0 or partner_goal == UNKNOWN:
             return
         answered = partner in self._neighbour_proposals
         before = self.goal

@@ -6,10 +6,10 @@ The file format is the contract in ARCHITECTURE.md (JSON or YAML)::
     robot_radius: 0.1          # m
     goal_radius: 0.1           # m
     starts: [[x, y], ...]      # m, world frame, N rows
-    goals:  [[x, y], ...]      # m, N rows
+    goals:  [[x, y], ...]      # m, M rows (M < N: spare robots; M > N: goals left free)
     obstacles: [[x, y, r], ...]  # optional, m
     goal_changes:              # optional: new goal lists during the run
-      - {t: 60.0, goals: [[x, y], ...]}   # s of simulated time, N rows each
+      - {t: 60.0, goals: [[x, y], ...]}   # s of simulated time, any number of rows
 
 `load_scenario` validates everything a user can get wrong and raises
 `ScenarioError` with one sentence that names the file and the problem.
@@ -35,7 +35,7 @@ class Scenario:
     Attributes:
         name: used for output folder names.
         starts: [N, 2] robot start positions, m.
-        goals: [N, 2] goal positions, m.
+        goals: [M, 2] goal positions, m (M may differ from N).
         robot_radius: m; two robots collide when centres are closer than 2 * radius.
         goal_radius: m; a goal is covered while a distinct robot's centre is within it.
         obstacles: [M, 3] disks (x, y, r), m; M may be 0.
@@ -89,7 +89,7 @@ class Scenario:
     def validate(self, source: str = "scenario", min_start_separation: float | None = None) -> None:
         """Raise ScenarioError unless the scenario is well formed.
 
-        Checks: at least one robot, as many goals as starts, finite numbers,
+        Checks: at least one robot and one goal (N robots and M goals may differ), finite numbers,
         positive radii and obstacle radii, and starts pairwise at least
         `min_start_separation` apart (default 2 * robot_radius, i.e. no robot
         starts in collision).
@@ -97,17 +97,14 @@ class Scenario:
         where = f"{source} ({self.name})" if self.name else source
         if self.num_robots == 0:
             raise ScenarioError(f"{where}: 'starts' is empty; a scenario needs at least one robot")
-        if self.goals.shape[0] != self.num_robots:
-            raise ScenarioError(
-                f"{where}: got {self.num_robots} starts and {self.goals.shape[0]} goals, expected equal counts"
-            )
+        if self.goals.shape[0] == 0:
+            raise ScenarioError(f"{where}: 'goals' is empty; a scenario needs at least one goal")
         previous = 0.0
         for k, (t, goals) in enumerate(self.goal_changes):
             if not (math.isfinite(t) and t > previous):
                 raise ScenarioError(f"{where}: goal_changes[{k}] has t = {t}, expected times that increase from > 0 s")
-            if goals.shape[0] != self.num_robots:
-                raise ScenarioError(f"{where}: goal_changes[{k}] has {goals.shape[0]} goals for {self.num_robots} "
-                                    f"robots, expected equal counts")
+            if goals.shape[0] == 0:
+                raise ScenarioError(f"{where}: goal_changes[{k}] has no goals")
             if not np.all(np.isfinite(goals)):
                 raise ScenarioError(f"{where}: goal_changes[{k}] has a goal that is not finite")
             previous = t

@@ -57,7 +57,7 @@ def run_cli(*args):
 @pytest.mark.parametrize(
     "content, message",
     [
-        ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1]]}, "got 2 starts and 1 goals"),
+        ({"starts": [[0, 0], [1, 0]], "goals": []}, "'goals' is empty"),
         ({"starts": [[0, 0], [1, float("nan")]], "goals": [[0, 1], [1, 1]]}, "'starts' row 1 is not finite"),
         ({"starts": [[0, 0], [0.1, 0]], "goals": [[0, 1], [1, 1]]}, "starts 0 and 1 are 0.100 m apart"),
         ({"starts": [[0, 0, 0]], "goals": [[0, 1]]}, "'starts' has shape [1, 3]"),

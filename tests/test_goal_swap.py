@@ -47,14 +47,21 @@ def test_swaps_keep_one_holder_per_goal_and_never_raise_the_cost():
             cost = new_cost
 
 
-def test_robots_without_a_goal_of_their_own_never_swap():
+def test_a_spare_nearer_to_a_goal_takes_it_over_and_two_spares_never_trade():
+    """More robots than goals: robots n >= M start with none; a holder and a spare trade when the spare
+    is nearer to the goal (its cost counts 0), the pair that gains most."""
     np.testing.assert_array_equal(initial_goals(np.arange(4), goal_count=2), [0, 1, -1, -1])
-    positions = np.array([[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]])
+    positions = np.array([[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [4.0, 0.0]]])
     goals = np.array([[[5.0, 0.0], [-5.0, 0.0]]])
-    held = np.array([[0, 1, -1]])
-    neighbours = np.array([[[1, 2], [0, 2], [1, 0]]])
-    proposal = proposals(positions, goals, held, neighbours, np.ones((1, 3, 2), dtype=bool))
-    np.testing.assert_array_equal(proposal, [[1, 0, -1]])
+    held = np.array([[0, 1, -1, -1]])
+    everyone = np.array([[[j for j in range(4) if j != n] for n in range(4)]])
+    proposal = proposals(positions, goals, held, everyone, np.ones((1, 4, 3), dtype=bool))
+    # robot 0 gains most handing goal 0 to the spare at 4 m (24 m^2; trading with robot 1: 20; spare 2: 16)
+    np.testing.assert_array_equal(proposal, [[3, 0, 0, 0]])
+    np.testing.assert_array_equal(apply_swaps(held, proposal), [[-1, 1, -1, 0]])  # robot 0 now a spare
+    spares = proposals(positions[:, 2:], goals, np.array([[-1, -1]]), np.array([[[1], [0]]]),
+                       np.ones((1, 2, 1), dtype=bool))
+    np.testing.assert_array_equal(spares, [[-1, -1]])
 
 
 def pair_step(robots, positions, goals, delivered_to) -> list[int]:
@@ -234,3 +241,20 @@ def test_swap_candidates_are_the_neighbours_and_the_robots_that_list_them():
         assert [int(j) for j, ok in zip(candidates[0, n], valid[0, n]) if ok] == expected
         assert set(listeners) <= set(possible_listeners(n, positions, 3, 3.0, 3.0))
     assert (valid.sum(-1) > 3).any()  # some robot is listed by robots beyond its own 3 neighbours
+
+
+def test_more_robots_than_goals_cover_every_goal_and_the_spares_stand_by():
+    """33 robots for the 30 goals of a formation: every goal covered near CAPT's time (CAPT of the best 30
+    robots), no collision (the spares hand goals on and stand by, goal_swap.standby_points)."""
+    import dataclasses
+
+    from gpg_core.evaluation import evaluate
+    from gpg_core.formations import formation_scenario
+
+    block = formation_scenario("chevron", 33, "F2").with_goals_shuffled(3)
+    scenario = dataclasses.replace(block, goals=block.goals[:30], name="chevron-33-robots-30-goals")
+    scenario.validate()
+    policy = load_policy("policies/single_integrator")
+    metrics = evaluate(policy, scenario, max_time=40.0).metrics
+    assert metrics["final_coverage"] == 1.0 and metrics["collisions"] == 0
+    assert metrics["time_ratio"] < 1.3

@@ -45,7 +45,9 @@ def test_per_robot_controllers_reproduce_the_centralised_rollout():
     """Also where goal swaps, the braking segments, the goal detour and the final approach decide
     (swaps are decided on exact ids; the rest move continuously, so rounding differences between
     the two forms do not grow)."""
+    ring = formation_scenario("ring", 14, "F1").with_goals_shuffled(2)
     cases = [("single_integrator", formation_scenario("ring", 30, "F1").with_goals_shuffled(1)),
+             ("single_integrator", dataclasses.replace(ring, goals=ring.goals[:11], name="ring-14-robots-11-goals")),
              ("double_integrator", formation_scenario("ring", 12, "F2").with_goals_shuffled(1)),
              ("single_integrator_obstacles", pocket_scenario())]
     for name, scenario in cases:
@@ -54,8 +56,10 @@ def test_per_robot_controllers_reproduce_the_centralised_rollout():
         reference = evaluate(policy, scenario, max_time=steps * policy.config.dynamics.dt, hold_time=1e9).positions
         distributed, goals_held = distributed_rollout(policy, scenario, steps)
         if policy.config.observation.goal_selection == "assigned":
-            assert sorted(goals_held) == list(range(scenario.num_robots))
-            assert goals_held != list(range(scenario.num_robots))  # the robots did swap
+            goal_count = len(scenario.goals)
+            held = sorted(goals_held)
+            assert held == [-1] * (scenario.num_robots - goal_count) + list(range(goal_count))  # spares hold none
+            assert goals_held != list(range(goal_count)) + [-1] * (scenario.num_robots - goal_count)  # they swapped
         assert distributed.shape == reference.shape == (steps + 1, scenario.num_robots, 2)
         assert np.abs(distributed - reference).max() < 1e-9, name
 

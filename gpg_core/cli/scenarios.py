@@ -4,6 +4,7 @@
     gpg-scenarios --robots 100 --obstacles 4 --out scenarios/n100_obstacles
     gpg-scenarios --robots 100 --shuffle-goals --out scenarios/n100_shuffled
     gpg-scenarios --robots 100 --dense uniform,gaussian,clusters,circle,two_lines --seeds 3 --out scenarios/dense_n100
+    gpg-scenarios --robots 110 --goals 100 --distances F2 --out scenarios/n110x100
 """
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ DEFAULT_SHAPES = "ring,bar,chevron,grid,two_groups,cross"
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gpg-scenarios", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--robots", type=int, required=True, metavar="N")
+    p.add_argument("--goals", type=int, default=None, metavar="M",
+                   help="goals per scenario (default N): M < N leaves spare robots, M > N free goals")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--shapes", default=DEFAULT_SHAPES, help=f"comma list of {', '.join(SHAPES)}")
     p.add_argument("--distances", default=",".join(FORMATION_GAPS), help="comma list of F1, F2, F3")
@@ -38,7 +41,8 @@ def parser() -> argparse.ArgumentParser:
 
 def dense_suite(args, kinds: list[str]) -> list:
     """The dense scenes of --dense: every kind at every seed."""
-    return [dense_scenario(kind, args.robots, seed) for kind in kinds for seed in range(args.seed, args.seed + args.seeds)]
+    return [dense_scenario(kind, args.robots, seed, goal_count=args.goals) for kind in kinds
+            for seed in range(args.seed, args.seed + args.seeds)]
 
 
 @reports_user_errors("gpg-scenarios")
@@ -49,8 +53,10 @@ def main(argv=None) -> int:
     unknown = [s for s in shapes if s not in SHAPES] + [d for d in distances if d not in FORMATION_GAPS]
     if unknown:
         parser().error(f"unknown shapes or distances: {', '.join(unknown)}")
-    if args.robots < 1:
-        parser().error("--robots must be at least 1")
+    if args.robots < 1 or (args.goals is not None and args.goals < 1):
+        parser().error("--robots and --goals must be at least 1")
+    if args.obstacles and args.goals is not None:
+        parser().error("--goals is for formations and dense scenes without obstacles")
     out = Path(args.out)
     if args.dense:
         kinds = [k for k in args.dense.split(",") if k]
@@ -68,7 +74,7 @@ def main(argv=None) -> int:
             if args.obstacles:
                 scenario = obstacle_scenario(shape, args.robots, distance, args.obstacles, args.seed)
             else:
-                scenario = formation_scenario(shape, args.robots, distance, seed=args.seed)
+                scenario = formation_scenario(shape, args.robots, distance, seed=args.seed, goal_count=args.goals)
             if args.shuffle_goals:
                 scenario = scenario.with_goals_shuffled(args.seed)
             scenario.validate()
