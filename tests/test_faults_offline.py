@@ -100,9 +100,11 @@ def test_goal_changes_are_validated_and_round_trip(tmp_path):
     data["goal_changes"] = [{"t": 0.0, "goals": other.tolist()}]
     with pytest.raises(ScenarioError, match=r"goal_changes\[0\] has t = 0.0"):
         scenario_from_mapping(data)
-    data["goal_changes"] = [{"t": 5.0, "goals": other[:4].tolist()}]
-    with pytest.raises(ScenarioError, match="4 goals for 6 robots"):
+    data["goal_changes"] = [{"t": 5.0, "goals": []}]
+    with pytest.raises(ScenarioError, match=r"goal_changes\[0\]"):
         scenario_from_mapping(data)
+    data["goal_changes"] = [{"t": 5.0, "goals": other[:4].tolist()}]  # fewer goals than robots: two spares
+    assert len(scenario_from_mapping(data).goal_changes[0][1]) == 4
 
 
 def test_each_goal_list_is_covered_and_reported_on_its_own():
