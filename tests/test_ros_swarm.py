@@ -24,11 +24,12 @@ def run(args, timeout=240, **kwargs):
 
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory):
-    """One 10-robot lockstep gpg-swarm run of 160 steps and the gpg-eval rollout of the same scenario
-    (goal list shuffled, so the robots swap goals over DDS on the way)."""
+    """One lockstep gpg-swarm run of 11 robots for 10 goals, 160 steps, and the gpg-eval rollout of the same
+    scenario (goal list shuffled, so the robots swap goals over DDS on the way, and one robot is a spare)."""
     pytest.importorskip("rclpy")
     tmp = tmp_path_factory.mktemp("swarm")
-    scenario = save_scenario(formation_scenario("chevron", 10, "F3").with_goals_shuffled(1), tmp / "chevron10.json")
+    scenario = save_scenario(formation_scenario("chevron", 11, "F3", goal_count=10).with_goals_shuffled(1),
+                             tmp / "chevron11x10.json")
     with claimed_ros_domain() as variables:
         swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario), "--bag", str(tmp / "run_bag"),
                      "--lockstep", "--max-time", "16", "--quiet"], env={**os.environ, **variables})
@@ -44,7 +45,7 @@ def test_lockstep_run_reproduces_gpg_eval_at_every_step(lockstep_run):
     from gpg_ros.bag_analysis import read_bag
 
     recorded = read_bag(tmp / "run_bag").run.positions
-    reference = np.load(tmp / "eval" / "F3-chevron-10-shuffled" / "trajectory.npz")["positions"]
+    reference = np.load(tmp / "eval" / "F3-chevron-11x10-shuffled" / "trajectory.npz")["positions"]
     assert recorded.shape == reference.shape and recorded.shape[0] >= 151
     assert np.abs(recorded - reference).max() < 1e-4
 
@@ -81,10 +82,11 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
         for connection, _, raw in reader.messages(connections=diagnostics):
             d = json.loads(reader.deserialize(raw, connection.msgtype).data)
             by_robot_step[d["robot"], d["step"]] = d
-    assert len(by_robot_step) >= 10 * 150
+    assert len(by_robot_step) >= 11 * 150
     last_step = max(step for _, step in by_robot_step)
-    final_goals = [by_robot_step[robot, last_step]["goal"] for robot in range(10)]
-    assert sorted(final_goals) == list(range(10)) and final_goals != list(range(10))  # swapped, one holder each
+    final_goals = [by_robot_step[robot, last_step]["goal"] for robot in range(11)]
+    assert sorted(final_goals) == [-1] + list(range(10))  # one holder each, one spare
+    assert final_goals != list(range(10)) + [-1]  # they swapped
     for (robot, step), d in by_robot_step.items():
         assert d["received"] == len(d["neighbours"]) * d["rounds"], d
         assert d["hops_late"] == 0
