@@ -26,6 +26,8 @@ import numpy as np
 import torch
 
 from gpg_core.capt import capt_plan
+from gpg_core.faults import EvalFaults, PerRobotControl
+from gpg_core.goal_swap import held_goals
 from gpg_core.metrics import colliding_pairs, coverage, min_separation, obstacle_hits, path_lengths
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy
@@ -35,13 +37,15 @@ from gpg_core.world import World
 
 @dataclass
 class Run:
-    """One evaluated scenario: trajectory [T, N, 2] with times t [T] (s), coverage [T], metrics."""
+    """One evaluated scenario: trajectory [T, N, 2] with times t [T] (s), coverage [T], metrics, and the
+    goal each robot held at the end (goals_held [N], -1: none; None where not known)."""
 
     scenario: Scenario
     t: np.ndarray
     positions: np.ndarray
     coverage: np.ndarray
     metrics: dict
+    goals_held: np.ndarray | None = None
 
 
 class RunMonitor:
@@ -146,32 +150,67 @@ class RunMonitor:
         return Run(scenario, t, positions, np.asarray(self.covered), metrics)
 
 
-def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield: bool = True, hold_time: float = 2.0) -> Run:
-    """Roll out the mean policy on one scenario (see module docstring)."""
+class BatchedControl:
+    """Every robot's command at once: Policy.mean_action (the centralised numpy forward pass, swaps
+    included) and the safety filter. gpg_core.faults.PerRobotControl is the same step robot by robot."""
+
+    def __init__(self, policy: Policy, robot_radius: float, num_robots: int):
+        self.policy, self.robot_radius, self.num_robots = policy, robot_radius, num_robots
+        self.new_goals()
+
+    def new_goals(self) -> None:
+        """A new goal list: a new assignment (robot n holds goal n)."""
+        self.memory = empty_goal_memory(self.policy.config.observation, 1, self.num_robots)
+
+    def goals_held(self, goal_count: int) -> np.ndarray:
+        return held_goals(self.memory.assigned[0], goal_count)
+
+    def commands(self, positions, velocities, goals, obstacles, step: int, dt: float, shield: bool) -> np.ndarray:
+        """[N, 2] commands for positions, velocities [N, 2], goals [M, 2], obstacles [K, 3]."""
+        positions, velocities, goals, obstacles = positions[None], velocities[None], goals[None], obstacles[None]
+        action = self.policy.mean_action(positions, velocities, goals, obstacles, memory=self.memory)
+        return self.policy.config.command(action, positions, velocities, obstacles, safe=shield,
+                                          robot_radius=self.robot_radius)[0]
+
+
+def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield: bool = True, hold_time: float = 2.0,
+             faults: EvalFaults | None = None, per_robot: bool = False) -> Run:
+    """Roll out the mean policy on one scenario (see module docstring). With `faults` (or `per_robot`)
+    every robot runs its own RobotController and the messages pass between them (gpg_core.faults); a
+    stopped robot stands where it is."""
     config = policy.config
     dynamics = config.dynamics
+    faults = faults or EvalFaults()
+    faults.check(scenario.num_robots)
     world = World(dynamics, robot_radius=scenario.robot_radius, goal_radius=scenario.goal_radius)
     world.reset(scenarios=[scenario])
-    goals = scenario.goals[None]
-    obstacles = scenario.obstacles[None]
+    goals = scenario.goals
     max_steps = int(math.ceil(max_time / dynamics.dt - 1e-9))
     monitor = RunMonitor(scenario, dynamics.dt, hold_time)
-    memory = empty_goal_memory(config.observation, 1, scenario.num_robots)
+    control = (PerRobotControl(policy, scenario.robot_radius, scenario.num_robots, faults) if faults.any or per_robot
+               else BatchedControl(policy, scenario.robot_radius, scenario.num_robots))
     goal_list = 0
     for step in range(max_steps):
         in_force = scenario.goal_list_index(step * dynamics.dt)
         if in_force != goal_list:  # a new goal list: a new assignment
             goal_list = in_force
-            goals = scenario.goal_lists()[goal_list][1][None]
-            memory = empty_goal_memory(config.observation, 1, scenario.num_robots)
-        positions = world.positions.numpy()
-        velocities = world.velocities.numpy()
-        action = policy.mean_action(positions, velocities, goals, obstacles, memory=memory)
-        command = config.command(action, positions, velocities, obstacles, safe=shield, robot_radius=scenario.robot_radius)
-        world.step(torch.from_numpy(command))
+            goals = scenario.goal_lists()[goal_list][1]
+            control.new_goals()
+        positions, velocities = world.positions.numpy()[0], world.velocities.numpy()[0]
+        command = control.commands(positions, velocities, goals, scenario.obstacles, step, dynamics.dt, shield)
+        world.step(torch.from_numpy(command[None]))
+        stopped = sorted(faults.dead(step * dynamics.dt))
+        if stopped:  # a stopped robot stays where it is
+            world.positions[0, stopped] = torch.from_numpy(positions[stopped])
+            world.velocities[0, stopped] = 0.0
         if monitor.record(world.positions.numpy()[0]):
             break
-    return monitor.run(dynamics.v_max, shield)
+    run = monitor.run(dynamics.v_max, shield)
+    run.goals_held = control.goals_held(len(goals)) if config.observation.goal_selection == "assigned" else None
+    if faults.any:
+        run.metrics.update(loss=faults.loss, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
+                           messages_lost=control.messages_lost)
+    return run
 
 
 def write_run(run: Run, out: Path) -> Path:

@@ -39,6 +39,9 @@ from gpg_core.neighbors import gather_rows
 SWAP_MIN_GAIN = 1e-9  # m^2: no swap for a gain that rounding could flip
 NO_GOAL = -1  # a robot known to hold no goal (a spare: more robots than goals)
 UNKNOWN = -2  # a robot whose goal this robot has not heard (per-robot form only)
+STANDBY_DISTANCE = 1.2  # m from its nearest goal within which a spare stands by: farther out, it stood where the
+# swarm had left it, out of reach of the messages that tell of a dead robot's goal (110 robots / 100 goals, 10
+# robots stopped: 0.900 covered); within 0.5-0.8 m of a goal it kept that goal's holder short of it
 
 
 def initial_goals(rows: np.ndarray, goal_count: int | None = None) -> np.ndarray:
@@ -148,6 +151,18 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighb
     best_gain = np.take_along_axis(gain, best[..., None], -1)[..., 0]
     partner = np.take_along_axis(safe_neighbours, best[..., None], -1)[..., 0]
     return np.where(best_gain > SWAP_MIN_GAIN, partner, -1)
+
+
+def standby_points(own_xy: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """[B, Q, 2] where spares at own_xy [B, Q, 2] (m) stand by: where they are when within STANDBY_DISTANCE of
+    their nearest goal [B, G, 2], else on the way to it, STANDBY_DISTANCE short of it (near the swarm's
+    work, so they hear of goals left free, and off every goal)."""
+    offset = goals[:, None] - own_xy[:, :, None]  # B x Q x G x 2
+    distance = np.linalg.norm(offset, axis=-1)
+    nearest = np.argmin(distance, axis=-1)[..., None]
+    toward = np.take_along_axis(offset, nearest[..., None], 2)[:, :, 0]
+    gap = np.take_along_axis(distance, nearest, 2)
+    return own_xy + toward * np.maximum(0.0, 1.0 - STANDBY_DISTANCE / np.maximum(gap, 1e-9))
 
 
 def swapped(own_goal: int, own_id: int, partner: int, partner_goal: int, partner_proposal: int) -> int:

@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from gpg_core.detour import bend_around_obstacles
-from gpg_core.goal_swap import held_goals, initial_goals
+from gpg_core.goal_swap import held_goals, initial_goals, standby_points
 from gpg_core.neighbors import gather_rows, nearest_within
 
 GOAL_SELECTIONS = ("unclaimed", "assigned", "nearest")
@@ -236,11 +236,12 @@ def _goal_features(spec, own, positions, goals, sensed, memory, disks):
 def _assigned_goal_features(spec, own, goals, memory, disks):
     """Own goal of the swap assignment first, then the nearest other goals.
 
-    A robot with no goal of its own (a spare: more robots than goals) sees its own position first, so it
-    stands by where it is (the final approach holds it there), then the nearest goals. A spare in a
-    holder's way is nearer to that goal and takes it over (goal_swap.proposals). Standing by 0.5 m off
-    the nearest goal instead, spares kept holders 0.4 m short of their goals (uniform 110 robots / 100
-    goals: 0.97 covered in 60 s; standing still: 1.000 at 1.71 x CAPT).
+    A robot with no goal of its own (a spare: more robots than goals) sees its stand-by point first
+    (goal_swap.standby_points: where it is, or STANDBY_DISTANCE short of its nearest goal), then the
+    nearest goals. A spare in a holder's way is nearer to that goal and takes it over
+    (goal_swap.proposals). Standing by 0.5 m off the nearest goal instead, spares kept holders 0.4 m
+    short of their goals (uniform 110 robots / 100 goals: 0.97 covered in 60 s; standing still: 1.000 at
+    1.71 x CAPT).
     """
     if memory is None:
         raise ValueError("goal selection 'assigned' needs the goal memory (empty_goal_memory)")
@@ -256,7 +257,7 @@ def _assigned_goal_features(spec, own, goals, memory, disks):
     present = np.where(spare[..., None], np.concatenate([spare[..., None], candidates.valid[..., : spec.n_goals - 1]],
                                                         -1), present)
     targets = gather_rows(goals, index)
-    targets[..., 0, :] = np.where(spare[..., None], own, targets[..., 0, :])
+    targets[..., 0, :] = np.where(spare[..., None], standby_points(own, goals), targets[..., 0, :])
     rel = _around(spec, targets - own[:, :, None], disks)
     return _with_presence(saturate(rel, spec.feature_scale), present)
 

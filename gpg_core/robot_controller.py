@@ -46,6 +46,7 @@ from gpg_core.goal_swap import (NO_GOAL, UNKNOWN, held_goals, keeps_contested_go
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy, PolicyError
+from gpg_core.robot_loss import LossWatch
 
 
 UNDO_STEPS = 10  # steps an open swap waits for word from its partner, proposing nothing meanwhile (1 s: ten
@@ -107,6 +108,9 @@ class RobotController:
         self._contested: tuple[int, int] | None = None  # (goal, step it was first seen held twice)
         self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
         self._proposals_heard: dict[tuple[int, int], int] = {}  # (robot, step) -> its swap proposal then
+        self.loss = LossWatch()  # robots presumed gone, the goals they left (gpg_core.robot_loss)
+        self._goals_heard: dict[tuple[int, int], int] = {}  # (robot, step) -> the goal it announced then
+        self._my_swaps: dict[int, tuple[int, int]] = {}  # step -> (partner, the goal it took from this robot)
 
     @property
     def rounds(self) -> int:
@@ -143,6 +147,8 @@ class RobotController:
         self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
         self._proposals_heard = {key: p for key, p in self._proposals_heard.items()
                                  if self.step - key[1] <= UNDO_STEPS}
+        self._goals_heard = {key: g for key, g in self._goals_heard.items() if self.step - key[1] <= UNDO_STEPS}
+        self._my_swaps = {s: swap for s, swap in self._my_swaps.items() if self.step - s <= UNDO_STEPS}
         self._observation = observation
         self._state = (positions, velocities, obstacles)
         self._goals = goals
@@ -159,10 +165,13 @@ class RobotController:
         """The goal this robot holds in the swap assignment (-1: none, or not goal selection `assigned`)."""
         return int(self.memory.assigned[0, 0]) if self.swaps_goals else -1
 
-    def outgoing_swap(self) -> tuple[int, int, list[int]]:
-        """(own goal, swap proposal, own graph neighbours N(n)) sent with this round's vector; -1 for none /
-        not yet known. N(n) tells the robots it lists that it listens to them (goal_swap.swap_candidates)."""
-        return self.goal, (self._proposal if self._round >= 1 else -1), list(self.neighbours)
+    def outgoing_swap(self) -> tuple[int, int, list[int], int, int]:
+        """(own goal, swap proposal, own graph neighbours N(n), an orphan goal, the step its holder was last
+        heard) sent with this round's vector; -1 for none / not yet known. N(n) tells the robots it lists
+        that it listens to them (goal_swap.swap_candidates); the orphan spreads a gone robot's goal
+        (gpg_core.robot_loss)."""
+        orphan, since = self.loss.told(self.step)
+        return self.goal, (self._proposal if self._round >= 1 else -1), list(self.neighbours), orphan, since
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
         """[1, N, 2] velocities of the other robots from the last two poses, m/s (only the
@@ -207,10 +216,12 @@ class RobotController:
         if self._pass is None or self._pass.done:
             return list(self.neighbours)
         if self._round == 0:
-            return self.listening if self.await_listeners else self._neighbours_and_partner()
-        if self._round == 1 and self._proposal >= 0 and self._proposal not in self.neighbours:
-            return self.neighbours + [self._proposal]
-        return list(self.neighbours)
+            wanted = self.listening if self.await_listeners else self._neighbours_and_partner()
+        elif self._round == 1 and self._proposal >= 0 and self._proposal not in self.neighbours:
+            wanted = self.neighbours + [self._proposal]
+        else:
+            wanted = list(self.neighbours)
+        return [j for j in wanted if j not in self.loss.gone]  # no wait for a robot presumed gone
 
     def _neighbours_and_partner(self) -> list[int]:
         partner = self.open_partner
@@ -230,19 +241,22 @@ class RobotController:
         returns the graph neighbours that were missed."""
         missed = [j for j in self.neighbours if j not in received]
         swaps = swaps or {}
-        for j, (goal, proposal, _) in swaps.items():
-            self.hear(j, self.step, self.current_round, goal, proposal)
+        for j, (goal, proposal, _, orphan, since) in swaps.items():
+            self.hear(j, self.step, self.current_round, goal, proposal, orphan, since)
         self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
         if self.swaps_goals:
             self._hear_swaps(swaps)
         self._round += 1
         return missed
 
-    def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int) -> None:
+    def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphan: int = -1,
+             orphan_since: int = -1) -> None:
         """The swap fields of `sender`'s message of `step`, round (layer, hop), whenever that message
         came: late ones too, and those of robots that are no graph neighbour now. An open swap is
         closed from them (`_resolve_pending_swap`), so a late message is not lost: the partner's
         proposal of the swap's step, or its newest goal."""
+        self.loss.heard(int(sender), int(step), int(goal), int(orphan), int(orphan_since))
+        self._goals_heard[(int(sender), int(step))] = int(goal)
         order = (int(step), tuple(round_))
         if order > self._latest_goals.get(sender, ((-1, ()), -1))[0]:
             self._latest_goals[sender] = (order, int(goal))
@@ -254,12 +268,15 @@ class RobotController:
         goals, this robot's proposal; second round: the candidates' proposals."""
         goal_count = self._goals.shape[1]
         if self._round == 0:
-            self._listeners = [j for j, (_, _, listed) in swaps.items()
-                               if j not in self._pass.neighbour_weights and self.robot_id in listed]
+            self._listeners = [j for j, fields in swaps.items()
+                               if j not in self._pass.neighbour_weights and self.robot_id in fields[2]]
             self._candidates = robot_candidates(self.robot_id, self._state[0][0], self.neighbours, self._listeners)
             self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
                                      if j in swaps and NO_GOAL <= swaps[j][0] < goal_count}
             announced = self.goal
+            self.loss.listen(self.step, self.listening, self._goal_left_by)
+            if self.goal == NO_GOAL:  # a spare takes a goal whose holder is gone
+                self.memory.assigned[0, 0] = self.loss.adopt(self._state[0][0, self.robot_id], self._goals[0])
             locked = self._resolve_pending_swap()
             self._settle_contested_goal()
             if self.goal != announced or locked:  # neighbours heard the old goal, or a swap is still open
@@ -267,7 +284,7 @@ class RobotController:
                 return
             self._proposal = self._best_proposal()
         elif self._round == 1:
-            self._neighbour_proposals = {j: int(p) for j, (_, p, _) in swaps.items() if j in self._candidates}
+            self._neighbour_proposals = {j: int(fields[1]) for j, fields in swaps.items() if j in self._candidates}
 
     def _best_proposal(self) -> int:
         """The candidate this robot would trade goals with, from the goals heard this step (-1: none)."""
@@ -334,8 +351,9 @@ class RobotController:
         record) for SETTLE_AFTER_STEPS steps in a row (a swap left one-sided by a late message is
         completed sooner, and settling it instead moved the second holder to a goal held by a robot it
         had not heard: 64 steps with a goal held twice where completion takes 1-3): the one nearest
-        the goal keeps it (gpg_core.goal_swap.keeps_contested_goal); the others take the nearest goal
-        they know to be free (no robot heard in the last HELD_MEMORY_STEPS steps holds it)."""
+        the goal keeps it (gpg_core.goal_swap.keeps_contested_goal); the others, with more robots than
+        goals, become spares; else they take the nearest goal they know to be free (no robot heard in the
+        last HELD_MEMORY_STEPS steps holds it)."""
         goal = self.goal
         open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
         rivals = [j for j, g in self._neighbour_goals.items() if g == goal and j != open_partner]
@@ -351,12 +369,33 @@ class RobotController:
         own_xy = positions[self.robot_id]
         if keeps_contested_goal(self.robot_id, own_xy, rivals, positions[rivals], goals[goal]):
             return
+        if len(positions) > len(goals):  # robots to spare: the yielding one becomes a spare
+            self.memory.assigned[0, 0] = NO_GOAL
+            return
         sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
         sensed[self.robot_id] = False
         held = set(self._neighbour_goals.values()) | {g for (order, g) in self._latest_goals.values()
                                                        if self.step - order[0] <= HELD_MEMORY_STEPS}
         self.memory.assigned[0, 0] = replacement_goal(own_xy, goals, held, positions[sensed],
                                                       self.config.observation.hold_radius)
+
+    def _goal_left_by(self, robot: int) -> tuple[int, int] | None:
+        """(goal robot `robot` held after the last step it was heard in, that step), or None where its swap
+        of that step is not known: it kept the goal it announced unless it proposed a robot that proposed
+        it (then it took that robot's goal); only the partner may know an answer this robot did not hear."""
+        (step, _), goal = self._latest_goals.get(robot, ((-1, ()), -1))
+        if step < 0:
+            return None
+        proposal = self._proposals_heard.get((robot, step), -1)
+        if proposal < 0:
+            return goal, step
+        if proposal == self.robot_id:  # this robot's partner: it knows whether the two swapped
+            partner, taken = self._my_swaps.get(step, (-1, -1))
+            return (taken, step) if partner == robot else (goal, step)
+        answer = self._proposals_heard.get((proposal, step))
+        if answer is None:
+            return None
+        return (self._goals_heard.get((proposal, step), -1), step) if answer == robot else (goal, step)
 
     def _finish_swap(self) -> None:
         """Swap with the partner when the two proposed each other. A swap not known to be mutual on
@@ -370,6 +409,8 @@ class RobotController:
         before = self.goal
         self.memory.assigned[0, 0] = swapped(before, self.robot_id, partner, partner_goal,
                                              self._neighbour_proposals.get(partner, -1))
+        if self.goal != before:
+            self._my_swaps[self.step] = (partner, before)
         if self.goal != before or not answered:
             self._unconfirmed = (partner, before, partner_goal, 0, self.goal != before, self.step)
 

@@ -15,10 +15,12 @@ Layout of `data` (all float64; integers are exact below 2^53):
     data[5]  sender degree d = |N(j)| (the neighbours j itself listens to)
     data[6]  goal j holds in the swap assignment (-1: none; gpg_core.goal_swap)
     data[7]  j's swap proposal: the robot it would trade goals with (-1: none yet)
-    data[8:8+d]  N(j), the ids j listens to (a robot it lists may swap goals with it)
-    data[8+d:]   the vector, F values
+    data[8]  an orphan goal j knows of, whose holder is presumed gone (-1: none; gpg_core.robot_loss)
+    data[9]  the step that holder was last heard (-1 with no orphan)
+    data[10:10+d]  N(j), the ids j listens to (a robot it lists may swap goals with it)
+    data[10+d:]    the vector, F values
 
-`layout.data_offset` = 8 + d marks the header as padding in front of the array,
+`layout.data_offset` = 10 + d marks the header as padding in front of the array,
 and `layout.dim[0]` = ("features", F, F) describes the vector, so generic
 tools see a plain F-vector. The receiver i weighs the vector with its own row
 of the shift operator, S_ij = 1 / |neighbours heard|: nothing else from the
@@ -36,7 +38,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 from gpg_msgs_py import cdr
 
 FORMAT_VERSION = 3
-HEADER_SIZE = 8  # values before the neighbour list
+HEADER_SIZE = 10  # values before the neighbour list
 VECTOR_LABEL = "features"
 MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver is rejected
 
@@ -57,6 +59,8 @@ class FeatureMessage:
     vector: np.ndarray
     goal: int = -1
     proposal: int = -1
+    orphan: int = -1
+    orphan_since: int = -1
 
     @property
     def sender_degree(self) -> int:
@@ -76,7 +80,7 @@ def encode(message: FeatureMessage) -> Float64MultiArray:
 def _values(message: FeatureMessage) -> np.ndarray:
     """Header, neighbour list, vector, as the float64 `data` of the message."""
     header = [FORMAT_VERSION, message.sender, message.step, message.layer, message.hop, message.sender_degree,
-              message.goal, message.proposal, *message.listed]
+              message.goal, message.proposal, message.orphan, message.orphan_since, *message.listed]
     return np.concatenate([np.asarray(header, dtype=np.float64), np.asarray(message.vector, dtype=np.float64).ravel()])
 
 
@@ -117,13 +121,13 @@ def decode(
 def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_steps_ahead) -> FeatureMessage:
     if data.size < HEADER_SIZE:
         raise FeatureRejected(f"feature message of {data.size} values, shorter than its {HEADER_SIZE}-value header")
-    version, sender, step, layer, hop, degree, goal, proposal = data[:HEADER_SIZE]
+    version, sender, step, layer, hop, degree, goal, proposal, orphan, orphan_since = data[:HEADER_SIZE]
     if version != FORMAT_VERSION:
         raise FeatureRejected(f"feature message format {version:g}, this node reads format {FORMAT_VERSION}")
     for name, value in (("sender", sender), ("step", step), ("layer", layer), ("hop", hop), ("degree", degree)):
         if not math.isfinite(value) or value != int(value) or value < 0:
             raise FeatureRejected(f"feature message {name} {value!r} is not a non-negative integer")
-    for name, value in (("goal", goal), ("proposal", proposal)):
+    for name, value in (("goal", goal), ("proposal", proposal), ("orphan", orphan), ("orphan step", orphan_since)):
         if not math.isfinite(value) or value != int(value) or value < -1:
             raise FeatureRejected(f"feature message {name} {value!r} is not an integer >= -1")
     sender, step, layer, hop, degree = int(sender), int(step), int(layer), int(hop), int(degree)
@@ -146,4 +150,5 @@ def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_
     if current_step is not None and step > current_step + max_steps_ahead:
         raise FeatureRejected(f"feature message from robot_{sender} is for step {step}, {step - current_step} steps "
                               f"ahead of this robot's step {current_step}")
-    return FeatureMessage(sender, step, layer, hop, tuple(int(j) for j in listed), vector, int(goal), int(proposal))
+    return FeatureMessage(sender, step, layer, hop, tuple(int(j) for j in listed), vector, int(goal), int(proposal),
+                          int(orphan), int(orphan_since))

@@ -2,37 +2,11 @@
 import dataclasses
 
 import numpy as np
-import torch
 
 from gpg_core.evaluation import evaluate
 from gpg_core.formations import formation_scenario
 from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
-from gpg_core.world import World
-
-
-def distributed_rollout(policy, scenario, steps):
-    """Every robot runs its own RobotController; vectors pass between them by hand, each round to the
-    robots that await them."""
-    robots = [RobotController(policy, n, scenario.robot_radius) for n in range(scenario.num_robots)]
-    world = World(policy.config.dynamics, robot_radius=scenario.robot_radius, goal_radius=scenario.goal_radius)
-    world.reset(scenarios=[scenario])
-    trajectory = [scenario.starts.copy()]
-    dt = policy.config.dynamics.dt
-    for step in range(steps):
-        positions, velocities = world.positions.numpy()[0], world.velocities.numpy()[0]
-        for n, robot in enumerate(robots):  # each sees its own velocity; the others' come from the poses
-            robot.begin_step(positions, velocities[n], scenario.goals, scenario.obstacles, stamp=step * dt)
-        while robots[0].exchanging:
-            sent = {n: robot.outgoing() for n, robot in enumerate(robots)}
-            swaps = {n: robot.outgoing_swap() for n, robot in enumerate(robots)}
-            for robot in robots:
-                awaited = robot.awaited  # the neighbours, and an open swap's partner in the first round
-                assert not robot.absorb({j: sent[j] for j in awaited}, {j: swaps[j] for j in awaited})
-        commands = np.stack([robot.finish_step() for robot in robots])
-        world.step(torch.from_numpy(commands[None]))
-        trajectory.append(world.positions.numpy()[0].copy())
-    return np.stack(trajectory), [robot.goal for robot in robots]
 
 
 def pocket_scenario():
@@ -54,7 +28,8 @@ def test_per_robot_controllers_reproduce_the_centralised_rollout():
         policy = load_policy(f"policies/{name}")
         steps = 150
         reference = evaluate(policy, scenario, max_time=steps * policy.config.dynamics.dt, hold_time=1e9).positions
-        distributed, goals_held = distributed_rollout(policy, scenario, steps)
+        run = evaluate(policy, scenario, max_time=steps * policy.config.dynamics.dt, hold_time=1e9, per_robot=True)
+        distributed, goals_held = run.positions, list(run.goals_held)
         if policy.config.observation.goal_selection == "assigned":
             goal_count = len(scenario.goals)
             held = sorted(goals_held)

@@ -1,6 +1,10 @@
 """gpg-eval: evaluate a policy on scenario files against CAPT.
 
     gpg-eval --policy policies/single_integrator --scenario scenarios/n100/*.json --out runs/eval
+    gpg-eval --policy policies/single_integrator --scenario scenarios/n110x100/*.json --out runs/kill --kill 3:5 --kill 8:5
+    gpg-eval --policy policies/single_integrator --scenario scenarios/n100/*.json --out runs/loss --loss 0.3 --seed 1
+
+Faults (--kill, --loss) run every robot's own RobotController, messages passed between them (gpg_core.faults).
 
 Writes OUT/<name>/{trajectory.npz, metrics.json, trajectory.png} per scenario and
 OUT/{summary.md, summary.json, coverage.png, time_to_goals.png}.
@@ -15,6 +19,7 @@ from pathlib import Path
 
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import evaluate, summarize, summary_table, write_run
+from gpg_core.faults import EvalFaults, FaultError, parse_kill
 from gpg_core.policy_folder import load_policy
 from gpg_core.progress import Progress
 from gpg_core.scenario import load_scenario
@@ -29,23 +34,33 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--hold-time", type=float, default=2.0, metavar="S", help="stop once all goals stayed covered this long")
     p.add_argument("--no-shield", action="store_true", help="run the raw policy, without the safety filter")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    faults = p.add_argument_group("faults (simulated s)")
+    faults.add_argument("--kill", action="append", default=[], metavar="I:T",
+                        help="robot I stops acting and sending at T s and stays where it is (repeatable)")
+    faults.add_argument("--loss", type=float, default=0.0, metavar="P",
+                        help="each feature message to each receiver lost with probability P")
+    faults.add_argument("--seed", type=int, default=0, help="of the message losses")
     return p
 
 
-@reports_user_errors("gpg-eval")
+@reports_user_errors("gpg-eval", FaultError)
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.max_time <= 0:
         parser().error("--max-time must be positive")
     policy = load_policy(args.policy)
     scenarios = [load_scenario(path) for path in args.scenario]  # all validated before any run starts
+    faults = EvalFaults(loss=args.loss, seed=args.seed, kills=dict(parse_kill(text) for text in args.kill))
+    for scenario in scenarios:
+        faults.check(scenario.num_robots)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress(len(scenarios), "gpg-eval", interval=0.0)
     runs, metrics = [], []
     for done, scenario in enumerate(scenarios):
         started = time.monotonic()
-        run = evaluate(policy, scenario, max_time=args.max_time, shield=not args.no_shield, hold_time=args.hold_time)
+        run = evaluate(policy, scenario, max_time=args.max_time, shield=not args.no_shield, hold_time=args.hold_time,
+                       faults=faults)
         run.metrics["wall_time_s"] = round(time.monotonic() - started, 2)
         folder = write_run(run, out)
         if not args.no_plots:

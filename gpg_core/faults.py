@@ -1,0 +1,101 @@
+"""Faults for gpg-eval: robots that die and feature messages that are lost, played on per-robot controllers.
+
+`gpg-eval --kill I:T --loss P --seed S` runs every robot's own RobotController
+(the code robot_agent runs) and passes each round's messages between them as a
+lockstep ROS run would, but drops each message from a sender to a receiver
+independently with probability P (seeded), and from T s of simulated time on
+robot I neither acts nor sends: it stands where it is, an obstacle the others
+sense. Without faults this equals the batched rollout (tests check it), so the
+faults are the only difference: the same effect on the filter (a missing vector
+reweights the receiver's row of S) and on the assignment (a missing goal or
+proposal, an open swap closed later, a contested goal settled) as over DDS.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gpg_core.robot_controller import RobotController
+
+
+class FaultError(ValueError):
+    """A fault given on the command line that the scenario cannot have; str() is the reason."""
+
+
+@dataclass(frozen=True)
+class EvalFaults:
+    """loss: probability that one feature message to one receiver is lost; seed: of those draws;
+    kills: {robot id: simulated s from which it stops}."""
+
+    loss: float = 0.0
+    seed: int = 0
+    kills: dict = field(default_factory=dict)
+
+    @property
+    def any(self) -> bool:
+        return self.loss > 0 or bool(self.kills)
+
+    def dead(self, t: float) -> set[int]:
+        """Robots stopped by simulated time t (s)."""
+        return {robot for robot, at in self.kills.items() if t >= at - 1e-9}
+
+    def check(self, num_robots: int) -> None:
+        if not 0.0 <= self.loss < 1.0:
+            raise FaultError(f"--loss {self.loss}: expected a probability in [0, 1)")
+        bad = [robot for robot in self.kills if not 0 <= robot < num_robots]
+        if bad:
+            raise FaultError(f"--kill {bad[0]}: the scenario has robots 0..{num_robots - 1}")
+
+
+def parse_kill(text: str) -> tuple[int, float]:
+    """'I:T' -> (robot I, T s)."""
+    try:
+        robot, at = text.split(":")
+        robot, at = int(robot), float(at)
+    except ValueError:
+        raise FaultError(f"--kill {text!r}: expected ROBOT:SECONDS, e.g. 3:4.5") from None
+    if robot < 0 or not at >= 0:
+        raise FaultError(f"--kill {text!r}: expected a robot id >= 0 and a time >= 0 s")
+    return robot, at
+
+
+class PerRobotControl:
+    """The robots of one scenario, each on its own RobotController, messages passed with the faults."""
+
+    def __init__(self, policy, robot_radius: float, num_robots: int, faults: EvalFaults):
+        self.robots = [RobotController(policy, n, robot_radius) for n in range(num_robots)]
+        self.faults = faults
+        self.random = np.random.default_rng(faults.seed)
+        self.messages_lost = 0
+
+    def new_goals(self) -> None:
+        for robot in self.robots:
+            robot.reset_assignment()
+
+    def goals_held(self, goal_count: int) -> np.ndarray:
+        return np.array([robot.goal if robot.goal < goal_count else -1 for robot in self.robots])
+
+    def commands(self, positions: np.ndarray, velocities: np.ndarray, goals: np.ndarray, obstacles: np.ndarray,
+                 step: int, dt: float, shield: bool) -> np.ndarray:
+        """[N, 2] commands of one control step; positions, velocities [N, 2]; the stopped robots' zero."""
+        dead = self.faults.dead(step * dt)
+        alive = [n for n in range(len(self.robots)) if n not in dead]
+        for n in alive:
+            self.robots[n].begin_step(positions, velocities[n], goals, obstacles, stamp=step * dt, step=step)
+        while any(self.robots[n].exchanging for n in alive):
+            sent = {n: (self.robots[n].outgoing(), self.robots[n].outgoing_swap()) for n in alive}
+            for n in alive:
+                heard = {j: sent[j] for j in self.robots[n].listening if j in sent and self._delivered()}
+                self.robots[n].absorb({j: v for j, (v, _) in heard.items()}, {j: s for j, (_, s) in heard.items()})
+        commands = np.zeros_like(positions)
+        for n in alive:
+            commands[n] = self.robots[n].finish_step(safe=shield)
+        return commands
+
+    def _delivered(self) -> bool:
+        if self.faults.loss <= 0:
+            return True
+        lost = self.random.random() < self.faults.loss
+        self.messages_lost += int(lost)
+        return not lost

@@ -1,0 +1,82 @@
+"""Robots presumed gone, and the goals they leave: one robot's view, from the messages it hears.
+
+A robot j this robot listens to (a graph neighbour, a robot that may list it, a
+swap partner) and has heard nothing from for GONE_AFTER_STEPS steps is presumed
+gone (dead, battery, partitioned). If it went silent while listened to, its
+goal g_j after the last step heard from it becomes an *orphan*: the goal of a
+robot last heard at step s. An orphan is carried on in
+every feature message (one per message, in turn), so it spreads hop by hop to
+robots that never heard j; a spare (a robot holding no goal) that knows one takes
+the nearest. Any robot heard holding g after step s shows that g has a holder
+again (an adopter, or j back from a partition), and the orphan is dropped. Two
+spares that took the same orphan meet as two holders of one goal and settle it
+like any goal held twice (gpg_core.robot_controller).
+
+Timeout: 10 steps (1 s). A live robot sends rounds x feature_repeats = 4 messages
+per step in the laboratory; at 50 % loss all of them are lost for 10 steps in a
+row with probability 0.5^40, so a live robot is not taken for gone; a dead one's
+goal is free again after 1 s, against CAPT makespans of 10-25 s on the suites.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+GONE_AFTER_STEPS = 10
+
+
+class LossWatch:
+    """Silence of the robots listened to, robots presumed gone, orphan goals known (goal -> step its holder
+    was last heard)."""
+
+    def __init__(self):
+        self.last_heard: dict[int, int] = {}  # robot -> newest step of a message heard from it
+        self.listened_since: dict[int, int] = {}  # robot -> first step of the present run of listening to it
+        self.gone: set[int] = set()
+        self.orphans: dict[int, int] = {}
+        self.held_at: dict[int, int] = {}  # goal -> newest step a robot was heard holding it
+
+    def heard(self, sender: int, step: int, goal: int, orphan: int, orphan_since: int) -> None:
+        """A message of `step` from `sender`, holding `goal` and telling of `orphan` (-1: none), whose holder was
+        last heard at `orphan_since`."""
+        self.last_heard[sender] = max(step, self.last_heard.get(sender, step))
+        self.gone.discard(sender)
+        if goal >= 0:
+            self.held_at[goal] = max(step, self.held_at.get(goal, step))
+            if goal in self.orphans and step > self.orphans[goal]:
+                del self.orphans[goal]
+        if orphan >= 0 and self.held_at.get(orphan, -1) <= orphan_since:
+            self.orphans[orphan] = max(orphan_since, self.orphans.get(orphan, orphan_since))
+
+    def listen(self, step: int, robots, goal_left_by) -> None:
+        """This step listens to `robots`; those silent for GONE_AFTER_STEPS steps of listening are presumed
+        gone, and the goal each held after its last heard step, goal_left_by(robot) -> (goal, step) or
+        None where this robot cannot tell (its last swap's outcome unheard: the partner can), becomes an
+        orphan."""
+        robots = set(robots)
+        self.listened_since = {j: self.listened_since.get(j, step) for j in robots}
+        for j in robots - self.gone:
+            quiet_since = max(self.last_heard.get(j, -1), self.listened_since[j])
+            if step - quiet_since < GONE_AFTER_STEPS:
+                continue
+            self.gone.add(j)
+            if self.last_heard.get(j, -1) < self.listened_since[j] - 1:
+                continue  # not heard since this robot began listening again: what it held last is not known here
+            goal, heard_step = goal_left_by(j) or (-1, -1)
+            if goal >= 0 and self.held_at.get(goal, -1) <= heard_step:
+                self.orphans[goal] = max(heard_step, self.orphans.get(goal, heard_step))
+
+    def told(self, step: int) -> tuple[int, int]:
+        """(orphan, step its holder was last heard) to carry in this step's messages, in turn; (-1, -1): none."""
+        if not self.orphans:
+            return -1, -1
+        goal = sorted(self.orphans)[step % len(self.orphans)]
+        return goal, self.orphans[goal]
+
+    def adopt(self, own_xy: np.ndarray, goals: np.ndarray) -> int:
+        """The orphan nearest to own_xy (m) that a spare takes, dropped from the orphans (-1: none known)."""
+        known = [g for g in self.orphans if 0 <= g < len(goals)]
+        if not known:
+            return -1
+        goal = min(known, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
+        del self.orphans[goal]
+        return goal

@@ -1,0 +1,65 @@
+"""Robots that stop: their goals are freed and taken by spares (gpg_core.robot_loss), in gpg-eval's
+per-robot rollout with faults (gpg_core.faults)."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from gpg_core.evaluation import evaluate
+from gpg_core.faults import EvalFaults, FaultError, parse_kill
+from gpg_core.formations import formation_scenario
+from gpg_core.policy_folder import load_policy
+from gpg_core.robot_loss import GONE_AFTER_STEPS, LossWatch
+
+
+def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until_someone_holds_it():
+    watch = LossWatch()
+    watch.heard(sender=4, step=0, goal=7, orphan=-1, orphan_since=-1)
+    goals_heard = {4: (7, 0)}.get
+    for step in range(GONE_AFTER_STEPS):
+        watch.listen(step, [4], goals_heard)
+        assert 4 not in watch.gone and not watch.orphans
+    watch.listen(GONE_AFTER_STEPS, [4], goals_heard)
+    assert watch.gone == {4} and watch.orphans == {7: 0} and watch.told(GONE_AFTER_STEPS) == (7, 0)
+    other = LossWatch()  # a robot that never heard robot 4 learns of the orphan from a message
+    other.heard(sender=2, step=11, goal=3, orphan=7, orphan_since=0)
+    assert other.orphans == {7: 0}
+    assert other.adopt(np.zeros(2), np.zeros((8, 2))) == 7 and not other.orphans
+    watch.heard(sender=9, step=12, goal=7, orphan=-1, orphan_since=-1)  # an adopter announces it
+    assert not watch.orphans
+    watch.heard(sender=4, step=13, goal=7, orphan=-1, orphan_since=-1)  # robot 4 back from a partition
+    assert 4 not in watch.gone
+
+
+def test_goals_of_stopped_robots_are_taken_by_spares():
+    """33 robots for 30 goals, 3 robots that hold goals stopped a third of the way: every goal is still
+    covered, by the spares, with no collision."""
+    block = formation_scenario("grid", 33, "F1").with_goals_shuffled(4)
+    scenario = dataclasses.replace(block, goals=block.goals[:30], name="grid-33x30")
+    policy = load_policy("policies/single_integrator")
+    reference = evaluate(policy, scenario, max_time=40.0).metrics
+    faults = EvalFaults(kills={3: 2.5, 11: 2.5, 20: 2.5})
+    run = evaluate(policy, scenario, max_time=60.0, faults=faults)
+    assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
+    assert run.metrics["time_ratio"] < 2.0 * reference["time_ratio"] + 0.5
+    assert all(run.goals_held[r] >= 0 for r in faults.kills)  # the stopped robots never gave theirs up,
+    covered_by = {g: n for n, g in enumerate(run.goals_held) if g >= 0 and n not in faults.kills}
+    assert len(covered_by) == 30  # yet a live robot holds every goal
+
+
+def test_lost_messages_cost_time_not_coverage():
+    scenario = formation_scenario("chevron", 20, "F1").with_goals_shuffled(2)
+    run = evaluate(load_policy("policies/single_integrator"), scenario, max_time=40.0, faults=EvalFaults(0.3, seed=1))
+    assert run.metrics["messages_lost"] > 0
+    assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
+
+
+def test_fault_arguments_are_checked():
+    assert parse_kill("3:4.5") == (3, 4.5)
+    for text in ("3", "a:1", "-1:2", "2:-1"):
+        with pytest.raises(FaultError):
+            parse_kill(text)
+    with pytest.raises(FaultError, match="robots 0..9"):
+        EvalFaults(kills={12: 1.0}).check(10)
+    with pytest.raises(FaultError, match="probability"):
+        EvalFaults(loss=1.0).check(10)
