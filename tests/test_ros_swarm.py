@@ -83,7 +83,8 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
             d = json.loads(reader.deserialize(raw, connection.msgtype).data)
             by_robot_step[d["robot"], d["step"]] = d
     assert len(by_robot_step) >= 11 * 150
-    last_step = max(step for _, step in by_robot_step)
+    last_step = min(max(step for r, step in by_robot_step if r == robot) for robot in range(11))  # every
+    # robot's diagnostics of the run's very last step may not reach the bag before it closes
     final_goals = [by_robot_step[robot, last_step]["goal"] for robot in range(11)]
     assert sorted(final_goals) == [-1] + list(range(10))  # one holder each, one spare
     assert final_goals != list(range(10)) + [-1]  # they swapped
