@@ -49,9 +49,8 @@ class AssignmentWatch:
             watch.original(config, positions, goals, shift, memory)
             elapsed = time.perf_counter() - started
             watch.steps.append({"swaps": int((memory.assigned != before).sum()) // 2, "seconds": elapsed,
-                                "cost": summed_squares(positions[0], goals[0], memory.assigned[0]),
-                                "optimal": summed_squares(positions[0], goals[0],
-                                                          capt_assignment(positions[0], goals[0]))})
+                                "positions": positions[0].copy(), "goals": goals[0],
+                                "held": memory.assigned[0].copy()})
 
         ControllerConfig.swap_goals = swap_goals
         return self
@@ -60,9 +59,13 @@ class AssignmentWatch:
         ControllerConfig.swap_goals = self.original
 
 
-def summed_squares(positions: np.ndarray, goals: np.ndarray, held: np.ndarray) -> float:
-    """sum_n |x_n - g_held(n)|^2, m^2."""
-    return float(((positions - goals[held]) ** 2).sum())
+def cost_against_capt(step: dict) -> float:
+    """sum_n |x_n - g_held(n)|^2 of a step's assignment over that of CAPT's from the same positions."""
+    positions, goals, held = step["positions"], step["goals"], step["held"]
+    optimal = capt_assignment(positions, goals)
+    mine = ((positions[held < len(goals)] - goals[held[held < len(goals)]]) ** 2).sum()
+    best = ((positions[optimal >= 0] - goals[optimal[optimal >= 0]]) ** 2).sum()
+    return float(mine / max(best, 1e-12))
 
 
 def measure(policy, kind: str, robots: int, seed: int) -> dict:
@@ -73,8 +76,7 @@ def measure(policy, kind: str, robots: int, seed: int) -> dict:
     last_swap = max((k for k, s in enumerate(steps) if s["swaps"]), default=-1)
     settled = steps[min(last_swap + 1, len(steps) - 1)]
     return {"kind": kind, "robots": robots, "last_swap_step": last_swap + 1, "swaps": sum(s["swaps"] for s in steps),
-            "start_cost": steps[0]["cost"] / steps[0]["optimal"],
-            "settled_cost": settled["cost"] / max(settled["optimal"], 1e-12),
+            "start_cost": cost_against_capt(steps[0]), "settled_cost": cost_against_capt(settled),
             "time_ratio": run.metrics["time_ratio"], "coverage": run.metrics["final_coverage"],
             "collisions": run.metrics["collisions"],
             "us_per_robot_step": statistics.median(s["seconds"] for s in steps) / robots * 1e6}
