@@ -276,7 +276,7 @@ class RobotController:
             announced = self.goal
             self.loss.listen(self.step, self.listening, self._goal_left_by)
             if self.goal == NO_GOAL:  # a spare takes a goal whose holder is gone
-                self.memory.assigned[0, 0] = self.loss.adopt(self._state[0][0, self.robot_id], self._goals[0])
+                self.memory.assigned[0, 0] = self.loss.adopt(self._state[0][0, self.robot_id], self._goals[0], self.step)
             locked = self._resolve_pending_swap()
             self._settle_contested_goal()
             if self.goal != announced or locked:  # neighbours heard the old goal, or a swap is still open

@@ -7,7 +7,7 @@ goal g_j after the last step heard from it becomes an *orphan*: the goal of a
 robot last heard at step s. An orphan is carried on in
 every feature message (one per message, in turn), so it spreads hop by hop to
 robots that never heard j; a spare (a robot holding no goal) that knows one takes
-the nearest. Any robot heard holding g after step s shows that g has a holder
+the nearest within its reach (`adopt`). Any robot heard holding g after step s shows that g has a holder
 again (an adopter, or j back from a partition), and the orphan is dropped. Two
 spares that took the same orphan meet as two holders of one goal and settle it
 like any goal held twice (gpg_core.robot_controller).
@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 GONE_AFTER_STEPS = 10
+ADOPT_RADIUS_M = 3.0  # a spare this near an orphan takes it at once (the sensing radius)
+ADOPT_GROWTH_M = 0.5  # m per step since the orphan's holder was last heard by which that reach grows (5 v_max dt)
 
 
 class LossWatch:
@@ -34,6 +36,7 @@ class LossWatch:
         self.gone: set[int] = set()
         self.orphans: dict[int, int] = {}
         self.held_at: dict[int, int] = {}  # goal -> newest step a robot was heard holding it
+        self.learned: dict[int, int] = {}  # orphan -> step this robot first knew of it
 
     def heard(self, sender: int, step: int, goal: int, orphan: int, orphan_since: int) -> None:
         """A message of `step` from `sender`, holding `goal` and telling of `orphan` (-1: none), whose holder was
@@ -45,7 +48,7 @@ class LossWatch:
             if goal in self.orphans and step > self.orphans[goal]:
                 del self.orphans[goal]
         if orphan >= 0 and self.held_at.get(orphan, -1) <= orphan_since:
-            self.orphans[orphan] = max(orphan_since, self.orphans.get(orphan, orphan_since))
+            self._know(orphan, orphan_since, step)
 
     def listen(self, step: int, robots, goal_left_by) -> None:
         """This step listens to `robots`; those silent for GONE_AFTER_STEPS steps of listening are presumed
@@ -63,18 +66,33 @@ class LossWatch:
                 continue  # not heard since this robot began listening again: what it held last is not known here
             goal, heard_step = goal_left_by(j) or (-1, -1)
             if goal >= 0 and self.held_at.get(goal, -1) <= heard_step:
-                self.orphans[goal] = max(heard_step, self.orphans.get(goal, heard_step))
+                self._know(goal, heard_step, step)
+
+    def _know(self, goal: int, since: int, step: int) -> None:
+        if goal not in self.orphans:
+            self.learned[goal] = step
+        self.orphans[goal] = max(since, self.orphans.get(goal, since))
 
     def told(self, step: int) -> tuple[int, int]:
-        """(orphan, step its holder was last heard) to carry in this step's messages, in turn; (-1, -1): none."""
+        """(orphan, step its holder was last heard) to carry in this step's messages; (-1, -1): none. Every
+        other step the one this robot learned of last (news floods a hop per two steps), between them
+        the others in turn (none starves)."""
         if not self.orphans:
             return -1, -1
-        goal = sorted(self.orphans)[step % len(self.orphans)]
+        if step % 2 == 0:
+            goal = max(self.orphans, key=lambda g: (self.learned.get(g, -1), g))
+        else:
+            goal = sorted(self.orphans)[(step // 2) % len(self.orphans)]
         return goal, self.orphans[goal]
 
-    def adopt(self, own_xy: np.ndarray, goals: np.ndarray) -> int:
-        """The orphan nearest to own_xy (m) that a spare takes, dropped from the orphans (-1: none known)."""
-        known = [g for g in self.orphans if 0 <= g < len(goals)]
+    def adopt(self, own_xy: np.ndarray, goals: np.ndarray, step: int) -> int:
+        """The orphan nearest to own_xy (m) that a spare takes, dropped from the orphans (-1: none it may take).
+        A spare takes only an orphan within its reach, ADOPT_RADIUS_M + ADOPT_GROWTH_M per step since the
+        orphan's holder was last heard: nearer spares have the first chance, and an orphan that was taken
+        long ago far away (word of that has not come yet) does not draw a spare across the field."""
+        own_xy = np.asarray(own_xy)
+        known = [g for g, since in self.orphans.items() if 0 <= g < len(goals)
+                 and np.linalg.norm(goals[g] - own_xy) <= ADOPT_RADIUS_M + ADOPT_GROWTH_M * (step - since)]
         if not known:
             return -1
         goal = min(known, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))

@@ -24,7 +24,10 @@ def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until
     other = LossWatch()  # a robot that never heard robot 4 learns of the orphan from a message
     other.heard(sender=2, step=11, goal=3, orphan=7, orphan_since=0)
     assert other.orphans == {7: 0}
-    assert other.adopt(np.zeros(2), np.zeros((8, 2))) == 7 and not other.orphans
+    far = np.zeros((8, 2))
+    far[7] = [20.0, 0.0]  # 20 m away: out of reach at first, within it once nearer spares had their chance
+    assert other.adopt(np.zeros(2), far, step=11) == -1 and other.orphans == {7: 0}
+    assert other.adopt(np.zeros(2), far, step=170) == 7 and not other.orphans
     watch.heard(sender=9, step=12, goal=7, orphan=-1, orphan_since=-1)  # an adopter announces it
     assert not watch.orphans
     watch.heard(sender=4, step=13, goal=7, orphan=-1, orphan_since=-1)  # robot 4 back from a partition
