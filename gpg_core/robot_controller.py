@@ -46,7 +46,7 @@ from gpg_core.goal_swap import (NO_GOAL, UNKNOWN, held_goals, keeps_contested_go
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy, PolicyError
-from gpg_core.robot_loss import LossWatch
+from gpg_core.robot_loss import GONE_AFTER_STEPS, LossWatch
 
 
 UNDO_STEPS = 10  # steps an open swap waits for word from its partner, proposing nothing meanwhile (1 s: ten
@@ -54,6 +54,9 @@ UNDO_STEPS = 10  # steps an open swap waits for word from its partner, proposing
 # 30-robot ring at 50 % loss, one run each: 50 steps, 0.900 covered at 40 s; 10 steps, covered at 1.69 x CAPT)
 SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours before one holder yields it
 HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
+HEARD_MEMORY_STEPS = max(UNDO_STEPS, GONE_AFTER_STEPS) + 2  # steps the goals and proposals heard are kept: a robot
+# presumed gone is judged by its last swap, up to GONE_AFTER_STEPS (+ a step of listening) after it (kept 10,
+# its swap answer was forgotten a step early and the goal it had given away declared free)
 
 
 class RobotController:
@@ -146,9 +149,10 @@ class RobotController:
         weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
         self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
         self._proposals_heard = {key: p for key, p in self._proposals_heard.items()
-                                 if self.step - key[1] <= UNDO_STEPS}
-        self._goals_heard = {key: g for key, g in self._goals_heard.items() if self.step - key[1] <= UNDO_STEPS}
-        self._my_swaps = {s: swap for s, swap in self._my_swaps.items() if self.step - s <= UNDO_STEPS}
+                                 if self.step - key[1] <= HEARD_MEMORY_STEPS}
+        self._goals_heard = {key: g for key, g in self._goals_heard.items()
+                             if self.step - key[1] <= HEARD_MEMORY_STEPS}
+        self._my_swaps = {s: swap for s, swap in self._my_swaps.items() if self.step - s <= HEARD_MEMORY_STEPS}
         self._observation = observation
         self._state = (positions, velocities, obstacles)
         self._goals = goals
@@ -260,7 +264,7 @@ class RobotController:
         order = (int(step), tuple(round_))
         if order > self._latest_goals.get(sender, ((-1, ()), -1))[0]:
             self._latest_goals[sender] = (order, int(goal))
-        if tuple(round_) != self._first_round and 0 <= self.step - step <= UNDO_STEPS:
+        if tuple(round_) != self._first_round and 0 <= self.step - step <= HEARD_MEMORY_STEPS:
             self._proposals_heard[(int(sender), int(step))] = int(proposal)  # first rounds carry none
 
     def _hear_swaps(self, swaps: dict[int, tuple]) -> None:
