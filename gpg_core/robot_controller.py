@@ -14,10 +14,13 @@ obstacles):
    point mass).
 
 With goal selection `assigned` (gpg_core.goal_swap) every message also
-carries the sender's goal and, from the second round on, its swap proposal
-(`outgoing_swap()`): the first round tells this robot its neighbours' goals,
-from which it makes its own proposal; the second brings theirs, and a mutual
-pair swaps in `finish_step`. A lost second-round message can make a swap
+carries the sender's goal, its graph neighbours, an orphan goal it knows of
+(gpg_core.robot_loss) and, from the second round on, its swap proposal
+(`outgoing_swap()`): the first round tells this robot the goals of its swap
+candidates C(n) (its neighbours and the robots that list it), from which it
+makes its own proposal; the second brings theirs, and a mutual pair swaps in
+`finish_step`. A spare (more robots than goals) holds none and takes a goal
+handed to it, or an orphan left by a robot presumed gone. A lost second-round message can make a swap
 one-sided: robot a heard b's proposal and took b's goal, b did not hear a's and
 kept its own. Such a swap is completed, never undone (`_resolve_pending_swap`):
 each of the two keeps a pending record, listens to its partner (neighbour or
@@ -26,8 +29,9 @@ proposal of that step arrives after all (late messages count, `hear`), or when
 it sees a hold b's old goal, and then takes a's old goal; a, seeing b still
 hold it, waits for that. Goals held twice for other
 reasons (a record that ran out after UNDO_STEPS steps unheard) are settled
-between neighbours: the one nearer the goal keeps it and the other takes the
-nearest goal it knows to be free (`_settle_contested_goal`). None of this
+between neighbours: the one nearer the goal keeps it and the other becomes a
+spare (more robots than goals) or takes the nearest goal it knows to be free
+(`_settle_contested_goal`). None of this
 changes anything when every message arrives, so lockstep runs equal the
 batched rollout.
 
