@@ -178,7 +178,7 @@ class RobotController:
         heard) sent with this round's vector; -1 for none / not yet known. N(n) tells the robots it lists
         that it listens to them (goal_swap.swap_candidates); the orphan spreads a gone robot's goal
         (gpg_core.robot_loss)."""
-        orphan, since = self.loss.told(self.step)
+        orphan, since = self.loss.told(self.step * self.rounds + self._round)  # a message count: each round's its own
         return self.goal, (self._proposal if self._round >= 1 else -1), list(self.neighbours), orphan, since
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:

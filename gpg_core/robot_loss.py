@@ -73,16 +73,16 @@ class LossWatch:
             self.learned[goal] = step
         self.orphans[goal] = max(since, self.orphans.get(goal, since))
 
-    def told(self, step: int) -> tuple[int, int]:
-        """(orphan, step its holder was last heard) to carry in this step's messages; (-1, -1): none. Every
-        other step the one this robot learned of last (news floods a hop per two steps), between them
-        the others in turn (none starves)."""
+    def told(self, message: int) -> tuple[int, int]:
+        """(orphan, step its holder was last heard) to carry in this robot's message number `message` (step x
+        rounds + round); (-1, -1): none. Every other message the one this robot learned of last (with 2
+        rounds, every step's first: news floods a hop a step), between them the others in turn (none starves)."""
         if not self.orphans:
             return -1, -1
-        if step % 2 == 0:
+        if message % 2 == 0:
             goal = max(self.orphans, key=lambda g: (self.learned.get(g, -1), g))
         else:
-            goal = sorted(self.orphans)[(step // 2) % len(self.orphans)]
+            goal = sorted(self.orphans)[(message // 2) % len(self.orphans)]
         return goal, self.orphans[goal]
 
     def adopt(self, own_xy: np.ndarray, goals: np.ndarray, step: int) -> int:
