@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gpg_core.goal_swap import held_goals
 from gpg_core.robot_controller import RobotController
 
 
@@ -74,7 +75,7 @@ class PerRobotControl:
             robot.reset_assignment()
 
     def goals_held(self, goal_count: int) -> np.ndarray:
-        return np.array([robot.goal if robot.goal < goal_count else -1 for robot in self.robots])
+        return held_goals(np.array([robot.goal for robot in self.robots]), goal_count)
 
     def commands(self, positions: np.ndarray, velocities: np.ndarray, goals: np.ndarray, obstacles: np.ndarray,
                  step: int, dt: float, shield: bool) -> np.ndarray:

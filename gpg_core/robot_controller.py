@@ -239,9 +239,8 @@ class RobotController:
     def listening(self) -> list[int]:
         """Robots whose messages this robot takes in this step: the graph neighbours, the robots that may
         list it and an open swap's partner."""
-        partner = self.open_partner
-        extra = self.possible_listeners + ([partner] if partner >= 0 and partner not in self.neighbours else [])
-        return self.neighbours + [j for j in dict.fromkeys(extra) if j not in self.neighbours]
+        partner = self._neighbours_and_partner()[len(self.neighbours):]
+        return self.neighbours + list(dict.fromkeys(self.possible_listeners + partner))
 
     def absorb(self, received: dict[int, np.ndarray], swaps: dict[int, tuple] | None = None) -> list[int]:
         """Hear the current round: {neighbour id: vector} and, for goal swaps, {robot id: (goal,
