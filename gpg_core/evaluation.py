@@ -151,8 +151,8 @@ class RunMonitor:
 
 
 class BatchedControl:
-    """Every robot's command at once: Policy.mean_action (the centralised numpy forward pass, swaps
-    included) and the safety filter. gpg_core.faults.PerRobotControl is the same step robot by robot."""
+    """Every robot's command at once: ControllerConfig.control_step with the policy's centralised numpy
+    forward pass (`policy.act`; any object with `config` and `act` will do, e.g. a hand-written controller). gpg_core.faults.PerRobotControl is the same step robot by robot."""
 
     def __init__(self, policy: Policy, robot_radius: float, num_robots: int):
         self.policy, self.robot_radius, self.num_robots = policy, robot_radius, num_robots
@@ -167,10 +167,9 @@ class BatchedControl:
 
     def commands(self, positions, velocities, goals, obstacles, step: int, dt: float, shield: bool) -> np.ndarray:
         """[N, 2] commands for positions, velocities [N, 2], goals [M, 2], obstacles [K, 3]."""
-        positions, velocities, goals, obstacles = positions[None], velocities[None], goals[None], obstacles[None]
-        action = self.policy.mean_action(positions, velocities, goals, obstacles, memory=self.memory)
-        return self.policy.config.command(action, positions, velocities, obstacles, safe=shield,
-                                          robot_radius=self.robot_radius)[0]
+        step = self.policy.config.control_step(self.policy.act, positions[None], velocities[None], goals[None],
+                                               obstacles[None], self.memory, safe=shield, robot_radius=self.robot_radius)
+        return step.command[0]
 
 
 def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield: bool = True, hold_time: float = 2.0,

@@ -74,6 +74,20 @@ class ControllerConfig:
             dock_radius=float(data.get("dock_radius", 0.0)),
         )
 
+    def control_step(self, act, positions, velocities, goals, obstacles, memory=None, safe: bool = True,
+                     robot_radius: float | None = None) -> "ControlStep":
+        """One control step of every robot at once, the pipeline training and gpg-eval share: observe (with
+        the goal each robot holds), assign (one swap step, `swap_goals`), filter (`act(observation, shift)
+        -> [B, N, 2]` actions in units of the control limit: the graph filter, its noisy sample in
+        training, or a hand-written controller), final approach, safety filter. Arrays [B, N, ...];
+        RobotController runs the same stages for one robot, the filter spread over its exchange rounds."""
+        observation, shift = self.observe(positions, velocities, goals, obstacles, memory=memory)
+        self.swap_goals(positions, goals, shift, memory)
+        action = act(observation, shift)
+        approached = self.final_approach(observation, action)
+        command = self.command(approached, positions, velocities, obstacles, safe=safe, robot_radius=robot_radius)
+        return ControlStep(observation, shift, action, approached, command)
+
     def observe(self, positions, velocities, goals, obstacles, rows=None, memory=None) -> tuple[np.ndarray, GraphShift]:
         """Observation [B, Q, F] and graph rows of robots `rows` (default all); `memory` see observation.observe."""
         observation = observe(self.observation, positions, goals, obstacles, velocities, rows, memory)
@@ -111,6 +125,18 @@ class ControllerConfig:
 
 
 @dataclass
+class ControlStep:
+    """What `ControllerConfig.control_step` saw and did: observation [B, N, F], graph, the filter's action
+    and that action after the final approach ([B, N, 2], units of the control limit), command [B, N, 2]."""
+
+    observation: np.ndarray
+    shift: GraphShift
+    action: np.ndarray
+    approached: np.ndarray
+    command: np.ndarray
+
+
+@dataclass
 class Policy:
     """A trained controller: config + weights + training record."""
 
@@ -125,9 +151,11 @@ class Policy:
         neighbourhood, so computing all rows at once equals computing each robot's
         row on its own (see graph_filter.LocalFilterPass).
         """
-        observation, shift = self.config.observe(positions, velocities, goals, obstacles, memory=memory)
-        self.config.swap_goals(positions, goals, shift, memory)
-        return self.config.final_approach(observation, policy_mean(self.weights, shift, observation))
+        return self.config.control_step(self.act, positions, velocities, goals, obstacles, memory, safe=False).approached
+
+    def act(self, observation: np.ndarray, shift: GraphShift) -> np.ndarray:
+        """The filter's mean action [B, N, 2] (units of the control limit) for observation [B, N, F]."""
+        return policy_mean(self.weights, shift, observation)
 
     def save(self, folder: str | Path) -> Path:
         folder = Path(folder)

@@ -125,8 +125,13 @@ class TrainConfig:
     shield: bool = False
     """Apply the safety filter inside the training rollouts, as at evaluation (the policy then
     learns goal seeking and coordination, the filter keeps robots apart)."""
-    goal_selection: str = "unclaimed"
-    """unclaimed (default) or nearest (paper) candidate goals."""
+    goal_selection: str = "assigned"
+    """assigned (default: the swap assignment every shipped policy runs, gpg_core.goal_swap), unclaimed
+    (greedy goals no sensed robot is nearer to) or nearest (paper) candidate goals."""
+    dock_radius: float = 0.15
+    """Final approach radius, m (gpg_core.docking; 0: none); trained with as it is deployed with."""
+    detour_clearance: float = 0.15
+    """Obstacle detour inflation, m (gpg_core.detour), used when training with obstacles (0: none)."""
     goal_offset_max: float = 6.0
     """Farthest start-to-goal offset of random training scenarios, m."""
     eval_every: int = 10
@@ -148,9 +153,11 @@ class TrainConfig:
                 n_obstacles=2 if self.obstacles else 0,
                 include_velocity=point_mass,
                 goal_selection=self.goal_selection,
+                detour_clearance=self.detour_clearance if self.obstacles else 0.0,
             ),
             graph_k=self.graph_k,
             comm_radius=self.comm_radius,
+            dock_radius=self.dock_radius,
         )
 
     def reward_weights(self) -> RewardWeights:
@@ -186,15 +193,17 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
     with torch.no_grad():
         std = policy.log_std.exp()
         for _ in range(steps):
-            positions = world.positions.numpy()
-            observation, shift = controller.observe(positions, world.velocities.numpy(), goals, obstacles, memory=memory)
-            controller.swap_goals(positions, goals, shift, memory)
-            obs_t = torch.from_numpy(observation)
-            index_t, weight_t = torch.from_numpy(shift.index), torch.from_numpy(shift.weight)
-            mean = policy.mean(obs_t, dense_shift(index_t, weight_t))
-            action = mean if noise is None else mean + std * torch.randn(mean.shape, generator=noise, dtype=mean.dtype)
-            command = controller.command(action.numpy(), positions, world.velocities.numpy(), obstacles, safe=shield)
-            world.step(torch.from_numpy(command))
+            def sample(observation, shift):
+                mean = policy.mean(torch.from_numpy(observation),
+                                   dense_shift(torch.from_numpy(shift.index), torch.from_numpy(shift.weight)))
+                drawn = mean if noise is None else mean + std * torch.randn(mean.shape, generator=noise, dtype=mean.dtype)
+                return drawn.numpy()
+
+            step = controller.control_step(sample, world.positions.numpy(), world.velocities.numpy(), goals, obstacles,
+                                           memory, safe=shield)
+            world.step(torch.from_numpy(step.command))
+            obs_t, action = torch.from_numpy(step.observation), torch.from_numpy(step.action)
+            index_t, weight_t = torch.from_numpy(step.shift.index), torch.from_numpy(step.shift.weight)
             reward = shared_reward(weights, world.positions, world.goals, world.obstacles, world.robot_radius, world.goal_radius)
             observations.append(obs_t)
             indices.append(index_t)

@@ -23,6 +23,9 @@ def test_gpg_train_smoke_run_and_resume(tmp_path):
     policy = load_policy(out)
     assert policy.config.dynamics.kind == "single_integrator"
     assert policy.training["iterations"] == 2
+    # the folder deploys what it was trained with: the shipped assignment and the final approach
+    assert policy.config.observation.goal_selection == policy.training["goal_selection"] == "assigned"
+    assert policy.config.dock_radius == policy.training["dock_radius"] == 0.15
     assert (out / "checkpoint.pt").is_file() and (out / "training_log.csv").is_file()
     assert train_cli.main(args[:-3] + ["--max-iterations", "3", "--resume", "--quiet"]) == 0
     assert load_policy(out).training["iterations"] == 3

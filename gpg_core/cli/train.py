@@ -40,11 +40,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", choices=("gcn", "fc"), default=defaults.policy, help="gcn: GPG; fc: fully connected VPG baseline")
     for name in ("episodes", "episode_steps", "repeats", "hidden", "layers", "taps", "graph_k", "max_iterations"):
         p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(defaults, name))
-    for name in ("gamma", "learning_rate", "init_log_std", "comm_radius", "mean_goal_weight", "coverage_weight", "goal_offset_max"):
+    for name in ("gamma", "learning_rate", "init_log_std", "comm_radius", "mean_goal_weight", "coverage_weight", "goal_offset_max",
+                 "dock_radius", "detour_clearance"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name))
     p.add_argument("--shield", action="store_true", help="train through the safety filter, as evaluation runs")
     p.add_argument("--goal-selection", choices=GOAL_SELECTIONS, default=defaults.goal_selection,
-                   help="unclaimed (default), assigned (swap assignment, gpg_core.goal_swap) or nearest (paper)")
+                   help="assigned (default: the swap assignment, gpg_core.goal_swap), unclaimed or nearest (paper)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 
