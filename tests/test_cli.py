@@ -12,6 +12,8 @@ from gpg_core.cli import train as train_cli
 from gpg_core.policy_folder import load_policy
 from gpg_core.scenario import save_scenario
 
+SHIPPED_SI = Path(__file__).resolve().parents[1] / "policies" / "single_integrator"
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -123,3 +125,22 @@ def test_a_training_run_stopped_by_sigint_keeps_its_work_and_resumes(tmp_path):
     assert done >= 2 and (out / "checkpoint.pt").is_file()
     assert train_cli.main(args[3:] + ["--max-iterations", str(done + 1), "--resume"]) == 0
     assert load_policy(out).training["iterations"] == done + 1
+
+
+def test_the_hand_written_controller_covers_a_formation_through_the_same_pipeline(tmp_path, small_scenario):
+    scenario_file = save_scenario(small_scenario, tmp_path / "ring.yaml")
+    out = tmp_path / "hand"
+    assert eval_cli.main(["--policy", str(SHIPPED_SI), "--controller", "straight", "--scenario",
+                          str(scenario_file), "--out", str(out), "--max-time", "20", "--no-plots"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controller"] == "straight"
+    assert summary["totals"]["all_covered"] == 1 and summary["totals"]["collisions"] == 0
+
+
+def test_the_hand_written_controller_refuses_message_faults_in_one_line(tmp_path, small_scenario, capsys):
+    scenario_file = save_scenario(small_scenario, tmp_path / "ring.yaml")
+    with pytest.raises(SystemExit):
+        eval_cli.main(["--policy", str(SHIPPED_SI), "--controller", "straight", "--scenario",
+                       str(scenario_file), "--out", str(tmp_path / "x"), "--loss", "0.3"])
+    error = capsys.readouterr().err.strip().splitlines()
+    assert "--controller straight" in error[-1] and "--loss" in error[-1]

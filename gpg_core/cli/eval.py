@@ -3,6 +3,7 @@
     gpg-eval --policy policies/single_integrator --scenario scenarios/n100/*.json --out runs/eval
     gpg-eval --policy policies/single_integrator --scenario scenarios/n110x100/*.json --out runs/kill --kill 3:5 --kill 8:5
     gpg-eval --policy policies/single_integrator --scenario scenarios/n100/*.json --out runs/loss --loss 0.3 --seed 1
+    gpg-eval --policy policies/single_integrator --controller straight --scenario scenarios/dense_n100/*.json --out runs/hand
 
 Faults (--kill, --loss) run every robot's own RobotController, messages passed between them (gpg_core.faults).
 
@@ -23,11 +24,15 @@ from gpg_core.faults import EvalFaults, FaultError, parse_kill
 from gpg_core.policy_folder import load_policy
 from gpg_core.progress import Progress
 from gpg_core.scenario import load_scenario
+from gpg_core.straight_controller import CONTROLLERS, StraightController
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gpg-eval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", required=True, metavar="DIR", help="policy folder")
+    p.add_argument("--controller", choices=CONTROLLERS, default="policy",
+                   help="policy: the trained filter (default); straight: the hand-written controller (straight at the "
+                        "held goal) with the policy's assignment, final approach and safety filter")
     p.add_argument("--scenario", required=True, nargs="+", metavar="FILE", help="scenario files (JSON or YAML)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--max-time", type=float, default=60.0, metavar="S", help="simulated seconds per scenario (default 60)")
@@ -48,7 +53,12 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.max_time <= 0:
         parser().error("--max-time must be positive")
+    if args.controller == "straight" and (args.kill or args.loss):
+        parser().error("--controller straight runs every robot at once and has no messages: --kill and --loss "
+                       "need the policy's exchange rounds")
     policy = load_policy(args.policy)
+    if args.controller == "straight":
+        policy = StraightController(policy)
     scenarios = [load_scenario(path) for path in args.scenario]  # all validated before any run starts
     faults = EvalFaults(loss=args.loss, seed=args.seed, kills=dict(parse_kill(text) for text in args.kill))
     for scenario in scenarios:
@@ -74,8 +84,10 @@ def main(argv=None) -> int:
     progress.close()
     table = summary_table(metrics)
     totals = summarize(metrics)
-    (out / "summary.md").write_text(f"policy: {args.policy}, shield: {not args.no_shield}\n\n{table}\n")
-    (out / "summary.json").write_text(json.dumps({"policy": args.policy, "shield": not args.no_shield,
+    (out / "summary.md").write_text(f"policy: {args.policy}, controller: {args.controller}, shield: {not args.no_shield}"
+                                    f"\n\n{table}\n")
+    (out / "summary.json").write_text(json.dumps({"policy": args.policy, "controller": args.controller,
+                                                  "shield": not args.no_shield,
                                                   "totals": totals, "scenarios": metrics}, indent=1))
     if not args.no_plots:
         from gpg_core.plots import plot_coverage, plot_time_to_goals
