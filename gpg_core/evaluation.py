@@ -208,7 +208,7 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     run.goals_held = control.goals_held(len(goals)) if config.observation.goal_selection == "assigned" else None
     if faults.any:
         run.metrics.update(loss=faults.loss, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
-                           messages_lost=control.messages_lost)
+                           joined={str(r): t for r, t in sorted(faults.joins.items())}, messages_lost=control.messages_lost)
     return run
 
 

@@ -1,11 +1,17 @@
 """Faults for gpg-eval: robots that die and feature messages that are lost, played on per-robot controllers.
 
-`gpg-eval --kill I:T --loss P --seed S` runs every robot's own RobotController
+`gpg-eval --kill I:T --join I:T --loss P --seed S` runs every robot's own RobotController
 (the code robot_agent runs) and passes each round's messages between them as a
 lockstep ROS run would, but drops each message from a sender to a receiver
 independently with probability P (seeded), and from T s of simulated time on
 robot I neither acts nor sends: it stands where it is, an obstacle the others
-sense. Without faults this equals the batched rollout (tests check it), so the
+sense. A joining robot (--join I:T) stands at its start, silent, until T and
+then starts its controller as a robot that has just been switched on: holding
+goal I (every robot starts with the goal of its own index, the convention all
+of them know), the first goal its neighbours hear of it. Robots that listened
+to it in silence take it for gone and free that goal meanwhile
+(gpg_core.robot_loss), so a spare covers for it; whichever of the two is nearer
+keeps the goal once they hear each other. Without faults this equals the batched rollout (tests check it), so the
 faults are the only difference: the same effect on the filter (a missing vector
 reweights the receiver's row of S) and on the assignment (a missing goal or
 proposal, an open swap closed later, a contested goal settled) as over DDS.
@@ -27,37 +33,43 @@ class FaultError(ValueError):
 @dataclass(frozen=True)
 class EvalFaults:
     """loss: probability that one feature message to one receiver is lost; seed: of those draws;
-    kills: {robot id: simulated s from which it stops}."""
+    kills: {robot id: simulated s from which it stops}; joins: {robot id: simulated s at which it starts}."""
 
     loss: float = 0.0
     seed: int = 0
     kills: dict = field(default_factory=dict)
+    joins: dict = field(default_factory=dict)
 
     @property
     def any(self) -> bool:
-        return self.loss > 0 or bool(self.kills)
+        return self.loss > 0 or bool(self.kills) or bool(self.joins)
 
     def dead(self, t: float) -> set[int]:
-        """Robots stopped by simulated time t (s)."""
-        return {robot for robot, at in self.kills.items() if t >= at - 1e-9}
+        """Robots not acting at simulated time t (s): stopped by then, or not yet joined."""
+        return ({robot for robot, at in self.kills.items() if t >= at - 1e-9}
+                | {robot for robot, at in self.joins.items() if t < at - 1e-9})
 
     def check(self, num_robots: int) -> None:
         if not 0.0 <= self.loss < 1.0:
             raise FaultError(f"--loss {self.loss}: expected a probability in [0, 1)")
-        bad = [robot for robot in self.kills if not 0 <= robot < num_robots]
-        if bad:
-            raise FaultError(f"--kill {bad[0]}: the scenario has robots 0..{num_robots - 1}")
+        for flag, robots in (("--kill", self.kills), ("--join", self.joins)):
+            bad = [robot for robot in robots if not 0 <= robot < num_robots]
+            if bad:
+                raise FaultError(f"{flag} {bad[0]}: the scenario has robots 0..{num_robots - 1}")
+        both = sorted(set(self.kills) & set(self.joins))
+        if both:
+            raise FaultError(f"--kill and --join of robot {both[0]}: a robot may either stop or join")
 
 
-def parse_kill(text: str) -> tuple[int, float]:
-    """'I:T' -> (robot I, T s)."""
+def parse_kill(text: str, flag: str = "--kill") -> tuple[int, float]:
+    """'I:T' -> (robot I, T s), for --kill or --join (`flag`, named in the error)."""
     try:
         robot, at = text.split(":")
         robot, at = int(robot), float(at)
     except ValueError:
-        raise FaultError(f"--kill {text!r}: expected ROBOT:SECONDS, e.g. 3:4.5") from None
+        raise FaultError(f"{flag} {text!r}: expected ROBOT:SECONDS, e.g. 3:4.5") from None
     if robot < 0 or not at >= 0:
-        raise FaultError(f"--kill {text!r}: expected a robot id >= 0 and a time >= 0 s")
+        raise FaultError(f"{flag} {text!r}: expected a robot id >= 0 and a time >= 0 s")
     return robot, at
 
 

@@ -387,12 +387,12 @@ class RobotController:
                                                       self.config.observation.hold_radius)
 
     def _goal_left_by(self, robot: int) -> tuple[int, int] | None:
-        """(goal robot `robot` held after the last step it was heard in, that step), or None where its swap
-        of that step is not known: it kept the goal it announced unless it proposed a robot that proposed
+        """(goal robot `robot` held after the last step it was heard in, that step; (robot, -1) for one never
+        heard, which holds its starting goal), or None where its swap of that step is not known: it kept the goal it announced unless it proposed a robot that proposed
         it (then it took that robot's goal); only the partner may know an answer this robot did not hear."""
         (step, _), goal = self._latest_goals.get(robot, ((-1, ()), -1))
-        if step < 0:
-            return None
+        if step < 0:  # never heard: it holds the goal it started with (robot n: goal n), unless it is a spare
+            return (robot, -1) if robot < self._goals.shape[1] else None
         proposal = self._proposals_heard.get((robot, step), -1)
         if proposal < 0:
             return goal, step

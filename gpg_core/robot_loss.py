@@ -4,7 +4,10 @@ A robot j this robot listens to (a graph neighbour, a robot that may list it, a
 swap partner) and has heard nothing from for GONE_AFTER_STEPS steps is presumed
 gone (dead, battery, partitioned). If it went silent while listened to, its
 goal g_j after the last step heard from it becomes an *orphan*: the goal of a
-robot last heard at step s. An orphan is carried on in
+robot last heard at step s. A robot never heard at all (one not yet switched
+on, `gpg-eval --join`) leaves the goal every robot knows it starts with, its
+own index's, as an orphan of step -1: dropped by anyone who heard that goal
+held. An orphan is carried on in
 every feature message (one per message, in turn), so it spreads hop by hop to
 robots that never heard j; a spare (a robot holding no goal) that knows one takes
 the nearest within its reach (`adopt`). Any robot heard holding g after step s shows that g has a holder
@@ -62,7 +65,7 @@ class LossWatch:
             if step - quiet_since < GONE_AFTER_STEPS:
                 continue
             self.gone.add(j)
-            if self.last_heard.get(j, -1) < self.listened_since[j] - 1:
+            if j in self.last_heard and self.last_heard[j] < self.listened_since[j] - 1:
                 continue  # not heard since this robot began listening again: what it held last is not known here
             goal, heard_step = goal_left_by(j) or (-1, -1)
             if goal >= 0 and self.held_at.get(goal, -1) <= heard_step:

@@ -66,3 +66,27 @@ def test_fault_arguments_are_checked():
         EvalFaults(kills={12: 1.0}).check(10)
     with pytest.raises(FaultError, match="probability"):
         EvalFaults(loss=1.0).check(10)
+    with pytest.raises(FaultError, match="--join 10"):
+        EvalFaults(joins={10: 1.0}).check(10)
+    with pytest.raises(FaultError, match="either stop or join"):
+        EvalFaults(kills={3: 1.0}, joins={3: 2.0}).check(10)
+    with pytest.raises(FaultError, match="--join 'x'"):
+        parse_kill("x", "--join")
+
+
+def test_a_robot_that_joins_late_enters_the_assignment_and_a_spare_covers_for_it_meanwhile():
+    """11 robots for 10 goals, robot 2 (holding goal 2 by the start convention) switched on at 3 s: its silent
+    neighbours free goal 2 for the spare, which covers it; once robot 2 is heard, one of the two keeps it."""
+    block = formation_scenario("grid", 11, "F1").with_goals_shuffled(4)
+    scenario = dataclasses.replace(block, goals=block.goals[:10], name="grid-11x10")
+    policy = load_policy("policies/single_integrator")
+    reference = evaluate(policy, scenario, max_time=40.0).metrics
+    run = evaluate(policy, scenario, max_time=40.0, hold_time=6.0, faults=EvalFaults(joins={2: 3.0}))
+    assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
+    assert run.metrics["time_to_cover_all_s"] <= reference["time_to_cover_all_s"] + 1.0
+    held = [g for g in run.goals_held if g >= 0]
+    assert sorted(held) == list(range(10))  # every goal one holder, the late robot among them or the spare
+    alone = dataclasses.replace(block, name="grid-11")  # no spare
+    late = evaluate(policy, alone, max_time=40.0, faults=EvalFaults(joins={2: 3.0}))
+    assert late.metrics["final_coverage"] == 1.0 and late.metrics["collisions"] == 0
+    assert late.metrics["time_to_cover_all_s"] > 3.0  # its own goal waited for it

@@ -5,7 +5,7 @@
     gpg-eval --policy policies/single_integrator --scenario scenarios/n100/*.json --out runs/loss --loss 0.3 --seed 1
     gpg-eval --policy policies/single_integrator --controller straight --scenario scenarios/dense_n100/*.json --out runs/hand
 
-Faults (--kill, --loss) run every robot's own RobotController, messages passed between them (gpg_core.faults).
+Faults (--kill, --join, --loss) run every robot's own RobotController, messages passed between them (gpg_core.faults).
 
 Writes OUT/<name>/{trajectory.npz, metrics.json, trajectory.png} per scenario and
 OUT/{summary.md, summary.json, coverage.png, time_to_goals.png}.
@@ -42,6 +42,8 @@ def parser() -> argparse.ArgumentParser:
     faults = p.add_argument_group("faults (simulated s)")
     faults.add_argument("--kill", action="append", default=[], metavar="I:T",
                         help="robot I stops acting and sending at T s and stays where it is (repeatable)")
+    faults.add_argument("--join", action="append", default=[], metavar="I:T",
+                        help="robot I stands silent at its start until T s, then starts (repeatable)")
     faults.add_argument("--loss", type=float, default=0.0, metavar="P",
                         help="each feature message to each receiver lost with probability P")
     faults.add_argument("--seed", type=int, default=0, help="of the message losses")
@@ -53,14 +55,15 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.max_time <= 0:
         parser().error("--max-time must be positive")
-    if args.controller == "straight" and (args.kill or args.loss):
-        parser().error("--controller straight runs every robot at once and has no messages: --kill and --loss "
-                       "need the policy's exchange rounds")
+    if args.controller == "straight" and (args.kill or args.join or args.loss):
+        parser().error("--controller straight runs every robot at once and has no messages: --kill, --join and "
+                       "--loss need the policy's exchange rounds")
     policy = load_policy(args.policy)
     if args.controller == "straight":
         policy = StraightController(policy)
     scenarios = [load_scenario(path) for path in args.scenario]  # all validated before any run starts
-    faults = EvalFaults(loss=args.loss, seed=args.seed, kills=dict(parse_kill(text) for text in args.kill))
+    faults = EvalFaults(loss=args.loss, seed=args.seed, kills=dict(parse_kill(text) for text in args.kill),
+                        joins=dict(parse_kill(text, "--join") for text in args.join))
     for scenario in scenarios:
         faults.check(scenario.num_robots)
     out = Path(args.out)
