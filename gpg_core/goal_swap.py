@@ -10,21 +10,22 @@ CAPT's assignment by
             = 2 (x_n - x_j) . (g_j - g_n)                          [m^2]
 
 (x: positions, g_n: the goal robot n holds). Robot n's swap partners are
-C(n) = N(n) + {j : n in N(j)}: its graph neighbours and the robots that have
-it as one (`swap_candidates`; every first-round message lists its sender's
-neighbours, so n learns who listens to it). Each step, robot n hears the
-goals of C(n) (first exchange round), proposes the candidate with the
+C(n) = N_s(n) + {j : n in N_s(j)}: N_s(n) its SWAP_NEIGHBOURS nearest robots within
+the communication radius (the swap graph, wider than the filter's), and the
+robots that have it among theirs (`swap_candidates`; every first-round message
+lists its sender's N_s, so n learns who lists it). Each step, robot n hears
+the goals of C(n) (first exchange round), proposes the candidate with the
 largest gain above SWAP_MIN_GAIN (ties: the nearest, then the lower id), and
 hears the proposal of the one it proposed (second round). Robots n and j
 swap when each proposed the other, so proposals form a matching, every goal
 keeps exactly one holder and the summed squared distance only falls. A
-swap-stable assignment is locally CAPT-optimal: no neighbouring pair would
-rather trade. From a random start, 100 robots moving straight at v_max end
-within 5 % of CAPT's makespan on the n100 formation suite. The k-nearest
-graph is directed: with N(n) alone a robot never traded with one that lists
-it but is not among its own k nearest, and on the dense scenes
-(gpg_core.dense_scenes, 100 robots, 3 seeds) the shipped single-integrator
-policy took a median 2.05 x CAPT (worst 5.0 x); with C(n), 1.58 x (worst 2.2 x).
+swap-stable assignment is locally CAPT-optimal: no pair of candidates would
+gain SWAP_MIN_GAIN by trading. The k-nearest graph is directed: with N_s(n)
+alone a robot never traded with one that lists it but is not among its own
+nearest. On the dense scenes (gpg_core.dense_scenes, 100 robots, 3 seeds) the
+shipped single-integrator policy took a median 2.05 x CAPT (worst 5.0 x)
+swapping with its 3 graph neighbours; with C(n) of the 3, 1.58 x (worst 2.2 x);
+with the swap graph of 10 and the margin, 1.25 x (worst 2.02 x).
 
 Everything is numpy over [B, Q] rows, so `gpg-eval` and training (all rows at
 once) and `RobotController` (one row, neighbours' goals from messages) run the
@@ -36,7 +37,12 @@ import numpy as np
 
 from gpg_core.neighbors import gather_rows
 
-SWAP_MIN_GAIN = 1e-9  # m^2: no swap for a gain that rounding could flip
+SWAP_NEIGHBOURS = 10  # k of the swap graph: robot n's own swap partners are its 10 nearest within the
+# communication radius (the filter's graph has 3). Dense scenes, shipped policy, swap margin 0.3 m^2: with 3 a
+# median 1.54 x CAPT (worst 2.02), with 6 1.34 (2.19), with 10 1.25 (2.02); formations unchanged (1.003)
+SWAP_MIN_GAIN = 0.3  # m^2: the least gain a swap must bring. With any gain (1e-9), two robots side by side
+# between two goals traded them back and forth every step for 2 s (each step's motion flipped the sign of a
+# gain near 0), and the last of them covered uniform-100-s0 at 2.32 x CAPT instead of 2.02 x
 NO_GOAL = -1  # a robot known to hold no goal (a spare: more robots than goals)
 UNKNOWN = -2  # a robot whose goal this robot has not heard (per-robot form only)
 STANDBY_DISTANCE = 1.2  # m from its nearest goal within which a spare stands by: farther out, it stood where the
@@ -112,7 +118,7 @@ def possible_listeners(own_id: int, positions: np.ndarray, k: int, comm_radius: 
 
 
 def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighbours: np.ndarray,
-              neighbour_valid: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+              neighbour_valid: np.ndarray, rows: np.ndarray | None = None, min_gain: float = SWAP_MIN_GAIN) -> np.ndarray:
     """Each robot's swap proposal: the neighbour it would trade goals with, -1 for none.
 
     A robot holding no goal (a spare) counts 0 for its cost, so a holder hands its goal to a spare
@@ -126,6 +132,7 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighb
         neighbours: [B, Q, k] graph neighbour ids of robots `rows`.
         neighbour_valid: [B, Q, k] which of those are real neighbours.
         rows: [Q] the proposing robots (default all N).
+        min_gain: least gain (m^2) worth a swap.
     Returns:
         [B, Q] int64 neighbour id or -1.
     """
@@ -150,7 +157,7 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighb
     best = np.argmax(gain, axis=-1)  # first maximum: the nearest of equal gains
     best_gain = np.take_along_axis(gain, best[..., None], -1)[..., 0]
     partner = np.take_along_axis(safe_neighbours, best[..., None], -1)[..., 0]
-    return np.where(best_gain > SWAP_MIN_GAIN, partner, -1)
+    return np.where(best_gain > min_gain, partner, -1)
 
 
 def standby_points(own_xy: np.ndarray, goals: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 from gpg_core.docking import dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
-from gpg_core.goal_swap import apply_swaps, held_goals, proposals, swap_candidates
+from gpg_core.goal_swap import SWAP_MIN_GAIN, SWAP_NEIGHBOURS, apply_swaps, held_goals, proposals, swap_candidates
 from gpg_core.graph_filter import FilterWeights, policy_mean
 from gpg_core.observation import ObservationSpec, observe
 from gpg_core.safety import SafetySpec, shield
@@ -41,6 +41,8 @@ class ControllerConfig:
         robot_radius: robot radius the policy and its safety filter assume, m.
         dock_radius: within this distance of its target a robot takes the final
             approach of gpg_core.docking instead of the policy's action, m (0: off).
+        swap_k: neighbours per robot in the swap graph of the assignment (gpg_core.goal_swap).
+        swap_min_gain: least drop of the summed squared distance a swap must bring, m^2.
     """
 
     dynamics: Dynamics = field(default_factory=Dynamics)
@@ -49,6 +51,8 @@ class ControllerConfig:
     comm_radius: float = 3.0
     robot_radius: float = 0.1
     dock_radius: float = 0.0
+    swap_k: int = SWAP_NEIGHBOURS
+    swap_min_gain: float = SWAP_MIN_GAIN
 
     def to_dict(self) -> dict:
         return {
@@ -61,6 +65,8 @@ class ControllerConfig:
             "comm_radius": self.comm_radius,
             "robot_radius": self.robot_radius,
             "dock_radius": self.dock_radius,
+            "swap_k": self.swap_k,
+            "swap_min_gain": self.swap_min_gain,
         }
 
     @classmethod
@@ -72,6 +78,8 @@ class ControllerConfig:
             comm_radius=float(data["comm_radius"]),
             robot_radius=float(data.get("robot_radius", 0.1)),
             dock_radius=float(data.get("dock_radius", 0.0)),
+            swap_k=int(data.get("swap_k", SWAP_NEIGHBOURS)),
+            swap_min_gain=float(data.get("swap_min_gain", SWAP_MIN_GAIN)),
         )
 
     def control_step(self, act, positions, velocities, goals, obstacles, memory=None, safe: bool = True,
@@ -96,15 +104,22 @@ class ControllerConfig:
     def swap_goals(self, positions, goals, shift: GraphShift, memory) -> None:
         """One step of the swap assignment for all robots at once (goal selection `assigned`).
 
-        `shift` is the graph of this step, as `observe` returned it; the new goals
+        `shift` is the filter's graph of this step, as `observe` returned it (the swap graph when swap_k is
+        graph_k); the new goals
         (memory.assigned) apply from the next step, as they do for each robot of a
         ROS run, which hears its neighbours' proposals only at the end of the step.
         """
         if self.observation.goal_selection != "assigned" or memory is None:
             return
         held = held_goals(memory.assigned, goals.shape[1])
-        proposal = proposals(positions, goals, held, *swap_candidates(positions, shift.index, shift.weight > 0))
-        memory.assigned[...] = apply_swaps(held, proposal)
+        swap_graph = shift if self.swap_k == self.graph_k else self.swap_graph(positions)
+        candidates = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
+        memory.assigned[...] = apply_swaps(held, proposals(positions, goals, held, *candidates,
+                                                           min_gain=self.swap_min_gain))
+
+    def swap_graph(self, positions, rows=None) -> GraphShift:
+        """The swap graph N_s of robots `rows`: their swap_k nearest within the communication radius."""
+        return graph_shift(positions, self.swap_k, self.comm_radius, rows)
 
     def final_approach(self, observation, action, gain: float = 1.0, in_flight=None) -> np.ndarray:
         """The policy's action [B, Q, 2] with gpg_core.docking's final approach where it applies."""

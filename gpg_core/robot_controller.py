@@ -93,7 +93,8 @@ class RobotController:
             raise PolicyError(f"goal selection 'assigned' needs at least 2 exchange rounds per step to carry the "
                               f"goal swaps, this policy has {self.rounds} (a fully connected policy cannot run them)")
         self.neighbours: list[int] = []
-        self.possible_listeners: list[int] = []  # robots that may list this one as a neighbour (not N(n))
+        self.swap_neighbours: list[int] = []  # N_s(n): its own swap partners (goal_swap.SWAP_NEIGHBOURS)
+        self.possible_listeners: list[int] = []  # robots that may list this one in their N_s (not in N(n), N_s(n))
         self._listeners: list[int] = []  # those that do, from their first-round messages
         self._round = 0
         self._proposal = -1
@@ -160,9 +161,15 @@ class RobotController:
         self._observation = observation
         self._state = (positions, velocities, obstacles)
         self._goals = goals
-        self.possible_listeners = [] if not self.swaps_goals else [
-            j for j in possible_listeners(self.robot_id, positions[0], self.config.graph_k, self.config.comm_radius,
-                                          self.config.observation.sense_radius) if j not in weights]
+        self.swap_neighbours: list[int] = []
+        self.possible_listeners = []
+        if self.swaps_goals:
+            swap_graph = self.config.swap_graph(positions, rows=rows)
+            self.swap_neighbours = [int(j) for j in swap_graph.index[0, 0][swap_graph.weight[0, 0] > 0]]
+            self.possible_listeners = [
+                j for j in possible_listeners(self.robot_id, positions[0], self.config.swap_k, self.config.comm_radius,
+                                              self.config.observation.sense_radius)
+                if j not in weights and j not in self.swap_neighbours]
         self._listeners, self._candidates = [], []
         self._round, self._proposal = 0, -1
         self._neighbour_goals, self._neighbour_proposals = {}, {}
@@ -174,12 +181,12 @@ class RobotController:
         return int(self.memory.assigned[0, 0]) if self.swaps_goals else -1
 
     def outgoing_swap(self) -> tuple[int, int, list[int], int, int]:
-        """(own goal, swap proposal, own graph neighbours N(n), an orphan goal, the step its holder was last
-        heard) sent with this round's vector; -1 for none / not yet known. N(n) tells the robots it lists
-        that it listens to them (goal_swap.swap_candidates); the orphan spreads a gone robot's goal
+        """(own goal, swap proposal, own swap neighbours N_s(n), an orphan goal, the step its holder was last
+        heard) sent with this round's vector; -1 for none / not yet known. N_s(n) tells the robots it lists
+        that they are its swap candidates (goal_swap.swap_candidates); the orphan spreads a gone robot's goal
         (gpg_core.robot_loss)."""
         orphan, since = self.loss.told(self.step * self.rounds + self._round)  # a message count: each round's its own
-        return self.goal, (self._proposal if self._round >= 1 else -1), list(self.neighbours), orphan, since
+        return self.goal, (self._proposal if self._round >= 1 else -1), list(self.swap_neighbours), orphan, since
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
         """[1, N, 2] velocities of the other robots from the last two poses, m/s (only the
@@ -237,10 +244,11 @@ class RobotController:
 
     @property
     def listening(self) -> list[int]:
-        """Robots whose messages this robot takes in this step: the graph neighbours, the robots that may
-        list it and an open swap's partner."""
+        """Robots whose messages this robot takes in this step: the graph neighbours, its swap neighbours,
+        the robots that may list it as one and an open swap's partner."""
         partner = self._neighbours_and_partner()[len(self.neighbours):]
-        return self.neighbours + list(dict.fromkeys(self.possible_listeners + partner))
+        others = [j for j in self.swap_neighbours if j not in self.neighbours] + self.possible_listeners + partner
+        return self.neighbours + list(dict.fromkeys(others))
 
     def absorb(self, received: dict[int, np.ndarray], swaps: dict[int, tuple] | None = None) -> list[int]:
         """Hear the current round: {neighbour id: vector} and, for goal swaps, {robot id: (goal,
@@ -276,8 +284,9 @@ class RobotController:
         goal_count = self._goals.shape[1]
         if self._round == 0:
             self._listeners = [j for j, fields in swaps.items()
-                               if j not in self._pass.neighbour_weights and self.robot_id in fields[2]]
-            self._candidates = robot_candidates(self.robot_id, self._state[0][0], self.neighbours, self._listeners)
+                               if j not in self.swap_neighbours and self.robot_id in fields[2]]
+            self._candidates = robot_candidates(self.robot_id, self._state[0][0], self.swap_neighbours,
+                                                self._listeners)
             self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
                                      if j in swaps and NO_GOAL <= swaps[j][0] < goal_count}
             announced = self.goal
@@ -303,7 +312,7 @@ class RobotController:
         held[0, self.robot_id] = held_goals(np.array(self.goal), self._goals.shape[1])
         candidates = np.array(self._candidates, dtype=np.int64)[None, None]
         return int(proposals(self._state[0], self._goals, held, candidates, np.ones_like(candidates, dtype=bool),
-                             rows=np.array([self.robot_id]))[0, 0])
+                             rows=np.array([self.robot_id]), min_gain=self.config.swap_min_gain)[0, 0])
 
     def _resolve_pending_swap(self) -> bool:
         """Close the swap of an earlier step that may be one-sided, from the partner's goal heard now.
