@@ -12,20 +12,20 @@ Layout of `data` (all float64; integers are exact below 2^53):
     data[2]  control step k
     data[3]  layer l (from 0)
     data[4]  hop h (from 1)
-    data[5]  sender degree d = |N(j)| (the neighbours j itself listens to)
+    data[5]  d = |N_s(j)|, the size of the sender's swap neighbourhood (at most the policy's swap_k)
     data[6]  goal j holds in the swap assignment (-1: none; gpg_core.goal_swap)
     data[7]  j's swap proposal: the robot it would trade goals with (-1: none yet)
     data[8]  an orphan goal j knows of, whose holder is presumed gone (-1: none; gpg_core.robot_loss)
     data[9]  the step that holder was last heard (-1 with no orphan)
-    data[10:10+d]  N(j), the ids j listens to (a robot it lists may swap goals with it)
+    data[10:10+d]  N_s(j), j's swap neighbours (a robot it lists may swap goals with it; gpg_core.goal_swap)
     data[10+d:]    the vector, F values
 
 `layout.data_offset` = 10 + d marks the header as padding in front of the array,
 and `layout.dim[0]` = ("features", F, F) describes the vector, so generic
 tools see a plain F-vector. The receiver i weighs the vector with its own row
 of the shift operator, S_ij = 1 / |neighbours heard|: nothing else from the
-sender is needed for the row-normalised S; the sender's degree is carried for
-diagnostics and for normalisations that need both ends.
+sender is needed for the row-normalised S. The sender's swap neighbours tell
+each robot it names that the two are swap candidates.
 """
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ class FeatureMessage:
     step: int
     layer: int
     hop: int
-    listed: tuple[int, ...]  # N(sender), the robots the sender listens to
+    listed: tuple[int, ...]  # N_s(sender), the sender's swap neighbours
     vector: np.ndarray
     goal: int = -1
     proposal: int = -1
