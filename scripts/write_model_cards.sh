@@ -6,13 +6,17 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-runs/policy_eval}
 card=.venv/bin/gpg-card
+# the policy's table from evaluate_policies.sh's ablation.md, under a heading of its own
+ablation() { printf '\n\n## What the filter buys (scripts/ablation.py)\n'; awk -v name="### $1" '$0 == name {on = 1; next} /^### / {on = 0} on' $out/ablation.md; }
 si=policies/single_integrator
-$card $si --eval $out/si_n100 --eval $out/si_n100_no_shield --eval $out/si_n100_shuffled --eval $out/si_n300 --eval $out/si_n1000 --eval $out/vpg_n100 \
+$card $si --eval $out/si_n100 --eval $out/si_n100_no_shield --eval $out/si_n100_shuffled --eval $out/si_n300 --eval $out/si_n1000 --eval $out/si_dense_n100 --eval $out/si_n110x100 --eval $out/vpg_n100 \
   --compare "GPG (this policy)=$si/training_log.csv" \
   --compare "GPG, unclaimed goals (previous version)=$si/baselines/gpg_unclaimed_training_log.csv" \
   --compare "GPG K = 3 (first version)=$si/baselines/gpg_taps3_training_log.csv" \
   --compare "VPG (fully connected, assigned goals)=$si/baselines/vpg_fc_training_log.csv" \
   --compare "plain REINFORCE (paper, assigned goals, no shield)=$si/baselines/paper_reinforce_training_log.csv" \
-  --notes "$(cat $si/CARD_NOTES.md)"
-$card policies/double_integrator --eval $out/di_n100 --notes "$(cat policies/double_integrator/CARD_NOTES.md)"
-$card policies/single_integrator_obstacles --eval $out/obstacles_n100 --notes "$(cat policies/single_integrator_obstacles/CARD_NOTES.md)"
+  --notes "$(cat $si/CARD_NOTES.md; ablation single_integrator)"
+$card policies/double_integrator --eval $out/di_n100 --eval $out/di_dense_n100 \
+  --notes "$(cat policies/double_integrator/CARD_NOTES.md; ablation double_integrator)"
+$card policies/single_integrator_obstacles --eval $out/obstacles_n100 \
+  --notes "$(cat policies/single_integrator_obstacles/CARD_NOTES.md; ablation single_integrator_obstacles)"
