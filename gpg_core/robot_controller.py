@@ -292,7 +292,9 @@ class RobotController:
             announced = self.goal
             self.loss.listen(self.step, self.listening, self._goal_left_by)
             if self.goal == NO_GOAL:  # a spare takes a goal whose holder is gone
-                self.memory.assigned[0, 0] = self.loss.adopt(self._state[0][0, self.robot_id], self._goals[0], self.step)
+                spares = [j for j, g in self._neighbour_goals.items() if g == NO_GOAL and j not in self.loss.gone]
+                self.memory.assigned[0, 0] = self.loss.adopt(self._state[0][0, self.robot_id], self._goals[0], self.step,
+                                                             self._state[0][0, spares])
             locked = self._resolve_pending_swap()
             self._settle_contested_goal()
             if self.goal != announced or locked:  # neighbours heard the old goal, or a swap is still open

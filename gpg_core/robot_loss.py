@@ -4,10 +4,10 @@ A robot j this robot listens to (a graph neighbour, a robot that may list it, a
 swap partner) and has heard nothing from for GONE_AFTER_STEPS steps is presumed
 gone (dead, battery, partitioned). If it went silent while listened to, its
 goal g_j after the last step heard from it becomes an *orphan*: the goal of a
-robot last heard at step s. A robot never heard at all (one not yet switched
-on, `gpg-eval --join`) leaves the goal every robot knows it starts with, its
-own index's, as an orphan of step -1: dropped by anyone who heard that goal
-held. An orphan is carried on in
+robot last heard at step s. A robot listened to from this robot's first step
+and never heard at all (one not yet switched on, `gpg-eval --join`) leaves the
+goal every robot knows it starts with, its own index's, as an orphan of step
+-1: dropped by anyone who heard that goal held. An orphan is carried on in
 every feature message (one per message, in turn), so it spreads hop by hop to
 robots that never heard j; a spare (a robot holding no goal) that knows one takes
 the nearest within its reach (`adopt`). Any robot heard holding g after step s shows that g has a holder
@@ -40,6 +40,7 @@ class LossWatch:
         self.orphans: dict[int, int] = {}
         self.held_at: dict[int, int] = {}  # goal -> newest step a robot was heard holding it
         self.learned: dict[int, int] = {}  # orphan -> step this robot first knew of it
+        self.first_step: int | None = None  # of the first listen(): robots silent since then never started
 
     def heard(self, sender: int, step: int, goal: int, orphan: int, orphan_since: int) -> None:
         """A message of `step` from `sender`, holding `goal` and telling of `orphan` (-1: none), whose holder was
@@ -59,6 +60,7 @@ class LossWatch:
         None where this robot cannot tell (its last swap's outcome unheard: the partner can), becomes an
         orphan."""
         robots = set(robots)
+        self.first_step = step if self.first_step is None else self.first_step
         self.listened_since = {j: self.listened_since.get(j, step) for j in robots}
         for j in robots - self.gone:
             quiet_since = max(self.last_heard.get(j, -1), self.listened_since[j])
@@ -67,6 +69,9 @@ class LossWatch:
             self.gone.add(j)
             if j in self.last_heard and self.last_heard[j] < self.listened_since[j] - 1:
                 continue  # not heard since this robot began listening again: what it held last is not known here
+            if j not in self.last_heard and self.listened_since[j] > self.first_step:
+                continue  # first listened to after the start and never heard: it may have gone long ago, after
+                # swapping its start goal away (a spare took that goal, held elsewhere, for an orphan)
             goal, heard_step = goal_left_by(j) or (-1, -1)
             if goal >= 0 and self.held_at.get(goal, -1) <= heard_step:
                 self._know(goal, heard_step, step)
@@ -88,13 +93,22 @@ class LossWatch:
             goal = sorted(self.orphans)[(message // 2) % len(self.orphans)]
         return goal, self.orphans[goal]
 
-    def adopt(self, own_xy: np.ndarray, goals: np.ndarray, step: int) -> int:
+    def adopt(self, own_xy: np.ndarray, goals: np.ndarray, step: int, rivals_xy: np.ndarray | None = None) -> int:
         """The orphan nearest to own_xy (m) that a spare takes, dropped from the orphans (-1: none it may take).
         A spare takes only an orphan within its reach, ADOPT_RADIUS_M + ADOPT_GROWTH_M per step since the
         orphan's holder was last heard: nearer spares have the first chance, and an orphan that was taken
-        long ago far away (word of that has not come yet) does not draw a spare across the field."""
+        long ago far away (word of that has not come yet) does not draw a spare across the field. Nor does
+        it take one that a spare it hears (`rivals_xy` [R, 2], m) is nearer to: that one takes it, and two
+        spares do not both travel to one goal and settle it there while another orphan waits (110 robots /
+        100 goals, 10 stopped, uniform seed 1: the last orphan waited 7 s for the loser of such a settle)."""
         own_xy = np.asarray(own_xy)
-        known = [g for g, since in self.orphans.items() if 0 <= g < len(goals)
+        rivals_xy = np.zeros((0, 2)) if rivals_xy is None else np.asarray(rivals_xy).reshape(-1, 2)
+
+        def mine(g: int) -> bool:
+            own = float(np.linalg.norm(goals[g] - own_xy))
+            return not len(rivals_xy) or own <= float(np.linalg.norm(rivals_xy - goals[g], axis=1).min())
+
+        known = [g for g, since in self.orphans.items() if 0 <= g < len(goals) and mine(g)
                  and np.linalg.norm(goals[g] - own_xy) <= ADOPT_RADIUS_M + ADOPT_GROWTH_M * (step - since)]
         if not known:
             return -1

@@ -28,6 +28,13 @@ def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until
     far[7] = [20.0, 0.0]  # 20 m away: out of reach at first, within it once nearer spares had their chance
     assert other.adopt(np.zeros(2), far, step=11) == -1 and other.orphans == {7: 0}
     assert other.adopt(np.zeros(2), far, step=170) == 7 and not other.orphans
+    both = LossWatch()  # two orphans, and a spare heard nearer to the first: this spare takes the second
+    both.heard(sender=2, step=11, goal=3, orphan=5, orphan_since=0)
+    both.heard(sender=2, step=11, goal=3, orphan=6, orphan_since=0)
+    two = np.zeros((8, 2))
+    two[5], two[6] = [1.0, 0.0], [-2.0, 0.0]
+    assert both.adopt(np.zeros(2), two, step=11, rivals_xy=np.array([[1.2, 0.0]])) == 6 and both.orphans == {5: 0}
+    assert both.adopt(np.zeros(2), two, step=11, rivals_xy=np.array([[1.2, 0.0]])) == -1  # the rival's to take
     watch.heard(sender=9, step=12, goal=7, orphan=-1, orphan_since=-1)  # an adopter announces it
     assert not watch.orphans
     watch.heard(sender=4, step=13, goal=7, orphan=-1, orphan_since=-1)  # robot 4 back from a partition
