@@ -97,3 +97,18 @@ def test_a_robot_that_joins_late_enters_the_assignment_and_a_spare_covers_for_it
     late = evaluate(policy, alone, max_time=40.0, faults=EvalFaults(joins={2: 3.0}))
     assert late.metrics["final_coverage"] == 1.0 and late.metrics["collisions"] == 0
     assert late.metrics["time_to_cover_all_s"] > 3.0  # its own goal waited for it
+
+
+def test_a_robot_never_heard_frees_its_start_goal_only_if_listened_to_from_the_start():
+    """Silent from the start (not yet switched on): its start goal (its own index) is freed. First listened to
+    later and never heard: it may have swapped its start goal away before it went, so nothing is freed."""
+    from_start = LossWatch()
+    start_goal = lambda robot: (robot, -1)  # noqa: E731  (RobotController._goal_left_by of a robot never heard)
+    for step in range(GONE_AFTER_STEPS + 1):
+        from_start.listen(step, [6], start_goal)
+    assert from_start.gone == {6} and from_start.orphans == {6: -1}
+    later = LossWatch()
+    later.listen(0, [], start_goal)
+    for step in range(5, 5 + GONE_AFTER_STEPS + 1):
+        later.listen(step, [6], start_goal)
+    assert later.gone == {6} and not later.orphans
