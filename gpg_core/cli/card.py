@@ -43,6 +43,28 @@ def training_section(folder: Path, record: dict) -> list[str]:
     return lines
 
 
+def deployment_section(config, record: dict) -> list[str]:
+    """What the policy was trained with beside what its policy.json deploys (they should agree)."""
+    obstacles = bool(record.get("obstacles"))
+    rows = [
+        ("goal selection", record.get("goal_selection"), config.observation.goal_selection),
+        ("swap graph k, margin m^2", _pair(record.get("swap_k"), record.get("swap_min_gain")),
+         _pair(config.swap_k, config.swap_min_gain) if config.observation.goal_selection == "assigned" else "-"),
+        ("final approach radius m", record.get("dock_radius"), config.dock_radius),
+        ("obstacle detour clearance m",
+         (record.get("detour_clearance") if obstacles else 0.0) if "detour_clearance" in record else None,
+         config.observation.detour_clearance),
+        ("safety filter", record.get("shield"), "on (gpg-eval, robot_agent)"),
+    ]
+    lines = ["", "## Trained with / deployed with", "", "| setting | in training | in policy.json |", "|---|---|---|"]
+    lines += [f"| {name} | {'(not recorded)' if trained is None else trained} | {deployed} |" for name, trained, deployed in rows]
+    return lines
+
+
+def _pair(a, b) -> str | None:
+    return None if a is None or b is None else f"{a}, {b}"
+
+
 def comparison_section(folder: Path, entries: list[str]) -> list[str]:
     """Training curves of this policy beside other runs (the paper's Fig. 2) and their validation figures."""
     from gpg_core.plots import plot_training_curves, read_training_log
@@ -99,6 +121,7 @@ def main(argv=None) -> int:
         "",
     ]
     lines += training_section(folder, policy.training)
+    lines += deployment_section(config, policy.training)
     if args.compare:
         lines += comparison_section(folder, args.compare)
     for eval_folder in map(Path, args.eval):
