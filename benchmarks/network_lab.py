@@ -108,7 +108,8 @@ def main() -> int:
     p.add_argument("--max-time", type=float, default=40.0)
     p.add_argument("--bandwidth", type=float, default=1.0, help="Mbit/s per host link in the bandwidth run")
     p.add_argument("--suite", default="table,faults")
-    p.add_argument("--only", default=None, help="comma-separated row names of the table to run (default all)")
+    p.add_argument("--only", default=None, help="comma-separated rows to run (default all): table rows by name "
+                                                 "('loss 0.3'), fault rows as partition, bandwidth, kill, estop")
     args = p.parse_args()
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
     suites = args.suite.split(",")
@@ -117,6 +118,8 @@ def main() -> int:
     print("| run | coverage | time / CAPT | collisions | rounds late | expired | msgs/robot/s | kB/robot/s | "
           "rate | fault check |")
     print("|---|---|---|---|---|---|---|---|---|---|")
+    only = set(args.only.split(",")) if args.only else None
+    wanted = lambda name: only is None or name in only  # noqa: E731  (a row of --only, or all)
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
         scenario = save_scenario(formation_scenario("ring", args.robots, "F2"), workdir / "ring.json")
@@ -125,28 +128,33 @@ def main() -> int:
                                 ("loss 0.5", ["--loss", "0.5"]), ("delay 0.03 +- 0.02", ["--delay", "0.03:0.02"]),
                                 ("delay 0.1", ["--delay", "0.1"]),
                                 ("loss 0.1, delay 0.03 +- 0.02", ["--loss", "0.1", "--delay", "0.03:0.02"])):
-                if args.only and name not in args.only.split(","):
+                if not wanted(name):
                     continue
                 figures, _ = run_swarm(name.replace(" ", "_").replace(",", ""), flags, args, scenario, workdir)
                 print(row(name, figures, f"goals held twice: {figures['goals_held_twice']}"), flush=True)
         if "faults" in suites:
             cut = [r for r in range(args.robots) if host_of_robot(r, args.robots, args.hosts) == 2]
-            figures, bag_run = run_swarm("partition", ["--partition", "2:5:10"], args, scenario, workdir)
-            print(row("host 2 cut off 5-10 s", figures,
-                      f"cut-off robots' top speed 5.4-10 s: {speeds(bag_run, cut, 5.4, 10.0):.3f} m/s"), flush=True)
-            figures, _ = run_swarm("bandwidth", ["--bandwidth", str(args.bandwidth)], args, scenario, workdir)
-            print(row(f"{args.bandwidth:g} Mbit/s per host", figures), flush=True)
+            if wanted("partition"):
+                figures, bag_run = run_swarm("partition", ["--partition", "2:5:10"], args, scenario, workdir)
+                print(row("host 2 cut off 5-10 s", figures,
+                          f"cut-off robots' top speed 5.4-10 s: {speeds(bag_run, cut, 5.4, 10.0):.3f} m/s"), flush=True)
+            if wanted("bandwidth"):
+                figures, _ = run_swarm("bandwidth", ["--bandwidth", str(args.bandwidth)], args, scenario, workdir)
+                print(row(f"{args.bandwidth:g} Mbit/s per host", figures), flush=True)
             killed = [3, args.robots // 2, args.robots - 2]
-            figures, bag_run = run_swarm("kill", [f for r in killed for f in ("--kill", f"{r}:4")], args, scenario,
-                                         workdir)
-            live = [r for r in range(args.robots) if r not in killed]
-            print(row(f"robots {killed} killed at 4 s", figures,
-                      f"killed robots' top speed after 4.4 s: {speeds(bag_run, killed, 4.4, 1e9):.3f} m/s; "
-                      f"live robots on goals: {sum(1 for r in live if bag_run.final_goals.get(r, -1) >= 0)}"),
-                  flush=True)
-            figures, bag_run = run_swarm("estop", ["--estop", "3:6"], args, scenario, workdir)
-            print(row("e-stop 3-6 s", figures,
-                      f"top speed 3.1-6 s: {speeds(bag_run, list(range(args.robots)), 3.1, 6.0):.3f} m/s"), flush=True)
+            if wanted("kill"):
+                figures, bag_run = run_swarm("kill", [f for r in killed for f in ("--kill", f"{r}:4")], args,
+                                             scenario, workdir)
+                live = [r for r in range(args.robots) if r not in killed]
+                print(row(f"robots {killed} killed at 4 s", figures,
+                          f"killed robots' top speed after 4.4 s: {speeds(bag_run, killed, 4.4, 1e9):.3f} m/s; "
+                          f"live robots on goals: {sum(1 for r in live if bag_run.final_goals.get(r, -1) >= 0)}"),
+                      flush=True)
+            if wanted("estop"):
+                figures, bag_run = run_swarm("estop", ["--estop", "3:6"], args, scenario, workdir)
+                print(row("e-stop 3-6 s", figures,
+                          f"top speed 3.1-6 s: {speeds(bag_run, list(range(args.robots)), 3.1, 6.0):.3f} m/s"),
+                      flush=True)
     return 0
 
 
