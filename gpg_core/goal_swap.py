@@ -38,8 +38,9 @@ import numpy as np
 from gpg_core.neighbors import gather_rows
 
 SWAP_NEIGHBOURS = 10  # k of the swap graph: robot n's own swap partners are its 10 nearest within the
-# communication radius (the filter's graph has 3). Dense scenes, shipped policy, swap margin 0.3 m^2: with 3 a
-# median 1.54 x CAPT (worst 2.02), with 6 1.34 (2.19), with 10 1.25 (2.02); formations unchanged (1.003)
+# communication radius (the filter's graph has 3). Dense scenes, the previous single-integrator weights: with 3
+# (margin 0.3 m^2) a median 1.54 x CAPT (worst 2.02), with 6 (no margin) 1.34 (2.19), with 10 (margin) 1.25
+# (2.02); formations unchanged (1.003)
 SWAP_MIN_GAIN = 0.3  # m^2: the least gain a swap must bring. With any gain (1e-9), two robots side by side
 # between two goals traded them back and forth every step for 2 s (each step's motion flipped the sign of a
 # gain near 0), and the last of them covered uniform-100-s0 at 2.32 x CAPT instead of 2.02 x
@@ -62,11 +63,12 @@ def held_goals(assigned: np.ndarray, goal_count: int) -> np.ndarray:
 
 
 def swap_candidates(positions: np.ndarray, index: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """C(n) = N(n) + {j : n in N(j)} of every robot, nearest first (ties: lower id).
+    """C(n) = N_s(n) + {j : n in N_s(j)} of every robot, nearest first (ties: lower id).
 
     Args:
         positions: [B, N, 2] robot positions, m.
-        index, valid: [B, N, k] the graph neighbours N(n) of every robot (GraphShift index, weight > 0).
+        index, valid: [B, N, k] the swap neighbours N_s(n) of every robot (the swap graph's GraphShift index,
+            weight > 0).
     Returns:
         (candidates [B, N, C] int64, valid [B, N, C] bool), C the largest |C(n)| (at least 1).
     """
@@ -96,7 +98,8 @@ def candidate_distance(own_xy: np.ndarray, other_xy: np.ndarray) -> np.ndarray:
 
 
 def robot_candidates(own_id: int, positions: np.ndarray, neighbours, listeners) -> list[int]:
-    """One robot's C(n): its `neighbours` N(n) and the `listeners` that list it, nearest first (ties: lower id)."""
+    """One robot's C(n): its swap `neighbours` N_s(n) and the `listeners` that list it, nearest first (ties:
+    lower id)."""
     ids = sorted(set(int(j) for j in neighbours) | set(int(j) for j in listeners))
     own_xy = positions[own_id]
     return sorted(ids, key=lambda j: (float(candidate_distance(own_xy, positions[j])), j))
@@ -104,7 +107,7 @@ def robot_candidates(own_id: int, positions: np.ndarray, neighbours, listeners) 
 
 def possible_listeners(own_id: int, positions: np.ndarray, k: int, comm_radius: float, sense_radius: float) -> list[int]:
     """Robots that may have robot `own_id` among their k nearest within `comm_radius` (a superset of
-    {j : own_id in N(j)}), from the robots it senses alone: j within comm_radius of it with fewer than k
+    {j : own_id in N_s(j)} for k = swap_k), from the robots it senses alone: j within comm_radius of it with fewer than k
     sensed robots nearer to j than it is. Robots it cannot sense are only ever missing from the count,
     so no robot that lists it is left out. Their first-round messages say whether they do."""
     own_xy = positions[own_id]

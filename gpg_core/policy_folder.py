@@ -159,17 +159,14 @@ class Policy:
     weights: FilterWeights
     training: dict = field(default_factory=dict)
 
-    def mean_action(self, positions, velocities, goals, obstacles, memory=None) -> np.ndarray:
-        """Deterministic (mean) action [B, N, 2] of every robot, centralised numpy forward.
+    def act(self, observation: np.ndarray, shift: GraphShift) -> np.ndarray:
+        """The filter's mean action [B, N, 2] (units of the control limit) for observation [B, N, F], the
+        centralised numpy forward pass (`ControllerConfig.control_step` runs it with the other stages).
 
         Every row depends only on what that robot senses and on its K-hop
         neighbourhood, so computing all rows at once equals computing each robot's
         row on its own (see graph_filter.LocalFilterPass).
         """
-        return self.config.control_step(self.act, positions, velocities, goals, obstacles, memory, safe=False).approached
-
-    def act(self, observation: np.ndarray, shift: GraphShift) -> np.ndarray:
-        """The filter's mean action [B, N, 2] (units of the control limit) for observation [B, N, F]."""
         return policy_mean(self.weights, shift, observation)
 
     def save(self, folder: str | Path) -> Path:

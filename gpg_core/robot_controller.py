@@ -14,10 +14,10 @@ obstacles):
    point mass).
 
 With goal selection `assigned` (gpg_core.goal_swap) every message also
-carries the sender's goal, its graph neighbours, an orphan goal it knows of
+carries the sender's goal, its swap neighbours N_s, an orphan goal it knows of
 (gpg_core.robot_loss) and, from the second round on, its swap proposal
 (`outgoing_swap()`): the first round tells this robot the goals of its swap
-candidates C(n) (its neighbours and the robots that list it), from which it
+candidates C(n) (its swap neighbours and the robots that list it), from which it
 makes its own proposal; the second brings theirs, and a mutual pair swaps in
 `finish_step`. A spare (more robots than goals) holds none and takes a goal
 handed to it, or an orphan left by a robot presumed gone. A lost second-round message can make a swap
@@ -36,7 +36,7 @@ changes anything when every message arrives, so lockstep runs equal the
 batched rollout.
 
 With every neighbour heard, the commands equal those of the centralised
-`Policy.mean_action` + `ControllerConfig.command` of gpg-eval (float64, same
+`ControllerConfig.control_step` with `Policy.act` of gpg-eval (float64, same
 operations per row), which is what makes a lockstep ROS run reproduce the
 gpg-eval rollout.
 """
@@ -161,8 +161,7 @@ class RobotController:
         self._observation = observation
         self._state = (positions, velocities, obstacles)
         self._goals = goals
-        self.swap_neighbours: list[int] = []
-        self.possible_listeners = []
+        self.swap_neighbours, self.possible_listeners = [], []
         if self.swaps_goals:
             swap_graph = self.config.swap_graph(positions, rows=rows)
             self.swap_neighbours = [int(j) for j in swap_graph.index[0, 0][swap_graph.weight[0, 0] > 0]]
@@ -279,7 +278,7 @@ class RobotController:
             self._proposals_heard[(int(sender), int(step))] = int(proposal)  # first rounds carry none
 
     def _hear_swaps(self, swaps: dict[int, tuple]) -> None:
-        """First round: the candidates C(n) (graph neighbours, and the robots whose list names this one), their
+        """First round: the candidates C(n) (swap neighbours, and the robots whose list names this one), their
         goals, this robot's proposal; second round: the candidates' proposals."""
         goal_count = self._goals.shape[1]
         if self._round == 0:
@@ -399,8 +398,9 @@ class RobotController:
 
     def _goal_left_by(self, robot: int) -> tuple[int, int] | None:
         """(goal robot `robot` held after the last step it was heard in, that step; (robot, -1) for one never
-        heard, which holds its starting goal), or None where its swap of that step is not known: it kept the goal it announced unless it proposed a robot that proposed
-        it (then it took that robot's goal); only the partner may know an answer this robot did not hear."""
+        heard, which holds its starting goal), or None where its swap of that step is not known: it kept the
+        goal it announced unless it proposed a robot that proposed it (then it took that robot's goal); only
+        the partner may know an answer this robot did not hear."""
         (step, _), goal = self._latest_goals.get(robot, ((-1, ()), -1))
         if step < 0:  # never heard: it holds the goal it started with (robot n: goal n), unless it is a spare
             return (robot, -1) if robot < self._goals.shape[1] else None

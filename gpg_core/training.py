@@ -192,13 +192,14 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
     memory = empty_goal_memory(controller.observation, world.batch, world.num_robots)
     with torch.no_grad():
         std = policy.log_std.exp()
-        for _ in range(steps):
-            def sample(observation, shift):
-                mean = policy.mean(torch.from_numpy(observation),
-                                   dense_shift(torch.from_numpy(shift.index), torch.from_numpy(shift.weight)))
-                drawn = mean if noise is None else mean + std * torch.randn(mean.shape, generator=noise, dtype=mean.dtype)
-                return drawn.numpy()
 
+        def sample(observation, shift):  # the filter stage of the control step: the Gaussian policy's draw
+            mean = policy.mean(torch.from_numpy(observation),
+                               dense_shift(torch.from_numpy(shift.index), torch.from_numpy(shift.weight)))
+            drawn = mean if noise is None else mean + std * torch.randn(mean.shape, generator=noise, dtype=mean.dtype)
+            return drawn.numpy()
+
+        for _ in range(steps):
             step = controller.control_step(sample, world.positions.numpy(), world.velocities.numpy(), goals, obstacles,
                                            memory, safe=shield)
             world.step(torch.from_numpy(step.command))

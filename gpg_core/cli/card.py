@@ -45,15 +45,15 @@ def training_section(folder: Path, record: dict) -> list[str]:
 
 def deployment_section(config, record: dict) -> list[str]:
     """What the policy was trained with beside what its policy.json deploys (they should agree)."""
-    obstacles = bool(record.get("obstacles"))
+    detour = record.get("detour_clearance")
+    if detour is not None and not record.get("obstacles"):
+        detour = 0.0  # gpg-train applies the detour only when it trains with obstacles
     rows = [
         ("goal selection", record.get("goal_selection"), config.observation.goal_selection),
         ("swap graph k, margin m^2", _pair(record.get("swap_k"), record.get("swap_min_gain")),
          _pair(config.swap_k, config.swap_min_gain) if config.observation.goal_selection == "assigned" else "-"),
         ("final approach radius m", record.get("dock_radius"), config.dock_radius),
-        ("obstacle detour clearance m",
-         (record.get("detour_clearance") if obstacles else 0.0) if "detour_clearance" in record else None,
-         config.observation.detour_clearance),
+        ("obstacle detour clearance m", detour, config.observation.detour_clearance),
         ("safety filter", record.get("shield"), "on (gpg-eval, robot_agent)"),
     ]
     lines = ["", "## Trained with / deployed with", "", "| setting | in training | in policy.json |", "|---|---|---|"]
