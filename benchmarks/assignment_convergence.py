@@ -5,7 +5,7 @@
 For each N and dense scene kind (gpg_core.dense_scenes: robots start among or
 beside their goals, robot n holding goal n of a list in random order) this runs
 `gpg-eval`'s rollout of the shipped single-integrator policy and watches the
-assignment step (ControllerConfig.swap_goals, wrapped here): the step of the last
+assignment step (SwapAssignment.step, wrapped here): the step of the last
 swap (after it no pair of swap candidates would trade), the summed squared
 distance robot-to-held-goal at the start and at that step against CAPT's from the
 same positions, the time to cover every goal against CAPT's makespan, and the wall
@@ -28,35 +28,36 @@ sys.path.insert(0, str(ROOT))
 from gpg_core.capt import capt_assignment  # noqa: E402
 from gpg_core.dense_scenes import DENSE_KINDS, dense_scenario  # noqa: E402
 from gpg_core.evaluation import evaluate  # noqa: E402
-from gpg_core.policy_folder import ControllerConfig, load_policy  # noqa: E402
+from gpg_core.assignment.batched import SwapAssignment  # noqa: E402
+from gpg_core.policy_folder import load_policy  # noqa: E402
 
 POLICY = ROOT / "policies" / "single_integrator"
 
 
 class AssignmentWatch:
-    """Wraps ControllerConfig.swap_goals: per step, the swaps made, the cost against CAPT, the wall time."""
+    """Wraps SwapAssignment.step: per step, the swaps made, the cost against CAPT, the wall time."""
 
     def __init__(self):
-        self.original = ControllerConfig.swap_goals
+        self.original = SwapAssignment.step
         self.steps: list[dict] = []
 
     def __enter__(self):
         watch = self
 
-        def swap_goals(config, positions, goals, shift, memory):
-            before = memory.assigned.copy()
+        def step(assignment, positions, goals, shift):
+            before = assignment.held_against(goals.shape[1]).copy()
             started = time.perf_counter()
-            watch.original(config, positions, goals, shift, memory)
+            watch.original(assignment, positions, goals, shift)
             elapsed = time.perf_counter() - started
-            watch.steps.append({"swaps": int((memory.assigned != before).sum()) // 2, "seconds": elapsed,
+            watch.steps.append({"swaps": int((assignment.held != before).sum()) // 2, "seconds": elapsed,
                                 "positions": positions[0].copy(), "goals": goals[0],
-                                "held": memory.assigned[0].copy()})
+                                "held": assignment.held[0].copy()})
 
-        ControllerConfig.swap_goals = swap_goals
+        SwapAssignment.step = step
         return self
 
     def __exit__(self, *exc):
-        ControllerConfig.swap_goals = self.original
+        SwapAssignment.step = self.original
 
 
 def cost_against_capt(step: dict) -> float:

@@ -27,9 +27,7 @@ import torch
 
 from gpg_core.capt import capt_plan
 from gpg_core.faults import EvalFaults, PerRobotControl
-from gpg_core.goal_swap import held_goals
 from gpg_core.metrics import colliding_pairs, coverage, min_separation, obstacle_hits, path_lengths
-from gpg_core.observation import empty_goal_memory
 from gpg_core.policy_folder import Policy
 from gpg_core.scenario import Scenario
 from gpg_core.world import World
@@ -156,19 +154,21 @@ class BatchedControl:
 
     def __init__(self, policy: Policy, robot_radius: float, num_robots: int):
         self.policy, self.robot_radius, self.num_robots = policy, robot_radius, num_robots
-        self.new_goals()
+        self.assignment = policy.config.make_assignment(1, num_robots)
 
     def new_goals(self) -> None:
         """A new goal list: a new assignment (robot n holds goal n)."""
-        self.memory = empty_goal_memory(self.policy.config.observation, 1, self.num_robots)
+        self.assignment.restart()
 
-    def goals_held(self, goal_count: int) -> np.ndarray:
-        return held_goals(self.memory.assigned[0], goal_count)
+    def goals_held(self, goal_count: int) -> np.ndarray | None:
+        """[N] the goal each robot holds (-1: none), None without an assignment."""
+        held = self.assignment.held_against(goal_count)
+        return None if held is None else held[0]
 
     def commands(self, positions, velocities, goals, obstacles, step: int, dt: float, shield: bool) -> np.ndarray:
         """[N, 2] commands for positions, velocities [N, 2], goals [M, 2], obstacles [K, 3]."""
         step = self.policy.config.control_step(self.policy.act, positions[None], velocities[None], goals[None],
-                                               obstacles[None], self.memory, safe=shield, robot_radius=self.robot_radius)
+                                               obstacles[None], self.assignment, safe=shield, robot_radius=self.robot_radius)
         return step.command[0]
 
 
@@ -205,7 +205,7 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
         if monitor.record(world.positions.numpy()[0]):
             break
     run = monitor.run(dynamics.v_max, shield)
-    run.goals_held = control.goals_held(len(goals)) if config.observation.goal_selection == "assigned" else None
+    run.goals_held = control.goals_held(len(goals))
     if faults.any:
         run.metrics.update(loss=faults.loss, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
                            joined={str(r): t for r, t in sorted(faults.joins.items())}, messages_lost=control.messages_lost)

@@ -10,7 +10,7 @@ then starts its controller as a robot that has just been switched on: holding
 goal I (every robot starts with the goal of its own index, the convention all
 of them know), the first goal its neighbours hear of it. Robots that listened
 to it in silence take it for gone and free that goal meanwhile
-(gpg_core.robot_loss), so a spare covers for it; whichever of the two is nearer
+(gpg_core.assignment.loss), so a spare covers for it; whichever of the two is nearer
 keeps the goal once they hear each other. Without faults this equals the batched rollout (tests check it), so the
 faults are the only difference: the same effect on the filter (a missing vector
 reweights the receiver's row of S) and on the assignment (a missing goal or
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gpg_core.goal_swap import held_goals
+from gpg_core.assignment.swaps import held_goals
 from gpg_core.robot_controller import RobotController
 
 
@@ -86,7 +86,10 @@ class PerRobotControl:
         for robot in self.robots:
             robot.reset_assignment()
 
-    def goals_held(self, goal_count: int) -> np.ndarray:
+    def goals_held(self, goal_count: int) -> np.ndarray | None:
+        """[N] the goal each robot holds (-1: none), None without an assignment."""
+        if self.robots[0].assignment.held is None:
+            return None
         return held_goals(np.array([robot.goal for robot in self.robots]), goal_count)
 
     def commands(self, positions: np.ndarray, velocities: np.ndarray, goals: np.ndarray, obstacles: np.ndarray,

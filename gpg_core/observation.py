@@ -12,19 +12,12 @@ keeps the input distribution the same whether goals are 2 m away (training) or
 40 m away (large formations), the scale robustness of the paper's Fig. 3.
 Each entry carries a presence flag (1 = seen, 0 = padding).
 
-Goal selection `unclaimed` (the default, beyond the paper): robot n runs a
-greedy nearest-pair matching between itself plus the robots it senses and its
-`n_goals + claim_robots` nearest goals, then keeps the nearest goals not
-matched to another robot. A goal held by a robot standing on it is thus never
-a candidate for anyone else, and robots leaving a compact block spread over
-distinct goals. Each robot also remembers up to `memory_goals` goals it has
-seen held by another robot (forgotten when seen free again), so that a goal
-that has left its sensing radius is not taken for free again: without it,
-robots in a large formation dither between goals they keep rediscovering.
-It uses only the goal list and what robot n senses and has sensed.
-Goal selection `assigned` (gpg_core.goal_swap) shows first the goal robot n
-holds in the decentralised swap assignment, then its nearest other goals.
-Goal selection `nearest` is the paper's plain rule.
+Goal selection `assigned` (the default, gpg_core.assignment) shows first the goal
+robot n holds in the decentralised swap assignment, then its nearest other goals:
+the observation is built from what the assignment chose. Goal selection `nearest`
+is the paper's plain rule. (A third, `unclaimed`, a greedy matching of each robot
+and the robots it senses to its nearest goals, was retired: no shipped policy and
+no variant of the paper used it once the swap assignment existed.)
 
 Everything here is numpy so the robot agent can run it without torch.
 """
@@ -35,10 +28,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from gpg_core.detour import bend_around_obstacles
-from gpg_core.goal_swap import held_goals, initial_goals, standby_points
+from gpg_core.assignment.swaps import held_goals, standby_points
 from gpg_core.neighbors import gather_rows, nearest_within
 
-GOAL_SELECTIONS = ("unclaimed", "assigned", "nearest")
+GOAL_SELECTIONS = ("assigned", "nearest")
+RETIRED_FIELDS = ("claim_robots", "memory_goals", "target_bonus")  # of goal selection `unclaimed`, read and
+# ignored in policy.json files written before it was retired
 DETOUR_DISKS = 8  # sensed disks the goal detour takes into account
 
 
@@ -52,14 +47,10 @@ class ObservationSpec:
         n_obstacles: nearest sensed obstacles observed (paper's n-tilde).
         sense_radius: robots and obstacle surfaces farther than this are not sensed.
         feature_scale: saturation distance s of relative vectors.
-        claim_robots: sensed robots taken into account by the goal matching.
-        memory_goals: goals seen held that a robot remembers (0: no memory).
-        hold_radius: a goal is held while another robot is this close to it.
-        target_bonus: in the goal matching, a robot counts its current target
-            this much nearer than it is (hysteresis: moving 0.1 m must not
-            hand the target to a neighbour and back).
-        goal_selection: "unclaimed" (default), "assigned" (own goal of the swap
-            assignment first, gpg_core.goal_swap) or "nearest" (paper).
+        hold_radius: a goal is taken while another robot stands this close to it (a robot
+            yielding a goal held twice takes none such, swaps.replacement_goal).
+        goal_selection: "assigned" (default: own goal of the swap assignment first,
+            gpg_core.assignment) or "nearest" (paper).
         detour_clearance: when > 0, goal vectors blocked by sensed obstacle disks
             are bent around them (gpg_core.detour), disks inflated by this much
             (m, robot radius + margin); 0: the goals' own vectors (paper).
@@ -72,11 +63,8 @@ class ObservationSpec:
     n_obstacles: int = 0
     sense_radius: float = 3.0
     feature_scale: float = 1.0
-    claim_robots: int = 16
-    memory_goals: int = 32
     hold_radius: float = 0.2
-    target_bonus: float = 0.5
-    goal_selection: str = "unclaimed"
+    goal_selection: str = "assigned"
     detour_clearance: float = 0.0
     include_velocity: bool = False
     v_max: float = 1.0
@@ -84,6 +72,11 @@ class ObservationSpec:
     def __post_init__(self) -> None:
         if self.goal_selection not in GOAL_SELECTIONS:
             raise ValueError(f"goal_selection {self.goal_selection!r}, expected one of {GOAL_SELECTIONS}")
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ObservationSpec":
+        """From policy.json, whose older files also list the retired fields of goal selection `unclaimed`."""
+        return cls(**{key: value for key, value in data.items() if key not in RETIRED_FIELDS})
 
     @property
     def size(self) -> int:
@@ -100,32 +93,6 @@ def saturate(relative: np.ndarray, scale: float) -> np.ndarray:
     return relative / np.maximum(norm, scale)
 
 
-def claimed_by_others(costs: np.ndarray) -> np.ndarray:
-    """Greedy nearest-pair matching of rows (robots) to columns (goals).
-
-    Args:
-        costs: [..., R, C] distances (m), row 0 = the observing robot, inf for
-            robots that are not sensed.
-    Returns:
-        [..., C] bool, True for goals matched to a robot other than row 0.
-
-    Repeatedly takes the globally closest remaining (robot, goal) pair, as a
-    sequential auction would; ties go to the lower index.
-    """
-    *lead, rows, cols = costs.shape
-    work = costs.reshape(-1, rows, cols).copy()
-    claimed = np.zeros((work.shape[0], cols), dtype=bool)
-    batch = np.arange(work.shape[0])
-    for _ in range(min(rows, cols)):
-        flat = np.argmin(work.reshape(work.shape[0], -1), axis=1)
-        row, col = np.divmod(flat, cols)
-        found = np.isfinite(work[batch, row, col])
-        claimed[batch, col] |= found & (row > 0)
-        work[batch, row, :] = np.inf
-        work[batch, :, col] = np.inf
-    return claimed.reshape(*lead, cols)
-
-
 def observe(
     spec: ObservationSpec,
     positions: np.ndarray,
@@ -133,7 +100,7 @@ def observe(
     obstacles: np.ndarray | None = None,
     velocities: np.ndarray | None = None,
     rows: np.ndarray | None = None,
-    memory: np.ndarray | None = None,
+    held: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observations of robots `rows` (default all) given everything they could sense.
 
@@ -144,7 +111,8 @@ def observe(
         obstacles: [B, M, 3] disks (x, y, r), m, or None.
         velocities: [B, N, 2] m/s, required when `spec.include_velocity`.
         rows: [Q] indices of the observing robots; default all N.
-        memory: GoalMemory from `empty_goal_memory`, updated in place. None: no memory.
+        held: [B, Q] the goal each observing robot holds in the assignment (goal
+            selection `assigned`; -1: none, a spare), see gpg_core.assignment.
     Returns:
         [B, Q, F] float64 with F = spec.size.
     """
@@ -154,11 +122,9 @@ def observe(
     scale = spec.feature_scale
     parts = []
 
-    claimers = min(spec.claim_robots, num_robots - 1) if spec.goal_selection == "unclaimed" else 0
-    sensed_count = max(spec.n_robots, claimers)  # no padding beyond the robots that exist
-    sensed = nearest_within(own, positions, sensed_count, spec.sense_radius, exclude=rows)
+    sensed = nearest_within(own, positions, spec.n_robots, spec.sense_radius, exclude=rows)
     disks = _sensed_disks(spec, own, obstacles, DETOUR_DISKS) if spec.detour_clearance > 0 else None
-    parts.append(_goal_features(spec, own, positions, goals, sensed, memory, disks))
+    parts.append(_goal_features(spec, own, goals, held, disks))
 
     robot_rel = gather_rows(positions, sensed.index[..., : spec.n_robots]) - own[:, :, None]
     parts.append(_with_presence(saturate(robot_rel, scale), sensed.valid[..., : spec.n_robots]))
@@ -172,68 +138,15 @@ def observe(
     return np.concatenate([p.reshape(batch, len(rows), -1) for p in parts], axis=-1)
 
 
-@dataclass
-class GoalMemory:
-    """What each robot remembers between steps (ids into the goal list, -1 = none).
-
-    Attributes:
-        held: [B, Q, memory_goals] goals seen held by another robot.
-        target: [B, Q] the goal it headed for last step (goal selection `unclaimed`); it stays the first
-            candidate while it stays free, so a robot does not switch between
-            goals of equal merit from one step to the next.
-        assigned: [B, Q] the goal it holds in the swap assignment (goal
-            selection `assigned`; -1: none), see gpg_core.goal_swap.
-    """
-
-    held: np.ndarray
-    target: np.ndarray
-    assigned: np.ndarray
-
-
-def empty_goal_memory(spec: ObservationSpec, batch: int, robots: int, rows: np.ndarray | None = None) -> GoalMemory:
-    """No goal seen held yet, no target yet; robot n (of `rows`, default 0..robots-1) holds goal n."""
-    rows = np.arange(robots) if rows is None else np.asarray(rows, dtype=np.int64)
-    return GoalMemory(np.full((batch, robots, spec.memory_goals), -1, dtype=np.int64),
-                      np.full((batch, robots), -1, dtype=np.int64),
-                      np.broadcast_to(initial_goals(rows), (batch, robots)).copy())
-
-
-def _goal_features(spec, own, positions, goals, sensed, memory, disks):
+def _goal_features(spec, own, goals, held, disks):
     if spec.goal_selection == "assigned":
-        return _assigned_goal_features(spec, own, goals, memory, disks)
-    if spec.goal_selection == "nearest":
-        chosen = nearest_within(own, goals, spec.n_goals)
-        rel = _around(spec, gather_rows(goals, chosen.index) - own[:, :, None], disks)
-        return _with_presence(saturate(rel, spec.feature_scale), chosen.valid)
-    remembered = 0 if memory is None else memory.held.shape[-1]
-    wanted = min(spec.n_goals + spec.claim_robots + remembered, goals.shape[1])
-    candidates = nearest_within(own, goals, max(spec.n_goals, wanted))
-    goal_xy = gather_rows(goals, candidates.index)  # B x Q x C x 2
-    claimers = np.concatenate([own[:, :, None], gather_rows(positions, sensed.index[..., : spec.claim_robots])], 2)
-    claimer_valid = np.concatenate([np.ones_like(sensed.valid[..., :1]), sensed.valid[..., : spec.claim_robots]], 2)
-    costs = np.linalg.norm(claimers[:, :, :, None] - goal_xy[:, :, None], axis=-1)  # B x Q x R x C
-    costs = np.where(claimer_valid[..., None] & candidates.valid[:, :, None], costs, np.inf)
-    if memory is not None:
-        costs[..., 0, :] -= spec.target_bonus * (candidates.index == memory.target[..., None])
-    claimed = claimed_by_others(costs)
-    free = candidates.valid & ~claimed
-    rank = (~free).astype(np.int64)  # free first, then nearest first (stable sort)
-    if memory is not None:
-        in_memory = (candidates.index[..., :, None] == memory.held[..., None, :]).any(-1)
-        free &= ~in_memory
-        held = costs[..., 1:, :].min(axis=-2, initial=np.inf) <= spec.hold_radius  # another robot stands on it
-        seen = candidates.valid & (candidates.distance <= known_radius(spec, sensed))
-        _remember_held_goals(spec, own, goals, memory.held, candidates, seen, held, in_memory)
-        rank = 2 * (~free).astype(np.int64) - (free & (candidates.index == memory.target[..., None]))
-    order = np.argsort(rank, axis=-1, kind="stable")[..., : spec.n_goals]
-    if memory is not None:
-        first = np.take_along_axis(candidates.index, order[..., :1], -1)[..., 0]
-        memory.target[...] = np.where(np.take_along_axis(free, order[..., :1], -1)[..., 0], first, -1)
-    rel = _around(spec, np.take_along_axis(goal_xy, order[..., None], axis=2) - own[:, :, None], disks)
-    return _with_presence(saturate(rel, spec.feature_scale), np.take_along_axis(free, order, axis=-1))
+        return _assigned_goal_features(spec, own, goals, held, disks)
+    chosen = nearest_within(own, goals, spec.n_goals)
+    rel = _around(spec, gather_rows(goals, chosen.index) - own[:, :, None], disks)
+    return _with_presence(saturate(rel, spec.feature_scale), chosen.valid)
 
 
-def _assigned_goal_features(spec, own, goals, memory, disks):
+def _assigned_goal_features(spec, own, goals, held, disks):
     """Own goal of the swap assignment first, then the nearest other goals.
 
     A robot with no goal of its own (a spare: more robots than goals) sees its stand-by point first
@@ -243,9 +156,9 @@ def _assigned_goal_features(spec, own, goals, memory, disks):
     short of their goals (uniform 110 robots / 100 goals: 0.97 covered in 60 s; standing still: 1.000 at
     1.71 x CAPT).
     """
-    if memory is None:
-        raise ValueError("goal selection 'assigned' needs the goal memory (empty_goal_memory)")
-    own_goal = held_goals(memory.assigned, goals.shape[1])  # B x Q
+    if held is None:
+        raise ValueError("goal selection 'assigned' needs the goals held (gpg_core.assignment)")
+    own_goal = held_goals(held, goals.shape[1])  # B x Q
     candidates = nearest_within(own, goals, spec.n_goals + 1)  # padded when there are fewer goals
     others = candidates.valid & (candidates.index != own_goal[..., None])
     order = np.argsort(~others, axis=-1, kind="stable")[..., : spec.n_goals - 1]
@@ -267,44 +180,6 @@ def _around(spec, relative_goals, disks):
     if disks is None:
         return relative_goals
     return bend_around_obstacles(relative_goals, disks[0], disks[1], spec.detour_clearance)
-
-
-def known_radius(spec: ObservationSpec, sensed) -> np.ndarray:
-    """[B, Q] distance (m) within which robot n knows for sure whether a goal is held.
-
-    Robot n takes its `claim_robots` nearest sensed robots into account. When
-    that list is full, the farthest of them, at d_c, bounds what it knows: a
-    robot standing on a goal at distance r can only be missed if r + hold_radius
-    > d_c. Otherwise every robot within `sense_radius` is known. Without this
-    bound a robot in a dense crowd takes a held goal 2.5 m away for free (the
-    robot holding it is not among its nearest 16), forgets it from its memory
-    and circles back to it for ever.
-    """
-    claimers = sensed.distance[..., : spec.claim_robots]
-    full = claimers.shape[-1] == spec.claim_robots and spec.claim_robots > 0
-    limit = np.full(claimers.shape[:-1], spec.sense_radius - spec.hold_radius)
-    if full:
-        limit = np.minimum(limit, np.where(np.isfinite(claimers[..., -1]), claimers[..., -1], np.inf) - spec.hold_radius)
-    return limit[..., None]
-
-
-def _remember_held_goals(spec, own, goals, memory, candidates, seen, held, in_memory) -> None:
-    """memory <- (memory - goals seen free now) + goals seen held now, the nearest `memory_goals` kept.
-
-    A goal is seen held when a sensed robot stands within `hold_radius` of it
-    (wherever it is), and seen free only when it lies within `known_radius`
-    with no such robot.
-    """
-    seen_free = seen & ~held
-    # Remembered goals among this step's candidates that are now seen free are forgotten.
-    forget = (memory[..., :, None] == np.where(seen_free, candidates.index, -2)[..., None, :]).any(-1)
-    kept = np.where(forget, -1, memory)
-    new = np.where(candidates.valid & held & ~in_memory, candidates.index, -1)
-    merged = np.concatenate([kept, new], axis=-1)  # B x Q x (H + C), no duplicates by construction
-    distance = np.linalg.norm(gather_rows(goals, np.maximum(merged, 0)) - own[:, :, None], axis=-1)
-    distance = np.where(merged >= 0, distance, np.inf)
-    order = np.argsort(distance, axis=-1, kind="stable")[..., : memory.shape[-1]]
-    memory[...] = np.take_along_axis(merged, order, axis=-1)
 
 
 def _sensed_disks(spec, own, obstacles, count: int):

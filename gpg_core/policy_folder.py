@@ -16,7 +16,8 @@ import numpy as np
 from gpg_core.docking import dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
-from gpg_core.goal_swap import SWAP_MIN_GAIN, SWAP_NEIGHBOURS, apply_swaps, held_goals, proposals, swap_candidates
+from gpg_core.assignment.batched import NoAssignment, make_assignment
+from gpg_core.assignment.swaps import SWAP_MIN_GAIN, SWAP_NEIGHBOURS
 from gpg_core.graph_filter import FilterWeights, policy_mean
 from gpg_core.observation import ObservationSpec, observe
 from gpg_core.safety import SafetySpec, shield
@@ -41,7 +42,7 @@ class ControllerConfig:
         robot_radius: robot radius the policy and its safety filter assume, m.
         dock_radius: within this distance of its target a robot takes the final
             approach of gpg_core.docking instead of the policy's action, m (0: off).
-        swap_k: neighbours per robot in the swap graph of the assignment (gpg_core.goal_swap).
+        swap_k: neighbours per robot in the swap graph of the assignment (gpg_core.assignment.swaps).
         swap_min_gain: least drop of the summed squared distance a swap must bring, m^2.
     """
 
@@ -73,7 +74,7 @@ class ControllerConfig:
     def from_dict(cls, data: dict) -> "ControllerConfig":
         return cls(
             dynamics=Dynamics(kind=data["dynamics"], dt=float(data["dt"]), v_max=float(data["v_max"]), a_max=float(data.get("a_max", 2.0))),
-            observation=ObservationSpec(**data["observation"]),
+            observation=ObservationSpec.from_dict(data["observation"]),
             graph_k=int(data["graph_k"]),
             comm_radius=float(data["comm_radius"]),
             robot_radius=float(data.get("robot_radius", 0.1)),
@@ -82,44 +83,33 @@ class ControllerConfig:
             swap_min_gain=float(data.get("swap_min_gain", SWAP_MIN_GAIN)),
         )
 
-    def control_step(self, act, positions, velocities, goals, obstacles, memory=None, safe: bool = True,
+    def control_step(self, act, positions, velocities, goals, obstacles, assignment=None, safe: bool = True,
                      robot_radius: float | None = None) -> "ControlStep":
         """One control step of every robot at once, the pipeline training and gpg-eval share: observe (with
-        the goal each robot holds), assign (one swap step, `swap_goals`), filter (`act(observation, shift)
-        -> [B, N, 2]` actions in units of the control limit: the graph filter, its noisy sample in
-        training, or a hand-written controller), final approach, safety filter. Arrays [B, N, ...];
-        RobotController runs the same stages for one robot, the filter spread over its exchange rounds."""
-        observation, shift = self.observe(positions, velocities, goals, obstacles, memory=memory)
-        self.swap_goals(positions, goals, shift, memory)
+        the goal each robot holds in `assignment`, the strategy of `make_assignment`), assign (its step),
+        filter (`act(observation, shift) -> [B, N, 2]` actions in units of the control limit: the graph
+        filter, its noisy sample in training, or a hand-written controller), final approach, safety filter.
+        Arrays [B, N, ...]; RobotController runs the same stages for one robot, the filter spread over its
+        exchange rounds."""
+        assignment = assignment if assignment is not None else NoAssignment()
+        held = assignment.held_against(goals.shape[1])
+        observation, shift = self.observe(positions, velocities, goals, obstacles, held=held)
+        assignment.step(positions, goals, shift)
         action = act(observation, shift)
         approached = self.final_approach(observation, action)
         command = self.command(approached, positions, velocities, obstacles, safe=safe, robot_radius=robot_radius)
         return ControlStep(observation, shift, action, approached, command)
 
-    def observe(self, positions, velocities, goals, obstacles, rows=None, memory=None) -> tuple[np.ndarray, GraphShift]:
-        """Observation [B, Q, F] and graph rows of robots `rows` (default all); `memory` see observation.observe."""
-        observation = observe(self.observation, positions, goals, obstacles, velocities, rows, memory)
+    def make_assignment(self, batch: int, num_robots: int):
+        """The batched assignment strategy of this goal selection, every robot n holding goal n
+        (gpg_core.assignment.batched)."""
+        return make_assignment(self, batch, num_robots)
+
+    def observe(self, positions, velocities, goals, obstacles, rows=None, held=None) -> tuple[np.ndarray, GraphShift]:
+        """Observation [B, Q, F] and graph rows of robots `rows` (default all); `held` [B, Q]: the goal each
+        holds in the assignment (goal selection `assigned`)."""
+        observation = observe(self.observation, positions, goals, obstacles, velocities, rows, held)
         return observation, graph_shift(positions, self.graph_k, self.comm_radius, rows)
-
-    def swap_goals(self, positions, goals, shift: GraphShift, memory) -> None:
-        """One step of the swap assignment for all robots at once (goal selection `assigned`).
-
-        `shift` is the filter's graph of this step, as `observe` returned it (the swap graph when swap_k is
-        graph_k); the new goals
-        (memory.assigned) apply from the next step, as they do for each robot of a
-        ROS run, which hears its neighbours' proposals only at the end of the step.
-        """
-        if self.observation.goal_selection != "assigned" or memory is None:
-            return
-        held = held_goals(memory.assigned, goals.shape[1])
-        swap_graph = shift if self.swap_k == self.graph_k else self.swap_graph(positions)
-        candidates = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
-        memory.assigned[...] = apply_swaps(held, proposals(positions, goals, held, *candidates,
-                                                           min_gain=self.swap_min_gain))
-
-    def swap_graph(self, positions, rows=None) -> GraphShift:
-        """The swap graph N_s of robots `rows`: their swap_k nearest within the communication radius."""
-        return graph_shift(positions, self.swap_k, self.comm_radius, rows)
 
     def final_approach(self, observation, action, gain: float = 1.0, in_flight=None) -> np.ndarray:
         """The policy's action [B, Q, 2] with gpg_core.docking's final approach where it applies."""

@@ -39,7 +39,7 @@ import torch
 
 from gpg_core.dynamics import Dynamics
 from gpg_core.metrics import coverage
-from gpg_core.observation import ObservationSpec, empty_goal_memory
+from gpg_core.observation import ObservationSpec
 from gpg_core.policy import GraphFilterPolicy, dense_shift
 from gpg_core.policy_folder import ControllerConfig, Policy
 from gpg_core.progress import Progress
@@ -126,7 +126,7 @@ class TrainConfig:
     """Apply the safety filter inside the training rollouts, as at evaluation (the policy then
     learns goal seeking and coordination, the filter keeps robots apart)."""
     goal_selection: str = "assigned"
-    """assigned (default: the swap assignment every shipped policy runs, gpg_core.goal_swap), unclaimed
+    """assigned (default: the swap assignment every shipped policy runs, gpg_core.assignment)
     (greedy goals no sensed robot is nearer to) or nearest (paper) candidate goals."""
     dock_radius: float = 0.15
     """Final approach radius, m (gpg_core.docking; 0: none); trained with as it is deployed with."""
@@ -189,7 +189,7 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
     observations, indices, shift_weights, actions, rewards, collided = [], [], [], [], [], []
     obstacles = world.obstacles.numpy()
     goals = world.goals.numpy()
-    memory = empty_goal_memory(controller.observation, world.batch, world.num_robots)
+    assignment = controller.make_assignment(world.batch, world.num_robots)
     with torch.no_grad():
         std = policy.log_std.exp()
 
@@ -201,7 +201,7 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
 
         for _ in range(steps):
             step = controller.control_step(sample, world.positions.numpy(), world.velocities.numpy(), goals, obstacles,
-                                           memory, safe=shield)
+                                           assignment, safe=shield)
             world.step(torch.from_numpy(step.command))
             obs_t, action = torch.from_numpy(step.observation), torch.from_numpy(step.action)
             index_t, weight_t = torch.from_numpy(step.shift.index), torch.from_numpy(step.shift.weight)

@@ -13,11 +13,11 @@ Layout of `data` (all float64; integers are exact below 2^53):
     data[3]  layer l (from 0)
     data[4]  hop h (from 1)
     data[5]  d = |N_s(j)|, the size of the sender's swap neighbourhood (at most the policy's swap_k)
-    data[6]  goal j holds in the swap assignment (-1: none; gpg_core.goal_swap)
+    data[6]  goal j holds in the swap assignment (-1: none; gpg_core.assignment.swaps)
     data[7]  j's swap proposal: the robot it would trade goals with (-1: none yet)
-    data[8]  an orphan goal j knows of, whose holder is presumed gone (-1: none; gpg_core.robot_loss)
+    data[8]  an orphan goal j knows of, whose holder is presumed gone (-1: none; gpg_core.assignment.loss)
     data[9]  the step that holder was last heard (-1 with no orphan)
-    data[10:10+d]  N_s(j), j's swap neighbours (a robot it lists may swap goals with it; gpg_core.goal_swap)
+    data[10:10+d]  N_s(j), j's swap neighbours (a robot it lists may swap goals with it; gpg_core.assignment.swaps)
     data[10+d:]    the vector, F values
 
 `layout.data_offset` = 10 + d marks the header as padding in front of the array,

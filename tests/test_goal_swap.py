@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gpg_core.goal_swap import apply_swaps, initial_goals, keeps_contested_goal, proposals, replacement_goal
+from gpg_core.assignment.swaps import apply_swaps, initial_goals, keeps_contested_goal, proposals, replacement_goal
 from gpg_core.graph import graph_shift
 from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
@@ -180,7 +180,7 @@ def test_a_late_answer_decides_an_open_swap_as_it_would_have_on_time(answer):
     robots[0].begin_step(positions, np.zeros(2), goals, step=1)
     robots[0].absorb({}, {})  # step 1's messages late as well
     assert robots[0].goal == (1 if answer == 0 else 0)
-    assert robots[0]._unconfirmed is None  # no longer waiting
+    assert robots[0].assignment.open_partner == -1  # no longer waiting
 
 
 def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_one():
@@ -199,13 +199,13 @@ def test_a_goal_held_twice_is_settled_after_a_few_steps_onto_a_goal_no_robot_was
     """Robots 0 and 1 both hold goal 0 (messages were lost). Robot 1, the farther, yields only after
     SETTLE_AFTER_STEPS steps of it (a one-sided swap completes sooner), and then passes over goal 2,
     the nearest, because robot 2 was heard holding it a while ago although it is no neighbour now."""
-    from gpg_core.robot_controller import SETTLE_AFTER_STEPS
+    from gpg_core.assignment.robot import SETTLE_AFTER_STEPS
 
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.2, 0.0], [1.0, 0.0], [100.0, 0.0]])
     goals = np.array([[0.0, 0.0], [5.0, 0.0], [1.5, 0.0]])
     robots = [RobotController(policy, n) for n in range(2)]
-    robots[1].memory.assigned[0, 0] = 0
+    robots[1].assignment.held[0, 0] = 0
     robots[1].hear(2, step=0, round_=(0, 1), goal=2, proposal=-1)  # robot 2, long out of range
     held = []
     for step in range(1, SETTLE_AFTER_STEPS + 3):
@@ -227,7 +227,7 @@ def test_swap_candidates_are_the_neighbours_and_the_robots_that_list_them():
     """C(n) = N(n) + {j : n in N(j)}, nearest first, the same batched and per robot; the robots a robot
     computes from its sensing as possibly listing it include every one that does."""
     from gpg_core.dense_scenes import dense_scenario
-    from gpg_core.goal_swap import possible_listeners, robot_candidates, swap_candidates
+    from gpg_core.assignment.swaps import possible_listeners, robot_candidates, swap_candidates
     from gpg_core.graph import graph_shift
 
     positions = dense_scenario("gaussian", 150, seed=2).starts

@@ -1,8 +1,13 @@
+import json
+
 import numpy as np
+import pytest
 
 from gpg_core import neighbors
+from gpg_core.assignment.swaps import standby_points
 from gpg_core.metrics import coverage
-from gpg_core.observation import ObservationSpec, claimed_by_others, empty_goal_memory, observe, saturate
+from gpg_core.observation import ObservationSpec, observe, saturate
+from gpg_core.policy_folder import CONFIG_FILE, PolicyError, load_policy
 
 
 def test_saturation_is_linear_near_and_a_direction_far():
@@ -10,29 +15,34 @@ def test_saturation_is_linear_near_and_a_direction_far():
     assert np.allclose(saturate(np.array([30.0, -40.0]), 1.0), [0.6, -0.8])
 
 
-def test_greedy_claims_by_hand():
-    # Robot 0 observes; robot 1 stands on goal 0, robot 2 is nearest to goal 2.
-    costs = np.array([[1.0, 2.0, 3.0], [0.0, 5.0, 5.0], [4.0, 4.0, 0.5]])
-    assert claimed_by_others(costs).tolist() == [True, False, True]
-    costs[1] = np.inf  # robot 1 not sensed
-    assert claimed_by_others(costs).tolist() == [False, False, True]
-
-
-def test_a_robot_does_not_target_a_goal_another_robot_stands_on():
-    spec = ObservationSpec(n_goals=2, n_robots=1, claim_robots=2)
-    positions = np.array([[[0.0, 0.0], [1.0, 0.0]]])
-    goals = np.array([[[1.0, 0.0], [0.0, 3.0]]])  # goal 0 is held by robot 1
-    x = observe(spec, positions, goals)
-    first_goal = x[0, 0, :2]
-    assert np.allclose(first_goal, [0.0, 1.0])  # saturated direction to goal 1
+def test_the_held_goal_comes_first_and_a_spare_sees_its_stand_by_point():
+    spec = ObservationSpec(n_goals=2, n_robots=1)
+    positions = np.array([[[0.0, 0.0], [5.0, 0.0]]])
+    goals = np.array([[[0.5, 0.0], [0.0, 0.8]]])
+    x = observe(spec, positions, goals, held=np.array([[1, -1]]))
+    assert np.allclose(x[0, 0, :3], [0.0, 0.8, 1.0])  # robot 0 holds goal 1: first, although goal 0 is nearer
+    assert np.allclose(x[0, 0, 3:6], [0.5, 0.0, 1.0])  # then the nearest other goal
+    standby = standby_points(positions[:, 1:], goals)[0, 0]  # robot 1, a spare, 4.5 m from its nearest goal
+    assert np.allclose(x[0, 1, :2], saturate(standby - positions[0, 1], spec.feature_scale))
     plain = observe(ObservationSpec(n_goals=2, n_robots=1, goal_selection="nearest"), positions, goals)
-    assert np.allclose(plain[0, 0, :2], [1.0, 0.0])  # the paper's rule still points at goal 0
+    assert np.allclose(plain[0, 0, :2], [0.5, 0.0])  # the paper's rule: the nearest goal first
+
+
+def test_a_policy_file_of_the_retired_goal_selection_is_a_clear_error(tmp_path, random_policy_folder):
+    description = json.loads((random_policy_folder / CONFIG_FILE).read_text())
+    description["observation"].update(claim_robots=16, memory_goals=32, target_bonus=0.5)  # older files list these
+    (random_policy_folder / CONFIG_FILE).write_text(json.dumps(description))
+    assert load_policy(random_policy_folder).config.observation.goal_selection == "assigned"
+    description["observation"]["goal_selection"] = "unclaimed"
+    (random_policy_folder / CONFIG_FILE).write_text(json.dumps(description))
+    with pytest.raises(PolicyError, match="goal_selection 'unclaimed', expected one of"):
+        load_policy(random_policy_folder)
 
 
 def test_robots_beyond_the_sensing_radius_are_padding():
     spec = ObservationSpec(n_goals=1, n_robots=2, sense_radius=1.0)
     positions = np.array([[[0.0, 0.0], [0.5, 0.0], [5.0, 0.0]]])
-    x = observe(spec, positions, positions + 10)
+    x = observe(spec, positions, positions + 10, held=np.arange(3)[None])
     robots = x[0, 0, 3:9].reshape(2, 3)
     assert np.allclose(robots[0], [0.5, 0.0, 1.0])
     assert np.allclose(robots[1], [0.0, 0.0, 0.0])
@@ -45,13 +55,15 @@ def test_single_rows_equal_the_batched_observation_and_kdtree_equals_dense():
     obstacles = np.array([[[4.0, 4.0, 0.5], [1.0, 6.0, 0.3]]])
     velocities = rng.normal(size=positions.shape)
     spec = ObservationSpec(n_obstacles=2, include_velocity=True)
-    full = observe(spec, positions, goals, obstacles, velocities)
+    held = rng.permutation(60)[None]
+    full = observe(spec, positions, goals, obstacles, velocities, held=held)
     for robot in (0, 17, 59):
-        assert np.allclose(observe(spec, positions, goals, obstacles, velocities, rows=[robot])[0, 0], full[0, robot])
+        row = observe(spec, positions, goals, obstacles, velocities, rows=[robot], held=held[:, [robot]])
+        assert np.allclose(row[0, 0], full[0, robot])
     limit = neighbors.DENSE_LIMIT
     try:
         neighbors.DENSE_LIMIT = 0
-        assert np.allclose(observe(spec, positions, goals, obstacles, velocities), full)
+        assert np.allclose(observe(spec, positions, goals, obstacles, velocities, held=held), full)
     finally:
         neighbors.DENSE_LIMIT = limit
 
@@ -61,23 +73,3 @@ def test_coverage_counts_distinct_robots():
     one_robot_between = np.array([[0.075, 0.0], [5.0, 5.0]])
     assert coverage(one_robot_between, goals, goal_radius=0.1) == 0.5
     assert coverage(goals.copy(), goals, goal_radius=0.1) == 1.0
-
-
-def test_a_goal_seen_held_stays_remembered_when_the_crowd_hides_its_holder():
-    # Step 1: robot 3 stands on goal A, 2 m away, and robot 0 sees it. Step 2: two
-    # robots come close to robot 0; with claim_robots = 2 robot 3 is no longer one of
-    # the robots it takes into account, so A must stay remembered as held, not be
-    # taken for free again (robots used to circle back to such goals for ever).
-    spec = ObservationSpec(n_goals=2, n_robots=1, claim_robots=2)
-    goal_a = [2.0, 0.0]
-    goals = np.array([[goal_a, [0.0, -2.5], [0.0, 3.0], [-3.0, 0.0]]])
-    before = np.array([[[0.0, 0.0], [-9.0, 9.0], [9.0, 9.0], goal_a]])
-    after = np.array([[[0.0, 0.0], [-0.5, 0.2], [0.0, 0.5], goal_a]])
-    memory = empty_goal_memory(spec, 1, 4)
-    observe(spec, before, goals, memory=memory)
-    assert 0 in memory.held[0, 0]
-    x = observe(spec, after, goals, memory=memory)
-    candidates = x[0, 0, :6].reshape(2, 3)
-    towards_a = saturate(np.array(goal_a), spec.feature_scale)
-    assert not any(c[2] == 1.0 and np.allclose(c[:2], towards_a) for c in candidates)
-    assert 0 in memory.held[0, 0]

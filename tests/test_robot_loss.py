@@ -1,4 +1,4 @@
-"""Robots that stop: their goals are freed and taken by spares (gpg_core.robot_loss), in gpg-eval's
+"""Robots that stop: their goals are freed and taken by spares (gpg_core.assignment.loss), in gpg-eval's
 per-robot rollout with faults (gpg_core.faults)."""
 import dataclasses
 
@@ -9,7 +9,7 @@ from gpg_core.evaluation import evaluate
 from gpg_core.faults import EvalFaults, FaultError, parse_kill
 from gpg_core.formations import formation_scenario
 from gpg_core.policy_folder import load_policy
-from gpg_core.robot_loss import GONE_AFTER_STEPS, LossWatch
+from gpg_core.assignment.loss import GONE_AFTER_STEPS, LossWatch
 
 
 def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until_someone_holds_it():
@@ -103,7 +103,7 @@ def test_a_robot_never_heard_frees_its_start_goal_only_if_listened_to_from_the_s
     """Silent from the start (not yet switched on): its start goal (its own index) is freed. First listened to
     later and never heard: it may have swapped its start goal away before it went, so nothing is freed."""
     from_start = LossWatch()
-    start_goal = lambda robot: (robot, -1)  # noqa: E731  (RobotController._goal_left_by of a robot never heard)
+    start_goal = lambda robot: (robot, -1)  # noqa: E731  (RobotSwapAssignment._goal_left_by of a robot never heard)
     for step in range(GONE_AFTER_STEPS + 1):
         from_start.listen(step, [6], start_goal)
     assert from_start.gone == {6} and from_start.orphans == {6: -1}

@@ -45,7 +45,7 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name))
     p.add_argument("--shield", action="store_true", help="train through the safety filter, as evaluation runs")
     p.add_argument("--goal-selection", choices=GOAL_SELECTIONS, default=defaults.goal_selection,
-                   help="assigned (default: the swap assignment, gpg_core.goal_swap), unclaimed or nearest (paper)")
+                   help="assigned (default: the swap assignment, gpg_core.assignment) or nearest (paper)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 

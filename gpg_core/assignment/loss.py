@@ -13,7 +13,7 @@ robots that never heard j; a spare (a robot holding no goal) that knows one take
 the nearest within its reach (`adopt`). Any robot heard holding g after step s shows that g has a holder
 again (an adopter, or j back from a partition), and the orphan is dropped. Two
 spares that took the same orphan meet as two holders of one goal and settle it
-like any goal held twice (gpg_core.robot_controller).
+like any goal held twice (gpg_core.assignment.robot).
 
 Timeout: 10 steps (1 s). A live robot sends rounds x feature_repeats = 4 messages
 per step in the laboratory; at 50 % loss all of them are lost for 10 steps in a

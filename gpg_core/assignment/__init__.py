@@ -1,0 +1,13 @@
+"""Goal assignment: which goal each robot heads for, decided from what it senses and hears.
+
+Strategies, each owning its state:
+- `batched.SwapAssignment`: every robot of B scenes at once (gpg-eval, training);
+- `robot.RobotSwapAssignment`: one robot from its messages (RobotController,
+  robot_agent), the same step spread over its exchange rounds, with the fields
+  it adds to every feature message (`robot.SwapFields`);
+- `NoAssignment` / `NoRobotAssignment`: the paper's nearest goals, no state.
+
+`swaps` holds the math both forms share (candidates, proposals, the swap of a
+mutual pair, spares' stand-by points, contested goals); `loss` the robots
+presumed gone and the goals they leave.
+"""

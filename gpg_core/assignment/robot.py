@@ -1,0 +1,388 @@
+"""One robot's share of the swap assignment, from what it senses and hears (the strategy RobotController runs).
+
+The batched strategy (gpg_core.assignment.batched) steps every robot at once
+from every robot's goal; here robot n knows only the goals and proposals its
+messages bring, and the same step is spread over its exchange rounds:
+
+1. `begin_step`: its swap neighbours N_s(n) (its `swap_k` nearest within the
+   communication radius) and the robots that may list it among theirs;
+2. first round: `outgoing()` sends its goal and N_s(n); `absorb` hears the
+   goals of its candidates C(n) (N_s(n) and the robots whose list names it) and
+   makes its proposal (gpg_core.assignment.swaps.proposals);
+3. second round: sends that proposal and hears theirs;
+4. `finish`: a mutual pair swaps.
+
+Every message also carries an orphan goal it knows of (gpg_core.assignment.loss).
+A spare (more robots than goals) holds none and takes a goal handed to it, or an
+orphan left by a robot presumed gone. A lost second-round message can make a swap
+one-sided: robot a heard b's proposal and took b's goal, b did not hear a's and
+kept its own. Such a swap is completed, never undone (`_resolve_pending_swap`):
+each of the two keeps a pending record, listens to its partner (neighbour or not)
+and proposes no other swap until the record closes; b closes it when a's proposal
+of that step arrives after all (late messages count, `hear`), or when it sees a
+hold b's old goal, and then takes a's old goal; a, seeing b still hold it, waits
+for that. Goals held twice for other reasons (a record that ran out after
+UNDO_STEPS steps unheard) are settled between neighbours: the one nearer the goal
+keeps it and the other becomes a spare (more robots than goals) or takes the
+nearest goal it knows to be free (`_settle_contested_goal`). None of this changes
+anything when every message arrives, so lockstep runs equal the batched rollout.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from gpg_core.assignment.loss import GONE_AFTER_STEPS, LossWatch
+from gpg_core.assignment.swaps import (NO_GOAL, UNKNOWN, held_goals, keeps_contested_goal, possible_listeners,
+                                       proposals, replacement_goal, robot_candidates, swapped)
+from gpg_core.graph import graph_shift
+
+UNDO_STEPS = 10  # steps an open swap waits for word from its partner, proposing nothing meanwhile (1 s: ten
+# times the late messages seen; with 50 a pair whose answers were both lost stood locked for 5 s; the lab's
+# 30-robot ring at 50 % loss, one run each: 50 steps, 0.900 covered at 40 s; 10 steps, covered at 1.69 x CAPT)
+SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours before one holder yields it
+HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
+HEARD_MEMORY_STEPS = max(UNDO_STEPS, GONE_AFTER_STEPS) + 2  # steps the goals and proposals heard are kept: a robot
+# presumed gone is judged by its last swap, up to GONE_AFTER_STEPS (+ a step of listening) after it (kept 10,
+# its swap answer was forgotten a step early and the goal it had given away declared free)
+
+
+class SwapFields(NamedTuple):
+    """The assignment's fields of one feature message (gpg_msgs_py.features carries them): the sender's goal
+    (-1: none), its swap proposal (-1: none, or a first round), its swap neighbours N_s, an orphan goal it knows
+    of and the step that orphan's holder was last heard (-1, -1: none)."""
+
+    goal: int
+    proposal: int
+    listed: list
+    orphan: int
+    orphan_since: int
+
+
+class NoRobotAssignment:
+    """Goal selection without an assignment (the paper's nearest goals): no fields to carry, no goal held."""
+
+    goal = -1
+    held = None
+    open_partner = -1
+    swap_neighbours: list = []
+    possible_listeners: list = []
+
+    def restart(self) -> None:
+        pass
+
+    def held_against(self, goal_count: int) -> None:
+        return None
+
+    def begin_step(self, step: int, positions: np.ndarray, goals: np.ndarray, neighbours: list[int]) -> None:
+        self._neighbours = list(neighbours)
+
+    def outgoing(self) -> SwapFields:
+        return SwapFields(-1, -1, [], -1, -1)
+
+    @property
+    def listening(self) -> list[int]:
+        return list(self._neighbours)
+
+    def awaited(self) -> list[int]:
+        return list(self._neighbours)
+
+    def hear(self, *message) -> None:
+        pass
+
+    def absorb(self, swaps: dict) -> None:
+        pass
+
+    def finish(self) -> None:
+        pass
+
+
+class RobotSwapAssignment:
+    """Robot `robot_id`'s goal in the swap assignment and everything it has heard about the others'.
+
+    Args:
+        config: the policy's ControllerConfig (swap graph, radii).
+        robot_id: this robot's index in the swarm poses.
+        rounds: exchange rounds per control step (the proposal rides from the second on).
+        first_round: (layer, hop) of every step's first round, whose messages carry no proposal.
+        await_listeners: wait in the first round for every robot that may list this one (lockstep: the run
+            must equal gpg-eval); False in real time, where a listener late for it costs a swap, not the step.
+    """
+
+    _unconfirmed: tuple[int, int, int, int, bool, int] | None  # see _finish_swap
+
+    def __init__(self, config, robot_id: int, rounds: int, first_round: tuple[int, int], await_listeners: bool = True):
+        if rounds < 2:
+            raise ValueError(f"goal selection 'assigned' needs at least 2 exchange rounds per step to carry the "
+                             f"goal swaps, this policy has {rounds} (a fully connected policy cannot run them)")
+        self.config, self.robot_id, self.rounds = config, int(robot_id), rounds
+        self._first_round, self.await_listeners = tuple(first_round), await_listeners
+        self.step = -1
+        self.swap_neighbours: list[int] = []  # N_s(n): its own swap partners (swaps.SWAP_NEIGHBOURS)
+        self.possible_listeners: list[int] = []  # robots that may list this one in their N_s (not in N(n), N_s(n))
+        self._neighbours: list[int] = []
+        self._listeners: list[int] = []  # those that do, from their first-round messages
+        self._candidates: list[int] = []
+        self._round, self._proposal = 0, -1
+        self._neighbour_goals: dict[int, int] = {}
+        self._neighbour_proposals: dict[int, int] = {}
+        self.restart()
+
+    def restart(self) -> None:
+        """Forget the goals held and seen (a new goal list): robot n holds goal n again, as gpg-eval restarts
+        the assignment at a goal change."""
+        self.held = np.array([[self.robot_id]], dtype=np.int64)  # [1, 1]: the goal the observation shows first
+        self._unconfirmed = None
+        self._contested: tuple[int, int] | None = None  # (goal, step it was first seen held twice)
+        self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
+        self._proposals_heard: dict[tuple[int, int], int] = {}  # (robot, step) -> its swap proposal then
+        self.loss = LossWatch()  # robots presumed gone, the goals they left (gpg_core.assignment.loss)
+        self._goals_heard: dict[tuple[int, int], int] = {}  # (robot, step) -> the goal it announced then
+        self._my_swaps: dict[int, tuple[int, int]] = {}  # step -> (partner, the goal it took from this robot)
+
+    @property
+    def goal(self) -> int:
+        """The goal this robot holds (-1: none)."""
+        return int(self.held[0, 0])
+
+    def held_against(self, goal_count: int) -> np.ndarray:
+        """[1, 1] the goal this robot holds against a list of `goal_count` goals (robot n >= M: none, a spare),
+        what its observation shows first."""
+        self.held[...] = held_goals(self.held, goal_count)
+        return self.held
+
+    def begin_step(self, step: int, positions: np.ndarray, goals: np.ndarray, neighbours: list[int]) -> None:
+        """Start step `step` from positions [1, N, 2] and goals [1, G, 2] (m) with graph neighbours N(n)."""
+        self.step = int(step)
+        self._positions, self._goals, self._neighbours = positions, goals, list(neighbours)
+        recent = lambda key: self.step - key[1] <= HEARD_MEMORY_STEPS  # noqa: E731
+        self._proposals_heard = {key: p for key, p in self._proposals_heard.items() if recent(key)}
+        self._goals_heard = {key: g for key, g in self._goals_heard.items() if recent(key)}
+        self._my_swaps = {s: swap for s, swap in self._my_swaps.items() if self.step - s <= HEARD_MEMORY_STEPS}
+        rows = np.array([self.robot_id])
+        swap_graph = graph_shift(positions, self.config.swap_k, self.config.comm_radius, rows)
+        self.swap_neighbours = [int(j) for j in swap_graph.index[0, 0][swap_graph.weight[0, 0] > 0]]
+        self.possible_listeners = [
+            j for j in possible_listeners(self.robot_id, positions[0], self.config.swap_k, self.config.comm_radius,
+                                          self.config.observation.sense_radius)
+            if j not in self._neighbours and j not in self.swap_neighbours]
+        self._listeners, self._candidates = [], []
+        self._round, self._proposal = 0, -1
+        self._neighbour_goals, self._neighbour_proposals = {}, {}
+
+    def outgoing(self) -> SwapFields:
+        """The fields of this round's message. N_s(n) tells the robots it lists that they are its swap
+        candidates (swaps.swap_candidates); the orphan spreads a gone robot's goal (gpg_core.assignment.loss)."""
+        orphan, since = self.loss.told(self.step * self.rounds + self._round)  # a message count: each round's its own
+        return SwapFields(self.goal, self._proposal if self._round >= 1 else -1, list(self.swap_neighbours),
+                          orphan, since)
+
+    @property
+    def open_partner(self) -> int:
+        """The partner of a swap this robot has not seen completed (-1: none)."""
+        return self._unconfirmed[0] if self._unconfirmed is not None else -1
+
+    def _neighbours_and_partner(self) -> list[int]:
+        partner = self.open_partner
+        return self._neighbours + ([partner] if partner >= 0 and partner not in self._neighbours else [])
+
+    @property
+    def listening(self) -> list[int]:
+        """Robots whose messages this robot takes in this step: the graph neighbours, its swap neighbours,
+        the robots that may list it as one and an open swap's partner."""
+        partner = self._neighbours_and_partner()[len(self._neighbours):]
+        others = [j for j in self.swap_neighbours if j not in self._neighbours] + self.possible_listeners + partner
+        return self._neighbours + list(dict.fromkeys(others))
+
+    def awaited(self) -> list[int]:
+        """Robots whose message of the current round this robot needs: its graph neighbours; in the first
+        round also the robots that may list it (their goals, and whether they do) and the partner of an
+        open swap that is no neighbour now (its goal closes the swap); in the second the robot it proposed
+        (its answer), neighbour or not. Never one presumed gone."""
+        if self._round == 0:
+            wanted = self.listening if self.await_listeners else self._neighbours_and_partner()
+        elif self._round == 1 and self._proposal >= 0 and self._proposal not in self._neighbours:
+            wanted = self._neighbours + [self._proposal]
+        else:
+            wanted = list(self._neighbours)
+        return [j for j in wanted if j not in self.loss.gone]
+
+    def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphan: int = -1,
+             orphan_since: int = -1) -> None:
+        """The swap fields of `sender`'s message of `step`, round (layer, hop), whenever that message
+        came: late ones too, and those of robots that are no graph neighbour now. An open swap is
+        closed from them (`_resolve_pending_swap`), so a late message is not lost: the partner's
+        proposal of the swap's step, or its newest goal."""
+        self.loss.heard(int(sender), int(step), int(goal), int(orphan), int(orphan_since))
+        self._goals_heard[(int(sender), int(step))] = int(goal)
+        order = (int(step), tuple(round_))
+        if order > self._latest_goals.get(sender, ((-1, ()), -1))[0]:
+            self._latest_goals[sender] = (order, int(goal))
+        if tuple(round_) != self._first_round and 0 <= self.step - step <= HEARD_MEMORY_STEPS:
+            self._proposals_heard[(int(sender), int(step))] = int(proposal)  # first rounds carry none
+
+    def absorb(self, swaps: dict) -> None:
+        """This round's fields {robot id: SwapFields} of the robots `listening` that were heard (each also
+        passed to `hear`)."""
+        self._hear_swaps(swaps)
+        self._round += 1
+
+    def finish(self) -> None:
+        """End of the step: the swap, if the two proposed each other."""
+        self._finish_swap()
+
+    def _hear_swaps(self, swaps: dict[int, tuple]) -> None:
+        """First round: the candidates C(n) (swap neighbours, and the robots whose list names this one), their
+        goals, this robot's proposal; second round: the candidates' proposals."""
+        goal_count = self._goals.shape[1]
+        if self._round == 0:
+            self._listeners = [j for j, fields in swaps.items()
+                               if j not in self.swap_neighbours and self.robot_id in fields[2]]
+            self._candidates = robot_candidates(self.robot_id, self._positions[0], self.swap_neighbours,
+                                                self._listeners)
+            self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
+                                     if j in swaps and NO_GOAL <= swaps[j][0] < goal_count}
+            announced = self.goal
+            self.loss.listen(self.step, self.listening, self._goal_left_by)
+            if self.goal == NO_GOAL:  # a spare takes a goal whose holder is gone
+                spares = [j for j, g in self._neighbour_goals.items() if g == NO_GOAL and j not in self.loss.gone]
+                self.held[0, 0] = self.loss.adopt(self._positions[0, self.robot_id], self._goals[0], self.step,
+                                                             self._positions[0, spares])
+            locked = self._resolve_pending_swap()
+            self._settle_contested_goal()
+            if self.goal != announced or locked:  # neighbours heard the old goal, or a swap is still open
+                self._proposal = -1
+                return
+            self._proposal = self._best_proposal()
+        elif self._round == 1:
+            self._neighbour_proposals = {j: int(fields[1]) for j, fields in swaps.items() if j in self._candidates}
+
+    def _best_proposal(self) -> int:
+        """The candidate this robot would trade goals with, from the goals heard this step (-1: none)."""
+        if not self._candidates:
+            return -1
+        held = np.full((1, self._positions.shape[1]), UNKNOWN, dtype=np.int64)
+        for j, g in self._neighbour_goals.items():
+            held[0, j] = g
+        held[0, self.robot_id] = held_goals(np.array(self.goal), self._goals.shape[1])
+        candidates = np.array(self._candidates, dtype=np.int64)[None, None]
+        return int(proposals(self._positions, self._goals, held, candidates, np.ones_like(candidates, dtype=bool),
+                             rows=np.array([self.robot_id]), min_gain=self.config.swap_min_gain)[0, 0])
+
+    def _resolve_pending_swap(self) -> bool:
+        """Close the swap of an earlier step that may be one-sided, from the partner's goal heard now.
+        Returns True while it stays open (no new proposal then: a robot that traded the goal on
+        before its partner completed would leave that goal with two holders). The partner is
+        listened to (`listening`, `awaited`) until the swap closes, neighbour or not.
+
+        What this robot heard of the partner comes from any message (`hear`: this step's first round,
+        or a late or early one): its proposal of the swap's step, or else its newest goal announced
+        after that step.
+
+        Record (partner, own goal before, partner's goal before, steps waited, swapped, step):
+        - swapped (this robot took the partner's goal): done once the partner holds another goal
+          than that one; while it still holds it, the partner has yet to complete: wait;
+        - not swapped (proposed, partner's answer not heard in time): the answer arriving late
+          decides as it would have on time (the partner decides from the same two proposals):
+          it proposed this robot, so complete (take the partner's old goal), or it did not: done.
+          Without it, the partner holding this robot's old goal means it swapped, so complete;
+          the partner still holding its own means nothing yet (it may itself be waiting for this
+          robot's proposal, and complete once that arrives): wait.
+        Without a decision the record waits UNDO_STEPS steps, then closes as it stands."""
+        if self._unconfirmed is None:
+            return False
+        partner, before, partner_before, waited, took, made = self._unconfirmed
+        answer = self._proposals_heard.get((partner, made))
+        if not took and answer is not None:  # the partner's proposal of that step came after all: the two
+            if answer == self.robot_id and self.goal == before:  # proposals decide the swap on both sides
+                self.held[0, 0] = partner_before
+            self._unconfirmed = None
+            return False
+        (announced_step, _), heard = self._latest_goals.get(partner, ((-1, ()), None))
+        if announced_step <= made:
+            heard = None  # nothing the partner said after the swap's step yet
+        waiting = (partner, before, partner_before, waited + 1, took, made) if waited + 1 < UNDO_STEPS else None
+        if heard is None:
+            self._unconfirmed = waiting
+            return waiting is not None
+        if took:
+            if heard == partner_before and self.goal == partner_before:
+                self._unconfirmed = waiting
+                return waiting is not None
+        elif heard == before and self.goal == before:
+            self.held[0, 0] = partner_before
+        elif self.goal == before:  # the partner still holds its own goal: it may be waiting for this
+            self._unconfirmed = waiting  # robot's proposal as this robot waits for its answer
+            return waiting is not None
+        self._unconfirmed = None
+        return False
+
+    def _settle_contested_goal(self) -> None:
+        """Neighbours that hold this robot's goal too (only after lost messages, past an open swap's
+        record) for SETTLE_AFTER_STEPS steps in a row (a swap left one-sided by a late message is
+        completed sooner, and settling it instead moved the second holder to a goal held by a robot it
+        had not heard: 64 steps with a goal held twice where completion takes 1-3): the one nearest
+        the goal keeps it (gpg_core.assignment.swaps.keeps_contested_goal); the others, with more robots than
+        goals, become spares; else they take the nearest goal they know to be free (no robot heard in the
+        last HELD_MEMORY_STEPS steps holds it)."""
+        goal = self.goal
+        open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
+        rivals = [j for j, g in self._neighbour_goals.items() if g == goal and j != open_partner]
+        if goal < 0 or not rivals:
+            self._contested = None
+            return
+        if self._contested is None or self._contested[0] != goal:
+            self._contested = (goal, self.step)
+        if self.step - self._contested[1] < SETTLE_AFTER_STEPS:
+            return
+        self._contested = None
+        positions, goals = self._positions[0], self._goals[0]
+        own_xy = positions[self.robot_id]
+        if keeps_contested_goal(self.robot_id, own_xy, rivals, positions[rivals], goals[goal]):
+            return
+        if len(positions) > len(goals):  # robots to spare: the yielding one becomes a spare
+            self.held[0, 0] = NO_GOAL
+            return
+        sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
+        sensed[self.robot_id] = False
+        held = set(self._neighbour_goals.values()) | {g for (order, g) in self._latest_goals.values()
+                                                       if self.step - order[0] <= HELD_MEMORY_STEPS}
+        self.held[0, 0] = replacement_goal(own_xy, goals, held, positions[sensed],
+                                                      self.config.observation.hold_radius)
+
+    def _goal_left_by(self, robot: int) -> tuple[int, int] | None:
+        """(goal robot `robot` held after the last step it was heard in, that step; (robot, -1) for one never
+        heard, which holds its starting goal), or None where its swap of that step is not known: it kept the
+        goal it announced unless it proposed a robot that proposed it (then it took that robot's goal); only
+        the partner may know an answer this robot did not hear."""
+        (step, _), goal = self._latest_goals.get(robot, ((-1, ()), -1))
+        if step < 0:  # never heard: it holds the goal it started with (robot n: goal n), unless it is a spare
+            return (robot, -1) if robot < self._goals.shape[1] else None
+        proposal = self._proposals_heard.get((robot, step), -1)
+        if proposal < 0:
+            return goal, step
+        if proposal == self.robot_id:  # this robot's partner: it knows whether the two swapped
+            partner, taken = self._my_swaps.get(step, (-1, -1))
+            return (taken, step) if partner == robot else (goal, step)
+        answer = self._proposals_heard.get((proposal, step))
+        if answer is None:
+            return None
+        return (self._goals_heard.get((proposal, step), -1), step) if answer == robot else (goal, step)
+
+    def _finish_swap(self) -> None:
+        """Swap with the partner when the two proposed each other. A swap not known to be mutual on
+        both sides (this robot swapped, or proposed without hearing its partner's answer) stays open:
+        (partner, own goal before, partner's goal before, steps waited, swapped, step)."""
+        partner = self._proposal
+        partner_goal = self._neighbour_goals.get(partner, UNKNOWN)
+        if partner < 0 or partner_goal == UNKNOWN:
+            return
+        answered = partner in self._neighbour_proposals
+        before = self.goal
+        self.held[0, 0] = swapped(before, self.robot_id, partner, partner_goal,
+                                             self._neighbour_proposals.get(partner, -1))
+        if self.goal != before:
+            self._my_swaps[self.step] = (partner, before)
+        if self.goal != before or not answered:
+            self._unconfirmed = (partner, before, partner_goal, 0, self.goal != before, self.step)
