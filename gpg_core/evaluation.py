@@ -207,7 +207,7 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     run = monitor.run(dynamics.v_max, shield)
     run.goals_held = control.goals_held(len(goals))
     if faults.any:
-        run.metrics.update(loss=faults.loss, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
+        run.metrics.update(loss=faults.loss, copies=faults.copies, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
                            joined={str(r): t for r, t in sorted(faults.joins.items())}, messages_lost=control.messages_lost)
     return run
 

@@ -32,11 +32,14 @@ class FaultError(ValueError):
 
 @dataclass(frozen=True)
 class EvalFaults:
-    """loss: probability that one feature message to one receiver is lost; seed: of those draws;
-    kills: {robot id: simulated s from which it stops}; joins: {robot id: simulated s at which it starts}."""
+    """loss: probability that one copy of a feature message to one receiver is lost; copies: copies of each
+    message sent (robot_agent's feature_repeats: 1 in lockstep, 2 in real time), the message lost only when
+    every copy is; seed: of those draws; kills: {robot id: simulated s from which it stops}; joins: {robot id:
+    simulated s at which it starts}."""
 
     loss: float = 0.0
     seed: int = 0
+    copies: int = 1
     kills: dict = field(default_factory=dict)
     joins: dict = field(default_factory=dict)
 
@@ -52,6 +55,8 @@ class EvalFaults:
     def check(self, num_robots: int) -> None:
         if not 0.0 <= self.loss < 1.0:
             raise FaultError(f"--loss {self.loss}: expected a probability in [0, 1)")
+        if self.copies < 1:
+            raise FaultError(f"--copies {self.copies}: expected 1 or more copies of each message")
         for flag, robots in (("--kill", self.kills), ("--join", self.joins)):
             bad = [robot for robot in robots if not 0 <= robot < num_robots]
             if bad:
@@ -112,6 +117,6 @@ class PerRobotControl:
     def _delivered(self) -> bool:
         if self.faults.loss <= 0:
             return True
-        lost = self.random.random() < self.faults.loss
+        lost = bool((self.random.random(self.faults.copies) < self.faults.loss).all())
         self.messages_lost += int(lost)
         return not lost

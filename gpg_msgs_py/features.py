@@ -7,14 +7,15 @@ and `ros2 bag` handle the standard type as it is.
 
 Layout of `data` (all float64; integers are exact below 2^53):
 
-    data[0]  format version (3)
+    data[0]  format version (4)
     data[1]  sender robot id j
     data[2]  control step k
     data[3]  layer l (from 0)
     data[4]  hop h (from 1)
     data[5]  d = |N_s(j)|, the size of the sender's swap neighbourhood (at most the policy's swap_k)
     data[6]  goal j holds in the swap assignment (-1: none; gpg_core.assignment.swaps)
-    data[7]  j's swap proposal: the robot it would trade goals with (-1: none yet)
+    data[7]  j's swap proposal: the robot it would trade goals with (-1: none); in a step's first round,
+             its proposal of the step before (replayed for a receiver that lost that second round)
     data[8]  an orphan goal j knows of, whose holder is presumed gone (-1: none; gpg_core.assignment.loss)
     data[9]  the step that holder was last heard (-1 with no orphan)
     data[10:10+d]  N_s(j), j's swap neighbours (a robot it lists may swap goals with it; gpg_core.assignment.swaps)
@@ -37,7 +38,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from gpg_msgs_py import cdr
 
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 HEADER_SIZE = 10  # values before the neighbour list
 VECTOR_LABEL = "features"
 MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver is rejected

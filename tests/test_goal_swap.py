@@ -114,6 +114,28 @@ def test_a_swap_made_one_sided_by_a_lost_proposal_is_completed_next_step():
     assert [r.outgoing_swap()[1] for r in robots] == [-1, -1]  # neither starts another swap this step
 
 
+def test_a_swap_whose_answers_were_both_lost_is_completed_from_the_proposals_replayed_next_step():
+    """Both robots propose each other and both second-round messages are lost: neither swapped, and
+    neither knows what the other did. Each step's first round replays the sender's proposal of the step
+    before, so next step both learn the swap was mutual and complete it in its first round (before
+    the replay each waited UNDO_STEPS steps for an answer that never came, then dropped the swap)."""
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
+    robots = [RobotController(policy, n) for n in range(2)]
+    assert pair_step(robots, positions, goals, [{0, 1}, set()]) == [1, 0]  # both propose, both answers lost
+    assert [r.goal for r in robots] == [0, 1]
+    for robot in robots:
+        robot.begin_step(positions, np.zeros(2), goals)
+    sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+    assert [fields.proposal for _, fields in sent] == [1, 0]  # the proposals of the step before
+    for robot in robots:
+        j = 1 - robot.robot_id
+        robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
+    assert [r.goal for r in robots] == [1, 0]  # completed on both sides in this first round
+    assert [r.assignment.open_partner for r in robots] == [-1, -1]
+
+
 def test_an_open_swap_whose_partner_is_not_heard_blocks_new_proposals_and_is_completed_later():
     """Robot 1 swapped alone; then robot 0 hears nothing for two steps (both wait, proposing
     nothing), then both hear each other and robot 0 completes the swap."""
@@ -145,8 +167,8 @@ def test_a_late_message_closes_an_open_swap_although_its_round_is_over():
     pair_step(robots, positions, goals, [{0, 1}, {1}])  # step 0: robot 0 misses robot 1's proposal
     assert [r.goal for r in robots] == [0, 0]
     pair_step(robots, positions, goals, [{1}, {1}])  # step 1: robot 0 hears nothing in time
-    late_goal = robots[1].goal  # what robot 1 announced in step 1, arriving during step 2
-    robots[0].hear(1, step=1, round_=(0, 1), goal=late_goal, proposal=-1)
+    late_goal = robots[1].goal  # what robot 1 announced in step 1, arriving during step 2, with its proposal
+    robots[0].hear(1, step=1, round_=(0, 1), goal=late_goal, proposal=0)  # of step 0 replayed (robot 0)
     pair_step(robots, positions, goals, [{1}, {1}])  # step 2: still nothing on time
     assert [r.goal for r in robots] == [1, 0]
     robots[0].hear(1, step=0, round_=(0, 1), goal=1, proposal=-1)  # an even older message changes nothing

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gpg_core.evaluation import evaluate
-from gpg_core.faults import EvalFaults, FaultError, parse_kill
+from gpg_core.faults import EvalFaults, FaultError, PerRobotControl, parse_kill
 from gpg_core.formations import formation_scenario
 from gpg_core.policy_folder import load_policy
 from gpg_core.assignment.loss import GONE_AFTER_STEPS, LossWatch
@@ -64,6 +64,16 @@ def test_lost_messages_cost_time_not_coverage():
     assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
 
 
+def test_a_message_sent_twice_is_lost_only_when_both_copies_are():
+    """--copies 2 (robot_agent's feature_repeats in real time): at 30 % loss per copy, 9 % of the messages."""
+    policy = load_policy("policies/single_integrator")
+    rates = {}
+    for copies in (1, 2):
+        control = PerRobotControl(policy, 0.1, 2, EvalFaults(loss=0.3, seed=4, copies=copies))
+        rates[copies] = 1 - np.mean([control._delivered() for _ in range(20000)])
+    assert abs(rates[1] - 0.3) < 0.015 and abs(rates[2] - 0.09) < 0.01
+
+
 def test_fault_arguments_are_checked():
     assert parse_kill("3:4.5") == (3, 4.5)
     for text in ("3", "a:1", "-1:2", "2:-1"):
@@ -73,6 +83,8 @@ def test_fault_arguments_are_checked():
         EvalFaults(kills={12: 1.0}).check(10)
     with pytest.raises(FaultError, match="probability"):
         EvalFaults(loss=1.0).check(10)
+    with pytest.raises(FaultError, match="--copies 0"):
+        EvalFaults(loss=0.3, copies=0).check(10)
     with pytest.raises(FaultError, match="--join 10"):
         EvalFaults(joins={10: 1.0}).check(10)
     with pytest.raises(FaultError, match="either stop or join"):

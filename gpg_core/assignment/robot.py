@@ -125,6 +125,8 @@ class RobotSwapAssignment:
         self._listeners: list[int] = []  # those that do, from their first-round messages
         self._candidates: list[int] = []
         self._round, self._proposal = 0, -1
+        self._last_proposal = (-1, -1)  # (step, the proposal this robot made in it): replayed next step
+        self.step_begun = -1  # the step of the last begin_step
         self._neighbour_goals: dict[int, int] = {}
         self._neighbour_proposals: dict[int, int] = {}
         self.restart()
@@ -168,6 +170,9 @@ class RobotSwapAssignment:
                                           self.config.observation.sense_radius)
             if j not in self._neighbours and j not in self.swap_neighbours]
         self._listeners, self._candidates = [], []
+        if self._round > 0:  # the last step's proposal, replayed in this step's first round
+            self._last_proposal = (self.step_begun, self._proposal)
+        self.step_begun = self.step
         self._round, self._proposal = 0, -1
         self._neighbour_goals, self._neighbour_proposals = {}, {}
 
@@ -175,8 +180,17 @@ class RobotSwapAssignment:
         """The fields of this round's message. N_s(n) tells the robots it lists that they are its swap
         candidates (swaps.swap_candidates); the orphan spreads a gone robot's goal (gpg_core.assignment.loss)."""
         orphan, since = self.loss.told(self.step * self.rounds + self._round)  # a message count: each round's its own
-        return SwapFields(self.goal, self._proposal if self._round >= 1 else -1, list(self.swap_neighbours),
-                          orphan, since)
+        return SwapFields(self.goal, self._proposal if self._round >= 1 else self._replayed_proposal(),
+                          list(self.swap_neighbours), orphan, since)
+
+    def _replayed_proposal(self) -> int:
+        """What the first round carries in the proposal field: this robot's proposal of the step before (-1:
+        none, or it made none then). A partner that lost the second-round message learns from it whether
+        the two swapped (`_resolve_pending_swap`): without it, a robot whose answer was lost waited UNDO_STEPS
+        steps for a partner that had proposed another (uniform-100-s1, 9 % of messages lost: 12 % of
+        robot-steps locked, 2.63 x CAPT against 1.44 x without loss)."""
+        step, proposal = self._last_proposal
+        return proposal if step == self.step - 1 else -1
 
     @property
     def open_partner(self) -> int:
@@ -219,8 +233,12 @@ class RobotSwapAssignment:
         order = (int(step), tuple(round_))
         if order > self._latest_goals.get(sender, ((-1, ()), -1))[0]:
             self._latest_goals[sender] = (order, int(goal))
-        if tuple(round_) != self._first_round and 0 <= self.step - step <= HEARD_MEMORY_STEPS:
-            self._proposals_heard[(int(sender), int(step))] = int(proposal)  # first rounds carry none
+        if not 0 <= self.step - step <= HEARD_MEMORY_STEPS:
+            return
+        if tuple(round_) != self._first_round:
+            self._proposals_heard[(int(sender), int(step))] = int(proposal)
+        else:  # a first round replays the sender's proposal of the step before
+            self._proposals_heard.setdefault((int(sender), int(step) - 1), int(proposal))
 
     def absorb(self, swaps: dict) -> None:
         """This round's fields {robot id: SwapFields} of the robots `listening` that were heard (each also

@@ -45,7 +45,10 @@ def parser() -> argparse.ArgumentParser:
     faults.add_argument("--join", action="append", default=[], metavar="I:T",
                         help="robot I stands silent at its start until T s, then starts (repeatable)")
     faults.add_argument("--loss", type=float, default=0.0, metavar="P",
-                        help="each feature message to each receiver lost with probability P")
+                        help="each copy of a feature message to each receiver lost with probability P")
+    faults.add_argument("--copies", type=int, default=1, metavar="K",
+                        help="copies sent of each feature message, the message lost only when all are "
+                             "(robot_agent's feature_repeats: 1 in lockstep, 2 in real time); default 1")
     faults.add_argument("--seed", type=int, default=0, help="of the message losses")
     return p
 
@@ -62,7 +65,7 @@ def main(argv=None) -> int:
     if args.controller == "straight":
         policy = StraightController(policy)
     scenarios = [load_scenario(path) for path in args.scenario]  # all validated before any run starts
-    faults = EvalFaults(loss=args.loss, seed=args.seed, kills=dict(parse_kill(text) for text in args.kill),
+    faults = EvalFaults(loss=args.loss, seed=args.seed, copies=args.copies, kills=dict(parse_kill(text) for text in args.kill),
                         joins=dict(parse_kill(text, "--join") for text in args.join))
     for scenario in scenarios:
         faults.check(scenario.num_robots)
