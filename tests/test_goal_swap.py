@@ -245,6 +245,34 @@ def test_a_goal_held_twice_is_settled_after_a_few_steps_onto_a_goal_no_robot_was
     assert held[-1] == 1 and robots[0].goal == 0
 
 
+def test_a_goal_held_twice_is_settled_with_the_robot_standing_on_it_though_it_is_no_swap_candidate():
+    """Robots 0 and 1 both hold goal 0, robot 1 standing on it, but with one swap neighbour each (robots
+    2 and 3, nearer) neither is the other's swap candidate. Robot 0 listens to the robot on its goal, so
+    the two still settle it: robot 1 keeps it, robot 0 takes goal 1, which no robot holds."""
+    import dataclasses
+
+    from gpg_core.assignment.robot import SETTLE_AFTER_STEPS
+
+    shipped = load_policy("policies/single_integrator")
+    policy = dataclasses.replace(shipped, config=dataclasses.replace(shipped.config, swap_k=1))
+    positions = np.array([[0.0, 0.0], [1.4, 0.0], [-0.5, 0.0], [1.9, 0.0]])
+    goals = np.array([[1.4, 0.0], [0.0, 2.5], [-0.5, 0.0], [1.9, 0.0]])
+    robots = [RobotController(policy, n) for n in range(4)]
+    robots[1].assignment.held[0, 0] = 0
+    for step in range(SETTLE_AFTER_STEPS + 2):
+        for robot in robots:
+            robot.begin_step(positions, np.zeros(2), goals, step=step)
+        assert robots[0].assignment.swap_neighbours == [2] and 1 not in robots[0].assignment.possible_listeners
+        while robots[0].exchanging:
+            sent = {r.robot_id: (r.outgoing(), r.outgoing_swap()) for r in robots}
+            for robot in robots:
+                heard = [j for j in robot.listening if j != robot.robot_id]
+                robot.absorb({j: sent[j][0] for j in heard}, {j: sent[j][1] for j in heard})
+        for robot in robots:
+            robot.finish_step()
+    assert [r.goal for r in robots] == [1, 0, 2, 3]
+
+
 def test_swap_candidates_are_the_neighbours_and_the_robots_that_list_them():
     """C(n) = N(n) + {j : n in N(j)}, nearest first, the same batched and per robot; the robots a robot
     computes from its sensing as possibly listing it include every one that does."""

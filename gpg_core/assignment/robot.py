@@ -129,6 +129,8 @@ class RobotSwapAssignment:
         self.step_begun = -1  # the step of the last begin_step
         self._neighbour_goals: dict[int, int] = {}
         self._neighbour_proposals: dict[int, int] = {}
+        self._occupants: list[int] = []  # sensed robots standing on this robot's goal (_robots_on_goal)
+        self._occupant_goals: dict[int, int] = {}  # the goals they were heard holding this step
         self.restart()
 
     def restart(self) -> None:
@@ -136,7 +138,7 @@ class RobotSwapAssignment:
         the assignment at a goal change."""
         self.held = np.array([[self.robot_id]], dtype=np.int64)  # [1, 1]: the goal the observation shows first
         self._unconfirmed = None
-        self._contested: tuple[int, int] | None = None  # (goal, step it was first seen held twice)
+        self._contested: tuple[int, int, int] | None = None  # (goal, step first and step last seen held twice)
         self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
         self._proposals_heard: dict[tuple[int, int], int] = {}  # (robot, step) -> its swap proposal then
         self.loss = LossWatch()  # robots presumed gone, the goals they left (gpg_core.assignment.loss)
@@ -169,12 +171,27 @@ class RobotSwapAssignment:
             j for j in possible_listeners(self.robot_id, positions[0], self.config.swap_k, self.config.comm_radius,
                                           self.config.observation.sense_radius)
             if j not in self._neighbours and j not in self.swap_neighbours]
+        self._occupants = self._robots_on_goal()
         self._listeners, self._candidates = [], []
         if self._round > 0:  # the last step's proposal, replayed in this step's first round
             self._last_proposal = (self.step_begun, self._proposal)
         self.step_begun = self.step
         self._round, self._proposal = 0, -1
         self._neighbour_goals, self._neighbour_proposals = {}, {}
+
+    def _robots_on_goal(self) -> list[int]:
+        """Sensed robots that stand within hold_radius of this robot's goal: listened to, so that a goal
+        held twice is settled with the robot on it even when that one is no swap candidate (in a crowd,
+        1.4 m apart and outside each other's N_s, two holders of one goal never heard each other, and the
+        second stood short of the goal for good: uniform-100-s1 at 30 % loss, 0.97 covered)."""
+        goal = self.goal
+        if not 0 <= goal < self._goals.shape[1]:
+            return []
+        positions = self._positions[0]
+        near = np.linalg.norm(positions - self._goals[0, goal], axis=-1) <= self.config.observation.hold_radius
+        near &= np.linalg.norm(positions - positions[self.robot_id], axis=-1) <= self.config.observation.sense_radius
+        near[self.robot_id] = False
+        return [int(j) for j in np.flatnonzero(near)]
 
     def outgoing(self) -> SwapFields:
         """The fields of this round's message. N_s(n) tells the robots it lists that they are its swap
@@ -206,7 +223,8 @@ class RobotSwapAssignment:
         """Robots whose messages this robot takes in this step: the graph neighbours, its swap neighbours,
         the robots that may list it as one and an open swap's partner."""
         partner = self._neighbours_and_partner()[len(self._neighbours):]
-        others = [j for j in self.swap_neighbours if j not in self._neighbours] + self.possible_listeners + partner
+        others = ([j for j in self.swap_neighbours if j not in self._neighbours] + self.possible_listeners + partner
+                  + self._occupants)
         return self._neighbours + list(dict.fromkeys(others))
 
     def awaited(self) -> list[int]:
@@ -261,6 +279,7 @@ class RobotSwapAssignment:
                                                 self._listeners)
             self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
                                      if j in swaps and NO_GOAL <= swaps[j][0] < goal_count}
+            self._occupant_goals = {j: int(swaps[j][0]) for j in self._occupants if j in swaps}
             announced = self.goal
             self.loss.listen(self.step, self.listening, self._goal_left_by)
             if self.goal == NO_GOAL:  # a spare takes a goal whose holder is gone
@@ -337,22 +356,26 @@ class RobotSwapAssignment:
         return False
 
     def _settle_contested_goal(self) -> None:
-        """Neighbours that hold this robot's goal too (only after lost messages, past an open swap's
-        record) for SETTLE_AFTER_STEPS steps in a row (a swap left one-sided by a late message is
-        completed sooner, and settling it instead moved the second holder to a goal held by a robot it
-        had not heard: 64 steps with a goal held twice where completion takes 1-3): the one nearest
+        """Candidates, or robots standing on its goal, heard holding this robot's goal too (only after lost
+        messages, past an open swap's record) for SETTLE_AFTER_STEPS steps (a swap left one-sided by a late
+        message is completed sooner, and settling it instead moved the second holder to a goal held by a
+        robot it had not heard: 64 steps with a goal held twice where completion takes 1-3; a step in which
+        the rival is not heard does not restart the count, SETTLE_AFTER_STEPS such steps do): the one nearest
         the goal keeps it (gpg_core.assignment.swaps.keeps_contested_goal); the others, with more robots than
         goals, become spares; else they take the nearest goal they know to be free (no robot heard in the
         last HELD_MEMORY_STEPS steps holds it)."""
         goal = self.goal
         open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
-        rivals = [j for j, g in self._neighbour_goals.items() if g == goal and j != open_partner]
+        heard = {**self._neighbour_goals, **self._occupant_goals}
+        rivals = [j for j, g in heard.items() if g == goal and j != open_partner]
+        if self._contested is not None and (self._contested[0] != goal
+                                            or self.step - self._contested[2] > SETTLE_AFTER_STEPS):
+            self._contested = None  # another goal now, or no rival heard on it for SETTLE_AFTER_STEPS steps
         if goal < 0 or not rivals:
-            self._contested = None
             return
-        if self._contested is None or self._contested[0] != goal:
-            self._contested = (goal, self.step)
-        if self.step - self._contested[1] < SETTLE_AFTER_STEPS:
+        first = self._contested[1] if self._contested is not None else self.step
+        self._contested = (goal, first, self.step)
+        if self.step - first < SETTLE_AFTER_STEPS:
             return
         self._contested = None
         positions, goals = self._positions[0], self._goals[0]
