@@ -133,7 +133,32 @@ def test_a_swap_whose_answers_were_both_lost_is_completed_from_the_proposals_rep
         j = 1 - robot.robot_id
         robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
     assert [r.goal for r in robots] == [1, 0]  # completed on both sides in this first round
-    assert [r.assignment.open_partner for r in robots] == [-1, -1]
+    assert [r.assignment.open_partner for r in robots] == [1, 0]  # each waits to hear the other leave its goal
+    sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]  # the second round, then the next step
+    for robot in robots:
+        j = 1 - robot.robot_id
+        robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
+    for robot in robots:
+        robot.finish_step()
+    pair_step(robots, positions, goals, [{0, 1}, {0, 1}])
+    assert [r.goal for r in robots] == [1, 0] and [r.assignment.open_partner for r in robots] == [-1, -1]
+
+
+def test_a_robot_that_completes_a_swap_from_a_replayed_proposal_keeps_the_goal_until_its_partner_completes():
+    """As above, but next step only robot 1 hears the replay: it takes goal 0 and, its partner still holding
+    goal 0, proposes nothing until robot 0, hearing it hold goal 0, completes too (trading goal 0 on at
+    once left robot 0 waiting on a partner that no longer held its goal, and goal 1 without a holder)."""
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
+    robots = [RobotController(policy, n) for n in range(2)]
+    pair_step(robots, positions, goals, [{0, 1}, set()])  # both propose, both answers lost
+    assert pair_step(robots, positions, goals, [{1}, set()])[1] == -1  # robot 1 completes and waits
+    assert [r.goal for r in robots] == [0, 0] and robots[1].assignment.open_partner == 0
+    assert pair_step(robots, positions, goals, [{0}, {0}])[1] == -1  # robot 1 hears nothing: still waits
+    assert [r.goal for r in robots] == [1, 0]  # robot 0 heard robot 1 hold its old goal: completed
+    pair_step(robots, positions, goals, [{0, 1}, {0, 1}])
+    assert [r.goal for r in robots] == [1, 0] and [r.assignment.open_partner for r in robots] == [-1, -1]
 
 
 def test_an_open_swap_whose_partner_is_not_heard_blocks_new_proposals_and_is_completed_later():
@@ -180,8 +205,9 @@ def test_a_late_message_closes_an_open_swap_although_its_round_is_over():
 def test_a_late_answer_decides_an_open_swap_as_it_would_have_on_time(answer):
     """Both robots propose; robot 0 misses robot 1's answer by the deadline, so robot 1 swaps alone
     (answer 0: it proposed robot 0) and robot 0 waits. The answer arriving during the next step
-    decides robot 0's side the way it would have on time: take goal 1 when robot 1 had proposed it,
-    else nothing (and robot 0 is free to propose again at once)."""
+    decides robot 0's side the way it would have on time: take goal 1 when robot 1 had proposed it
+    (then wait to hear robot 1 leave it, as a robot that swapped does), else nothing (and robot 0 is free
+    to propose again at once)."""
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])
@@ -202,7 +228,8 @@ def test_a_late_answer_decides_an_open_swap_as_it_would_have_on_time(answer):
     robots[0].begin_step(positions, np.zeros(2), goals, step=1)
     robots[0].absorb({}, {})  # step 1's messages late as well
     assert robots[0].goal == (1 if answer == 0 else 0)
-    assert robots[0].assignment.open_partner == -1  # no longer waiting
+    # having taken goal 1, it waits until it hears robot 1 hold another; with no swap, it waits for nothing
+    assert robots[0].assignment.open_partner == (1 if answer == 0 else -1)
 
 
 def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_one():
@@ -271,6 +298,31 @@ def test_a_goal_held_twice_is_settled_with_the_robot_standing_on_it_though_it_is
         for robot in robots:
             robot.finish_step()
     assert [r.goal for r in robots] == [1, 0, 2, 3]
+
+
+def test_a_robot_yielding_a_goal_held_twice_takes_the_goal_its_rival_left_for_it():
+    """Robot 1 was heard holding goal 2 and now holds goal 0 too (a swap left one-sided): goal 2 is the
+    one the duplicate left free. Robot 0, the farther from goal 0, yields and takes goal 2, not goal 1,
+    the nearest goal it heard no one hold (robot 2, out of earshot, holds that one)."""
+    from gpg_core.assignment.robot import SETTLE_AFTER_STEPS
+
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0], [50.0, 50.0]])
+    goals = np.array([[1.0, 0.0], [0.0, 0.6], [0.0, 2.5]])
+    robots = [RobotController(policy, n) for n in range(2)]
+    robots[0].hear(1, step=0, round_=(0, 1), goal=2, proposal=-1)
+    robots[1].assignment.held[0, 0] = 0
+    for step in range(1, SETTLE_AFTER_STEPS + 3):
+        for robot in robots:
+            robot.begin_step(positions, np.zeros(2), goals, step=step)
+        while robots[0].exchanging:
+            sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
+            for robot in robots:
+                j = 1 - robot.robot_id
+                robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
+        for robot in robots:
+            robot.finish_step()
+    assert [r.goal for r in robots] == [2, 0]
 
 
 def test_swap_candidates_are_the_neighbours_and_the_robots_that_list_them():

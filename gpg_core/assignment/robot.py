@@ -42,10 +42,31 @@ UNDO_STEPS = 10  # steps an open swap waits for word from its partner, proposing
 # times the late messages seen; with 50 a pair whose answers were both lost stood locked for 5 s; the lab's
 # 30-robot ring at 50 % loss, one run each: 50 steps, 0.900 covered at 40 s; 10 steps, covered at 1.69 x CAPT)
 SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours before one holder yields it
+GOALS_LEFT_KEPT = 8  # goals a robot remembers having held (the one it yields a goal for is often among them)
 HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
 HEARD_MEMORY_STEPS = max(UNDO_STEPS, GONE_AFTER_STEPS) + 2  # steps the goals and proposals heard are kept: a robot
 # presumed gone is judged by its last swap, up to GONE_AFTER_STEPS (+ a step of listening) after it (kept 10,
 # its swap answer was forgotten a step early and the goal it had given away declared free)
+
+
+class StepMemory:
+    """Values heard per (robot, step), kept by step so that forgetting the old steps costs nothing per entry."""
+
+    def __init__(self):
+        self._by_step: dict[int, dict[int, int]] = {}
+
+    def set(self, robot: int, step: int, value: int, keep: bool = False) -> None:
+        """Record `value` of `robot` at `step` (keep: only if none is recorded yet)."""
+        values = self._by_step.setdefault(step, {})
+        if not keep or robot not in values:
+            values[robot] = value
+
+    def get(self, robot: int, step: int, default=None):
+        return self._by_step.get(step, {}).get(robot, default)
+
+    def forget_before(self, step: int) -> None:
+        for old in [s for s in self._by_step if s < step]:
+            del self._by_step[old]
 
 
 class SwapFields(NamedTuple):
@@ -140,10 +161,13 @@ class RobotSwapAssignment:
         self._unconfirmed = None
         self._contested: tuple[int, int, int] | None = None  # (goal, step first and step last seen held twice)
         self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
-        self._proposals_heard: dict[tuple[int, int], int] = {}  # (robot, step) -> its swap proposal then
+        self._proposals_heard = StepMemory()  # (robot, step) -> its swap proposal then
         self.loss = LossWatch()  # robots presumed gone, the goals they left (gpg_core.assignment.loss)
-        self._goals_heard: dict[tuple[int, int], int] = {}  # (robot, step) -> the goal it announced then
+        self._goals_heard = StepMemory()  # (robot, step) -> the goal it announced then
         self._my_swaps: dict[int, tuple[int, int]] = {}  # step -> (partner, the goal it took from this robot)
+        self._goals_left: list[int] = []  # goals this robot held before its present one, the latest last
+        self._goal_before: dict[int, int] = {}  # robot -> the goal it announced before its latest one
+        self._goal_at_begin = self.robot_id
 
     @property
     def goal(self) -> int:
@@ -160,9 +184,11 @@ class RobotSwapAssignment:
         """Start step `step` from positions [1, N, 2] and goals [1, G, 2] (m) with graph neighbours N(n)."""
         self.step = int(step)
         self._positions, self._goals, self._neighbours = positions, goals, list(neighbours)
-        recent = lambda key: self.step - key[1] <= HEARD_MEMORY_STEPS  # noqa: E731
-        self._proposals_heard = {key: p for key, p in self._proposals_heard.items() if recent(key)}
-        self._goals_heard = {key: g for key, g in self._goals_heard.items() if recent(key)}
+        if self.goal != self._goal_at_begin:
+            self._goals_left = (self._goals_left + [self._goal_at_begin])[-GOALS_LEFT_KEPT:]
+            self._goal_at_begin = self.goal
+        self._proposals_heard.forget_before(self.step - HEARD_MEMORY_STEPS)
+        self._goals_heard.forget_before(self.step - HEARD_MEMORY_STEPS)
         self._my_swaps = {s: swap for s, swap in self._my_swaps.items() if self.step - s <= HEARD_MEMORY_STEPS}
         rows = np.array([self.robot_id])
         swap_graph = graph_shift(positions, self.config.swap_k, self.config.comm_radius, rows)
@@ -247,16 +273,19 @@ class RobotSwapAssignment:
         closed from them (`_resolve_pending_swap`), so a late message is not lost: the partner's
         proposal of the swap's step, or its newest goal."""
         self.loss.heard(int(sender), int(step), int(goal), int(orphan), int(orphan_since))
-        self._goals_heard[(int(sender), int(step))] = int(goal)
+        self._goals_heard.set(int(sender), int(step), int(goal))
         order = (int(step), tuple(round_))
-        if order > self._latest_goals.get(sender, ((-1, ()), -1))[0]:
+        latest_order, latest_goal = self._latest_goals.get(sender, ((-1, ()), -1))
+        if order > latest_order:
+            if latest_order[0] >= 0 and int(goal) != latest_goal:
+                self._goal_before[int(sender)] = latest_goal
             self._latest_goals[sender] = (order, int(goal))
         if not 0 <= self.step - step <= HEARD_MEMORY_STEPS:
             return
         if tuple(round_) != self._first_round:
-            self._proposals_heard[(int(sender), int(step))] = int(proposal)
+            self._proposals_heard.set(int(sender), int(step), int(proposal))
         else:  # a first round replays the sender's proposal of the step before
-            self._proposals_heard.setdefault((int(sender), int(step) - 1), int(proposal))
+            self._proposals_heard.set(int(sender), int(step) - 1, int(proposal), keep=True)
 
     def absorb(self, swaps: dict) -> None:
         """This round's fields {robot id: SwapFields} of the robots `listening` that were heard (each also
@@ -330,13 +359,18 @@ class RobotSwapAssignment:
         if self._unconfirmed is None:
             return False
         partner, before, partner_before, waited, took, made = self._unconfirmed
-        answer = self._proposals_heard.get((partner, made))
+        answer = self._proposals_heard.get(partner, made)
         if not took and answer is not None:  # the partner's proposal of that step came after all: the two
             if answer == self.robot_id and self.goal == before:  # proposals decide the swap on both sides
-                self.held[0, 0] = partner_before
+                self.held[0, 0] = partner_before  # taken: now wait, as a robot that swapped does, until the
+                self._unconfirmed = (partner, before, partner_before, 0, True, made)  # partner leaves it
+                return True  # (trading it on at once left the partner, still waiting, holding it too)
             self._unconfirmed = None
             return False
         (announced_step, _), heard = self._latest_goals.get(partner, ((-1, ()), None))
+        # the partner heard holding this robot's old goal at any step since: it swapped (this robot held that
+        # goal all along, so no one else could have handed it on)
+        took_mine = any(self._goals_heard.get(partner, s) == before for s in range(made + 1, self.step + 1))
         if announced_step <= made:
             heard = None  # nothing the partner said after the swap's step yet
         waiting = (partner, before, partner_before, waited + 1, took, made) if waited + 1 < UNDO_STEPS else None
@@ -347,7 +381,7 @@ class RobotSwapAssignment:
             if heard == partner_before and self.goal == partner_before:
                 self._unconfirmed = waiting
                 return waiting is not None
-        elif heard == before and self.goal == before:
+        elif (heard == before or took_mine) and self.goal == before:
             self.held[0, 0] = partner_before
         elif self.goal == before:  # the partner still holds its own goal: it may be waiting for this
             self._unconfirmed = waiting  # robot's proposal as this robot waits for its answer
@@ -362,8 +396,9 @@ class RobotSwapAssignment:
         robot it had not heard: 64 steps with a goal held twice where completion takes 1-3; a step in which
         the rival is not heard does not restart the count, SETTLE_AFTER_STEPS such steps do): the one nearest
         the goal keeps it (gpg_core.assignment.swaps.keeps_contested_goal); the others, with more robots than
-        goals, become spares; else they take the nearest goal they know to be free (no robot heard in the
-        last HELD_MEMORY_STEPS steps holds it)."""
+        goals, become spares; else they take the nearest of the goals they or the rivals held before that no
+        robot is heard holding (the free one a one-sided swap leaves), or failing that the nearest goal they
+        know to be free (no robot heard in the last HELD_MEMORY_STEPS steps holds it)."""
         goal = self.goal
         open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
         heard = {**self._neighbour_goals, **self._occupant_goals}
@@ -389,6 +424,14 @@ class RobotSwapAssignment:
         sensed[self.robot_id] = False
         held = set(self._neighbour_goals.values()) | {g for (order, g) in self._latest_goals.values()
                                                        if self.step - order[0] <= HELD_MEMORY_STEPS}
+        left = [g for g in self._goals_left + [self._goal_before.get(j, -1) for j in rivals]
+                if 0 <= g < len(goals) and g != goal and g not in held]
+        if left:  # a goal held twice leaves one free, most likely one of those the two held before (a swap
+            # left one-sided: the goal the taker gave up): take the nearest such. The nearest goal not heard
+            # held instead was often held by a robot out of earshot, and the duplicate wandered from goal to
+            # goal (clusters-100-s0 at 30 % loss: 0.99 covered in 60 s)
+            self.held[0, 0] = min(left, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
+            return
         self.held[0, 0] = replacement_goal(own_xy, goals, held, positions[sensed],
                                                       self.config.observation.hold_radius)
 
@@ -400,16 +443,16 @@ class RobotSwapAssignment:
         (step, _), goal = self._latest_goals.get(robot, ((-1, ()), -1))
         if step < 0:  # never heard: it holds the goal it started with (robot n: goal n), unless it is a spare
             return (robot, -1) if robot < self._goals.shape[1] else None
-        proposal = self._proposals_heard.get((robot, step), -1)
+        proposal = self._proposals_heard.get(robot, step, -1)
         if proposal < 0:
             return goal, step
         if proposal == self.robot_id:  # this robot's partner: it knows whether the two swapped
             partner, taken = self._my_swaps.get(step, (-1, -1))
             return (taken, step) if partner == robot else (goal, step)
-        answer = self._proposals_heard.get((proposal, step))
+        answer = self._proposals_heard.get(proposal, step)
         if answer is None:
             return None
-        return (self._goals_heard.get((proposal, step), -1), step) if answer == robot else (goal, step)
+        return (self._goals_heard.get(proposal, step, -1), step) if answer == robot else (goal, step)
 
     def _finish_swap(self) -> None:
         """Swap with the partner when the two proposed each other. A swap not known to be mutual on
