@@ -64,11 +64,11 @@ def test_a_spare_nearer_to_a_goal_takes_it_over_and_two_spares_never_trade():
     np.testing.assert_array_equal(spares, [[-1, -1]])
 
 
-def pair_step(robots, positions, goals, delivered_to) -> list[int]:
-    """One control step of two robots' controllers; delivered_to[r]: the robots that hear the other in
-    round r. Returns the swap proposals each sent in the last round."""
+def pair_step(robots, positions, goals, delivered_to=({0, 1}, {0, 1}), step=None) -> list[int]:
+    """One control step (number `step`, default the next) of two robots' controllers; delivered_to[r]: the
+    robots that hear the other in round r. Returns the swap proposals each sent in the last round."""
     for robot in robots:
-        robot.begin_step(positions, np.zeros(2), goals)
+        robot.begin_step(positions, np.zeros(2), goals, step=step)
     for round_ in range(2):
         sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
         for robot in robots:
@@ -258,15 +258,7 @@ def test_a_goal_held_twice_is_settled_after_a_few_steps_onto_a_goal_no_robot_was
     robots[1].hear(2, step=0, round_=(0, 1), goal=2, proposal=-1)  # robot 2, long out of range
     held = []
     for step in range(1, SETTLE_AFTER_STEPS + 3):
-        for robot in robots:
-            robot.begin_step(positions, np.zeros(2), goals, step=step)
-        while robots[0].exchanging:
-            sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
-            for robot in robots:
-                j = 1 - robot.robot_id
-                robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
-        for robot in robots:
-            robot.finish_step()
+        pair_step(robots, positions, goals, step=step)
         held.append(robots[1].goal)
     assert held[:SETTLE_AFTER_STEPS] == [0] * SETTLE_AFTER_STEPS
     assert held[-1] == 1 and robots[0].goal == 0
@@ -313,15 +305,7 @@ def test_a_robot_yielding_a_goal_held_twice_takes_the_goal_its_rival_left_for_it
     robots[0].hear(1, step=0, round_=(0, 1), goal=2, proposal=-1)
     robots[1].assignment.held[0, 0] = 0
     for step in range(1, SETTLE_AFTER_STEPS + 3):
-        for robot in robots:
-            robot.begin_step(positions, np.zeros(2), goals, step=step)
-        while robots[0].exchanging:
-            sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
-            for robot in robots:
-                j = 1 - robot.robot_id
-                robot.absorb({j: sent[j][0]}, {j: sent[j][1]})
-        for robot in robots:
-            robot.finish_step()
+        pair_step(robots, positions, goals, step=step)
     assert [r.goal for r in robots] == [2, 0]
 
 
