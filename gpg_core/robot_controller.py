@@ -104,10 +104,10 @@ class RobotController:
         return self.assignment.outgoing()
 
     def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphan: int = -1,
-             orphan_since: int = -1) -> None:
+             orphan_since: int = -1, taken: int = -1, taken_at: int = -1) -> None:
         """The assignment's fields of `sender`'s message of `step`, round (layer, hop), whenever it came
         (late ones too; RobotSwapAssignment.hear)."""
-        self.assignment.hear(sender, step, round_, goal, proposal, orphan, orphan_since)
+        self.assignment.hear(sender, step, round_, goal, proposal, orphan, orphan_since, taken, taken_at)
 
     def begin_step(self, positions: np.ndarray, velocity: np.ndarray, goals: np.ndarray,
                    obstacles: np.ndarray | None = None, stamp: float | None = None,
@@ -177,8 +177,9 @@ class RobotController:
         returns the graph neighbours that were missed."""
         missed = [j for j in self.neighbours if j not in received]
         swaps = swaps or {}
-        for j, (goal, proposal, _, orphan, since) in swaps.items():
-            self.hear(j, self.step, self.current_round, goal, proposal, orphan, since)
+        for j, fields in swaps.items():
+            goal, proposal, _, *news = fields
+            self.hear(j, self.step, self.current_round, goal, proposal, *news)
         self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
         self.assignment.absorb(swaps)
         return missed

@@ -463,9 +463,10 @@ class RobotAgent(Node):
     def _send_round(self) -> None:
         """Publish this robot's message of the current round (feature_repeats copies)."""
         layer, hop = self.controller.current_round
-        goal, proposal, listed, orphan, orphan_since = self.controller.outgoing_swap()
+        goal, proposal, listed, orphan, orphan_since, taken, taken_at = self.controller.outgoing_swap()
         data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, tuple(listed),
-                                                   self.controller.outgoing(), goal, proposal, orphan, orphan_since))
+                                                   self.controller.outgoing(), goal, proposal, orphan, orphan_since,
+                                                   taken, taken_at))
         for _ in range(self.feature_repeats):
             self.feature_pub.publish(data)
         self.round_started = self._now()
@@ -492,7 +493,8 @@ class RobotAgent(Node):
         # A next step's vector may stand in for this step's (real time), but a goal swap is agreed only
         # on messages of the same step: a proposal of another step could make the swap one-sided.
         missed = self.controller.absorb({j: m.vector for j, m in heard.items()},
-                                        {j: (m.goal, m.proposal, m.listed, m.orphan, m.orphan_since) for j, m in heard.items()
+                                        {j: (m.goal, m.proposal, m.listed, m.orphan, m.orphan_since, m.taken, m.taken_at)
+                                         for j, m in heard.items()
                                          if m.step == self.step})
         self.heard_total += len(self.controller.neighbours) - len(missed)
         self.period["rounds"] += 1
@@ -515,7 +517,7 @@ class RobotAgent(Node):
             self._warn(f"features: {error}", f"rejected a feature message: {error}")
             return
         self.controller.hear(message.sender, message.step, (message.layer, message.hop), message.goal,
-                             message.proposal, message.orphan, message.orphan_since)
+                             message.proposal, message.orphan, message.orphan_since, message.taken, message.taken_at)
         if message.step < (self.step if self.step is not None else self.last_step + 1):
             return  # a late message: only its swap fields count (they may close an open swap)
         round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})

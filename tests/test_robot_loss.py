@@ -9,7 +9,7 @@ from gpg_core.evaluation import evaluate
 from gpg_core.faults import EvalFaults, FaultError, PerRobotControl, parse_kill
 from gpg_core.formations import formation_scenario
 from gpg_core.policy_folder import load_policy
-from gpg_core.assignment.loss import GONE_AFTER_STEPS, LossWatch
+from gpg_core.assignment.loss import GONE_AFTER_STEPS, TAKEN_NEWS_STEPS, LossWatch
 
 
 def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until_someone_holds_it():
@@ -20,7 +20,7 @@ def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until
         watch.listen(step, [4], goals_heard)
         assert 4 not in watch.gone and not watch.orphans
     watch.listen(GONE_AFTER_STEPS, [4], goals_heard)
-    assert watch.gone == {4} and watch.orphans == {7: 0} and watch.told(GONE_AFTER_STEPS) == (7, 0)
+    assert watch.gone == {4} and watch.orphans == {7: 0} and watch.told(GONE_AFTER_STEPS) == (7, 0, -1, -1)
     other = LossWatch()  # a robot that never heard robot 4 learns of the orphan from a message
     other.heard(sender=2, step=11, goal=3, orphan=7, orphan_since=0)
     assert other.orphans == {7: 0}
@@ -39,6 +39,29 @@ def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until
     assert not watch.orphans
     watch.heard(sender=4, step=13, goal=7, orphan=-1, orphan_since=-1)  # robot 4 back from a partition
     assert 4 not in watch.gone
+
+
+def test_news_that_an_orphan_was_taken_spreads_and_drops_older_orphans_of_that_goal():
+    """A robot that hears orphan 7 held again tells so in its messages; a robot that never heard the
+    holder drops the orphan on that news alone (and passes it on), and so does one told of the orphan by a
+    robot that had not heard the news; an orphan of the same goal from after the news stays."""
+    near = LossWatch()  # heard of the orphan, then hears the adopter hold it
+    near.heard(sender=2, step=11, goal=3, orphan=7, orphan_since=0)
+    near.heard(sender=9, step=20, goal=7, orphan=-1, orphan_since=-1)
+    assert not near.orphans and near.told(40, step=20)[2:] == (7, 20)
+    far = LossWatch()  # knows the orphan, never hears the adopter, hears the news
+    far.heard(sender=2, step=11, goal=3, orphan=7, orphan_since=0)
+    far.heard(sender=5, step=21, goal=4, orphan=-1, orphan_since=-1, taken=7, taken_at=20)
+    assert not far.orphans and far.told(42, step=21)[2:] == (7, 20)
+    told_late = LossWatch()  # knows it held: told of the stale orphan, it tells the news instead of keeping it
+    told_late.heard(sender=5, step=21, goal=4, orphan=-1, orphan_since=-1, taken=7, taken_at=20)
+    told_late.heard(sender=6, step=22, goal=1, orphan=7, orphan_since=0)
+    assert not told_late.orphans
+    later = LossWatch()  # goal 7's new holder went silent after the news: that orphan stands
+    later.heard(sender=6, step=30, goal=1, orphan=7, orphan_since=25)
+    later.heard(sender=5, step=31, goal=4, orphan=-1, orphan_since=-1, taken=7, taken_at=20)
+    assert later.orphans == {7: 25}
+    assert far.told(44, step=21 + TAKEN_NEWS_STEPS + 1)[2:] == (-1, -1)  # told for TAKEN_NEWS_STEPS steps
 
 
 def test_goals_of_stopped_robots_are_taken_by_spares():

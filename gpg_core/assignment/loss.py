@@ -11,7 +11,11 @@ goal every robot knows it starts with, its own index's, as an orphan of step
 every feature message (one per message, in turn), so it spreads hop by hop to
 robots that never heard j; a spare (a robot holding no goal) that knows one takes
 the nearest within its reach (`adopt`). Any robot heard holding g after step s shows that g has a holder
-again (an adopter, or j back from a partition), and the orphan is dropped. Two
+again (an adopter, or j back from a partition), and the orphan is dropped. That news spreads too: a robot
+that drops an orphan, or is told of one it knows to be held since, carries (g, step it was heard held) in
+its messages for TAKEN_NEWS_STEPS steps, and a robot told of it drops the orphan if it is older. Without it,
+robots far from an adopter kept the orphan, and spares crossed the field for goals long taken (110 robots /
+100 goals, uniform, 10 stopped: 3.35 and 3.62 x CAPT; with every such orphan dropped at once, 1.97 and 2.52). Two
 spares that took the same orphan meet as two holders of one goal and settle it
 like any goal held twice (gpg_core.assignment.robot).
 
@@ -25,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 GONE_AFTER_STEPS = 10
+TAKEN_NEWS_STEPS = 50  # steps a robot tells that an orphan was taken (news floods a hop a step: 50 hops)
 ADOPT_RADIUS_M = 3.0  # a spare this near an orphan takes it at once (the sensing radius)
 ADOPT_GROWTH_M = 0.5  # m per step since the orphan's holder was last heard by which that reach grows (5 v_max dt)
 
@@ -40,19 +45,39 @@ class LossWatch:
         self.orphans: dict[int, int] = {}
         self.held_at: dict[int, int] = {}  # goal -> newest step a robot was heard holding it
         self.learned: dict[int, int] = {}  # orphan -> step this robot first knew of it
+        self.taken: dict[int, int] = {}  # former orphan -> step it was heard held: news this robot tells
+        self.taken_learned: dict[int, int] = {}  # former orphan -> step this robot learned that news
         self.first_step: int | None = None  # of the first listen(): robots silent since then never started
 
-    def heard(self, sender: int, step: int, goal: int, orphan: int, orphan_since: int) -> None:
-        """A message of `step` from `sender`, holding `goal` and telling of `orphan` (-1: none), whose holder was
-        last heard at `orphan_since`."""
+    def heard(self, sender: int, step: int, goal: int, orphan: int, orphan_since: int, taken: int = -1,
+              taken_at: int = -1) -> None:
+        """A message of `step` from `sender`, holding `goal`, telling of `orphan` (-1: none), whose holder was
+        last heard at `orphan_since`, and of `taken` (-1: none), an orphan heard held at step `taken_at`."""
         self.last_heard[sender] = max(step, self.last_heard.get(sender, step))
         self.gone.discard(sender)
         if goal >= 0:
-            self.held_at[goal] = max(step, self.held_at.get(goal, step))
-            if goal in self.orphans and step > self.orphans[goal]:
-                del self.orphans[goal]
-        if orphan >= 0 and self.held_at.get(orphan, -1) <= orphan_since:
+            self._held(goal, step, step)
+        if taken >= 0:
+            self._held(taken, taken_at, step)
+        if orphan < 0:
+            return
+        if self.held_at.get(orphan, -1) <= orphan_since:
             self._know(orphan, orphan_since, step)
+        else:  # told of an orphan this robot knows to be held since: tell that in turn
+            self._tell_taken(orphan, self.held_at[orphan], step)
+
+    def _held(self, goal: int, at: int, step: int) -> None:
+        """`goal` was held at step `at` (heard at `step`): an older orphan of it is dropped, and the news told."""
+        self.held_at[goal] = max(at, self.held_at.get(goal, at))
+        if goal in self.orphans and at > self.orphans[goal]:
+            del self.orphans[goal]
+            self._tell_taken(goal, at, step)
+        elif goal in self.taken and at > self.taken[goal]:
+            self.taken[goal] = at
+
+    def _tell_taken(self, goal: int, at: int, step: int) -> None:
+        if at > self.taken.get(goal, -1):
+            self.taken[goal], self.taken_learned[goal] = at, step
 
     def listen(self, step: int, robots, goal_left_by) -> None:
         """This step listens to `robots`; those silent for GONE_AFTER_STEPS steps of listening are presumed
@@ -81,17 +106,17 @@ class LossWatch:
             self.learned[goal] = step
         self.orphans[goal] = max(since, self.orphans.get(goal, since))
 
-    def told(self, message: int) -> tuple[int, int]:
-        """(orphan, step its holder was last heard) to carry in this robot's message number `message` (step x
-        rounds + round); (-1, -1): none. Every other message the one this robot learned of last (with 2
-        rounds, every step's first: news floods a hop a step), between them the others in turn (none starves)."""
-        if not self.orphans:
-            return -1, -1
-        if message % 2 == 0:
-            goal = max(self.orphans, key=lambda g: (self.learned.get(g, -1), g))
-        else:
-            goal = sorted(self.orphans)[(message // 2) % len(self.orphans)]
-        return goal, self.orphans[goal]
+    def told(self, message: int, step: int | None = None) -> tuple[int, int, int, int]:
+        """(orphan, step its holder was last heard, taken orphan, step it was heard held) to carry in this
+        robot's message number `message` (step x rounds + round) of `step`; -1 for none. Of each kind, every
+        other message the one this robot learned of last (with 2 rounds, every step's first: news floods a hop
+        a step), between them the others in turn (none starves). Taken news is told for TAKEN_NEWS_STEPS."""
+        if step is not None:
+            for goal in [g for g, learned in self.taken_learned.items() if step - learned > TAKEN_NEWS_STEPS]:
+                del self.taken[goal], self.taken_learned[goal]
+        orphan = _in_turn(self.orphans, self.learned, message)
+        taken = _in_turn(self.taken, self.taken_learned, message)
+        return (orphan, self.orphans.get(orphan, -1), taken, self.taken.get(taken, -1))
 
     def adopt(self, own_xy: np.ndarray, goals: np.ndarray, step: int, rivals_xy: np.ndarray | None = None) -> int:
         """The orphan nearest to own_xy (m) that a spare takes, dropped from the orphans (-1: none it may take).
@@ -115,3 +140,13 @@ class LossWatch:
         goal = min(known, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
         del self.orphans[goal]
         return goal
+
+
+def _in_turn(news: dict[int, int], learned: dict[int, int], message: int) -> int:
+    """The item of `news` to tell in message number `message` (-1: none): on even messages the one learned
+    last, on odd ones each in turn."""
+    if not news:
+        return -1
+    if message % 2 == 0:
+        return max(news, key=lambda g: (learned.get(g, -1), g))
+    return sorted(news)[(message // 2) % len(news)]

@@ -71,14 +71,17 @@ class StepMemory:
 
 class SwapFields(NamedTuple):
     """The assignment's fields of one feature message (gpg_msgs_py.features carries them): the sender's goal
-    (-1: none), its swap proposal (-1: none, or a first round), its swap neighbours N_s, an orphan goal it knows
-    of and the step that orphan's holder was last heard (-1, -1: none)."""
+    (-1: none), its swap proposal (-1: none; in a first round, its proposal of the step before), its swap
+    neighbours N_s, an orphan goal it knows of and the step that orphan's holder was last heard (-1, -1: none),
+    and an orphan it knows to be taken and the step it was heard held (-1, -1: none; gpg_core.assignment.loss)."""
 
     goal: int
     proposal: int
     listed: list
     orphan: int
     orphan_since: int
+    taken: int = -1
+    taken_at: int = -1
 
 
 class NoRobotAssignment:
@@ -100,7 +103,7 @@ class NoRobotAssignment:
         self._neighbours = list(neighbours)
 
     def outgoing(self) -> SwapFields:
-        return SwapFields(-1, -1, [], -1, -1)
+        return SwapFields(-1, -1, [], -1, -1, -1, -1)
 
     @property
     def listening(self) -> list[int]:
@@ -222,9 +225,9 @@ class RobotSwapAssignment:
     def outgoing(self) -> SwapFields:
         """The fields of this round's message. N_s(n) tells the robots it lists that they are its swap
         candidates (swaps.swap_candidates); the orphan spreads a gone robot's goal (gpg_core.assignment.loss)."""
-        orphan, since = self.loss.told(self.step * self.rounds + self._round)  # a message count: each round's its own
+        orphan, since, taken, taken_at = self.loss.told(self.step * self.rounds + self._round, self.step)
         return SwapFields(self.goal, self._proposal if self._round >= 1 else self._replayed_proposal(),
-                          list(self.swap_neighbours), orphan, since)
+                          list(self.swap_neighbours), orphan, since, taken, taken_at)
 
     def _replayed_proposal(self) -> int:
         """What the first round carries in the proposal field: this robot's proposal of the step before (-1:
@@ -267,12 +270,12 @@ class RobotSwapAssignment:
         return [j for j in wanted if j not in self.loss.gone]
 
     def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphan: int = -1,
-             orphan_since: int = -1) -> None:
+             orphan_since: int = -1, taken: int = -1, taken_at: int = -1) -> None:
         """The swap fields of `sender`'s message of `step`, round (layer, hop), whenever that message
         came: late ones too, and those of robots that are no graph neighbour now. An open swap is
         closed from them (`_resolve_pending_swap`), so a late message is not lost: the partner's
         proposal of the swap's step, or its newest goal."""
-        self.loss.heard(int(sender), int(step), int(goal), int(orphan), int(orphan_since))
+        self.loss.heard(int(sender), int(step), int(goal), int(orphan), int(orphan_since), int(taken), int(taken_at))
         self._goals_heard.set(int(sender), int(step), int(goal))
         order = (int(step), tuple(round_))
         latest_order, latest_goal = self._latest_goals.get(sender, ((-1, ()), -1))
