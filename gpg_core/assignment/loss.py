@@ -15,7 +15,10 @@ again (an adopter, or j back from a partition), and the orphan is dropped. That 
 that drops an orphan, or is told of one it knows to be held since, carries (g, step it was heard held) in
 its messages for TAKEN_NEWS_STEPS steps, and a robot told of it drops the orphan if it is older. Without it,
 robots far from an adopter kept the orphan, and spares crossed the field for goals long taken (110 robots /
-100 goals, uniform, 10 stopped: 3.35 and 3.62 x CAPT; with every such orphan dropped at once, 1.97 and 2.52). Two
+100 goals, uniform, 10 stopped: 3.35 and 3.62 x CAPT; with every such orphan dropped at once, 1.97 and 2.52;
+with the news, 2.08 and 2.78). A spare's reach grows ADOPT_GROWTH_M per step: at 0.5 m the last orphan of
+such a run waited 3 s for the one spare left, 14 m away; at 1.0 m (as at 1.5 m) the two runs took 2.04 and
+2.52 x, gaussian seed 2 1.31 x (1.54 x at 0.5 m), the F2 grid 1.026 x (1.013 x). Two
 spares that took the same orphan meet as two holders of one goal and settle it
 like any goal held twice (gpg_core.assignment.robot).
 
@@ -31,7 +34,7 @@ import numpy as np
 GONE_AFTER_STEPS = 10
 TAKEN_NEWS_STEPS = 50  # steps a robot tells that an orphan was taken (news floods a hop a step: 50 hops)
 ADOPT_RADIUS_M = 3.0  # a spare this near an orphan takes it at once (the sensing radius)
-ADOPT_GROWTH_M = 0.5  # m per step since the orphan's holder was last heard by which that reach grows (5 v_max dt)
+ADOPT_GROWTH_M = 1.0  # m per step since the orphan's holder was last heard by which that reach grows (0.5, 1.0 and 1.5 tried: module docstring)
 
 
 class LossWatch:

@@ -317,7 +317,7 @@ class RobotSwapAssignment:
             if self.goal == NO_GOAL:  # a spare takes a goal whose holder is gone
                 spares = [j for j, g in self._neighbour_goals.items() if g == NO_GOAL and j not in self.loss.gone]
                 self.held[0, 0] = self.loss.adopt(self._positions[0, self.robot_id], self._goals[0], self.step,
-                                                             self._positions[0, spares])
+                                                  self._positions[0, spares])
             locked = self._resolve_pending_swap()
             self._settle_contested_goal()
             if self.goal != announced or locked:  # neighbours heard the old goal, or a swap is still open
