@@ -181,6 +181,27 @@ def test_an_open_swap_whose_partner_is_not_heard_blocks_new_proposals_and_is_com
     assert [r.goal for r in robots] == [1, 0]
 
 
+def test_an_open_swap_runs_out_after_undo_steps_unheard_and_the_goal_held_twice_is_settled_later():
+    """Robot 1 swapped alone and robot 0 then hears nothing from it for UNDO_STEPS steps: its record runs
+    out and it proposes again, goal 0 held twice. Once the two hear each other, the contest is settled
+    after SETTLE_AFTER_STEPS steps: robot 0, the farther from goal 0, takes goal 1, which robot 1 held
+    before."""
+    from gpg_core.assignment.robot import SETTLE_AFTER_STEPS, UNDO_STEPS
+
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
+    robots = [RobotController(policy, n) for n in range(2)]
+    pair_step(robots, positions, goals, [{0, 1}, {1}])  # robot 0 misses robot 1's proposal
+    for _ in range(UNDO_STEPS):
+        assert robots[0].assignment.open_partner == 1
+        pair_step(robots, positions, goals, [{1}, {1}])  # robot 0 hears nothing
+    assert robots[0].assignment.open_partner == -1 and [r.goal for r in robots] == [0, 0]
+    for _ in range(SETTLE_AFTER_STEPS + 1):
+        pair_step(robots, positions, goals)
+    assert [r.goal for r in robots] == [1, 0]
+
+
 def test_a_late_message_closes_an_open_swap_although_its_round_is_over():
     """Robot 1 swapped alone; next step robot 0 misses robot 1's messages by the deadline, but one
     arrives during the step after (delayed links): its goal alone completes the swap, where waiting
