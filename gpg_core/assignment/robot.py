@@ -38,9 +38,11 @@ from gpg_core.assignment.swaps import (NO_GOAL, UNKNOWN, held_goals, keeps_conte
                                        proposals, replacement_goal, robot_candidates, swapped)
 from gpg_core.graph import graph_shift
 
-UNDO_STEPS = 10  # steps an open swap waits for word from its partner, proposing nothing meanwhile (1 s: ten
-# times the late messages seen; with 50 a pair whose answers were both lost stood locked for 5 s; the lab's
-# 30-robot ring at 50 % loss, one run each: 50 steps, 0.900 covered at 40 s; 10 steps, covered at 1.69 x CAPT)
+UNDO_STEPS = 5  # steps an open swap waits for word from its partner, proposing nothing meanwhile (0.5 s: five
+# times the late messages seen). With 50 a pair whose answers were both lost stood locked for 5 s (the lab's
+# 30-robot ring at 50 % loss: 0.900 covered at 40 s; with 10, covered at 1.69 x CAPT). Since the first round
+# replays the last step's proposal, few records need more than a step: gpg-eval --loss 0.3 on the dense N = 100
+# scenes, median 1.86 x CAPT with 10 steps, 1.79 with 5; with --copies 2, 1.55 with 10, 1.49 with 5 and with 3
 SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours before one holder yields it
 GOALS_LEFT_KEPT = 8  # goals a robot remembers having held (the one it yields a goal for is often among them)
 HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
