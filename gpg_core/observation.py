@@ -150,9 +150,9 @@ def _assigned_goal_features(spec, own, goals, held, disks):
     """Own goal of the swap assignment first, then the nearest other goals.
 
     A robot with no goal of its own (a spare: more robots than goals) sees its stand-by point first
-    (goal_swap.standby_points: where it is, or STANDBY_DISTANCE short of its nearest goal), then the
+    (gpg_core.assignment.swaps.standby_points: where it is, or STANDBY_DISTANCE short of its nearest goal), then the
     nearest goals. A spare in a holder's way is nearer to that goal and takes it over
-    (goal_swap.proposals). Standing by 0.5 m off the nearest goal instead, spares kept holders 0.4 m
+    (swaps.proposals). Standing by 0.5 m off the nearest goal instead, spares kept holders 0.4 m
     short of their goals (uniform 110 robots / 100 goals: 0.97 covered in 60 s; standing still: 1.000 at
     1.71 x CAPT).
     """
