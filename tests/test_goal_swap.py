@@ -352,7 +352,7 @@ def test_swap_candidates_are_the_neighbours_and_the_robots_that_list_them():
 
 def test_more_robots_than_goals_cover_every_goal_and_the_spares_stand_by():
     """33 robots for the 30 goals of a formation: every goal covered near CAPT's time (CAPT of the best 30
-    robots), no collision (the spares hand goals on and stand by, goal_swap.standby_points)."""
+    robots), no collision (the spares hand goals on and stand by, swaps.standby_points)."""
     import dataclasses
 
     from gpg_core.evaluation import evaluate
