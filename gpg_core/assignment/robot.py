@@ -152,7 +152,7 @@ class RobotSwapAssignment:
         self._candidates: list[int] = []
         self._round, self._proposal = 0, -1
         self._last_proposal = (-1, -1)  # (step, the proposal this robot made in it): replayed next step
-        self.step_begun = -1  # the step of the last begin_step
+        self._step_begun = -1  # the step of the last begin_step
         self._neighbour_goals: dict[int, int] = {}
         self._neighbour_proposals: dict[int, int] = {}
         self._occupants: list[int] = []  # sensed robots standing on this robot's goal (_robots_on_goal)
@@ -205,8 +205,8 @@ class RobotSwapAssignment:
         self._occupants = self._robots_on_goal()
         self._listeners, self._candidates = [], []
         if self._round > 0:  # the last step's proposal, replayed in this step's first round
-            self._last_proposal = (self.step_begun, self._proposal)
-        self.step_begun = self.step
+            self._last_proposal = (self._step_begun, self._proposal)
+        self._step_begun = self.step
         self._round, self._proposal = 0, -1
         self._neighbour_goals, self._neighbour_proposals = {}, {}
 
