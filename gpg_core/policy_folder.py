@@ -105,6 +105,11 @@ class ControllerConfig:
         (gpg_core.assignment.batched)."""
         return make_assignment(self, batch, num_robots)
 
+    def swap_graph(self, positions, rows=None) -> GraphShift:
+        """The swap graph N_s of robots `rows` (default all): their swap_k nearest within the communication
+        radius (gpg_core.assignment)."""
+        return graph_shift(positions, self.swap_k, self.comm_radius, rows)
+
     def observe(self, positions, velocities, goals, obstacles, rows=None, held=None) -> tuple[np.ndarray, GraphShift]:
         """Observation [B, Q, F] and graph rows of robots `rows` (default all); `held` [B, Q]: the goal each
         holds in the assignment (goal selection `assigned`)."""

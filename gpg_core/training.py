@@ -126,8 +126,8 @@ class TrainConfig:
     """Apply the safety filter inside the training rollouts, as at evaluation (the policy then
     learns goal seeking and coordination, the filter keeps robots apart)."""
     goal_selection: str = "assigned"
-    """assigned (default: the swap assignment every shipped policy runs, gpg_core.assignment)
-    (greedy goals no sensed robot is nearer to) or nearest (paper) candidate goals."""
+    """assigned (default: the swap assignment every shipped policy runs, gpg_core.assignment) or nearest
+    (paper) candidate goals."""
     dock_radius: float = 0.15
     """Final approach radius, m (gpg_core.docking; 0: none); trained with as it is deployed with."""
     detour_clearance: float = 0.15

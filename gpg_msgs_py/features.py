@@ -68,6 +68,11 @@ class FeatureMessage:
     taken_at: int = -1
 
     @property
+    def swap_fields(self) -> tuple:
+        """The assignment's fields, in the order of gpg_core.assignment.robot.SwapFields."""
+        return (self.goal, self.proposal, self.listed, self.orphan, self.orphan_since, self.taken, self.taken_at)
+
+    @property
     def sender_degree(self) -> int:
         return len(self.listed)
 

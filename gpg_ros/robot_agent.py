@@ -493,9 +493,7 @@ class RobotAgent(Node):
         # A next step's vector may stand in for this step's (real time), but a goal swap is agreed only
         # on messages of the same step: a proposal of another step could make the swap one-sided.
         missed = self.controller.absorb({j: m.vector for j, m in heard.items()},
-                                        {j: (m.goal, m.proposal, m.listed, m.orphan, m.orphan_since, m.taken, m.taken_at)
-                                         for j, m in heard.items()
-                                         if m.step == self.step})
+                                        {j: m.swap_fields for j, m in heard.items() if m.step == self.step})
         self.heard_total += len(self.controller.neighbours) - len(missed)
         self.period["rounds"] += 1
         self.period["heard"] += len(self.controller.neighbours) - len(missed)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from gpg_core.assignment.swaps import apply_swaps, held_goals, initial_goals, proposals, swap_candidates
-from gpg_core.graph import GraphShift, graph_shift
+from gpg_core.graph import GraphShift
 
 
 class SwapAssignment:
@@ -42,8 +42,7 @@ class SwapAssignment:
         this step (the swap graph too when swap_k is graph_k)."""
         held = self.held_against(goals.shape[1])
         config = self.config
-        swap_graph = shift if config.swap_k == config.graph_k else graph_shift(positions, config.swap_k,
-                                                                                config.comm_radius)
+        swap_graph = shift if config.swap_k == config.graph_k else config.swap_graph(positions)
         candidates = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
         self.held = apply_swaps(held, proposals(positions, goals, held, *candidates, min_gain=config.swap_min_gain))
 

@@ -36,7 +36,6 @@ import numpy as np
 from gpg_core.assignment.loss import GONE_AFTER_STEPS, LossWatch
 from gpg_core.assignment.swaps import (NO_GOAL, UNKNOWN, held_goals, keeps_contested_goal, possible_listeners,
                                        proposals, replacement_goal, robot_candidates, swapped)
-from gpg_core.graph import graph_shift
 
 UNDO_STEPS = 5  # steps an open swap waits for word from its partner, proposing nothing meanwhile (0.5 s: five
 # times the late messages seen). With 50 a pair whose answers were both lost stood locked for 5 s (the lab's
@@ -92,8 +91,7 @@ class NoRobotAssignment:
     goal = -1
     held = None
     open_partner = -1
-    swap_neighbours: list = []
-    possible_listeners: list = []
+    swap_neighbours = possible_listeners = ()
 
     def restart(self) -> None:
         pass
@@ -195,8 +193,7 @@ class RobotSwapAssignment:
         self._proposals_heard.forget_before(self.step - HEARD_MEMORY_STEPS)
         self._goals_heard.forget_before(self.step - HEARD_MEMORY_STEPS)
         self._my_swaps = {s: swap for s, swap in self._my_swaps.items() if self.step - s <= HEARD_MEMORY_STEPS}
-        rows = np.array([self.robot_id])
-        swap_graph = graph_shift(positions, self.config.swap_k, self.config.comm_radius, rows)
+        swap_graph = self.config.swap_graph(positions, rows=np.array([self.robot_id]))
         self.swap_neighbours = [int(j) for j in swap_graph.index[0, 0][swap_graph.weight[0, 0] > 0]]
         self.possible_listeners = [
             j for j in possible_listeners(self.robot_id, positions[0], self.config.swap_k, self.config.comm_radius,
