@@ -1,7 +1,9 @@
 """Final approach (beyond the paper): the last few centimetres to the target goal.
 
 A learned policy's mean action need not vanish exactly on the goal: a policy can
-settle 0.1-0.15 m off it, just outside a goal radius of 0.1 m, for good. Within
+settle 0.1-0.16 m off it, just outside a goal radius of 0.1 m, for good (the
+single-integrator weights trained with a 0.15 m radius parked one robot of
+uniform-100-s41 0.155 m off its goal: 0.99 covered). Within
 `dock_radius` of its target (the first goal of its observation, shown free and,
 within the saturation distance s, as its exact relative vector r = s x[0:2]),
 a robot replaces the policy's action by a straight approach:
@@ -12,8 +14,10 @@ a robot replaces the policy's action by a straight approach:
 both in units of the control limit like any action, and still through the
 safety filter. Between dock_radius / 2 and dock_radius the two actions are
 blended linearly, so the command has no jump where docking starts (a jump
-would turn a rounding difference between two evaluations into a different run). Goals are at least 0.4 m apart, so a dock radius below 0.2 m
-never pulls a robot towards a goal next to its own.
+would turn a rounding difference between two evaluations into a different run). The
+target is the goal the robot holds (goal selection `assigned`) or its nearest goal
+(`nearest`), so the approach never pulls a robot towards a goal that is not its
+target; gpg-train's default radius is 0.25 m.
 
 `gain` < 1 closes only that share of the gap per step. Acting on a position one
 step old (asynchronous robots), the deadbeat approach x' = x - (x_prev - g) has

@@ -128,8 +128,9 @@ class TrainConfig:
     goal_selection: str = "assigned"
     """assigned (default: the swap assignment every shipped policy runs, gpg_core.assignment) or nearest
     (paper) candidate goals."""
-    dock_radius: float = 0.15
-    """Final approach radius, m (gpg_core.docking; 0: none); trained with as it is deployed with."""
+    dock_radius: float = 0.25
+    """Final approach radius, m (gpg_core.docking; 0: none); trained with as it is deployed with. 0.15 m let
+    the single-integrator weights park a robot 0.155 m off its goal for good (uniform-100-s41)."""
     detour_clearance: float = 0.15
     """Obstacle detour inflation, m (gpg_core.detour), used when training with obstacles (0: none)."""
     goal_offset_max: float = 6.0

@@ -28,11 +28,11 @@ def test_gpg_train_smoke_run_and_resume(tmp_path):
     assert policy.training["iterations"] == 2
     # the folder deploys what it was trained with: the shipped assignment and the final approach
     assert policy.config.observation.goal_selection == policy.training["goal_selection"] == "assigned"
-    assert policy.config.dock_radius == policy.training["dock_radius"] == 0.15
+    assert policy.config.dock_radius == policy.training["dock_radius"] == 0.25
     assert (policy.training["swap_k"], policy.training["swap_min_gain"]) == (policy.config.swap_k, policy.config.swap_min_gain)
     assert card_cli.main([str(out)]) == 0
     card = (out / "MODEL_CARD.md").read_text()
-    assert "| goal selection | assigned | assigned |" in card and "| final approach radius m | 0.15 | 0.15 |" in card
+    assert "| goal selection | assigned | assigned |" in card and "| final approach radius m | 0.25 | 0.25 |" in card
     assert (out / "checkpoint.pt").is_file() and (out / "training_log.csv").is_file()
     assert train_cli.main(args[:-3] + ["--max-iterations", "3", "--resume", "--quiet"]) == 0
     assert load_policy(out).training["iterations"] == 3

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from gpg_core.assignment.swaps import apply_swaps, initial_goals, keeps_contested_goal, proposals, replacement_goal
+from gpg_core.assignment.swaps import (apply_swaps, initial_goals, keeps_contested_goal, proposals, replacement_goal,
+                                       swap_candidates)
 from gpg_core.graph import graph_shift
 from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
@@ -22,6 +23,47 @@ def test_two_robots_holding_each_others_goals_swap():
     np.testing.assert_array_equal(apply_swaps(crossed, proposal), [[0, 1]])
     # Already straight: no gain, no proposal.
     np.testing.assert_array_equal(proposals(positions, goals, np.array([[0, 1]]), neighbours, valid), [[-1, -1]])
+
+
+def test_a_robot_whose_best_partner_is_taken_trades_with_the_next():
+    """Robots 2 and 3 gain most trading with each other (16 m^2); robot 0 gains most with 2 (12 m^2) but 2 is
+    taken, so in the greedy matching of its view it trades with robot 1 (2 m^2). Proposing its best alone
+    (the neighbour lists unknown) it would have waited for robot 2 and lost the step."""
+    positions = np.array([[[0.0, 1.0], [1.0, 1.0], [2.0, 1.0], [1.0, 3.0]]])
+    goals = np.array([[[3.0, 6.0], [2.0, 5.0], [0.0, 7.0], [2.0, 4.0]]])
+    held = np.arange(4)[None]
+    everyone = np.array([[[j for j in range(4) if j != n] for n in range(4)]])
+    valid = np.ones((1, 4, 3), dtype=bool)
+    best_alone = proposals(positions, goals, held, everyone, valid)
+    np.testing.assert_array_equal(best_alone, [[2, 2, 3, 2]])
+    np.testing.assert_array_equal(apply_swaps(held, best_alone), [[0, 1, 3, 2]])
+    greedy = proposals(positions, goals, held, everyone, valid, everyone, valid)
+    np.testing.assert_array_equal(greedy, [[1, 0, 3, 2]])
+    np.testing.assert_array_equal(apply_swaps(held, greedy), [[1, 0, 3, 2]])
+
+
+def test_greedy_views_keep_every_mutual_best_swap_and_add_more():
+    """On random scenes with the swap graph, every pair that proposes each other by its best gain alone also
+    swaps in the greedy matching of the views, and the views swap more pairs in all."""
+    rng = np.random.default_rng(7)
+    best_alone_swaps = greedy_swaps = 0
+    for _ in range(10):
+        n = int(rng.integers(20, 60))
+        positions = rng.uniform(0, 8, size=(1, n, 2))
+        goals = rng.uniform(0, 8, size=(1, n, 2))
+        held = rng.permutation(n)[None]
+        shift = graph_shift(positions, 10, 3.0)
+        listed, listed_valid = shift.index, shift.weight > 0
+        candidates = swap_candidates(positions, listed, listed_valid)
+        alone = apply_swaps(held, proposals(positions, goals, held, *candidates))
+        greedy = apply_swaps(held, proposals(positions, goals, held, *candidates, listed, listed_valid))
+        assert sorted(greedy[0]) == list(range(n))
+        moved_alone = alone != held
+        np.testing.assert_array_equal(greedy[moved_alone], alone[moved_alone])
+        assert squared_cost(positions[0], goals[0], greedy[0]) < squared_cost(positions[0], goals[0], held[0])
+        best_alone_swaps += int(moved_alone.sum()) // 2
+        greedy_swaps += int((greedy != held).sum()) // 2
+    assert greedy_swaps > best_alone_swaps
 
 
 def test_only_mutual_proposals_swap():

@@ -43,8 +43,10 @@ class SwapAssignment:
         held = self.held_against(goals.shape[1])
         config = self.config
         swap_graph = shift if config.swap_k == config.graph_k else config.swap_graph(positions)
-        candidates = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
-        self.held = apply_swaps(held, proposals(positions, goals, held, *candidates, min_gain=config.swap_min_gain))
+        listed, listed_valid = swap_graph.index, swap_graph.weight > 0
+        candidates = swap_candidates(positions, listed, listed_valid)
+        self.held = apply_swaps(held, proposals(positions, goals, held, *candidates, listed, listed_valid,
+                                                min_gain=config.swap_min_gain))
 
 
 class NoAssignment:

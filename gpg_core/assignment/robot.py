@@ -153,6 +153,7 @@ class RobotSwapAssignment:
         self._step_begun = -1  # the step of the last begin_step
         self._neighbour_goals: dict[int, int] = {}
         self._neighbour_proposals: dict[int, int] = {}
+        self._neighbour_lists: dict[int, list[int]] = {}  # candidate -> its N_s, heard in the first round
         self._occupants: list[int] = []  # sensed robots standing on this robot's goal (_robots_on_goal)
         self._occupant_goals: dict[int, int] = {}  # the goals they were heard holding this step
         self.restart()
@@ -205,7 +206,7 @@ class RobotSwapAssignment:
             self._last_proposal = (self._step_begun, self._proposal)
         self._step_begun = self.step
         self._round, self._proposal = 0, -1
-        self._neighbour_goals, self._neighbour_proposals = {}, {}
+        self._neighbour_goals, self._neighbour_proposals, self._neighbour_lists = {}, {}, {}
 
     def _robots_on_goal(self) -> list[int]:
         """Sensed robots that stand within hold_radius of this robot's goal: listened to, so that a goal
@@ -310,6 +311,7 @@ class RobotSwapAssignment:
                                                 self._listeners)
             self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
                                      if j in swaps and NO_GOAL <= swaps[j][0] < goal_count}
+            self._neighbour_lists = {j: [int(k) for k in swaps[j][2]] for j in self._neighbour_goals}
             self._occupant_goals = {j: int(swaps[j][0]) for j in self._occupants if j in swaps}
             announced = self.goal
             self.loss.listen(self.step, self.listening, self._goal_left_by)
@@ -327,16 +329,27 @@ class RobotSwapAssignment:
             self._neighbour_proposals = {j: int(fields[1]) for j, fields in swaps.items() if j in self._candidates}
 
     def _best_proposal(self) -> int:
-        """The candidate this robot would trade goals with, from the goals heard this step (-1: none)."""
+        """The candidate this robot would trade goals with, from the goals and swap neighbour lists heard this
+        step (-1: none): its partner in the greedy matching of the swaps among its candidates
+        (swaps.proposals)."""
         if not self._candidates:
             return -1
-        held = np.full((1, self._positions.shape[1]), UNKNOWN, dtype=np.int64)
+        num_robots = self._positions.shape[1]
+        held = np.full((1, num_robots), UNKNOWN, dtype=np.int64)
         for j, g in self._neighbour_goals.items():
             held[0, j] = g
         held[0, self.robot_id] = held_goals(np.array(self.goal), self._goals.shape[1])
+        lists = dict(self._neighbour_lists)
+        lists[self.robot_id] = self.swap_neighbours
+        width = max(1, max(len(names) for names in lists.values()))
+        listed = np.zeros((1, num_robots, width), dtype=np.int64)
+        listed_valid = np.zeros((1, num_robots, width), dtype=bool)
+        for j, names in lists.items():
+            listed[0, j, :len(names)], listed_valid[0, j, :len(names)] = names, True
         candidates = np.array(self._candidates, dtype=np.int64)[None, None]
         return int(proposals(self._positions, self._goals, held, candidates, np.ones_like(candidates, dtype=bool),
-                             rows=np.array([self.robot_id]), min_gain=self.config.swap_min_gain)[0, 0])
+                             listed, listed_valid, rows=np.array([self.robot_id]),
+                             min_gain=self.config.swap_min_gain)[0, 0])
 
     def _resolve_pending_swap(self) -> bool:
         """Close the swap of an earlier step that may be one-sided, from the partner's goal heard now.

@@ -14,11 +14,12 @@ C(n) = N_s(n) + {j : n in N_s(j)}: N_s(n) its SWAP_NEIGHBOURS nearest robots wit
 the communication radius (the swap graph, wider than the filter's), and the
 robots that have it among theirs (`swap_candidates`; every first-round message
 lists its sender's N_s, so n learns who lists it). Each step, robot n hears
-the goals of C(n) (first exchange round), proposes the candidate with the
-largest gain above SWAP_MIN_GAIN (ties: the nearest, then the lower id), and
-hears the proposal of the one it proposed (second round). Robots n and j
-swap when each proposed the other, so proposals form a matching, every goal
-keeps exactly one holder and the summed squared distance only falls. A
+the goals and the N_s lists of C(n) (first exchange round), proposes its partner
+in the greedy matching of the swaps it can see among itself and C(n), gains above
+SWAP_MIN_GAIN (`proposals`), and hears the proposal of the one it proposed
+(second round). Robots n and j swap when each proposed the other, so proposals
+form a matching, every goal keeps exactly one holder and the summed squared
+distance only falls. A
 swap-stable assignment is locally CAPT-optimal: no pair of candidates would
 gain SWAP_MIN_GAIN by trading. The k-nearest graph is directed: with N_s(n)
 alone a robot never traded with one that lists it but is not among its own
@@ -120,47 +121,103 @@ def possible_listeners(own_id: int, positions: np.ndarray, k: int, comm_radius: 
     return [int(j) for j in near[nearer < k]]
 
 
-def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, neighbours: np.ndarray,
-              neighbour_valid: np.ndarray, rows: np.ndarray | None = None, min_gain: float = SWAP_MIN_GAIN) -> np.ndarray:
-    """Each robot's swap proposal: the neighbour it would trade goals with, -1 for none.
+def pair_gain(own_xy: np.ndarray, their_xy: np.ndarray, own_goal_xy: np.ndarray, their_goal_xy: np.ndarray,
+              mine: np.ndarray, theirs: np.ndarray) -> np.ndarray:
+    """Gain (m^2) in the summed squared distance of robots a (own) and b (their) trading goals, elementwise.
 
-    A robot holding no goal (a spare) counts 0 for its cost, so a holder hands its goal to a spare
-    candidate that is nearer to it (gain |x_n - g_n|^2 - |x_j - g_n|^2): the summed squared distance of
-    the robots that hold goals, which the rectangular CAPT assignment minimises, only falls.
+    Both hold goals: 2 (x_a - x_b) . (g_b - g_a). Only a holds one (b is a spare, its cost counts 0): a hands
+    it over, |x_a - g_a|^2 - |x_b - g_a|^2. Only b holds one: |x_b - g_b|^2 - |x_a - g_b|^2. The same bits
+    for (a, b) and (b, a), so every robot that weighs a pair weighs it alike. `mine`, `theirs`: whether a, b
+    hold a goal (the goal positions of a non-holder are ignored)."""
+    traded = 2.0 * ((own_xy - their_xy) * (their_goal_xy - own_goal_xy)).sum(-1)
+    given = ((own_xy - own_goal_xy) ** 2).sum(-1) - ((their_xy - own_goal_xy) ** 2).sum(-1)
+    taken = ((their_xy - their_goal_xy) ** 2).sum(-1) - ((own_xy - their_goal_xy) ** 2).sum(-1)
+    return np.where(mine & theirs, traded, np.where(mine, given, taken))
+
+
+def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, candidates: np.ndarray,
+              candidate_valid: np.ndarray, listed: np.ndarray | None = None, listed_valid: np.ndarray | None = None,
+              rows: np.ndarray | None = None, min_gain: float = SWAP_MIN_GAIN) -> np.ndarray:
+    """Each robot's swap proposal: its partner in the greedy matching of the swaps it can see, -1 for none.
+
+    Robot n sees the view V(n) = {n} + C(n) and the pairs in it that could trade: n with each candidate,
+    and two candidates a, b where one lists the other (b in N_s(a) or a in N_s(b), from their first-round
+    messages: then each is among the other's candidates). Every pair gaining more than `min_gain`
+    (`pair_gain`) is an edge; the greedy matching takes the edges in the order of their gain (ties: the
+    lower id pair) and skips those touching a robot already matched. Robot n proposes its partner in that
+    matching of its view. A pair that gains most at both its robots (the mutual best) is matched in every
+    view that holds it, so those pairs always propose each other; the matching also pairs robots whose
+    best partner is taken, where each proposing its best alone would have lost the step. With the
+    listed neighbours unknown (`listed` None) the view holds n's own pairs only: n proposes the candidate
+    it gains most with. On the dense scenes (gpg_core.dense_scenes, 100 robots, the 15 scenes of
+    scenarios/dense_n100 and 25 of seeds 40-44, the single-integrator weights trained with the mutual-best
+    rule) this took the median from 1.325 to 1.263 x CAPT and from 1.41 to 1.26, the worst from 2.10 to 1.93
+    and from uncovered (one robot parked 0.155 m off its goal) to 1.83.
 
     Args:
         positions: [B, N, 2] robot positions, m.
         goals: [B, G, 2] goal list, m.
         held: [B, N] goal each robot holds (NO_GOAL: none; UNKNOWN: not heard by the caller).
-        neighbours: [B, Q, k] graph neighbour ids of robots `rows`.
-        neighbour_valid: [B, Q, k] which of those are real neighbours.
+        candidates, candidate_valid: [B, Q, W] the candidates C(n) of robots `rows`.
+        listed, listed_valid: [B, N, k] every robot's swap neighbours N_s as the caller heard them (None: unknown).
         rows: [Q] the proposing robots (default all N).
         min_gain: least gain (m^2) worth a swap.
     Returns:
-        [B, Q] int64 neighbour id or -1.
+        [B, Q] int64 candidate id or -1.
     """
     batch, num_robots, _ = positions.shape
     rows = np.arange(num_robots) if rows is None else np.asarray(rows, dtype=np.int64)
-    own_goal = held[:, rows]  # B x Q
-    safe_neighbours = np.where(neighbour_valid, neighbours, 0)
-    their_goal = np.take_along_axis(held, safe_neighbours.reshape(batch, -1), 1).reshape(safe_neighbours.shape)
-    mine = own_goal[..., None] >= 0  # B x Q x 1
-    theirs = their_goal >= 0
-    usable = (neighbour_valid & (their_goal >= NO_GOAL) & (own_goal[..., None] >= NO_GOAL) & (mine | theirs)
-              & (safe_neighbours != rows[None, :, None]))
-    own_xy = positions[:, rows]  # B x Q x 2
-    their_xy = gather_rows(positions, safe_neighbours)  # B x Q x k x 2
-    their_goal_xy = gather_rows(goals, np.maximum(their_goal, 0))  # unusable entries are masked below
-    own_goal_xy = gather_rows(goals, np.maximum(own_goal, 0)[..., None])  # B x Q x 1 x 2
-    traded = 2.0 * ((own_xy[:, :, None] - their_xy) * (their_goal_xy - own_goal_xy)).sum(-1)
-    given = ((own_xy[:, :, None] - own_goal_xy) ** 2).sum(-1) - ((their_xy - own_goal_xy) ** 2).sum(-1)
-    taken = ((their_xy - their_goal_xy) ** 2).sum(-1) - ((own_xy[:, :, None] - their_goal_xy) ** 2).sum(-1)
-    gain = np.where(mine & theirs, traded, np.where(mine, given, taken))
-    gain = np.where(usable, gain, -np.inf)
-    best = np.argmax(gain, axis=-1)  # first maximum: the nearest of equal gains
-    best_gain = np.take_along_axis(gain, best[..., None], -1)[..., 0]
-    partner = np.take_along_axis(safe_neighbours, best[..., None], -1)[..., 0]
-    return np.where(best_gain > min_gain, partner, -1)
+    own = np.broadcast_to(rows[None, :, None], (batch, len(rows), 1))
+    view = np.concatenate([own, np.where(candidate_valid, candidates, 0)], -1)  # B x Q x V, the robot itself first
+    present = np.concatenate([np.ones_like(own, dtype=bool), candidate_valid & (candidates != own)], -1)
+    goal = np.take_along_axis(held, view.reshape(batch, -1), 1).reshape(view.shape)
+    known = present & (goal >= NO_GOAL)
+    holds = goal >= 0
+    xy, goal_xy = gather_rows(positions, view), gather_rows(goals, np.maximum(goal, 0))
+    gain = pair_gain(xy[:, :, :, None], xy[:, :, None], goal_xy[:, :, :, None], goal_xy[:, :, None],
+                     holds[..., :, None], holds[..., None, :])  # B x Q x V x V
+    linked = np.zeros(gain.shape, dtype=bool)
+    linked[..., 0, 1:] = linked[..., 1:, 0] = True
+    if listed is not None:
+        their_list = gather_rows(listed, view)  # B x Q x V x k
+        their_valid = gather_rows(listed_valid, view)
+        names = ((their_list[:, :, :, None, :] == view[:, :, None, :, None]) & their_valid[:, :, :, None, :]).any(-1)
+        linked |= names | names.swapaxes(-1, -2)
+    edge = (linked & known[..., :, None] & known[..., None, :] & (holds[..., :, None] | holds[..., None, :])
+            & (view[..., :, None] != view[..., None, :]) & (gain > min_gain))
+    return _greedy_partner(view, gain, edge)
+
+
+def _greedy_partner(view: np.ndarray, gain: np.ndarray, edge: np.ndarray) -> np.ndarray:
+    """[B, Q] the partner of each view's first robot in the greedy matching of `edge` [B, Q, V, V] (symmetric)
+    by `gain` (ties: lower ids), -1 for none. Greedy = repeatedly matching the locally dominant edges (the
+    first in the order at both ends) of the robots still free; each pass matches at least the first edge
+    left, so V / 2 passes suffice."""
+    size = view.shape[-1]
+    upper_a, upper_b = np.triu_indices(size, 1)
+    low = np.minimum(view[..., upper_a], view[..., upper_b])
+    high = np.maximum(view[..., upper_a], view[..., upper_b])
+    pair_gain_up = np.where(edge[..., upper_a, upper_b], gain[..., upper_a, upper_b], -np.inf)
+    order = np.lexsort((high, low, -pair_gain_up), axis=-1)
+    rank_up = np.empty_like(order)
+    np.put_along_axis(rank_up, order, np.arange(order.shape[-1]), -1)
+    never = order.shape[-1]  # rank of no edge
+    rank = np.full(gain.shape, never, dtype=np.int64)
+    rank[..., upper_a, upper_b] = np.where(edge[..., upper_a, upper_b], rank_up, never)
+    rank[..., upper_b, upper_a] = rank[..., upper_a, upper_b]
+    free = np.ones(view.shape, dtype=bool)
+    partner = np.full(view.shape[:-1], -1, dtype=np.int64)
+    for _ in range(size // 2 + 1):
+        open_rank = np.where(free[..., :, None] & free[..., None, :], rank, never)
+        first = open_rank.min(-1)  # B x Q x V: each free robot's first open edge
+        dominant = (open_rank < never) & (open_rank == first[..., :, None]) & (open_rank == first[..., None, :])
+        if not dominant.any():
+            break
+        own_match = dominant[..., 0, :]
+        matched = own_match.any(-1)
+        partner = np.where(matched, np.take_along_axis(view, own_match.argmax(-1)[..., None], -1)[..., 0], partner)
+        free &= ~dominant.any(-1)
+    return partner
 
 
 def standby_points(own_xy: np.ndarray, goals: np.ndarray) -> np.ndarray:
