@@ -151,7 +151,7 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, candid
     listed neighbours unknown (`listed` None) the view holds n's own pairs only: n proposes the candidate
     it gains most with. On the dense scenes (gpg_core.dense_scenes, 100 robots, the 15 scenes of
     scenarios/dense_n100 and 25 of seeds 40-44, the single-integrator weights trained with the mutual-best
-    rule) this took the median from 1.325 to 1.263 x CAPT and from 1.41 to 1.26, the worst from 2.10 to 1.93
+    rule) this took the median from 1.325 to 1.263 x CAPT and from 1.312 to 1.264, the worst from 2.10 to 1.93
     and from uncovered (one robot parked 0.155 m off its goal) to 1.83.
 
     Args:
