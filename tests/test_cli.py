@@ -21,7 +21,8 @@ REPO = Path(__file__).resolve().parents[1]
 def test_gpg_train_smoke_run_and_resume(tmp_path):
     out = tmp_path / "trained"
     args = ["--robots", "3", "--dynamics", "single_integrator", "--time-budget", "60", "--out", str(out),
-            "--episodes", "8", "--repeats", "4", "--episode-steps", "10", "--max-iterations", "2", "--quiet"]
+            "--episodes", "8", "--repeats", "4", "--episode-steps", "10", "--threads", "1", "--max-iterations", "2",
+            "--quiet"]
     assert train_cli.main(args) == 0
     policy = load_policy(out)
     assert policy.config.dynamics.kind == "single_integrator"
@@ -38,6 +39,12 @@ def test_gpg_train_smoke_run_and_resume(tmp_path):
     assert load_policy(out).training["iterations"] == 3
     rows = (out / "training_log.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 3  # header + one row per iteration, across the resume
+
+
+def test_gpg_train_refuses_a_negative_thread_count_in_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        train_cli.main(["--robots", "3", "--out", str(tmp_path / "x"), "--threads", "-1"])
+    assert "--threads must be >= 1" in capsys.readouterr().err.strip().splitlines()[-1]
 
 
 def test_gpg_eval_writes_the_contract(tmp_path, random_policy_folder, small_scenario):

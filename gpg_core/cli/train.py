@@ -2,6 +2,7 @@
 
     gpg-train --robots 5 --dynamics single_integrator --time-budget 900 --out policies/mine
     gpg-train ... --resume          # continue after a kill, from OUT/checkpoint.pt
+    gpg-train ... --threads 1       # one torch thread (two trainings side by side on 2 cores)
 """
 from __future__ import annotations
 
@@ -46,6 +47,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--shield", action="store_true", help="train through the safety filter, as evaluation runs")
     p.add_argument("--goal-selection", choices=GOAL_SELECTIONS, default=defaults.goal_selection,
                    help="assigned (default: the swap assignment, gpg_core.assignment) or nearest (paper)")
+    p.add_argument("--threads", type=int, default=0, metavar="T",
+                   help="torch threads (default: torch's, one per core). Two trainings side by side on 2 cores want "
+                        "1 each: with torch's 2 each, two 900 s trainings here made 97 and 70 iterations, "
+                        "with 1 each about 1000 and 500")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 
@@ -55,6 +60,12 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if args.time_budget <= 0:
         parser().error("--time-budget must be positive")
+    if args.threads < 0:
+        parser().error("--threads must be >= 1 (or 0: torch's default)")
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     known = {f.name for f in fields(TrainConfig)}
     config = TrainConfig(**{k: v for k, v in vars(args).items() if k in known})
     config.command_line = "gpg-train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
