@@ -9,6 +9,7 @@ from gpg_core.evaluation import evaluate
 from gpg_core.faults import EvalFaults, FaultError, PerRobotControl, parse_kill
 from gpg_core.formations import formation_scenario
 from gpg_core.policy_folder import load_policy
+from gpg_core.scenario import Scenario
 from gpg_core.assignment.loss import GONE_AFTER_STEPS, TAKEN_NEWS_STEPS, LossWatch
 
 
@@ -182,3 +183,17 @@ def test_a_robot_never_heard_frees_its_start_goal_only_if_listened_to_from_the_s
     for step in range(5, 5 + GONE_AFTER_STEPS + 1):
         later.listen(step, [6], start_goal)
     assert later.gone == {6} and not later.orphans
+
+
+def test_a_partner_that_dies_right_after_a_swap_has_the_goal_it_took_freed_by_the_robot_it_swapped_with():
+    """Robots 0 and 1 start 2.5 m apart holding each other's goals and swap in the first step; robot 0 stops
+    at 0.1 s. Only robot 1 knows which goal robot 0 took (the spare, robot 2, never heard robot 0), and
+    robot 1 drives out of range of it within 0.5 s: it keeps listening to its partner for
+    GONE_AFTER_STEPS + 1 steps after the swap, presumes it gone and frees that goal for the spare."""
+    scenario = Scenario(name="swap-then-stop", starts=np.array([[0.0, 0.0], [2.5, 0.0], [6.0, 1.5]]),
+                        goals=np.array([[8.0, 0.0], [-3.0, 0.0]]), robot_radius=0.1, goal_radius=0.1)
+    run = evaluate(load_policy("policies/single_integrator"), scenario, max_time=30.0,
+                   faults=EvalFaults(kills={0: 0.1}))
+    assert run.goals_held[0] == 1  # robot 0 took the goal on its side, then stopped short of it
+    assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
+    assert sorted(run.goals_held[1:]) == [0, 1]  # robot 1 and the spare hold both goals

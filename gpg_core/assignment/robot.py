@@ -250,10 +250,15 @@ class RobotSwapAssignment:
     @property
     def listening(self) -> list[int]:
         """Robots whose messages this robot takes in this step: the graph neighbours, its swap neighbours,
-        the robots that may list it as one and an open swap's partner."""
+        the robots that may list it as one, an open swap's partner, and the partners of its swaps of the
+        last GONE_AFTER_STEPS + 1 steps: a partner that dies right after a swap leaves the goal it took,
+        which only this robot can name (the others did not hear both proposals); had it stopped listening
+        when the two drove apart, no one would have freed that goal (110 robots / 100 goals, uniform seed
+        2, 10 stopped: 0.99 covered)."""
         partner = self._neighbours_and_partner()[len(self._neighbours):]
+        recent = [j for s, (j, _) in sorted(self._my_swaps.items()) if self.step - s <= GONE_AFTER_STEPS + 1]
         others = ([j for j in self.swap_neighbours if j not in self._neighbours] + self.possible_listeners + partner
-                  + self._occupants)
+                  + self._occupants + recent)
         return self._neighbours + list(dict.fromkeys(others))
 
     def awaited(self) -> list[int]:
