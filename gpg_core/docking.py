@@ -28,8 +28,8 @@ gain 1/2 (z^2 - z + 1/2 = 0, |z| = 0.71) settles. gpg-eval and lockstep runs use
 sent will still move it before this one acts (its odometry is older than the
 next step of its base): the approach aims from there, a Smith predictor. Without
 it, a robot whose commands act two steps after the position they answer
-(delayed links) comes in at full speed from 0.2 m and crosses its goal back and
-forth at v_max.
+(delayed links) comes in at full speed and crosses its goal back and forth (at
+v_max for good with a 0.15 m radius; with 0.25 m still 3 cm off after 4-8 s).
 """
 from __future__ import annotations
 

@@ -65,11 +65,24 @@ def nearest_within(
     return Neighbors(index, distance, valid)
 
 
+TIE_M = 1e-9  # distances this close order as equal: by index
+
+
+def tie_key(distance: np.ndarray) -> np.ndarray:
+    """The key neighbours are ordered by (then by index): the distance (m) rounded to steps of TIE_M (rounded,
+    not floored: formations put neighbours at round distances like 1.2 m, on a step's edge). Robots docked on
+    a regular formation stand at exactly equal distances from a neighbour; the per-robot form, whose positions
+    differ from the batched form's by rounding (1e-16 m), had ordered such a tie by that rounding and chosen
+    another third-nearest graph neighbour (a 14-robot ring, 1 mm apart after 1.5 s)."""
+    return np.round(distance / TIE_M)
+
+
 def _dense(query, reference, k, exclude):
     distance = np.linalg.norm(query[:, :, None, :] - reference[:, None, :, :], axis=-1)  # B x Q x R
     if exclude is not None:
         distance[:, np.arange(query.shape[1]), exclude] = np.inf
-    order = np.argsort(distance, axis=-1, kind="stable")[..., :k]  # stable: ties broken by index
+    index = np.broadcast_to(np.arange(reference.shape[1]), distance.shape)
+    order = np.lexsort((index, tie_key(distance)), axis=-1)[..., :k]
     nearest = np.take_along_axis(distance, order, axis=-1)
     return _pad(order, nearest, k)
 
@@ -95,7 +108,7 @@ def _kdtree(query, reference, k, radius, exclude):
     distances = np.where(missing, np.inf, exact)
     if exclude is not None:
         distances = np.where(indices == exclude[None, :, None], np.inf, distances)
-    order = np.lexsort((indices, distances), axis=-1)[..., :k]
+    order = np.lexsort((indices, tie_key(distances)), axis=-1)[..., :k]
     return _pad(np.take_along_axis(indices, order, -1), np.take_along_axis(distances, order, -1), k)
 
 

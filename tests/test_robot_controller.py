@@ -64,9 +64,10 @@ def _docking_with_late_commands(aim_from_in_flight: bool, late: float = 0.25, st
 
 def test_final_approach_from_where_the_commands_in_flight_take_the_robot_settles_on_the_goal():
     """Commands acting about three steps after the position they answer (delayed links): aimed from
-    the measured position the robot crosses its goal for good; aimed from where the commands already
-    sent will take it, it settles."""
+    the measured position the robot keeps crossing its goal (with the 0.25 m final approach still 3 cm off
+    it 4-8 s on; with 0.15 m it circled 0.1 m off for good); aimed from where the commands already sent will
+    take it, it settles within 2 s."""
     plain = _docking_with_late_commands(False)
     predicted = _docking_with_late_commands(True)
-    assert plain[40:].max() > 0.1  # circles outside the goal radius
+    assert plain[40:80].max() > 0.01
     assert predicted[20:].max() < 1e-3
