@@ -255,10 +255,16 @@ class RobotSwapAssignment:
         which only this robot can name (the others did not hear both proposals); had it stopped listening
         when the two drove apart, no one would have freed that goal (110 robots / 100 goals, uniform seed
         2, 10 stopped: 0.99 covered)."""
+        return self._awaited_listening() + [j for j in self._recent_partners() if j not in self._awaited_listening()]
+
+    def _recent_partners(self) -> list[int]:
+        return [j for s, (j, _) in sorted(self._my_swaps.items()) if self.step - s <= GONE_AFTER_STEPS + 1]
+
+    def _awaited_listening(self) -> list[int]:
+        """`listening` less the recent partners: those are heard when their messages come, never waited for."""
         partner = self._neighbours_and_partner()[len(self._neighbours):]
-        recent = [j for s, (j, _) in sorted(self._my_swaps.items()) if self.step - s <= GONE_AFTER_STEPS + 1]
         others = ([j for j in self.swap_neighbours if j not in self._neighbours] + self.possible_listeners + partner
-                  + self._occupants + recent)
+                  + self._occupants)
         return self._neighbours + list(dict.fromkeys(others))
 
     def awaited(self) -> list[int]:
@@ -267,7 +273,7 @@ class RobotSwapAssignment:
         open swap that is no neighbour now (its goal closes the swap); in the second the robot it proposed
         (its answer), neighbour or not. Never one presumed gone."""
         if self._round == 0:
-            wanted = self.listening if self.await_listeners else self._neighbours_and_partner()
+            wanted = self._awaited_listening() if self.await_listeners else self._neighbours_and_partner()
         elif self._round == 1 and self._proposal >= 0 and self._proposal not in self._neighbours:
             wanted = self._neighbours + [self._proposal]
         else:
