@@ -81,8 +81,7 @@ def _dense(query, reference, k, exclude):
     distance = np.linalg.norm(query[:, :, None, :] - reference[:, None, :, :], axis=-1)  # B x Q x R
     if exclude is not None:
         distance[:, np.arange(query.shape[1]), exclude] = np.inf
-    index = np.broadcast_to(np.arange(reference.shape[1]), distance.shape)
-    order = np.lexsort((index, tie_key(distance)), axis=-1)[..., :k]
+    order = np.argsort(tie_key(distance), axis=-1, kind="stable")[..., :k]  # stable: ties broken by index
     nearest = np.take_along_axis(distance, order, axis=-1)
     return _pad(order, nearest, k)
 

@@ -255,10 +255,9 @@ class RobotSwapAssignment:
         which only this robot can name (the others did not hear both proposals); had it stopped listening
         when the two drove apart, no one would have freed that goal (110 robots / 100 goals, uniform seed
         2, 10 stopped: 0.99 covered)."""
-        return self._awaited_listening() + [j for j in self._recent_partners() if j not in self._awaited_listening()]
-
-    def _recent_partners(self) -> list[int]:
-        return [j for s, (j, _) in sorted(self._my_swaps.items()) if self.step - s <= GONE_AFTER_STEPS + 1]
+        awaited = self._awaited_listening()
+        recent = [j for s, (j, _) in sorted(self._my_swaps.items()) if self.step - s <= GONE_AFTER_STEPS + 1]
+        return awaited + [j for j in dict.fromkeys(recent) if j not in awaited]
 
     def _awaited_listening(self) -> list[int]:
         """`listening` less the recent partners: those are heard when their messages come, never waited for."""
