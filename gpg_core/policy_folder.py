@@ -17,6 +17,7 @@ from gpg_core.docking import dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
 from gpg_core.assignment.batched import NoAssignment, make_assignment
+from gpg_core.assignment.settle import SETTLE_LIMIT
 from gpg_core.assignment.swaps import SWAP_MIN_GAIN, SWAP_NEIGHBOURS
 from gpg_core.graph_filter import FilterWeights, policy_mean
 from gpg_core.observation import ObservationSpec, observe
@@ -44,6 +45,8 @@ class ControllerConfig:
             approach of gpg_core.docking instead of the policy's action, m (0: off).
         swap_k: neighbours per robot in the swap graph of the assignment (gpg_core.assignment.swaps).
         swap_min_gain: least drop of the summed squared distance a swap must bring, m^2.
+        settle_rounds: the most settle steps of the assignment at the start of a goal list
+            (gpg_core.assignment.settle; 0: none, as in policies trained before it).
     """
 
     dynamics: Dynamics = field(default_factory=Dynamics)
@@ -54,6 +57,7 @@ class ControllerConfig:
     dock_radius: float = 0.0
     swap_k: int = SWAP_NEIGHBOURS
     swap_min_gain: float = SWAP_MIN_GAIN
+    settle_rounds: int = SETTLE_LIMIT
 
     def to_dict(self) -> dict:
         return {
@@ -68,6 +72,7 @@ class ControllerConfig:
             "dock_radius": self.dock_radius,
             "swap_k": self.swap_k,
             "swap_min_gain": self.swap_min_gain,
+            "settle_rounds": self.settle_rounds,
         }
 
     @classmethod
@@ -81,6 +86,7 @@ class ControllerConfig:
             dock_radius=float(data.get("dock_radius", 0.0)),
             swap_k=int(data.get("swap_k", SWAP_NEIGHBOURS)),
             swap_min_gain=float(data.get("swap_min_gain", SWAP_MIN_GAIN)),
+            settle_rounds=int(data.get("settle_rounds", 0)),
         )
 
     def control_step(self, act, positions, velocities, goals, obstacles, assignment=None, safe: bool = True,
@@ -88,10 +94,12 @@ class ControllerConfig:
         """One control step of every robot at once, the pipeline training and gpg-eval share: observe (with
         the goal each robot holds in `assignment`, the strategy of `make_assignment`), assign (its step),
         filter (`act(observation, shift) -> [B, N, 2]` actions in units of the control limit: the graph
-        filter, its noisy sample in training, or a hand-written controller), final approach, safety filter.
+        filter, its noisy sample in training, or a hand-written controller), final approach, safety filter; the
+        first step of a goal list settles the assignment before it observes (gpg_core.assignment.settle).
         Arrays [B, N, ...]; RobotController runs the same stages for one robot, the filter spread over its
         exchange rounds."""
         assignment = assignment if assignment is not None else NoAssignment()
+        assignment.settle(positions, goals)  # the first step of a goal list only
         held = assignment.held_against(goals.shape[1])
         observation, shift = self.observe(positions, velocities, goals, obstacles, held=held)
         assignment.step(positions, goals, shift)

@@ -428,7 +428,8 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
         _save_checkpoint(checkpoint_path, policy, optimizer, iteration, episodes_done, elapsed, noise)
     progress.close()
     record = asdict(config)
-    record.update({"swap_k": controller.swap_k, "swap_min_gain": controller.swap_min_gain})  # the assignment's
+    record.update({"swap_k": controller.swap_k, "swap_min_gain": controller.swap_min_gain,  # the assignment's
+                   "settle_rounds": controller.settle_rounds})
     record.update({"iterations": iteration, "episodes_seen": episodes_done, "wall_time_s": round(elapsed, 1),
                    "interrupted": stop.requested, "code_version": version})
     trained = Policy(controller, policy.to_weights(), record)

@@ -6,11 +6,14 @@ proposal, and the swaps of mutual pairs (gpg_core.assignment.swaps). The new
 goals apply from the next step, as they do for each robot of a ROS run, which
 hears its candidates' proposals only at the end of the step. RobotSwapAssignment
 (gpg_core.assignment.robot) is the same step for one robot from its messages.
+At the first step of a goal list the swap steps run on the unmoved positions
+first until they settle (gpg_core.assignment.settle).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from gpg_core.assignment.settle import settle_steps
 from gpg_core.assignment.swaps import apply_swaps, held_goals, initial_goals, proposals, swap_candidates
 from gpg_core.graph import GraphShift
 
@@ -28,8 +31,31 @@ class SwapAssignment:
         self.restart()
 
     def restart(self) -> None:
-        """A new goal list: robot n holds goal n."""
+        """A new goal list: robot n holds goal n, and the next step settles first."""
         self.held = np.broadcast_to(initial_goals(np.arange(self.num_robots)), (self.batch, self.num_robots)).copy()
+        self.settling = True
+        self.settled_after = np.zeros(self.batch, dtype=np.int64)  # per scene: settle steps until no pair swapped
+
+    def settle(self, positions: np.ndarray, goals: np.ndarray) -> None:
+        """At the first step of a goal list (else nothing): up to W swap steps (gpg_core.assignment.settle, W per
+        scene from its goal list) on positions [B, N, 2] before anyone moves, until a step swaps no pair."""
+        if not self.settling:
+            return
+        self.settling = False
+        config = self.config
+        limits = np.array([settle_steps(goals[b], config.comm_radius, config.settle_rounds)
+                           for b in range(self.batch)])
+        if not limits.any():
+            return
+        swap_graph = config.swap_graph(positions)  # the positions stay: one swap graph for every settle step
+        for settle_step in range(int(limits.max())):
+            before = self.held_against(goals.shape[1]).copy()
+            self._swap_step(positions, goals, swap_graph)
+            self.held = np.where((settle_step < limits)[:, None], self.held, before)
+            changed = (self.held != before).any(axis=1)
+            self.settled_after[changed] = settle_step + 1
+            if not changed.any():
+                break
 
     def held_against(self, goal_count: int) -> np.ndarray:
         """[B, N] the goals held against a list of `goal_count` goals (robot n >= M: none), what the
@@ -40,13 +66,15 @@ class SwapAssignment:
     def step(self, positions: np.ndarray, goals: np.ndarray, shift: GraphShift) -> None:
         """One swap step from positions [B, N, 2] and goals [B, G, 2] (m). `shift` is the filter's graph of
         this step (the swap graph too when swap_k is graph_k)."""
-        held = self.held_against(goals.shape[1])
         config = self.config
-        swap_graph = shift if config.swap_k == config.graph_k else config.swap_graph(positions)
+        self._swap_step(positions, goals, shift if config.swap_k == config.graph_k else config.swap_graph(positions))
+
+    def _swap_step(self, positions: np.ndarray, goals: np.ndarray, swap_graph: GraphShift) -> None:
+        held = self.held_against(goals.shape[1])
         listed, listed_valid = swap_graph.index, swap_graph.weight > 0
         candidates = swap_candidates(positions, listed, listed_valid)
         self.held = apply_swaps(held, proposals(positions, goals, held, *candidates, listed, listed_valid,
-                                                min_gain=config.swap_min_gain))
+                                                min_gain=self.config.swap_min_gain))
 
 
 class NoAssignment:
@@ -55,6 +83,9 @@ class NoAssignment:
     held = None
 
     def restart(self) -> None:
+        pass
+
+    def settle(self, positions: np.ndarray, goals: np.ndarray) -> None:
         pass
 
     def held_against(self, goal_count: int) -> None:

@@ -1,0 +1,54 @@
+"""Settling the assignment before the robots move: swap steps on the unmoved positions.
+
+At the start of a goal list every robot holds a goal of the list's order (robot
+n: goal n), which on a dense scene sends it across the field. Driving towards it
+while the swaps sort the goals out cost most of the time on such scenes: the
+robots went the wrong way first. So the first control step of a goal list
+begins with W settle steps: swap steps exactly as during the run (the same
+candidates, proposals and mutual swaps, gpg_core.assignment.swaps) on the
+positions where the robots stand, before any of them acts. Each is two exchange
+rounds of the assignment's fields alone, no filter vector (over ROS: rounds of
+layer `settle_layer`, gpg_msgs_py.features); they take no simulated time, as
+CAPT's own assignment takes none, and in a lockstep ROS run the simulator waits
+for them as it waits for any round.
+
+A goal moves at most one communication radius per swap, so handing goals across
+the goal list takes about D / R swaps (D the diagonal of the goal list's
+bounding box, R the communication radius). Every robot knows both, so all of
+them settle for the same
+
+    W = min(limit, ceil(ROUNDS_PER_HOP * D / R))
+
+steps. Settled that way (the previous single-integrator weights, gpg-eval, N =
+1000 robots): uniform 1.86 -> 1.06 x CAPT, clusters 1.59 -> 1.47, two lines
+2.40 -> 1.00 (506 steps until no pair would swap; 200 steps gave 1.51, 400
+1.04); 100 robots, the 40 dense scenes of seeds 0-2 and 40-44: median 1.24 ->
+1.03 x CAPT, the worst 2.21 -> 1.97. The batched form stops at the first step in
+which no pair swaps: the positions do not change, so every later step would
+repeat it. A robot on its own cannot know that the swarm has settled, so it
+takes all W steps.
+
+Robots in real time (robot_agent without lockstep) do not settle: they start
+their first step at different moments and would wait for each other's settle
+rounds; they swap as they go, as before.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+ROUNDS_PER_HOP = 3.0  # settle steps per communication radius of the goal list's diagonal. Static settling
+# (positions fixed, the swaps of the run) stopped swapping after 1.5-3 times D / R: 100 robots, uniform 7.5 hops,
+# <= 23 steps; 1000 robots, uniform 24 hops, 71 steps; two lines 333 hops, 506 steps
+SETTLE_LIMIT = 600  # the most settle steps, whatever the goal list (two lines of 1000 robots need 506)
+
+
+def settle_steps(goals: np.ndarray, comm_radius: float, limit: int) -> int:
+    """W, the settle steps at the start of goal list `goals` [M, 2] (m): ROUNDS_PER_HOP times the diagonal of its
+    bounding box in communication radii (m), rounded up, at most `limit` (0: no settling)."""
+    goals = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
+    if limit <= 0 or len(goals) < 2 or comm_radius <= 0:
+        return 0
+    diagonal = float(np.linalg.norm(goals.max(axis=0) - goals.min(axis=0)))
+    return int(min(limit, math.ceil(ROUNDS_PER_HOP * diagonal / comm_radius - 1e-9)))
