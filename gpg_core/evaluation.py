@@ -156,8 +156,9 @@ class BatchedControl:
         self.policy, self.robot_radius, self.num_robots = policy, robot_radius, num_robots
         self.assignment = policy.config.make_assignment(1, num_robots)
 
-    def new_goals(self) -> None:
-        """A new goal list: a new assignment (robot n holds goal n)."""
+    def new_goals(self, step: int) -> None:
+        """A new goal list from control step `step`: a new assignment (robot n holds goal n), settled at its
+        first step (ControllerConfig.control_step)."""
         self.assignment.restart()
 
     def goals_held(self, goal_count: int) -> np.ndarray | None:
@@ -194,7 +195,7 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
         if in_force != goal_list:  # a new goal list: a new assignment
             goal_list = in_force
             goals = scenario.goal_lists()[goal_list][1]
-            control.new_goals()
+            control.new_goals(step)
         positions, velocities = world.positions.numpy()[0], world.velocities.numpy()[0]
         command = control.commands(positions, velocities, goals, scenario.obstacles, step, dynamics.dt, shield)
         world.step(torch.from_numpy(command[None]))

@@ -87,9 +87,10 @@ class PerRobotControl:
         self.random = np.random.default_rng(faults.seed)
         self.messages_lost = 0
 
-    def new_goals(self) -> None:
+    def new_goals(self, step: int) -> None:
+        """A new goal list in force from control step `step` (it settles there, gpg_core.assignment.settle)."""
         for robot in self.robots:
-            robot.reset_assignment()
+            robot.reset_assignment(settle_at=step)
 
     def goals_held(self, goal_count: int) -> np.ndarray | None:
         """[N] the goal each robot holds (-1: none), None without an assignment."""
@@ -105,8 +106,9 @@ class PerRobotControl:
         for n in alive:
             self.robots[n].begin_step(positions, velocities[n], goals, obstacles, stamp=step * dt, step=step)
         while any(self.robots[n].exchanging for n in alive):
-            sent = {n: (self.robots[n].outgoing(), self.robots[n].outgoing_swap()) for n in alive}
-            for n in alive:
+            exchanging = [n for n in alive if self.robots[n].exchanging]
+            sent = {n: (self.robots[n].outgoing(), self.robots[n].outgoing_swap()) for n in exchanging}
+            for n in exchanging:
                 heard = {j: sent[j] for j in self.robots[n].listening if j in sent and self._delivered()}
                 self.robots[n].absorb({j: v for j, (v, _) in heard.items()}, {j: s for j, (_, s) in heard.items()})
         commands = np.zeros_like(positions)

@@ -7,6 +7,10 @@ over its exchange rounds:
 
 1. `begin_step`: observation x_n (built from the goal its assignment holds),
    its graph neighbours N(n) and its row of S, and the first exchange round;
+   at the first step of a goal list (`settle_at`) the settle steps of the
+   assignment come first (gpg_core.assignment.settle): W steps of two rounds
+   each, layer `settle_layer`, no vector, on the positions of this step, and
+   the observation is built from the goal they leave it;
 2. for each round: send `outgoing()` and `outgoing_swap()` to the robots that
    listen to it, hear the vectors of N(n) and the assignment's fields of the
    robots it listens to and `absorb` them (see graph_filter.LocalFilterPass; a
@@ -29,7 +33,9 @@ from __future__ import annotations
 import numpy as np
 
 from gpg_core.assignment.robot import NoRobotAssignment, RobotSwapAssignment, SwapFields
+from gpg_core.assignment.settle import settle_steps
 from gpg_core.braking import velocities_from_positions
+from gpg_core.graph import graph_shift
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.policy_folder import Policy, PolicyError
 
@@ -46,10 +52,13 @@ class RobotController:
         await_listeners: wait in the first round for every robot that may list this one (lockstep: all
             messages come, and the run must equal gpg-eval); False in real time, where a round waits for
             the graph neighbours only and a listener's message late for it costs a swap, not the step.
+        settle_at: the control step at which the goal list came into force, whose step settles the assignment
+            first (0: the run's first step; None: no settling, as robots in real time and robots that join
+            a run under way; see reset_assignment).
     """
 
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
-                 approach_gain: float = 1.0, await_listeners: bool = True):
+                 approach_gain: float = 1.0, await_listeners: bool = True, settle_at: int | None = 0):
         self.policy = policy
         self.approach_gain = approach_gain
         self.config = policy.config
@@ -61,6 +70,11 @@ class RobotController:
         self._observation = None
         self._previous_poses: tuple[float | None, np.ndarray] | None = None
         self.step = -1
+        self.settle_layer = policy.weights.num_layers  # settle rounds: the layer after the filter's last
+        self._settle_at = settle_at
+        self._settle_left = 0  # settle steps still to come in this step
+        self._settle_round = 0  # 0 or 1: the round of the settle step under way
+        self._step_inputs = None  # (positions, velocities, goals, obstacles) of this step, kept while it settles
         # (layer, hop) of every step's first exchange round, whose messages carry no swap proposal yet
         first_round = LocalFilterPass(policy.weights, np.zeros(policy.weights.input_size), {}).current_round
         if self.config.observation.goal_selection != "assigned":
@@ -68,7 +82,7 @@ class RobotController:
             return
         try:
             self.assignment = RobotSwapAssignment(self.config, self.robot_id, self.rounds, first_round,
-                                                  await_listeners)
+                                                  await_listeners, self.settle_layer)
         except ValueError as error:
             raise PolicyError(str(error)) from None
 
@@ -77,9 +91,22 @@ class RobotController:
         """Exchange rounds per control step (sum over layers of taps - 1)."""
         return self.policy.weights.exchange_rounds
 
-    def reset_assignment(self) -> None:
-        """A new goal list: robot n holds goal n again, as gpg-eval restarts the assignment at a goal change."""
+    def reset_assignment(self, settle_at: int | None = None) -> None:
+        """A new goal list: robot n holds goal n again, as gpg-eval restarts the assignment at a goal change;
+        `settle_at`: the control step it came into force, which settles first if this robot's next step is
+        that one (None: no settling)."""
         self.assignment.restart()
+        self._settle_at = settle_at
+
+    @property
+    def message_sizes(self) -> list[int]:
+        """Vector length of a message per layer: the filter's layers, then the settle rounds' (none)."""
+        return [int(h.shape[1]) for h in self.policy.weights.taps] + [0]
+
+    @property
+    def settling(self) -> bool:
+        """True while the settle steps of this step's assignment run (before the filter's rounds)."""
+        return self._settle_left > 0
 
     @property
     def goal(self) -> int:
@@ -95,6 +122,8 @@ class RobotController:
     @property
     def awaited(self) -> list[int]:
         """Robots whose message of the current round this robot needs before it goes on."""
+        if self.settling:
+            return self.assignment.awaited()
         if self._pass is None or self._pass.done:
             return list(self.neighbours)
         return self.assignment.awaited()
@@ -130,17 +159,32 @@ class RobotController:
         velocities[0, self.robot_id] = velocity
         goals = np.asarray(goals, dtype=np.float64)[None]
         obstacles = np.zeros((1, 0, 3)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(1, -1, 3)
-        rows = np.array([self.robot_id])
-        observation, shift = self.config.observe(positions, velocities, goals, obstacles, rows=rows,
-                                                 held=self.assignment.held_against(goals.shape[1]))
+        self._step_inputs = (positions, velocities, goals, obstacles)
+        shift = graph_shift(positions, self.config.graph_k, self.config.comm_radius, np.array([self.robot_id]))
         valid = shift.weight[0, 0] > 0
         self.neighbours = [int(j) for j in shift.index[0, 0][valid]]
+        settle = (settle_steps(goals[0], self.config.comm_radius, self.config.settle_rounds)
+                  if self._settle_at == self.step and isinstance(self.assignment, RobotSwapAssignment) else 0)
+        if self._settle_at is not None and self.step >= self._settle_at:
+            self._settle_at = None  # settled now, or this robot came too late for it (it joined a run under way)
+        if settle > 0:
+            self._settle_left, self._settle_round = settle, 0
+            self.assignment.begin_step(self.step, positions, goals, self.neighbours, settle_left=settle)
+        else:
+            self._begin_filter()
+        return list(self.neighbours)
+
+    def _begin_filter(self) -> None:
+        """The step proper, once settled: observation from the goal held, the filter's first round."""
+        positions, velocities, goals, obstacles = self._step_inputs
+        observation, shift = self.config.observe(positions, velocities, goals, obstacles, rows=np.array([self.robot_id]),
+                                                 held=self.assignment.held_against(goals.shape[1]))
+        valid = shift.weight[0, 0] > 0
         weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
         self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
         self._observation = observation
         self._state = (positions, velocities, obstacles)
         self.assignment.begin_step(self.step, positions, goals, self.neighbours)
-        return list(self.neighbours)
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
         """[1, N, 2] velocities of the other robots from the last two poses, m/s (only the
@@ -159,16 +203,21 @@ class RobotController:
 
     @property
     def exchanging(self) -> bool:
-        """True while exchange rounds remain in this step."""
-        return self._pass is not None and not self._pass.done
+        """True while exchange rounds remain in this step (settle rounds first, then the filter's)."""
+        return self.settling or (self._pass is not None and not self._pass.done)
 
     @property
     def current_round(self) -> tuple[int, int]:
-        """(layer, hop) of the next exchange round."""
+        """(layer, hop) of the next exchange round; a settle round: (settle_layer, 2 x the settle steps left,
+        less 1 in the step's second round), so hops count down to 1 (RobotSwapAssignment.swap_step)."""
+        if self.settling:
+            return self.settle_layer, 2 * self._settle_left - self._settle_round
         return self._pass.current_round
 
     def outgoing(self) -> np.ndarray:
-        """The vector this robot sends for the current round."""
+        """The vector this robot sends for the current round (none in a settle round)."""
+        if self.settling:
+            return np.zeros(0)
         return self._pass.outgoing()
 
     def absorb(self, received: dict[int, np.ndarray], swaps: dict[int, tuple] | None = None) -> list[int]:
@@ -180,9 +229,27 @@ class RobotController:
         for j, fields in swaps.items():
             goal, proposal, _, *news = fields
             self.hear(j, self.step, self.current_round, goal, proposal, *news)
+        if self.settling:
+            self.assignment.absorb(swaps)
+            self._next_settle_round()
+            return missed
         self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
         self.assignment.absorb(swaps)
         return missed
+
+    def _next_settle_round(self) -> None:
+        """After a settle round: the second round of the settle step, or its swap and the next settle step,
+        or, after the last, the step proper."""
+        if self._settle_round == 0:
+            self._settle_round = 1
+            return
+        self.assignment.finish()
+        self._settle_left, self._settle_round = self._settle_left - 1, 0
+        positions, _, goals, _ = self._step_inputs
+        if self._settle_left > 0:
+            self.assignment.begin_step(self.step, positions, goals, self.neighbours, settle_left=self._settle_left)
+        else:
+            self._begin_filter()
 
     def finish_step(self, safe: bool = True, in_flight: np.ndarray | None = None) -> np.ndarray:
         """The command [2] of this step (m/s or m/s^2, see module docstring); `in_flight` [2]: own

@@ -10,7 +10,9 @@ Layout of `data` (all float64; integers are exact below 2^53):
     data[0]  format version (5)
     data[1]  sender robot id j
     data[2]  control step k
-    data[3]  layer l (from 0)
+    data[3]  layer l (from 0); l = L, one past the filter's L layers: a settle round of the assignment
+             (gpg_core.assignment.settle), no vector, hop h = 2 x its settle steps left (less 1 in the
+             settle step's second round)
     data[4]  hop h (from 1)
     data[5]  d = |N_s(j)|, the size of the sender's swap neighbourhood (at most the policy's swap_k)
     data[6]  goal j holds in the swap assignment (-1: none; gpg_core.assignment.swaps)

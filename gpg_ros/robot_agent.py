@@ -36,7 +36,9 @@ each current neighbour j; publishes `cmd_vel` (Twist, or TwistStamped with
 (std_msgs/String, one JSON object per step: step, neighbours, goal (held in
 the swap assignment after the step, -1 without it), heard (vectors used), received (feature messages of the step that arrived from its neighbours),
 from_others (those that came from a robot that was a neighbour the step before,
-published before this robot switched subscriptions), rounds,
+published before this robot switched subscriptions), rounds, settle_rounds (the
+assignment's settle rounds in the step: 2 W at the first step of a goal list in
+lockstep, else 0),
 hops_late, latency_s, pose_age_s (how old the poses were when the command
 left), rejected).
 
@@ -197,10 +199,12 @@ class RobotAgent(Node):
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
         approach_gain = p["approach_gain"] if p["approach_gain"] > 0 else (1.0 if p["lockstep"] else 0.5)
+        # lockstep: the run's first step (0) settles the assignment (gpg_core.assignment.settle); in real time the
+        # robots start at different moments and none would hear the others' settle rounds
         self.controller = RobotController(policy, robot_id, self.protected_radius, approach_gain=approach_gain,
-                                          await_listeners=p["lockstep"])
+                                          await_listeners=p["lockstep"], settle_at=0 if p["lockstep"] else None)
         self.pose_age = PoseAge()
-        self.vector_sizes = [int(h.shape[1]) for h in policy.weights.taps]
+        self.vector_sizes = self.controller.message_sizes
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
 
         self.goals: np.ndarray | None = None
@@ -304,7 +308,8 @@ class RobotAgent(Node):
             self._warn("goals", f"ignoring the goal list: {error}")
             return
         if self.goals is not None and (goals.shape != self.goals.shape or not np.array_equal(goals, self.goals)):
-            self.controller.reset_assignment()
+            # lockstep: the list settles at the step of its stamp, the step it came into force in
+            self.controller.reset_assignment(state.step_of(msg.header.stamp, self.dt) if self.params["lockstep"] else None)
             self.get_logger().info(f"new goal list of {len(goals)} goals: the assignment starts again")
         self.goals = goals
         if self.params["lockstep"]:
@@ -447,6 +452,7 @@ class RobotAgent(Node):
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
         self.heard_total = 0
+        self.settle_rounds = 0  # settle rounds of the assignment in this step (its first of a goal list)
         self._start_round()
 
     def _follow(self, neighbours: list[int]) -> None:
@@ -490,11 +496,13 @@ class RobotAgent(Node):
         return heard
 
     def _absorb(self, heard: dict[int, wire.FeatureMessage]) -> None:
+        settling = self.controller.settling
         # A next step's vector may stand in for this step's (real time), but a goal swap is agreed only
         # on messages of the same step: a proposal of another step could make the swap one-sided.
         missed = self.controller.absorb({j: m.vector for j, m in heard.items()},
                                         {j: m.swap_fields for j, m in heard.items() if m.step == self.step})
         self.heard_total += len(self.controller.neighbours) - len(missed)
+        self.settle_rounds += int(settling)
         self.period["rounds"] += 1
         self.period["heard"] += len(self.controller.neighbours) - len(missed)
         self.period["expected"] += len(self.controller.neighbours)
@@ -560,7 +568,7 @@ class RobotAgent(Node):
             "listening": self.followed,
             "heard": self.heard_total, "received": sum(arrivals.get(j, 0) for j in self.controller.neighbours),
             "from_others": sum(n for j, n in arrivals.items() if j not in self.followed),
-            "goal": self.controller.goal, "rounds": self.controller.rounds,
+            "goal": self.controller.goal, "rounds": self.controller.rounds, "settle_rounds": self.settle_rounds,
             "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
             "steps_cut": self.stats["steps_cut"], "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
         self.last_step = self.step

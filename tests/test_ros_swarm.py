@@ -89,7 +89,7 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
     assert sorted(final_goals) == [-1] + list(range(10))  # one holder each, one spare
     assert final_goals != list(range(10)) + [-1]  # they swapped
     for (robot, step), d in by_robot_step.items():
-        assert d["received"] == len(d["neighbours"]) * d["rounds"], d
+        assert d["received"] == len(d["neighbours"]) * (d["rounds"] + d["settle_rounds"]), d
         assert d["hops_late"] == 0
         if d["from_others"]:  # only right after a change of the robots listened to (robot_controller.listening:
             # neighbours, robots that may list it, a swap partner): an early message of one it left

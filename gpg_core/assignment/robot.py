@@ -136,12 +136,16 @@ class RobotSwapAssignment:
 
     _unconfirmed: tuple[int, int, int, int, bool, int] | None  # see _finish_swap
 
-    def __init__(self, config, robot_id: int, rounds: int, first_round: tuple[int, int], await_listeners: bool = True):
+    def __init__(self, config, robot_id: int, rounds: int, first_round: tuple[int, int], await_listeners: bool = True,
+                 settle_layer: int = -1):
         if rounds < 2:
             raise ValueError(f"goal selection 'assigned' needs at least 2 exchange rounds per step to carry the "
                              f"goal swaps, this policy has {rounds} (a fully connected policy cannot run them)")
         self.config, self.robot_id, self.rounds = config, int(robot_id), rounds
         self._first_round, self.await_listeners = tuple(first_round), await_listeners
+        self.settle_layer = settle_layer  # the layer number of settle rounds in messages (RobotController)
+        self._step_offset = max(0, int(config.settle_rounds))  # swap step of control step k: k + this, so that
+        # the W settle steps before it (k + offset - W ...) number from 0 up, whatever the policy's limit
         self.step = -1
         self.swap_neighbours: list[int] = []  # N_s(n): its own swap partners (swaps.SWAP_NEIGHBOURS)
         self.possible_listeners: list[int] = []  # robots that may list this one in their N_s (not in N(n), N_s(n))
@@ -184,9 +188,24 @@ class RobotSwapAssignment:
         self.held[...] = held_goals(self.held, goal_count)
         return self.held
 
-    def begin_step(self, step: int, positions: np.ndarray, goals: np.ndarray, neighbours: list[int]) -> None:
-        """Start step `step` from positions [1, N, 2] and goals [1, G, 2] (m) with graph neighbours N(n)."""
-        self.step = int(step)
+    def swap_step(self, step: int, round_: tuple[int, int]) -> tuple[int, tuple[int, int]]:
+        """(swap step, round) of a message of control step `step`, round (layer, hop). The assignment counts
+        its own steps: control step k is swap step k + settle_rounds, and the settle steps that open a goal
+        list number down from it: a settle round (layer `settle_layer`) of hop h comes (h + 1) // 2 swap steps
+        before k (RobotController.settle_round), its first round when h is even. So every robot numbers a
+        message alike without knowing W, and the step counts of the run (memory, timeouts) hold for settle
+        steps too."""
+        if round_[0] == self.settle_layer:
+            hop = int(round_[1])
+            first = self._first_round
+            return int(step) + self._step_offset - (hop + 1) // 2, (first if hop % 2 == 0 else (first[0], first[1] + 1))
+        return int(step) + self._step_offset, tuple(round_)
+
+    def begin_step(self, step: int, positions: np.ndarray, goals: np.ndarray, neighbours: list[int],
+                   settle_left: int = 0) -> None:
+        """Start control step `step` from positions [1, N, 2] and goals [1, G, 2] (m) with graph neighbours
+        N(n); with `settle_left` > 0, the settle step that many swap steps before it (gpg_core.assignment.settle)."""
+        self.step = int(step) + self._step_offset - int(settle_left)
         self._positions, self._goals, self._neighbours = positions, goals, list(neighbours)
         if self.goal != self._goal_at_begin:
             self._goals_left = (self._goals_left + [self._goal_at_begin])[-GOALS_LEFT_KEPT:]
@@ -285,6 +304,7 @@ class RobotSwapAssignment:
         came: late ones too, and those of robots that are no graph neighbour now. An open swap is
         closed from them (`_resolve_pending_swap`), so a late message is not lost: the partner's
         proposal of the swap's step, or its newest goal."""
+        step, round_ = self.swap_step(step, round_)
         self.loss.heard(int(sender), int(step), int(goal), int(orphan), int(orphan_since), int(taken), int(taken_at))
         self._goals_heard.set(int(sender), int(step), int(goal))
         order = (int(step), tuple(round_))
