@@ -1,6 +1,6 @@
 """Robots that stop, in gpg-eval: 110 robots for 100 goals, ten goal holders stopped at a third of CAPT's makespan.
 
-    .venv/bin/python benchmarks/robot_loss.py [--max-time 60]
+    .venv/bin/python benchmarks/robot_loss.py [--max-time 60] [--policy policies/single_integrator]
 
 Scenes: the F2 grid formation (scenarios/n110x100) and dense scenes made here as
 `gpg-scenarios --robots 110 --goals 100 --dense uniform,gaussian --seed 1 --seeds 2`
@@ -38,8 +38,9 @@ def scenes():
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--max-time", type=float, default=60.0, help="simulated s per scene")
+    parser.add_argument("--policy", default=str(ROOT / "policies" / "single_integrator"), help="policy folder")
     args = parser.parse_args()
-    policy = load_policy(ROOT / "policies" / "single_integrator")
+    policy = load_policy(args.policy)
     print("| scene | stopped at [s] | coverage | time / CAPT | collisions |")
     print("|---|---|---|---|---|")
     for scenario in scenes():
