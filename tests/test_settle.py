@@ -21,9 +21,9 @@ def settling_policy(limit: int = 600) -> Policy:
     return Policy(dataclasses.replace(policy.config, settle_rounds=limit), policy.weights, policy.training)
 
 
-def test_settle_steps_are_three_per_communication_radius_of_the_goal_lists_diagonal():
+def test_settle_steps_are_six_per_communication_radius_of_the_goal_lists_diagonal():
     goals = np.array([[0.0, 0.0], [18.0, 24.0], [5.0, 5.0]])  # diagonal 30 m
-    assert settle_steps(goals, comm_radius=3.0, limit=600) == 30
+    assert settle_steps(goals, comm_radius=3.0, limit=600) == 60
     assert settle_steps(goals, comm_radius=3.0, limit=12) == 12
     assert settle_steps(goals, comm_radius=3.0, limit=0) == 0
     assert settle_steps(goals[:1], comm_radius=3.0, limit=600) == 0  # one goal: nothing to hand on

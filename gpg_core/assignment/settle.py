@@ -19,7 +19,8 @@ them settle for the same
 
     W = min(limit, ceil(ROUNDS_PER_HOP * D / R))
 
-steps. Settled that way (the previous single-integrator weights, gpg-eval, N =
+steps (ROUNDS_PER_HOP = 6: twice what static settling took, for lost messages).
+Settled that way (the previous single-integrator weights, gpg-eval, N =
 1000 robots): uniform 1.86 -> 1.06 x CAPT, clusters 1.59 -> 1.47, two lines
 2.40 -> 1.00 (506 steps until no pair would swap; 200 steps gave 1.51, 400
 1.04); 100 robots, the 40 dense scenes of seeds 0-2 and 40-44: median 1.24 ->
@@ -38,9 +39,12 @@ import math
 
 import numpy as np
 
-ROUNDS_PER_HOP = 3.0  # settle steps per communication radius of the goal list's diagonal. Static settling
+ROUNDS_PER_HOP = 6.0  # settle steps per communication radius of the goal list's diagonal. Static settling
 # (positions fixed, the swaps of the run) stopped swapping after 1.5-3 times D / R: 100 robots, uniform 7.5 hops,
-# <= 23 steps; 1000 robots, uniform 24 hops, 71 steps; two lines 333 hops, 506 steps
+# <= 23 steps; 1000 robots, uniform 24 hops, 71 steps; two lines 333 hops, 506 steps. Lost messages slow it down:
+# gpg-eval --loss 0.3 on scenarios/dense_n100 (the previous weights), 3 per hop left two lines at 1.51 / 1.30 /
+# 1.76 x CAPT and uniform at 2.06 / 1.61 / 1.55, 6 per hop at 1.04 / 1.00 / 1.00 and 1.72 / 1.23 / 1.26. Without
+# loss the batched form stops well before W anyway; a robot on its own takes all W (twice the rounds of 3)
 SETTLE_LIMIT = 600  # the most settle steps, whatever the goal list (two lines of 1000 robots need 506)
 
 
