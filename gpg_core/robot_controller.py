@@ -169,6 +169,7 @@ class RobotController:
             self._settle_at = None  # settled now, or this robot came too late for it (it joined a run under way)
         if settle > 0:
             self._settle_left, self._settle_round = settle, 0
+            self.assignment.held_against(goals.shape[1])  # robots n >= M hold none (spares), as in the batched form
             self.assignment.begin_step(self.step, positions, goals, self.neighbours, settle_left=settle)
         else:
             self._begin_filter()

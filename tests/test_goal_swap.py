@@ -1,4 +1,6 @@
-"""The decentralised goal swaps: hand-solved pairs, one holder per goal, falling cost, lost messages."""
+"""The decentralised goal swaps: hand-solved pairs, one holder per goal, falling cost, lost messages (the
+robots built here are in a run under way, settle_at=None: the settle steps of a goal list's first step are
+tests/test_settle.py's)."""
 import numpy as np
 import pytest
 
@@ -132,7 +134,7 @@ def test_a_swap_made_one_sided_by_a_lost_proposal_is_completed_next_step():
     assert policy.config.observation.goal_selection == "assigned"
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])  # robot n starts with goal n: crossed
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
     for robot in robots:
         assert robot.begin_step(positions, np.zeros(2), goals) == [1 - robot.robot_id]
     sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
@@ -164,7 +166,7 @@ def test_a_swap_whose_answers_were_both_lost_is_completed_from_the_proposals_rep
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
     assert pair_step(robots, positions, goals, [{0, 1}, set()]) == [1, 0]  # both propose, both answers lost
     assert [r.goal for r in robots] == [0, 1]
     for robot in robots:
@@ -193,7 +195,7 @@ def test_a_robot_that_completes_a_swap_from_a_replayed_proposal_keeps_the_goal_u
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
     pair_step(robots, positions, goals, [{0, 1}, set()])  # both propose, both answers lost
     assert pair_step(robots, positions, goals, [{1}, set()])[1] == -1  # robot 1 completes and waits
     assert [r.goal for r in robots] == [0, 0] and robots[1].assignment.open_partner == 0
@@ -209,7 +211,7 @@ def test_an_open_swap_whose_partner_is_not_heard_blocks_new_proposals_and_is_com
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
 
     def step(delivered_to):
         return pair_step(robots, positions, goals, delivered_to)
@@ -233,7 +235,7 @@ def test_an_open_swap_runs_out_after_undo_steps_unheard_and_the_goal_held_twice_
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
     pair_step(robots, positions, goals, [{0, 1}, {1}])  # robot 0 misses robot 1's proposal
     for _ in range(UNDO_STEPS):
         assert robots[0].assignment.open_partner == 1
@@ -251,7 +253,7 @@ def test_a_late_message_closes_an_open_swap_although_its_round_is_over():
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
     pair_step(robots, positions, goals, [{0, 1}, {1}])  # step 0: robot 0 misses robot 1's proposal
     assert [r.goal for r in robots] == [0, 0]
     pair_step(robots, positions, goals, [{1}, {1}])  # step 1: robot 0 hears nothing in time
@@ -274,7 +276,7 @@ def test_a_late_answer_decides_an_open_swap_as_it_would_have_on_time(answer):
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.0, 0.0], [1.0, 0.0]])
     goals = np.array([[1.0, 5.0], [0.0, 5.0]])
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
     for robot in robots:
         robot.begin_step(positions, np.zeros(2), goals, step=0)
     sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
@@ -316,7 +318,7 @@ def test_a_goal_held_twice_is_settled_after_a_few_steps_onto_a_goal_no_robot_was
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.2, 0.0], [1.0, 0.0], [100.0, 0.0]])
     goals = np.array([[0.0, 0.0], [5.0, 0.0], [1.5, 0.0]])
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
     robots[1].assignment.held[0, 0] = 0
     robots[1].hear(2, step=0, round_=(0, 1), goal=2, proposal=-1)  # robot 2, long out of range
     held = []
@@ -339,7 +341,7 @@ def test_a_goal_held_twice_is_settled_with_the_robot_standing_on_it_though_it_is
     policy = dataclasses.replace(shipped, config=dataclasses.replace(shipped.config, swap_k=1))
     positions = np.array([[0.0, 0.0], [1.4, 0.0], [-0.5, 0.0], [1.9, 0.0]])
     goals = np.array([[1.4, 0.0], [0.0, 2.5], [-0.5, 0.0], [1.9, 0.0]])
-    robots = [RobotController(policy, n) for n in range(4)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(4)]
     robots[1].assignment.held[0, 0] = 0
     for step in range(SETTLE_AFTER_STEPS + 2):
         for robot in robots:
@@ -364,7 +366,7 @@ def test_a_robot_yielding_a_goal_held_twice_takes_the_goal_its_rival_left_for_it
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.0, 0.0], [1.0, 0.0], [50.0, 50.0]])
     goals = np.array([[1.0, 0.0], [0.0, 0.6], [0.0, 2.5]])
-    robots = [RobotController(policy, n) for n in range(2)]
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
     robots[0].hear(1, step=0, round_=(0, 1), goal=2, proposal=-1)
     robots[1].assignment.held[0, 0] = 0
     for step in range(1, SETTLE_AFTER_STEPS + 3):

@@ -173,6 +173,9 @@ class RobotSwapAssignment:
         self.loss = LossWatch()  # robots presumed gone, the goals they left (gpg_core.assignment.loss)
         self._goals_heard = StepMemory()  # (robot, step) -> the goal it announced then
         self._my_swaps: dict[int, tuple[int, int]] = {}  # step -> (partner, the goal it took from this robot)
+        self._control_step = 0  # the control step under way, numbered as a swap step (begin_step)
+        self._recent_partners: dict[int, int] = {}  # partner -> the control step of the swap (as a swap step,
+        # k + settle_rounds: settle steps take no time, so a partner of the settle counts from the list's first step)
         self._goals_left: list[int] = []  # goals this robot held before its present one, the latest last
         self._goal_before: dict[int, int] = {}  # robot -> the goal it announced before its latest one
         self._goal_at_begin = self.robot_id
@@ -213,6 +216,9 @@ class RobotSwapAssignment:
         self._proposals_heard.forget_before(self.step - HEARD_MEMORY_STEPS)
         self._goals_heard.forget_before(self.step - HEARD_MEMORY_STEPS)
         self._my_swaps = {s: swap for s, swap in self._my_swaps.items() if self.step - s <= HEARD_MEMORY_STEPS}
+        self._control_step = int(step) + self._step_offset  # this step's number, also while it settles
+        self._recent_partners = {j: at for j, at in self._recent_partners.items()
+                                 if self._control_step - at <= GONE_AFTER_STEPS + 1}
         swap_graph = self.config.swap_graph(positions, rows=np.array([self.robot_id]))
         self.swap_neighbours = [int(j) for j in swap_graph.index[0, 0][swap_graph.weight[0, 0] > 0]]
         self.possible_listeners = [
@@ -275,8 +281,8 @@ class RobotSwapAssignment:
         when the two drove apart, no one would have freed that goal (110 robots / 100 goals, uniform seed
         2, 10 stopped: 0.99 covered)."""
         awaited = self._awaited_listening()
-        recent = [j for s, (j, _) in sorted(self._my_swaps.items()) if self.step - s <= GONE_AFTER_STEPS + 1]
-        return awaited + [j for j in dict.fromkeys(recent) if j not in awaited]
+        recent = sorted(self._recent_partners, key=lambda j: (self._recent_partners[j], j))
+        return awaited + [j for j in recent if j not in awaited]
 
     def _awaited_listening(self) -> list[int]:
         """`listening` less the recent partners: those are heard when their messages come, never waited for."""
@@ -513,5 +519,7 @@ class RobotSwapAssignment:
                                              self._neighbour_proposals.get(partner, -1))
         if self.goal != before:
             self._my_swaps[self.step] = (partner, before)
+            self._recent_partners.pop(partner, None)
+            self._recent_partners[partner] = self._control_step
         if self.goal != before or not answered:
             self._unconfirmed = (partner, before, partner_goal, 0, self.goal != before, self.step)
