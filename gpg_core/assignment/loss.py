@@ -22,16 +22,20 @@ such a run waited 3 s for the one spare left, 14 m away; at 1.0 m (as at 1.5 m) 
 spares that took the same orphan meet as two holders of one goal and settle it
 like any goal held twice (gpg_core.assignment.robot).
 
-Timeout: 10 steps (1 s). A live robot sends rounds x feature_repeats = 4 messages
-per step in the laboratory; at 50 % loss all of them are lost for 10 steps in a
-row with probability 0.5^40, so a live robot is not taken for gone; a dead one's
-goal is free again after 1 s, against CAPT makespans of 10-25 s on the suites.
+Timeout: 7 steps (0.7 s). A live robot sends rounds x feature_repeats = 4 messages
+per step in the laboratory; at 50 % loss all of them are lost for 7 steps in a
+row with probability 0.5^28 = 4e-9 (gpg-eval --loss 0.3, one copy of 2 rounds:
+0.09^7 = 5e-8), so a live robot is not taken for gone; a dead one's goal is free
+again after 0.7 s, against CAPT makespans of 2.5-25 s. With 10 steps (1 s) the
+uniform scenes of benchmarks/robot_loss.py (CAPT 2.7 s, ten robots stopped at
+0.9 s) were covered at 2.04 and 2.01 x CAPT, with 7 at 1.93 and 1.90; the gaussian
+and formation scenes changed by less than 0.04.
 """
 from __future__ import annotations
 
 import numpy as np
 
-GONE_AFTER_STEPS = 10
+GONE_AFTER_STEPS = 7
 TAKEN_NEWS_STEPS = 50  # steps a robot tells that an orphan was taken (news floods a hop a step: 50 hops)
 ADOPT_RADIUS_M = 3.0  # a spare this near an orphan takes it at once (the sensing radius)
 ADOPT_GROWTH_M = 1.0  # m per step since the orphan's holder was last heard by which that reach grows (0.5, 1.0 and 1.5 tried: module docstring)
