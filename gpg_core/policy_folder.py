@@ -121,8 +121,15 @@ class ControllerConfig:
     def observe(self, positions, velocities, goals, obstacles, rows=None, held=None) -> tuple[np.ndarray, GraphShift]:
         """Observation [B, Q, F] and graph rows of robots `rows` (default all); `held` [B, Q]: the goal each
         holds in the assignment (goal selection `assigned`)."""
-        observation = observe(self.observation, positions, goals, obstacles, velocities, rows, held)
-        return observation, graph_shift(positions, self.graph_k, self.comm_radius, rows)
+        return self.observation_of(positions, velocities, goals, obstacles, rows, held), self.graph(positions, rows)
+
+    def observation_of(self, positions, velocities, goals, obstacles, rows=None, held=None) -> np.ndarray:
+        """The observation [B, Q, F] of `observe` alone."""
+        return observe(self.observation, positions, goals, obstacles, velocities, rows, held)
+
+    def graph(self, positions, rows=None) -> GraphShift:
+        """The filter's graph rows of robots `rows` (default all): graph_k nearest within comm_radius."""
+        return graph_shift(positions, self.graph_k, self.comm_radius, rows)
 
     def final_approach(self, observation, action, gain: float = 1.0, in_flight=None) -> np.ndarray:
         """The policy's action [B, Q, 2] with gpg_core.docking's final approach where it applies."""

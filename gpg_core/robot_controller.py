@@ -35,7 +35,6 @@ import numpy as np
 from gpg_core.assignment.robot import NoRobotAssignment, RobotSwapAssignment, SwapFields
 from gpg_core.assignment.settle import settle_steps
 from gpg_core.braking import velocities_from_positions
-from gpg_core.graph import graph_shift
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.policy_folder import Policy, PolicyError
 
@@ -74,7 +73,7 @@ class RobotController:
         self._settle_at = settle_at
         self._settle_left = 0  # settle steps still to come in this step
         self._settle_round = 0  # 0 or 1: the round of the settle step under way
-        self._step_inputs = None  # (positions, velocities, goals, obstacles) of this step, kept while it settles
+        self._step_inputs = None  # (positions, velocities, goals, obstacles, graph) of this step, kept while it settles
         # (layer, hop) of every step's first exchange round, whose messages carry no swap proposal yet
         first_round = LocalFilterPass(policy.weights, np.zeros(policy.weights.input_size), {}).current_round
         if self.config.observation.goal_selection != "assigned":
@@ -122,9 +121,7 @@ class RobotController:
     @property
     def awaited(self) -> list[int]:
         """Robots whose message of the current round this robot needs before it goes on."""
-        if self.settling:
-            return self.assignment.awaited()
-        if self._pass is None or self._pass.done:
+        if not self.settling and (self._pass is None or self._pass.done):
             return list(self.neighbours)
         return self.assignment.awaited()
 
@@ -159,8 +156,8 @@ class RobotController:
         velocities[0, self.robot_id] = velocity
         goals = np.asarray(goals, dtype=np.float64)[None]
         obstacles = np.zeros((1, 0, 3)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(1, -1, 3)
-        self._step_inputs = (positions, velocities, goals, obstacles)
-        shift = graph_shift(positions, self.config.graph_k, self.config.comm_radius, np.array([self.robot_id]))
+        shift = self.config.graph(positions, np.array([self.robot_id]))
+        self._step_inputs = (positions, velocities, goals, obstacles, shift)
         valid = shift.weight[0, 0] > 0
         self.neighbours = [int(j) for j in shift.index[0, 0][valid]]
         settle = (settle_steps(goals[0], self.config.comm_radius, self.config.settle_rounds)
@@ -177,8 +174,8 @@ class RobotController:
 
     def _begin_filter(self) -> None:
         """The step proper, once settled: observation from the goal held, the filter's first round."""
-        positions, velocities, goals, obstacles = self._step_inputs
-        observation, shift = self.config.observe(positions, velocities, goals, obstacles, rows=np.array([self.robot_id]),
+        positions, velocities, goals, obstacles, shift = self._step_inputs
+        observation = self.config.observation_of(positions, velocities, goals, obstacles, rows=np.array([self.robot_id]),
                                                  held=self.assignment.held_against(goals.shape[1]))
         valid = shift.weight[0, 0] > 0
         weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
@@ -246,7 +243,7 @@ class RobotController:
             return
         self.assignment.finish()
         self._settle_left, self._settle_round = self._settle_left - 1, 0
-        positions, _, goals, _ = self._step_inputs
+        positions, _, goals, _, _ = self._step_inputs
         if self._settle_left > 0:
             self.assignment.begin_step(self.step, positions, goals, self.neighbours, settle_left=self._settle_left)
         else:
