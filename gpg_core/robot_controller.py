@@ -225,7 +225,7 @@ class RobotController:
         missed = [j for j in self.neighbours if j not in received]
         swaps = swaps or {}
         for j, fields in swaps.items():
-            goal, proposal, _, *news = fields
+            goal, proposal, _, *news = fields[:7]  # the kept goal (fields[7]) matters within the step only
             self.hear(j, self.step, self.current_round, goal, proposal, *news)
         if self.settling:
             self.assignment.absorb(swaps)

@@ -7,7 +7,7 @@ and `ros2 bag` handle the standard type as it is.
 
 Layout of `data` (all float64; integers are exact below 2^53):
 
-    data[0]  format version (5)
+    data[0]  format version (6)
     data[1]  sender robot id j
     data[2]  control step k
     data[3]  layer l (from 0); l = L, one past the filter's L layers: a settle round of the assignment
@@ -22,10 +22,11 @@ Layout of `data` (all float64; integers are exact below 2^53):
     data[9]  the step that holder was last heard (-1 with no orphan)
     data[10] a former orphan j knows to be taken again (-1: none; gpg_core.assignment.loss)
     data[11] the step it was heard held (-1 with none)
-    data[12:12+d]  N_s(j), j's swap neighbours (a robot it lists may swap goals with it; gpg_core.assignment.swaps)
-    data[12+d:]    the vector, F values
+    data[12] a free goal j keeps in custody (-1: none; more goals than robots, gpg_core.assignment.custody)
+    data[13:13+d]  N_s(j), j's swap neighbours (a robot it lists may swap goals with it; gpg_core.assignment.swaps)
+    data[13+d:]    the vector, F values
 
-`layout.data_offset` = 12 + d marks the header as padding in front of the array,
+`layout.data_offset` = 13 + d marks the header as padding in front of the array,
 and `layout.dim[0]` = ("features", F, F) describes the vector, so generic
 tools see a plain F-vector. The receiver i weighs the vector with its own row
 of the shift operator, S_ij = 1 / |neighbours heard|: nothing else from the
@@ -42,8 +43,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from gpg_msgs_py import cdr
 
-FORMAT_VERSION = 5
-HEADER_SIZE = 12  # values before the neighbour list
+FORMAT_VERSION = 6
+HEADER_SIZE = 13  # values before the neighbour list
 VECTOR_LABEL = "features"
 MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver is rejected
 
@@ -68,11 +69,13 @@ class FeatureMessage:
     orphan_since: int = -1
     taken: int = -1
     taken_at: int = -1
+    kept: int = -1
 
     @property
     def swap_fields(self) -> tuple:
         """The assignment's fields, in the order of gpg_core.assignment.robot.SwapFields."""
-        return (self.goal, self.proposal, self.listed, self.orphan, self.orphan_since, self.taken, self.taken_at)
+        return (self.goal, self.proposal, self.listed, self.orphan, self.orphan_since, self.taken, self.taken_at,
+                self.kept)
 
     @property
     def sender_degree(self) -> int:
@@ -93,6 +96,7 @@ def _values(message: FeatureMessage) -> np.ndarray:
     """Header, neighbour list, vector, as the float64 `data` of the message."""
     header = [FORMAT_VERSION, message.sender, message.step, message.layer, message.hop, message.sender_degree,
               message.goal, message.proposal, message.orphan, message.orphan_since, message.taken, message.taken_at,
+              message.kept,
               *message.listed]
     return np.concatenate([np.asarray(header, dtype=np.float64), np.asarray(message.vector, dtype=np.float64).ravel()])
 
@@ -134,14 +138,15 @@ def decode(
 def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_steps_ahead) -> FeatureMessage:
     if data.size < HEADER_SIZE:
         raise FeatureRejected(f"feature message of {data.size} values, shorter than its {HEADER_SIZE}-value header")
-    version, sender, step, layer, hop, degree, goal, proposal, orphan, orphan_since, taken, taken_at = data[:HEADER_SIZE]
+    version, sender, step, layer, hop, degree, goal, proposal, orphan, orphan_since, taken, taken_at, kept = (
+        data[:HEADER_SIZE])
     if version != FORMAT_VERSION:
         raise FeatureRejected(f"feature message format {version:g}, this node reads format {FORMAT_VERSION}")
     for name, value in (("sender", sender), ("step", step), ("layer", layer), ("hop", hop), ("degree", degree)):
         if not math.isfinite(value) or value != int(value) or value < 0:
             raise FeatureRejected(f"feature message {name} {value!r} is not a non-negative integer")
     for name, value in (("goal", goal), ("proposal", proposal), ("orphan", orphan), ("orphan step", orphan_since),
-                        ("taken goal", taken), ("taken step", taken_at)):
+                        ("taken goal", taken), ("taken step", taken_at), ("kept goal", kept)):
         if not math.isfinite(value) or value != int(value) or value < -1:
             raise FeatureRejected(f"feature message {name} {value!r} is not an integer >= -1")
     sender, step, layer, hop, degree = int(sender), int(step), int(layer), int(hop), int(degree)
@@ -165,4 +170,4 @@ def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_
         raise FeatureRejected(f"feature message from robot_{sender} is for step {step}, {step - current_step} steps "
                               f"ahead of this robot's step {current_step}")
     return FeatureMessage(sender, step, layer, hop, tuple(int(j) for j in listed), vector, int(goal), int(proposal),
-                          int(orphan), int(orphan_since), int(taken), int(taken_at))
+                          int(orphan), int(orphan_since), int(taken), int(taken_at), int(kept))

@@ -469,10 +469,10 @@ class RobotAgent(Node):
     def _send_round(self) -> None:
         """Publish this robot's message of the current round (feature_repeats copies)."""
         layer, hop = self.controller.current_round
-        goal, proposal, listed, orphan, orphan_since, taken, taken_at = self.controller.outgoing_swap()
+        goal, proposal, listed, orphan, orphan_since, taken, taken_at, kept = self.controller.outgoing_swap()
         data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, tuple(listed),
                                                    self.controller.outgoing(), goal, proposal, orphan, orphan_since,
-                                                   taken, taken_at))
+                                                   taken, taken_at, kept))
         for _ in range(self.feature_repeats):
             self.feature_pub.publish(data)
         self.round_started = self._now()

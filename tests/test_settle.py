@@ -56,10 +56,11 @@ def test_settled_assignment_is_swap_stable_and_far_cheaper_before_anyone_moves()
     np.testing.assert_array_equal(unsettled.held, start)
 
 
-@pytest.mark.parametrize("kind, goal_count", [("clusters", 24), ("two_lines", 24), ("uniform", 20)])
+@pytest.mark.parametrize("kind, goal_count", [("clusters", 24), ("two_lines", 24), ("uniform", 20), ("uniform", 30)])
 def test_per_robot_settling_over_messages_equals_the_batched_rollout_also_after_a_goal_change(kind, goal_count):
     """Robot by robot, settle rounds passed as messages, the run equals gpg-eval's batched one, at the start and
-    when a new goal list comes (its first step settles again), with spares too (24 robots, 20 goals)."""
+    when a new goal list comes (its first step settles again), with spares too (24 robots, 20 goals) and with
+    free goals kept in custody (24 robots, 30 goals)."""
     policy = settling_policy()
     scenario = dense_scenario(kind, 24, 1, goal_count=goal_count)
     later = dense_scenario("uniform", 24, 2).goals

@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from gpg_core.assignment.custody import initial_custody, pooled_swaps
 from gpg_core.assignment.settle import settle_steps
 from gpg_core.assignment.swaps import apply_swaps, held_goals, initial_goals, proposals, swap_candidates
 from gpg_core.graph import GraphShift
 
 
 class SwapAssignment:
-    """held [B, N]: the goal each robot holds (-1: none, a spare; ids past the goal list's end mean none too).
+    """held [B, N]: the goal each robot holds (-1: none, a spare; ids past the goal list's end mean none too);
+    kept [B, N]: the free goal each robot keeps in custody (-1: none; gpg_core.assignment.custody).
 
     Args:
         config: the policy's ControllerConfig (swap graph k, communication radius, least gain).
@@ -33,12 +35,14 @@ class SwapAssignment:
     def restart(self) -> None:
         """A new goal list: robot n holds goal n, and the next step settles first."""
         self.held = np.broadcast_to(initial_goals(np.arange(self.num_robots)), (self.batch, self.num_robots)).copy()
+        self.kept = None  # set against the goal list's length at the first step (held_against)
         self.settling = True
         self.settled_after = np.zeros(self.batch, dtype=np.int64)  # per scene: settle steps until no pair swapped
 
     def settle(self, positions: np.ndarray, goals: np.ndarray) -> None:
         """At the first step of a goal list (else nothing): up to W swap steps (gpg_core.assignment.settle, W per
-        scene from its goal list) on positions [B, N, 2] before anyone moves, until a step swaps no pair."""
+        scene from its goal list) on positions [B, N, 2] before anyone moves, until a step swaps no pair and
+        hands on no custody."""
         if not self.settling:
             return
         self.settling = False
@@ -49,10 +53,12 @@ class SwapAssignment:
             return
         swap_graph = config.swap_graph(positions)  # the positions stay: one swap graph for every settle step
         for settle_step in range(int(limits.max())):
-            before = self.held_against(goals.shape[1]).copy()
+            before, kept_before = self.held_against(goals.shape[1]).copy(), self.kept.copy()
             self._swap_step(positions, goals, swap_graph)
-            self.held = np.where((settle_step < limits)[:, None], self.held, before)
-            changed = (self.held != before).any(axis=1)
+            settling = (settle_step < limits)[:, None]
+            self.held = np.where(settling, self.held, before)
+            self.kept = np.where(settling, self.kept, kept_before)
+            changed = (self.held != before).any(axis=1) | (self.kept != kept_before).any(axis=1)
             self.settled_after[changed] = settle_step + 1
             if not changed.any():
                 break
@@ -61,6 +67,8 @@ class SwapAssignment:
         """[B, N] the goals held against a list of `goal_count` goals (robot n >= M: none), what the
         observation shows first."""
         self.held = held_goals(self.held, goal_count)
+        if self.kept is None:
+            self.kept = np.broadcast_to(initial_custody(self.num_robots, goal_count), self.held.shape).copy()
         return self.held
 
     def step(self, positions: np.ndarray, goals: np.ndarray, shift: GraphShift) -> None:
@@ -73,8 +81,12 @@ class SwapAssignment:
         held = self.held_against(goals.shape[1])
         listed, listed_valid = swap_graph.index, swap_graph.weight > 0
         candidates = swap_candidates(positions, listed, listed_valid)
-        self.held = apply_swaps(held, proposals(positions, goals, held, *candidates, listed, listed_valid,
-                                                min_gain=self.config.swap_min_gain))
+        min_gain = self.config.swap_min_gain
+        proposal = proposals(positions, goals, held, *candidates, listed, listed_valid, min_gain=min_gain,
+                             kept=self.kept)
+        self.held = apply_swaps(held, proposal)
+        if (self.kept >= 0).any():
+            self.held, self.kept = pooled_swaps(positions, goals, held, self.kept, proposal, self.held, min_gain)
 
 
 class NoAssignment:

@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from gpg_core.assignment.custody import NO_CUSTODY, initial_custody, keeper_step, pair_outcome
 from gpg_core.assignment.loss import GONE_AFTER_STEPS, LossWatch
 from gpg_core.assignment.swaps import (NO_GOAL, UNKNOWN, held_goals, keeps_contested_goal, possible_listeners,
                                        proposals, replacement_goal, robot_candidates, swapped)
@@ -74,7 +75,8 @@ class SwapFields(NamedTuple):
     """The assignment's fields of one feature message (gpg_msgs_py.features carries them): the sender's goal
     (-1: none), its swap proposal (-1: none; in a first round, its proposal of the step before), its swap
     neighbours N_s, an orphan goal it knows of and the step that orphan's holder was last heard (-1, -1: none),
-    and an orphan it knows to be taken and the step it was heard held (-1, -1: none; gpg_core.assignment.loss)."""
+    and an orphan it knows to be taken and the step it was heard held (-1, -1: none; gpg_core.assignment.loss),
+    and the free goal it keeps in custody (-1: none; gpg_core.assignment.custody)."""
 
     goal: int
     proposal: int
@@ -83,6 +85,7 @@ class SwapFields(NamedTuple):
     orphan_since: int
     taken: int = -1
     taken_at: int = -1
+    kept: int = -1
 
 
 class NoRobotAssignment:
@@ -103,7 +106,7 @@ class NoRobotAssignment:
         self._neighbours = list(neighbours)
 
     def outgoing(self) -> SwapFields:
-        return SwapFields(-1, -1, [], -1, -1, -1, -1)
+        return SwapFields(-1, -1, [], -1, -1, -1, -1, -1)
 
     @property
     def listening(self) -> list[int]:
@@ -134,7 +137,7 @@ class RobotSwapAssignment:
             must equal gpg-eval); False in real time, where a listener late for it costs a swap, not the step.
     """
 
-    _unconfirmed: tuple[int, int, int, int, bool, int] | None  # see _finish_swap
+    _unconfirmed: tuple[int, int, int, int, bool, int, tuple[int, int]] | None  # see _finish_swap
 
     def __init__(self, config, robot_id: int, rounds: int, first_round: tuple[int, int], await_listeners: bool = True,
                  settle_layer: int = -1):
@@ -166,6 +169,7 @@ class RobotSwapAssignment:
         """Forget the goals held and seen (a new goal list): robot n holds goal n again, as gpg-eval restarts
         the assignment at a goal change."""
         self.held = np.array([[self.robot_id]], dtype=np.int64)  # [1, 1]: the goal the observation shows first
+        self.kept: int | None = None  # the free goal kept in custody, set at the list's first step (begin_step)
         self._unconfirmed = None
         self._contested: tuple[int, int, int] | None = None  # (goal, step first and step last seen held twice)
         self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
@@ -210,6 +214,8 @@ class RobotSwapAssignment:
         N(n); with `settle_left` > 0, the settle step that many swap steps before it (gpg_core.assignment.settle)."""
         self.step = int(step) + self._step_offset - int(settle_left)
         self._positions, self._goals, self._neighbours = positions, goals, list(neighbours)
+        if self.kept is None:
+            self.kept = int(initial_custody(positions.shape[1], goals.shape[1])[self.robot_id])
         if self.goal != self._goal_at_begin:
             self._goals_left = (self._goals_left + [self._goal_at_begin])[-GOALS_LEFT_KEPT:]
             self._goal_at_begin = self.goal
@@ -232,6 +238,7 @@ class RobotSwapAssignment:
         self._step_begun = self.step
         self._round, self._proposal = 0, -1
         self._neighbour_goals, self._neighbour_proposals, self._neighbour_lists = {}, {}, {}
+        self._neighbour_kept: dict[int, int] = {}
 
     def _robots_on_goal(self) -> list[int]:
         """Sensed robots that stand within hold_radius of this robot's goal: listened to, so that a goal
@@ -252,7 +259,8 @@ class RobotSwapAssignment:
         candidates (swaps.swap_candidates); the orphan spreads a gone robot's goal (gpg_core.assignment.loss)."""
         orphan, since, taken, taken_at = self.loss.told(self.step * self.rounds + self._round, self.step)
         return SwapFields(self.goal, self._proposal if self._round >= 1 else self._replayed_proposal(),
-                          list(self.swap_neighbours), orphan, since, taken, taken_at)
+                          list(self.swap_neighbours), orphan, since, taken, taken_at,
+                          NO_CUSTODY if self.kept is None else self.kept)
 
     def _replayed_proposal(self) -> int:
         """What the first round carries in the proposal field: this robot's proposal of the step before (-1:
@@ -348,6 +356,8 @@ class RobotSwapAssignment:
             self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
                                      if j in swaps and NO_GOAL <= swaps[j][0] < goal_count}
             self._neighbour_lists = {j: [int(k) for k in swaps[j][2]] for j in self._neighbour_goals}
+            self._neighbour_kept = {j: int(swaps[j][7]) if len(swaps[j]) > 7 else NO_CUSTODY
+                                    for j in self._neighbour_goals}
             self._occupant_goals = {j: int(swaps[j][0]) for j in self._occupants if j in swaps}
             announced = self.goal
             self.loss.listen(self.step, self.listening, self._goal_left_by)
@@ -375,6 +385,10 @@ class RobotSwapAssignment:
         for j, g in self._neighbour_goals.items():
             held[0, j] = g
         held[0, self.robot_id] = held_goals(np.array(self.goal), self._goals.shape[1])
+        kept = np.full((1, num_robots), NO_CUSTODY, dtype=np.int64)
+        for j, g in self._neighbour_kept.items():
+            kept[0, j] = g
+        kept[0, self.robot_id] = self.kept
         lists = dict(self._neighbour_lists)
         lists[self.robot_id] = self.swap_neighbours
         width = max(1, max(len(names) for names in lists.values()))
@@ -385,7 +399,7 @@ class RobotSwapAssignment:
         candidates = np.array(self._candidates, dtype=np.int64)[None, None]
         return int(proposals(self._positions, self._goals, held, candidates, np.ones_like(candidates, dtype=bool),
                              listed, listed_valid, rows=np.array([self.robot_id]),
-                             min_gain=self.config.swap_min_gain)[0, 0])
+                             min_gain=self.config.swap_min_gain, kept=kept)[0, 0])
 
     def _resolve_pending_swap(self) -> bool:
         """Close the swap of an earlier step that may be one-sided, from the partner's goal heard now.
@@ -397,24 +411,25 @@ class RobotSwapAssignment:
         or a late or early one): its proposal of the swap's step, or else its newest goal announced
         after that step.
 
-        Record (partner, own goal before, partner's goal before, steps waited, swapped, step):
+        Record (partner, own goal before, partner's goal before, steps waited, swapped, step, outcome: the
+        goal and the kept goal this robot has once the swap is mutual):
         - swapped (this robot took the partner's goal): done once the partner holds another goal
           than that one; while it still holds it, the partner has yet to complete: wait;
         - not swapped (proposed, partner's answer not heard in time): the answer arriving late
           decides as it would have on time (the partner decides from the same two proposals):
-          it proposed this robot, so complete (take the partner's old goal), or it did not: done.
+          it proposed this robot, so complete (take the outcome), or it did not: done.
           Without it, the partner holding this robot's old goal means it swapped, so complete;
           the partner still holding its own means nothing yet (it may itself be waiting for this
           robot's proposal, and complete once that arrives): wait.
         Without a decision the record waits UNDO_STEPS steps, then closes as it stands."""
         if self._unconfirmed is None:
             return False
-        partner, before, partner_before, waited, took, made = self._unconfirmed
+        partner, before, partner_before, waited, took, made, outcome = self._unconfirmed
         answer = self._proposals_heard.get(partner, made)
         if not took and answer is not None:  # the partner's proposal of that step came after all: the two
             if answer == self.robot_id and self.goal == before:  # proposals decide the swap on both sides
-                self.held[0, 0] = partner_before  # taken: now wait, as a robot that swapped does, until the
-                self._unconfirmed = (partner, before, partner_before, 0, True, made)  # partner leaves it
+                self.held[0, 0], self.kept = outcome  # taken: now wait, as a robot that swapped does, until
+                self._unconfirmed = (partner, before, partner_before, 0, True, made, outcome)  # the partner leaves it
                 return True  # (trading it on at once left the partner, still waiting, holding it too)
             self._unconfirmed = None
             return False
@@ -424,7 +439,7 @@ class RobotSwapAssignment:
         took_mine = any(self._goals_heard.get(partner, s) == before for s in range(made + 1, self.step + 1))
         if announced_step <= made:
             heard = None  # nothing the partner said after the swap's step yet
-        waiting = (partner, before, partner_before, waited + 1, took, made) if waited + 1 < UNDO_STEPS else None
+        waiting = (partner, before, partner_before, waited + 1, took, made, outcome) if waited + 1 < UNDO_STEPS else None
         if heard is None:
             self._unconfirmed = waiting
             return waiting is not None
@@ -433,7 +448,7 @@ class RobotSwapAssignment:
                 self._unconfirmed = waiting
                 return waiting is not None
         elif (heard == before or took_mine) and self.goal == before:
-            self.held[0, 0] = partner_before
+            self.held[0, 0], self.kept = outcome
         elif self.goal == before:  # the partner still holds its own goal: it may be waiting for this
             self._unconfirmed = waiting  # robot's proposal as this robot waits for its answer
             return waiting is not None
@@ -508,18 +523,46 @@ class RobotSwapAssignment:
     def _finish_swap(self) -> None:
         """Swap with the partner when the two proposed each other. A swap not known to be mutual on
         both sides (this robot swapped, or proposed without hearing its partner's answer) stays open:
-        (partner, own goal before, partner's goal before, steps waited, swapped, step)."""
+        (partner, own goal before, partner's goal before, steps waited, swapped, step, (goal, kept) this robot
+        has if the swap is mutual)."""
         partner = self._proposal
         partner_goal = self._neighbour_goals.get(partner, UNKNOWN)
         if partner < 0 or partner_goal == UNKNOWN:
+            self._keeper_step()
             return
         answered = partner in self._neighbour_proposals
         before = self.goal
-        self.held[0, 0] = swapped(before, self.robot_id, partner, partner_goal,
-                                             self._neighbour_proposals.get(partner, -1))
+        outcome, partner_takes = self._swap_outcome(partner, partner_goal)
+        if swapped(before, self.robot_id, partner, partner_goal, self._neighbour_proposals.get(partner, -1)) != before:
+            self.held[0, 0], self.kept = outcome  # mutual (a pool's outcome may leave this robot its goal)
         if self.goal != before:
-            self._my_swaps[self.step] = (partner, before)
+            self._my_swaps[self.step] = (partner, before if partner_takes is None else partner_takes)
             self._recent_partners.pop(partner, None)
             self._recent_partners[partner] = self._control_step
         if self.goal != before or not answered:
-            self._unconfirmed = (partner, before, partner_goal, 0, self.goal != before, self.step)
+            self._unconfirmed = (partner, before, partner_goal, 0, self.goal != before, self.step, outcome)
+        if answered:
+            self._keeper_step()
+
+    def _swap_outcome(self, partner: int, partner_goal: int) -> tuple[tuple[int, int], int | None]:
+        """((goal, kept) this robot has after a mutual swap with `partner`, the goal the partner takes then, or
+        None for a plain trade of held goals): both holding goals and one keeping a free goal, the pair's pool
+        decides (gpg_core.assignment.custody.pair_outcome), else the two trade what they hold."""
+        partner_kept = self._neighbour_kept.get(partner, NO_CUSTODY)
+        if self.goal < 0 or partner_goal < 0 or (self.kept < 0 and partner_kept < 0):
+            return (partner_goal, self.kept), None
+        positions = self._positions[0]
+        goal, partner_takes, kept, _ = pair_outcome(
+            np.array([self.robot_id]), np.array([partner]), positions[[self.robot_id]], positions[[partner]],
+            self._goals, np.array([self.goal]), np.array([partner_goal]), np.array([self.kept]),
+            np.array([partner_kept]), self.config.swap_min_gain)
+        return (int(goal[0]), int(kept[0])), int(partner_takes[0])
+
+    def _keeper_step(self) -> None:
+        """After the step's swap: trade the held goal for the one kept when that is nearer
+        (gpg_core.assignment.custody.keeper_step)."""
+        if self.kept is None or self.kept < 0:
+            return
+        held, kept = keeper_step(self._positions[0, [self.robot_id]], self._goals[0], self.held[0], np.array([self.kept]),
+                                 self.config.swap_min_gain)
+        self.held[0, 0], self.kept = int(held[0]), int(kept[0])

@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gpg_core.assignment.custody import (CUSTODY_MOVE_WEIGHT, NO_CUSTODY, custody_move_gain, custody_pair_gain,
+                                         pair_outcome)
 from gpg_core.neighbors import gather_rows
 
 SWAP_NEIGHBOURS = 10  # k of the swap graph: robot n's own swap partners are its 10 nearest within the
@@ -137,7 +139,8 @@ def pair_gain(own_xy: np.ndarray, their_xy: np.ndarray, own_goal_xy: np.ndarray,
 
 def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, candidates: np.ndarray,
               candidate_valid: np.ndarray, listed: np.ndarray | None = None, listed_valid: np.ndarray | None = None,
-              rows: np.ndarray | None = None, min_gain: float = SWAP_MIN_GAIN) -> np.ndarray:
+              rows: np.ndarray | None = None, min_gain: float = SWAP_MIN_GAIN,
+              kept: np.ndarray | None = None) -> np.ndarray:
     """Each robot's swap proposal: its partner in the greedy matching of the swaps it can see, -1 for none.
 
     Robot n sees the view V(n) = {n} + C(n) and the pairs in it that could trade: n with each candidate,
@@ -149,7 +152,9 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, candid
     view that holds it, so those pairs always propose each other; the matching also pairs robots whose
     best partner is taken, where each proposing its best alone would have lost the step. With the
     listed neighbours unknown (`listed` None) the view holds n's own pairs only: n proposes the candidate
-    it gains most with. On the dense scenes (gpg_core.dense_scenes, 100 robots, the 15 scenes of
+    it gains most with. With `kept` (free goals in custody, more goals than robots), a pair of holders of
+    which one keeps a goal weighs its pool (gpg_core.assignment.custody) and may trade custody alone, below
+    every swap that gains. On the dense scenes (gpg_core.dense_scenes, 100 robots, the 15 scenes of
     scenarios/dense_n100 and 25 of seeds 40-44, the single-integrator weights trained with the mutual-best
     rule) this took the median from 1.325 to 1.263 x CAPT and from 1.312 to 1.264, the worst from 2.10 to 1.93
     and from uncovered (one robot parked 0.155 m off its goal) to 1.83.
@@ -162,6 +167,7 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, candid
         listed, listed_valid: [B, N, k] every robot's swap neighbours N_s as the caller heard them (None: unknown).
         rows: [Q] the proposing robots (default all N).
         min_gain: least gain (m^2) worth a swap.
+        kept: [B, N] the free goal each robot keeps (NO_CUSTODY: none; None: no robot keeps one).
     Returns:
         [B, Q] int64 candidate id or -1.
     """
@@ -176,6 +182,9 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, candid
     xy, goal_xy = gather_rows(positions, view), gather_rows(goals, np.maximum(goal, 0))
     gain = pair_gain(xy[:, :, :, None], xy[:, :, None], goal_xy[:, :, :, None], goal_xy[:, :, None],
                      holds[..., :, None], holds[..., None, :])  # B x Q x V x V
+    custody_move = np.zeros(gain.shape, dtype=bool)
+    if kept is not None and (kept >= 0).any():
+        gain, custody_move = _with_custody(gain, view, xy, goals, holds, goal_xy, kept, min_gain)
     linked = np.zeros(gain.shape, dtype=bool)
     linked[..., 0, 1:] = linked[..., 1:, 0] = True
     if listed is not None:
@@ -184,8 +193,26 @@ def proposals(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, candid
         names = ((their_list[:, :, :, None, :] == view[:, :, None, :, None]) & their_valid[:, :, :, None, :]).any(-1)
         linked |= names | names.swapaxes(-1, -2)
     edge = (linked & known[..., :, None] & known[..., None, :] & (holds[..., :, None] | holds[..., None, :])
-            & (view[..., :, None] != view[..., None, :]) & (gain > min_gain))
+            & (view[..., :, None] != view[..., None, :]) & ((gain > min_gain) | custody_move))
     return _greedy_partner(view, gain, edge)
+
+
+def _with_custody(gain, view, xy, goals, holds, goal_xy, kept, min_gain):
+    """(gain, custody_move) [B, Q, V, V]: `gain` of pairs of holders of which one keeps a free goal replaced by
+    their pool's gain (custody.custody_pair_gain), or, where that is no swap but a custody-only trade brings
+    the kept goals nearer by more than min_gain (custody_move), by that trade's rank: its gain times
+    CUSTODY_MOVE_WEIGHT, below min_gain and so below every swap."""
+    batch = view.shape[0]
+    keeps = np.take_along_axis(kept, view.reshape(batch, -1), 1).reshape(view.shape) >= 0
+    kept_xy = gather_rows(goals, np.maximum(np.take_along_axis(kept, view.reshape(batch, -1), 1).reshape(view.shape), 0))
+    a, b = (slice(None), slice(None), slice(None), None), (slice(None), slice(None), None)
+    pooled = holds[..., :, None] & holds[..., None, :] & (keeps[..., :, None] | keeps[..., None, :])
+    swap = custody_pair_gain(xy[a], xy[b], goal_xy[a], goal_xy[b], kept_xy[a], kept_xy[b], keeps[..., :, None],
+                             keeps[..., None, :])
+    move = custody_move_gain(xy[a], xy[b], kept_xy[a], kept_xy[b], keeps[..., :, None], keeps[..., None, :])
+    custody_move = pooled & (swap <= min_gain) & (move > min_gain)
+    rank = np.minimum(move * CUSTODY_MOVE_WEIGHT, 0.5 * min_gain)
+    return np.where(pooled, np.where(custody_move, rank, swap), gain), custody_move
 
 
 def _greedy_partner(view: np.ndarray, gain: np.ndarray, edge: np.ndarray) -> np.ndarray:
