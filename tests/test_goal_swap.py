@@ -6,9 +6,11 @@ import pytest
 
 from gpg_core.assignment.swaps import (apply_swaps, initial_goals, keeps_contested_goal, proposals, replacement_goal,
                                        swap_candidates)
+from gpg_core.evaluation import evaluate
 from gpg_core.graph import graph_shift
 from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
+from gpg_core.scenario import Scenario
 
 
 def squared_cost(positions, goals, held):
@@ -409,3 +411,16 @@ def test_more_robots_than_goals_cover_every_goal_and_the_spares_stand_by():
     metrics = evaluate(policy, scenario, max_time=40.0).metrics
     assert metrics["final_coverage"] == 1.0 and metrics["collisions"] == 0
     assert metrics["time_ratio"] < 1.3
+
+
+def test_a_spare_standing_on_a_goal_steps_aside_for_its_holder():
+    """Robot 2, a spare, starts 0.11 m from goal 0, whose holder (robot 0) is 0.45 m off: too little gain to hand
+    it over, so the spare must make room (SPARE_CLEARANCE); standing still, it kept the holder 0.09-0.11 m from
+    the goal, on and off it, for good."""
+    policy = load_policy("policies/single_integrator")
+    scenario = Scenario(name="spare-on-goal", starts=np.array([[0.45, 0.0], [3.3, 0.0], [-0.11, 0.0]]),
+                        goals=np.array([[0.0, 0.0], [3.0, 0.0]]))
+    run = evaluate(policy, scenario, max_time=10.0, hold_time=2.0)
+    assert run.metrics["final_coverage"] == 1.0 and run.metrics["time_to_cover_all_s"] is not None
+    assert run.metrics["collisions"] == 0
+    assert np.linalg.norm(run.positions[-1, 2]) >= 0.35  # the spare stands clear of the goal

@@ -52,6 +52,9 @@ UNKNOWN = -2  # a robot whose goal this robot has not heard (per-robot form only
 STANDBY_DISTANCE = 1.2  # m from its nearest goal within which a spare stands by: farther out, it stood where the
 # swarm had left it, out of reach of the messages that tell of a dead robot's goal (110 robots / 100 goals, 10
 # robots stopped: 0.900 covered); within 0.5-0.8 m of a goal it kept that goal's holder short of it
+SPARE_CLEARANCE = 0.4  # m: the least distance from a goal at which a spare stands (two robot diameters). A spare
+# that started 0.11 m from a goal and stood there kept its holder at 0.09-0.11 m, on and off the goal for good
+# (110 robots / 100 goals, gaussian seed 61: 0.99 covered after 60 s)
 
 
 def initial_goals(rows: np.ndarray, goal_count: int | None = None) -> np.ndarray:
@@ -250,13 +253,17 @@ def _greedy_partner(view: np.ndarray, gain: np.ndarray, edge: np.ndarray) -> np.
 def standby_points(own_xy: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """[B, Q, 2] where spares at own_xy [B, Q, 2] (m) stand by: where they are when within STANDBY_DISTANCE of
     their nearest goal [B, G, 2], else on the way to it, STANDBY_DISTANCE short of it (near the swarm's
-    work, so they hear of goals left free, and off every goal)."""
+    work, so they hear of goals left free); and never within SPARE_CLEARANCE of it: a spare nearer than that
+    steps back from it along the line from the goal through itself, out of its holder's way."""
     offset = goals[:, None] - own_xy[:, :, None]  # B x Q x G x 2
     distance = np.linalg.norm(offset, axis=-1)
     nearest = np.argmin(distance, axis=-1)[..., None]
     toward = np.take_along_axis(offset, nearest[..., None], 2)[:, :, 0]
     gap = np.take_along_axis(distance, nearest, 2)
-    return own_xy + toward * np.maximum(0.0, 1.0 - STANDBY_DISTANCE / np.maximum(gap, 1e-9))
+    away = np.where(gap > 1e-9, -toward / np.maximum(gap, 1e-9), np.array([1.0, 0.0]))  # unit vector, goal -> spare
+    cleared = own_xy + away * (SPARE_CLEARANCE - gap)
+    return np.where(gap < SPARE_CLEARANCE, cleared,
+                    own_xy + toward * np.maximum(0.0, 1.0 - STANDBY_DISTANCE / np.maximum(gap, 1e-9)))
 
 
 def swapped(own_goal: int, own_id: int, partner: int, partner_goal: int, partner_proposal: int) -> int:
