@@ -88,11 +88,12 @@ def test_lost_messages_cost_time_not_coverage():
     assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
 
 
-def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_the_cost():
-    """30 robots on a dense scene, 40 % of the messages lost for the first 3 s, none after. Once the
-    messages have flowed for 3 s: every goal has exactly one holder (no robot without a goal while one is
-    free, none held twice), and every step's swaps lower the summed squared distance at that step's
-    positions (the invariants the settle and completion paths restore)."""
+@pytest.mark.parametrize("goal_count", [30, 36])
+def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_the_cost(goal_count):
+    """30 robots on a dense scene of 30 goals (and of 36: free goals kept in custody), 40 % of the messages lost
+    for the first 3 s, none after. Once the messages have flowed for 3 s: every robot holds a goal of its own
+    (no robot without a goal while one is free, none held twice), and every step's swaps lower the summed
+    squared distance at that step's positions (the invariants the settle and completion paths restore)."""
     from gpg_core.dense_scenes import dense_scenario
 
     class BurstOfLoss(PerRobotControl):
@@ -105,7 +106,7 @@ def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_th
         def _delivered(self):
             return self.step >= 30 or super()._delivered()
 
-    scenario = dense_scenario("uniform", 30, seed=3)
+    scenario = dense_scenario("uniform", 30, seed=3, goal_count=goal_count)
     policy = load_policy("policies/single_integrator")
     control = BurstOfLoss(policy, scenario.robot_radius, 30, EvalFaults(loss=0.4, seed=2))
     world_xy, goals = scenario.starts.copy(), scenario.goals
@@ -115,9 +116,10 @@ def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_th
         before = control.goals_held(len(goals))
         command = control.commands(world_xy, np.zeros_like(world_xy), goals, np.zeros((0, 3)), step, 0.1, True)
         after = control.goals_held(len(goals))
-        broken += step < 30 and sorted(after.tolist()) != list(range(30))
+        own_goals = (after >= 0).all() and len(set(after.tolist())) == 30
+        broken += step < 30 and not own_goals
         if step >= 60:
-            assert sorted(after.tolist()) == list(range(30)), f"step {step}: goals held {sorted(after.tolist())}"
+            assert own_goals, f"step {step}: goals held {sorted(after.tolist())}"
             assert cost(world_xy, after) <= cost(world_xy, before) + 1e-9
         world_xy = world_xy + command * 0.1
     assert control.messages_lost > 0 and broken > 0

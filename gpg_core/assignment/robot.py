@@ -462,9 +462,13 @@ class RobotSwapAssignment:
         robot it had not heard: 64 steps with a goal held twice where completion takes 1-3; a step in which
         the rival is not heard does not restart the count, SETTLE_AFTER_STEPS such steps do): the one nearest
         the goal keeps it (gpg_core.assignment.swaps.keeps_contested_goal); the others, with more robots than
-        goals, become spares; else they take the nearest of the goals they or the rivals held before that no
-        robot is heard holding (the free one a one-sided swap leaves), or failing that the nearest goal they
-        know to be free (no robot heard in the last HELD_MEMORY_STEPS steps holds it)."""
+        goals, become spares; with more goals, one that keeps a free goal takes it (gpg_core.assignment.custody);
+        else they take the nearest of the goals they or the rivals held before that no robot is heard holding
+        or keeping (the free one a one-sided swap leaves), or failing that the nearest goal they know to be free
+        (no robot heard in the last HELD_MEMORY_STEPS steps holds it, no candidate keeps it). Before kept goals
+        counted, a robot yielding a goal took a kept one, whose keeper took it back later, and a goal held twice
+        wandered from goal to goal (100 robots / 120 goals, gaussian seed 51, gpg-eval --loss 0.3: the last goal
+        covered at 8.1 x CAPT)."""
         goal = self.goal
         open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
         heard = {**self._neighbour_goals, **self._occupant_goals}
@@ -486,12 +490,15 @@ class RobotSwapAssignment:
         if len(positions) > len(goals):  # robots to spare: the yielding one becomes a spare
             self.held[0, 0] = NO_GOAL
             return
+        if self.kept is not None and self.kept >= 0:  # goals to spare: take the free goal it keeps
+            self.held[0, 0], self.kept = self.kept, NO_CUSTODY
+            return
         sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
         sensed[self.robot_id] = False
-        held = set(self._neighbour_goals.values()) | {g for (order, g) in self._latest_goals.values()
-                                                       if self.step - order[0] <= HELD_MEMORY_STEPS}
+        held = (set(self._neighbour_goals.values()) | set(self._neighbour_kept.values())
+                | {g for (order, g) in self._latest_goals.values() if self.step - order[0] <= HELD_MEMORY_STEPS})
         left = [g for g in self._goals_left + [self._goal_before.get(j, -1) for j in rivals]
-                if 0 <= g < len(goals) and g != goal and g not in held]
+                if 0 <= g < len(goals) and g != goal and g not in held and len(goals) == len(positions)]
         if left:  # a goal held twice leaves one free, most likely one of those the two held before (a swap
             # left one-sided: the goal the taker gave up): take the nearest such. The nearest goal not heard
             # held instead was often held by a robot out of earshot, and the duplicate wandered from goal to
