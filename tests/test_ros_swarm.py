@@ -148,3 +148,30 @@ def test_real_time_run_drives_the_robots_to_their_goals(tmp_path, ros_domain):
     metrics = read_bag(tmp_path / "rt_bag").run.metrics
     assert metrics["final_coverage"] >= 0.6, metrics
     assert metrics["min_separation_m"] > 0.1, metrics  # nobody drove through anybody
+
+
+def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
+    """10 robots for 13 goals over DDS in lockstep: the free goals ride in the messages as kept goals and enter
+    the swaps (the run ends with robots on goals >= 10, which only custody brings), and the run equals gpg-eval
+    at every step."""
+    pytest.importorskip("rclpy")
+    from gpg_core.evaluation import evaluate
+    from gpg_core.policy_folder import load_policy
+
+    scenario = formation_scenario("grid", 10, "F2", goal_count=13).with_goals_shuffled(3)
+    offline = evaluate(load_policy(SI), scenario, max_time=10.0)
+    assert (offline.goals_held >= 10).any() and len(set(offline.goals_held.tolist())) == 10
+    path = save_scenario(scenario, tmp_path / "grid10x13.json")
+    with claimed_ros_domain() as variables:
+        swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(path), "--bag", str(tmp_path / "bag"),
+                     "--lockstep", "--max-time", "10", "--quiet"], env={**os.environ, **variables})
+    evaluation = run(["gpg_core.cli.eval", "--policy", SI, "--scenario", str(path), "--out", str(tmp_path / "eval"),
+                      "--max-time", "10", "--no-plots"])
+    assert swarm.returncode == 0, swarm.stderr[-2000:]
+    assert evaluation.returncode == 0, evaluation.stderr[-2000:]
+    from gpg_ros.bag_analysis import read_bag
+
+    recorded = read_bag(tmp_path / "bag").run.positions
+    reference = np.load(next((tmp_path / "eval").glob("*/trajectory.npz")))["positions"]
+    assert recorded.shape == reference.shape
+    assert np.abs(recorded - reference).max() < 1e-4
