@@ -48,6 +48,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, String
 
+from gpg_core.assignment.custody import unkept_goals_note
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import summary_table
 from gpg_core.policy_folder import load_policy
@@ -326,7 +327,11 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     runtime.check_domain_id()
     scenario = load_scenario(args.scenario)
-    RobotController(load_policy(args.policy), 0)  # a clear error now rather than N of them in the children
+    policy = load_policy(args.policy)
+    RobotController(policy, 0)  # a clear error now rather than N of them in the children
+    note = unkept_goals_note(scenario.num_robots, len(scenario.goals))
+    if note and policy.config.observation.goal_selection == "assigned":
+        print(f"gpg-swarm: note: {note}", file=sys.stderr)
     if not args.rate > 0:
         raise FaultPlanError(f"--rate {args.rate}: expected a positive real-time factor")
     if args.lockstep and args.rate != 1.0:

@@ -11,7 +11,7 @@ from gpg_core.cli import card as card_cli
 from gpg_core.cli import eval as eval_cli
 from gpg_core.cli import train as train_cli
 from gpg_core.policy_folder import load_policy
-from gpg_core.scenario import save_scenario
+from gpg_core.scenario import Scenario, save_scenario
 
 SHIPPED_SI = Path(__file__).resolve().parents[1] / "policies" / "single_integrator"
 
@@ -156,3 +156,20 @@ def test_the_hand_written_controller_refuses_message_faults_in_one_line(tmp_path
                        str(scenario_file), "--out", str(tmp_path / "x"), "--loss", "0.3"])
     error = capsys.readouterr().err.strip().splitlines()
     assert "--controller straight" in error[-1] and "--loss" in error[-1]
+
+
+def test_gpg_eval_says_when_goals_will_never_enter_the_assignment(tmp_path, capsys):
+    """3 robots for 8 goals: a robot keeps one free goal, so goals 6 and 7 never enter; gpg-eval says so in one
+    line and runs; 3 robots for 6 goals draw no note."""
+    starts = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]
+    for goal_count, noted in ((8, True), (6, False)):
+        goals = [[float(i), 2.0] for i in range(goal_count)]
+        scenario = save_scenario(Scenario(name=f"three-for-{goal_count}", starts=np.array(starts),
+                                          goals=np.array(goals)), tmp_path / f"s{goal_count}.json")
+        assert eval_cli.main(["--policy", str(SHIPPED_SI), "--scenario", str(scenario), "--out",
+                              str(tmp_path / f"o{goal_count}"), "--max-time", "5", "--no-plots"]) == 0
+        notes = [line for line in capsys.readouterr().err.splitlines() if "never enter the assignment" in line]
+        assert len(notes) == int(noted)
+        if noted:
+            assert notes[0] == ("gpg-eval: note: three-for-8: 8 goals for 3 robots: a robot keeps one free goal, "
+                                "so goals 6..7 never enter the assignment")

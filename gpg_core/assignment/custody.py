@@ -168,3 +168,11 @@ def pooled_swaps(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, kep
                                         kept[b, n], kept[b, j], min_gain)
         new_held[b, n], new_kept[b, n] = goal, keep
     return keeper_step(positions, goals, new_held, new_kept, min_gain)
+
+
+def unkept_goals_note(num_robots: int, goal_count: int) -> str | None:
+    """One line for the user when a goal list has goals no robot will ever keep (M > 2N), else None."""
+    if goal_count <= 2 * num_robots:
+        return None
+    return (f"{goal_count} goals for {num_robots} robots: a robot keeps one free goal, so goals {2 * num_robots}.."
+            f"{goal_count - 1} never enter the assignment")
