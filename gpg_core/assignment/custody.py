@@ -6,7 +6,10 @@ from its goal never learns of a free goal beside it (100 robots / 120 goals,
 uniform: 1.55 x the rectangular CAPT). So every free goal has a *custodian*,
 a robot that carries it besides the goal it holds: robot n keeps goal N + n
 (one custody per robot; with M > 2N, goals 2N.. have none and stay free for
-good). Its messages name it, and a pair of swap candidates a, b weighs the
+good, `unkept_goals_note`: K slots per robot, every free goal kept, were tried
+and did worse where robots are sparse, 10 robots for 50 goals 4.25 x against
+2.70 x, since a robot hears only the goals its few candidates hold and keep).
+Its messages name it, and a pair of swap candidates a, b weighs the
 *pool* of their goals, held and kept, P = {g_a, g_b, f_a, f_b}:
 
 - **held**: the pair's best choice of two distinct goals of P for a and b, by
