@@ -11,21 +11,26 @@ to (SwapAssignment.settle, wrapped here); the swaps of the run stay as shipped:
 - settle: the shipped settle (swap steps on the unmoved positions);
 - CAPT start: CAPT's assignment from the start positions (min summed squared
   distance; rectangular with N != M), the oracle no robot can compute;
-- local auction: an epsilon-scaling Jacobi auction (Bertsekas) in which a robot
-  bids only for goals within --radius m of it, every price known within that
-  radius (a centralised emulation: no messages, no delays). It prints the auction
-  rounds, or "infeasible" when some robot (goal, with spares) has nothing within
-  the radius, and then runs the shipped settle. With N != M this forward auction
-  with epsilon-scaling is not exact (items left over keep their prices;
-  Bertsekas' forward-reverse auction is), so it bounds what a local auction
-  could do from below, not from above.
+- local auction: an auction spread over messages (`message_auction`): each
+  robot bids only for goals within --radius m of it, prices and owners pass
+  between swap candidates one hop a round (max-consensus), each raise at least
+  --epsilon m^2; robots stand by rather than bid for a goal farther than the
+  radius. It prints the rounds until nothing changes, or "unsettled" when it
+  does not settle or leaves a goal without a robot within reach (gaussian
+  starts: goals far from every robot), and then runs the shipped settle. A
+  centralised emulation of what robots would compute, not a runtime.
 
 Prints time / CAPT per scene and way, and medians. What it measures: whether a
-settle nearer CAPT's assignment would close the gap the swaps leave (110 robots /
-100 goals, uniform seeds 60-64: shipped 1.00-1.43 x, CAPT start 0.99-1.04 x, local
-auction 0.95-1.16 x in 107-183 rounds). The runs are chaotic in the start: the
-same scene rounded to the 6 decimals of a scenario file can take 1.16 x where
-the unrounded one takes 1.49 x, so read a row as one sample.
+settle nearer CAPT's assignment would close the gap the swaps leave. Seen here:
+from CAPT's start every scene below took 0.97-1.03 x (110 robots / 100 goals,
+uniform and gaussian seeds 60-64; 100 / 100 uniform, gaussian, clusters seeds
+60-64; 100 / 120 seeds 50-52), against 0.97-1.98 x from the shipped settle. The
+message auction at 4 m settled 3 of 6 scenes of 100 / 120 (to 0.97-1.03 x, in
+30-920 rounds) and 1 of 15 of 100 / 100 (1.06 x, 1078 rounds); the others hit the
+round limit, a price war among goals with too few robots within reach, so a
+runtime auction needs a reach that grows with the prices. The runs are chaotic
+in the start: the same scene rounded to the 6 decimals of a scenario file took
+1.16 x where the unrounded one took 1.49 x, so read a row as one sample.
 """
 from __future__ import annotations
 
@@ -47,59 +52,59 @@ from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
 
 POLICY = ROOT / "policies" / "single_integrator"
-EPSILON_END = 0.01  # m^2: the auction's last epsilon (its assignment is within N x this of the optimum)
 ROUND_LIMIT = 20000
 
 
-def auction(cost: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, int] | None:
-    """Jacobi epsilon-scaling auction: bidders [A] for items [T] (A <= T), benefit -cost [A, T] (m^2), bids only
-    where `allowed`. Returns (item of each bidder, rounds), or None when a bidder has no item allowed or the
-    rounds run out. Each round every unassigned bidder bids for its best item, price + (best - second best net
-    value) + epsilon; each item goes to its highest bid and its previous holder is unassigned again."""
-    if not allowed.any(axis=1).all():
-        return None
-    bidders, items = cost.shape
-    value = np.where(allowed, -cost, -np.inf)
-    price = np.zeros(items)
-    epsilon, rounds = max(1.0, float(cost[allowed].max()) / 4), 0
-    while True:
-        holder, item = np.full(items, -1), np.full(bidders, -1)
-        while (item < 0).any():
-            rounds += 1
-            if rounds > ROUND_LIMIT:
-                return None
-            free = np.flatnonzero(item < 0)
-            net = value[free] - price[None]
-            order = np.argsort(-net, axis=1)[:, :2]
-            best = net[np.arange(len(free)), order[:, 0]]
-            second = net[np.arange(len(free)), order[:, 1]] if items > 1 else best - 10 * epsilon
-            second = np.where(np.isfinite(second), second, best - 10 * epsilon)
-            bid = price[order[:, 0]] + (best - second) + epsilon
-            for target in np.unique(order[:, 0]):
-                bidding = np.flatnonzero(order[:, 0] == target)
-                winner = free[bidding[np.argmax(bid[bidding])]]
-                if holder[target] >= 0:
-                    item[holder[target]] = -1
-                holder[target], item[winner], price[target] = winner, target, bid[bidding].max()
-        if epsilon <= EPSILON_END:
-            return item, rounds
-        epsilon = max(EPSILON_END, epsilon / 4)
+def message_auction(starts: np.ndarray, goals: np.ndarray, neighbours: list[list[int]], radius: float,
+                    relay: float, epsilon: float) -> tuple[np.ndarray, int] | None:
+    """An auction spread over messages, robot by robot: ([N] goal per robot, -1 none; rounds until nothing
+    changes), or None when it does not settle within ROUND_LIMIT rounds.
 
-
-def auction_assignment(starts: np.ndarray, goals: np.ndarray, radius: float) -> tuple[np.ndarray, int] | None:
-    """([N] goal per robot, -1 none; rounds) of the local auction, or None where it cannot finish. With more
-    robots than goals the goals bid for robots (the robots left over are spares)."""
+    Every robot tracks (price, owner) of the goals within `radius` + `relay` m of it and bids only for those
+    within `radius` (its market). Each round: every robot takes, goal by goal, the highest (price, owner) of
+    itself and its `neighbours` [N][...] (max-consensus, one hop a round); one whose goal now has another owner
+    is unassigned; every unassigned robot bids for its best goal, value -|x - g|^2 - price, raising that price by
+    (best - second best value) + `epsilon` (m^2) and naming itself the owner. With more robots than goals a
+    robot stands by (a spare) rather than bid once its best value is below -radius^2, so the robots left over
+    stop."""
+    num_robots, num_goals = len(starts), len(goals)
     cost = ((starts[:, None] - goals[None]) ** 2).sum(-1)
-    allowed = cost <= radius ** 2
-    if len(starts) <= len(goals):
-        result = auction(cost, allowed)
-        return None if result is None else result
-    result = auction(cost.T, allowed.T)
-    if result is None:
-        return None
-    held = np.full(len(starts), -1)
-    held[result[0]] = np.arange(len(goals))
-    return held, result[1]
+    market, tracks = cost <= radius ** 2, cost <= (radius + relay) ** 2
+    price = np.zeros((num_robots, num_goals))
+    owner = np.full((num_robots, num_goals), -1)
+    held = np.full(num_robots, -1)
+    standing_by = np.zeros(num_robots, dtype=bool)
+    width = max(1, max(len(j) for j in neighbours))
+    heard = np.array([[n] + list(j) + [n] * (width - len(j)) for n, j in enumerate(neighbours)])  # [N, 1 + D]
+    for rounds in range(1, ROUND_LIMIT + 1):
+        their_price = np.where(tracks[heard], price[heard], -np.inf)  # [N, 1 + D, M]
+        best = their_price.max(1)
+        their_owner = np.where(their_price == best[:, None], owner[heard], -1)
+        new_price = np.where(tracks, best, 0.0)
+        new_owner = np.where(tracks, their_owner.max(1), -1)
+        rows = np.arange(num_robots)
+        outbid = (held >= 0) & (new_owner[rows, np.maximum(held, 0)] != rows)
+        new_held = np.where(outbid, -1, held)
+        standing_by &= ~outbid
+        free = np.flatnonzero((new_held < 0) & ~standing_by & market.any(1))
+        if len(free):
+            value = np.where(market[free], -cost[free] - new_price[free], -np.inf)
+            order = np.argsort(-value, axis=1)[:, :2]
+            first = value[np.arange(len(free)), order[:, 0]]
+            second = value[np.arange(len(free)), order[:, 1]] if num_goals > 1 else first - radius ** 2
+            second = np.where(np.isfinite(second), np.maximum(second, -(radius ** 2) * 2), first - radius ** 2)
+            gives_up = (first < -(radius ** 2)) & (num_robots > num_goals)  # only spares stand by
+            standing_by[free[gives_up]] = True
+            bidding, target = free[~gives_up], order[~gives_up, 0]
+            new_price[bidding, target] += (first - second)[~gives_up] + epsilon
+            new_owner[bidding, target] = bidding
+            new_held[bidding] = target
+        changed = not (np.array_equal(new_price, price) and np.array_equal(new_owner, owner)
+                       and np.array_equal(new_held, held))
+        price, owner, held = new_price, new_owner, new_held
+        if not changed:
+            return held, rounds
+    return None
 
 
 @contextlib.contextmanager
@@ -139,6 +144,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=60)
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--radius", type=float, default=4.0, help="m: the goals a robot bids for in the auction")
+    parser.add_argument("--epsilon", type=float, default=0.05, help="m^2: the auction's least raise of a price")
     parser.add_argument("--policy", default=str(POLICY), help="policy folder (default the shipped single integrator)")
     args = parser.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
@@ -149,9 +155,15 @@ def main(argv=None) -> int:
     rounds: dict[str, int | None] = {}
 
     def by_auction(starts, goals):
-        result = auction_assignment(starts, goals, args.radius)
+        graph = policy.config.swap_graph(starts[None])
+        listed = [set(int(j) for j in graph.index[0, n][graph.weight[0, n] > 0]) for n in range(len(starts))]
+        neighbours = [sorted(listed[n] | {j for j in range(len(starts)) if n in listed[j]}) for n in range(len(starts))]
+        result = message_auction(starts, goals, neighbours, args.radius, policy.config.comm_radius, args.epsilon)
         rounds["last"] = None if result is None else result[1]
-        return None if result is None else result[0]
+        if result is None or len(set(g for g in result[0] if g >= 0)) < min(len(starts), len(goals)):
+            rounds["last"] = None
+            return None
+        return result[0]
 
     ways = {"settle": lambda starts, goals: None, "CAPT start": capt_assignment, "local auction": by_auction}
     results: dict[str, list[float]] = {way: [] for way in ways}
@@ -166,7 +178,7 @@ def main(argv=None) -> int:
                     row[way] = time_ratio(policy, scenario)
                 results[way].append(row[way] if row[way] is not None else float("inf"))
             shown = {way: "not covered" if ratio is None else f"{ratio:.3f}" for way, ratio in row.items()}
-            auction_rounds = "infeasible" if rounds.get("last") is None else str(rounds["last"])
+            auction_rounds = "unsettled" if rounds.get("last") is None else str(rounds["last"])
             print(f"| {scenario.name} | {shown['settle']} | {shown['CAPT start']} | {shown['local auction']} | "
                   f"{auction_rounds} |", flush=True)
     for way, ratios in results.items():
