@@ -12,23 +12,26 @@ to (SwapAssignment.settle, wrapped here); the swaps of the run stay as shipped:
 - CAPT start: CAPT's assignment from the start positions (min summed squared
   distance; rectangular with N != M), the oracle no robot can compute;
 - local auction: an auction spread over messages (`message_auction`): each
-  robot bids only for goals within --radius m of it, prices and owners pass
-  between swap candidates one hop a round (max-consensus), each raise at least
-  --epsilon m^2; robots stand by rather than bid for a goal farther than the
-  radius. It prints the rounds until nothing changes, or "unsettled" when it
-  does not settle or leaves a goal without a robot within reach (gaussian
-  starts: goals far from every robot), and then runs the shipped settle. A
-  centralised emulation of what robots would compute, not a runtime.
+  robot bids only for goals within its reach (--radius m, growing 0.5 m each
+  time it is outbid, at most 12 m), prices and owners pass between swap
+  candidates one hop a round (max-consensus), each raise at least --epsilon
+  m^2; with spares, robots stand by rather than bid beyond their reach. It
+  prints the rounds until nothing changes, or "unsettled" when it does not
+  settle in 20,000 rounds or leaves a goal without a robot, and then runs the
+  shipped settle. A centralised emulation of what robots would compute (every
+  message arrives), not a runtime.
 
 Prints time / CAPT per scene and way, and medians. What it measures: whether a
 settle nearer CAPT's assignment would close the gap the swaps leave. Seen here:
 from CAPT's start every scene below took 0.97-1.03 x (110 robots / 100 goals,
 uniform and gaussian seeds 60-64; 100 / 100 uniform, gaussian, clusters seeds
 60-64; 100 / 120 seeds 50-52), against 0.97-1.98 x from the shipped settle. The
-message auction at 4 m settled 3 of 6 scenes of 100 / 120 (to 0.97-1.03 x, in
-30-920 rounds) and 1 of 15 of 100 / 100 (1.06 x, 1078 rounds); the others hit the
-round limit, a price war among goals with too few robots within reach, so a
-runtime auction needs a reach that grows with the prices. The runs are chaotic
+message auction (reach from 4 m) took 110 / 100 uniform seeds 60-64 to 0.99-1.04 x
+in 3070-4531 rounds, 100 / 100 uniform to 0.99-1.06 x in 1082-3683 rounds, and
+settled 2 of 5 gaussian scenes to CAPT's (0.99-1.00 x); with a fixed 4 m reach it
+fell into price wars among goals with too few robots within reach. Thousands of
+rounds, against the 20-70 settle steps of the swaps: a runtime auction needs
+epsilon-scaling or larger raises to be affordable over ROS. The runs are chaotic
 in the start: the same scene rounded to the 6 decimals of a scenario file took
 1.16 x where the unrounded one took 1.49 x, so read a row as one sample.
 """
@@ -53,23 +56,27 @@ from gpg_core.policy_folder import load_policy  # noqa: E402
 
 POLICY = ROOT / "policies" / "single_integrator"
 ROUND_LIMIT = 20000
+REACH_GROWTH = 0.5  # m a robot's market reach grows each time it is outbid
+REACH_LIMIT = 12.0  # m, the most it reaches
 
 
 def message_auction(starts: np.ndarray, goals: np.ndarray, neighbours: list[list[int]], radius: float,
-                    relay: float, epsilon: float) -> tuple[np.ndarray, int] | None:
+                    relay: float, epsilon: float, growth: float = REACH_GROWTH) -> tuple[np.ndarray, int] | None:
     """An auction spread over messages, robot by robot: ([N] goal per robot, -1 none; rounds until nothing
     changes), or None when it does not settle within ROUND_LIMIT rounds.
 
-    Every robot tracks (price, owner) of the goals within `radius` + `relay` m of it and bids only for those
-    within `radius` (its market). Each round: every robot takes, goal by goal, the highest (price, owner) of
+    Every robot tracks (price, owner) of the goals within REACH_LIMIT + `relay` m of it and bids only for those
+    within its reach (its market): `radius` m at first, `growth` m more each time it is outbid, at most
+    REACH_LIMIT (a fixed reach fell into price wars among goals with too few robots within it). Each round: every robot takes, goal by goal, the highest (price, owner) of
     itself and its `neighbours` [N][...] (max-consensus, one hop a round); one whose goal now has another owner
     is unassigned; every unassigned robot bids for its best goal, value -|x - g|^2 - price, raising that price by
     (best - second best value) + `epsilon` (m^2) and naming itself the owner. With more robots than goals a
-    robot stands by (a spare) rather than bid once its best value is below -radius^2, so the robots left over
+    robot stands by (a spare) rather than bid once its best value is below -reach^2, so the robots left over
     stop."""
     num_robots, num_goals = len(starts), len(goals)
     cost = ((starts[:, None] - goals[None]) ** 2).sum(-1)
-    market, tracks = cost <= radius ** 2, cost <= (radius + relay) ** 2
+    tracks = cost <= (REACH_LIMIT + relay) ** 2
+    reach = np.full(num_robots, float(radius))
     price = np.zeros((num_robots, num_goals))
     owner = np.full((num_robots, num_goals), -1)
     held = np.full(num_robots, -1)
@@ -84,6 +91,8 @@ def message_auction(starts: np.ndarray, goals: np.ndarray, neighbours: list[list
         new_owner = np.where(tracks, their_owner.max(1), -1)
         rows = np.arange(num_robots)
         outbid = (held >= 0) & (new_owner[rows, np.maximum(held, 0)] != rows)
+        reach = np.where(outbid, np.minimum(REACH_LIMIT, reach + growth), reach)
+        market = cost <= reach[:, None] ** 2
         new_held = np.where(outbid, -1, held)
         standing_by &= ~outbid
         free = np.flatnonzero((new_held < 0) & ~standing_by & market.any(1))
@@ -92,8 +101,8 @@ def message_auction(starts: np.ndarray, goals: np.ndarray, neighbours: list[list
             order = np.argsort(-value, axis=1)[:, :2]
             first = value[np.arange(len(free)), order[:, 0]]
             second = value[np.arange(len(free)), order[:, 1]] if num_goals > 1 else first - radius ** 2
-            second = np.where(np.isfinite(second), np.maximum(second, -(radius ** 2) * 2), first - radius ** 2)
-            gives_up = (first < -(radius ** 2)) & (num_robots > num_goals)  # only spares stand by
+            second = np.where(np.isfinite(second), second, first - radius ** 2)
+            gives_up = (first < -(reach[free] ** 2)) & (num_robots > num_goals)  # only spares stand by
             standing_by[free[gives_up]] = True
             bidding, target = free[~gives_up], order[~gives_up, 0]
             new_price[bidding, target] += (first - second)[~gives_up] + epsilon
