@@ -14,8 +14,8 @@ to (SwapAssignment.settle, wrapped here); the swaps of the run stay as shipped:
 - local auction: an auction spread over messages (`message_auction`): each
   robot bids only for goals within its reach (--radius m, growing 0.5 m each
   time it is outbid, at most 12 m), prices and owners pass between swap
-  candidates one hop a round (max-consensus), each raise at least --epsilon
-  m^2; with spares, robots stand by rather than bid beyond their reach. It
+  candidates one hop a round (max-consensus), each raise at least epsilon,
+  which falls from 3.2 m^2 4-fold every --phase-rounds rounds to --epsilon; with spares, robots stand by rather than bid beyond their reach. It
   prints the rounds until nothing changes, or "unsettled" when it does not
   settle in 20,000 rounds or leaves a goal without a robot, and then runs the
   shipped settle. A centralised emulation of what robots would compute (every
@@ -26,12 +26,12 @@ settle nearer CAPT's assignment would close the gap the swaps leave. Seen here:
 from CAPT's start every scene below took 0.97-1.03 x (110 robots / 100 goals,
 uniform and gaussian seeds 60-64; 100 / 100 uniform, gaussian, clusters seeds
 60-64; 100 / 120 seeds 50-52), against 0.97-1.98 x from the shipped settle. The
-message auction (reach from 4 m) took 110 / 100 uniform seeds 60-64 to 0.99-1.04 x
-in 3070-4531 rounds, 100 / 100 uniform to 0.99-1.06 x in 1082-3683 rounds, and
-settled 2 of 5 gaussian scenes to CAPT's (0.99-1.00 x); with a fixed 4 m reach it
-fell into price wars among goals with too few robots within reach. Thousands of
-rounds, against the 20-70 settle steps of the swaps: a runtime auction needs
-epsilon-scaling or larger raises to be affordable over ROS. The runs are chaotic
+message auction (reach from 4 m, epsilon-scaling in phases of 100 rounds) took 100 /
+100 uniform seeds 60-64 to 0.99-1.01 x in 349-433 rounds (1082-3683 without the
+phases), 110 / 100 uniform to 0.98-1.16 x in 3380-4706 rounds (with spares the
+forward auction is slow: they stand by only once prices pass their reach), and
+settled 2 of 5 gaussian scenes (0.99-1.00 x); with a fixed 4 m reach it fell into
+price wars among goals with too few robots within reach. The runs are chaotic
 in the start: the same scene rounded to the 6 decimals of a scenario file took
 1.16 x where the unrounded one took 1.49 x, so read a row as one sample.
 """
@@ -58,10 +58,13 @@ POLICY = ROOT / "policies" / "single_integrator"
 ROUND_LIMIT = 20000
 REACH_GROWTH = 0.5  # m a robot's market reach grows each time it is outbid
 REACH_LIMIT = 12.0  # m, the most it reaches
+EPSILON_START = 3.2  # m^2: the first phase's least raise (epsilon-scaling)
+PHASE_ROUNDS = 100  # rounds per phase of epsilon-scaling: uniform N = 100, 329-433 rounds in all (50: 179-534; none: 1082-3683)
 
 
 def message_auction(starts: np.ndarray, goals: np.ndarray, neighbours: list[list[int]], radius: float,
-                    relay: float, epsilon: float, growth: float = REACH_GROWTH) -> tuple[np.ndarray, int] | None:
+                    relay: float, epsilon: float, growth: float = REACH_GROWTH,
+                    phase_rounds: int = PHASE_ROUNDS) -> tuple[np.ndarray, int] | None:
     """An auction spread over messages, robot by robot: ([N] goal per robot, -1 none; rounds until nothing
     changes), or None when it does not settle within ROUND_LIMIT rounds.
 
@@ -72,7 +75,9 @@ def message_auction(starts: np.ndarray, goals: np.ndarray, neighbours: list[list
     is unassigned; every unassigned robot bids for its best goal, value -|x - g|^2 - price, raising that price by
     (best - second best value) + `epsilon` (m^2) and naming itself the owner. With more robots than goals a
     robot stands by (a spare) rather than bid once its best value is below -reach^2, so the robots left over
-    stop."""
+    stop. Epsilon-scaling: the raise starts at EPSILON_START and falls 4-fold every `phase_rounds` rounds (agreed
+    round numbers) down to `epsilon`; at each such round every robot drops its goal and keeps the prices (0:
+    `epsilon` throughout)."""
     num_robots, num_goals = len(starts), len(goals)
     cost = ((starts[:, None] - goals[None]) ** 2).sum(-1)
     tracks = cost <= (REACH_LIMIT + relay) ** 2
@@ -83,7 +88,11 @@ def message_auction(starts: np.ndarray, goals: np.ndarray, neighbours: list[list
     standing_by = np.zeros(num_robots, dtype=bool)
     width = max(1, max(len(j) for j in neighbours))
     heard = np.array([[n] + list(j) + [n] * (width - len(j)) for n, j in enumerate(neighbours)])  # [N, 1 + D]
+    raise_, phase_end = (max(epsilon, EPSILON_START), phase_rounds) if phase_rounds > 0 else (epsilon, 0)
     for rounds in range(1, ROUND_LIMIT + 1):
+        if rounds == phase_end and raise_ > epsilon:
+            raise_, phase_end = max(epsilon, raise_ / 4), phase_end + phase_rounds
+            held, owner, standing_by = np.full(num_robots, -1), np.full((num_robots, num_goals), -1), standing_by & False
         their_price = np.where(tracks[heard], price[heard], -np.inf)  # [N, 1 + D, M]
         best = their_price.max(1)
         their_owner = np.where(their_price == best[:, None], owner[heard], -1)
@@ -105,13 +114,13 @@ def message_auction(starts: np.ndarray, goals: np.ndarray, neighbours: list[list
             gives_up = (first < -(reach[free] ** 2)) & (num_robots > num_goals)  # only spares stand by
             standing_by[free[gives_up]] = True
             bidding, target = free[~gives_up], order[~gives_up, 0]
-            new_price[bidding, target] += (first - second)[~gives_up] + epsilon
+            new_price[bidding, target] += (first - second)[~gives_up] + raise_
             new_owner[bidding, target] = bidding
             new_held[bidding] = target
         changed = not (np.array_equal(new_price, price) and np.array_equal(new_owner, owner)
                        and np.array_equal(new_held, held))
         price, owner, held = new_price, new_owner, new_held
-        if not changed:
+        if not changed and raise_ <= epsilon:
             return held, rounds
     return None
 
@@ -153,7 +162,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=60)
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--radius", type=float, default=4.0, help="m: the goals a robot bids for in the auction")
-    parser.add_argument("--epsilon", type=float, default=0.05, help="m^2: the auction's least raise of a price")
+    parser.add_argument("--epsilon", type=float, default=0.05, help="m^2: the auction's last least raise of a price")
+    parser.add_argument("--phase-rounds", type=int, default=PHASE_ROUNDS,
+                        help="rounds per phase of epsilon-scaling (0: none)")
     parser.add_argument("--policy", default=str(POLICY), help="policy folder (default the shipped single integrator)")
     args = parser.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
@@ -167,7 +178,8 @@ def main(argv=None) -> int:
         graph = policy.config.swap_graph(starts[None])
         listed = [set(int(j) for j in graph.index[0, n][graph.weight[0, n] > 0]) for n in range(len(starts))]
         neighbours = [sorted(listed[n] | {j for j in range(len(starts)) if n in listed[j]}) for n in range(len(starts))]
-        result = message_auction(starts, goals, neighbours, args.radius, policy.config.comm_radius, args.epsilon)
+        result = message_auction(starts, goals, neighbours, args.radius, policy.config.comm_radius, args.epsilon,
+                                 phase_rounds=args.phase_rounds)
         rounds["last"] = None if result is None else result[1]
         if result is None or len(set(g for g in result[0] if g >= 0)) < min(len(starts), len(goals)):
             rounds["last"] = None
