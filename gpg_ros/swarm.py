@@ -329,8 +329,8 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     RobotController(policy, 0)  # a clear error now rather than N of them in the children
-    note = unkept_goals_note(scenario.num_robots, len(scenario.goals))
-    if note and policy.config.observation.goal_selection == "assigned":
+    note = unkept_goals_note(policy.config, scenario.num_robots, len(scenario.goals))
+    if note:
         print(f"gpg-swarm: note: {note}", file=sys.stderr)
     if not args.rate > 0:
         raise FaultPlanError(f"--rate {args.rate}: expected a positive real-time factor")

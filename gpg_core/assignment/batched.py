@@ -15,7 +15,8 @@ import numpy as np
 
 from gpg_core.assignment.custody import initial_custody, pooled_swaps
 from gpg_core.assignment.settle import settle_steps
-from gpg_core.assignment.swaps import apply_swaps, held_goals, initial_goals, proposals, swap_candidates
+from gpg_core.assignment.swaps import (apply_swaps, held_goals, initial_goals, mutual_partners, proposals,
+                                       swap_candidates)
 from gpg_core.graph import GraphShift
 
 
@@ -86,7 +87,8 @@ class SwapAssignment:
                              kept=self.kept)
         self.held = apply_swaps(held, proposal)
         if (self.kept >= 0).any():
-            self.held, self.kept = pooled_swaps(positions, goals, held, self.kept, proposal, self.held, min_gain)
+            self.held, self.kept = pooled_swaps(positions, goals, held, self.kept, *mutual_partners(proposal),
+                                                self.held, min_gain)
 
 
 class NoAssignment:

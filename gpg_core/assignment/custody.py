@@ -152,15 +152,12 @@ def keeper_step(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, kept
     return np.where(trade, kept, held), np.where(trade, np.where(holds, held, NO_CUSTODY), kept)
 
 
-def pooled_swaps(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, kept: np.ndarray, proposal: np.ndarray,
-                 traded: np.ndarray, min_gain: float) -> tuple[np.ndarray, np.ndarray]:
+def pooled_swaps(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, kept: np.ndarray, partner: np.ndarray,
+                 mutual: np.ndarray, traded: np.ndarray, min_gain: float) -> tuple[np.ndarray, np.ndarray]:
     """(held, kept) [B, N] after a step's swaps: `traded` [B, N] are the goals after the plain trades of every
-    mutual pair of `proposal` [B, N] (swaps.apply_swaps); the pairs of holders of which one keeps a goal take
+    mutual pair (`partner`, `mutual` [B, N]: swaps.mutual_partners; swaps.apply_swaps); the pairs of holders of which one keeps a goal take
     their pool's outcome instead (`pair_outcome`), and then every robot makes its `keeper_step`.
     positions [B, N, 2], goals [B, M, 2], m; held, kept: [B, N] before the step."""
-    num_robots = held.shape[1]
-    partner = np.maximum(proposal, 0)
-    mutual = (proposal >= 0) & (np.take_along_axis(proposal, partner, 1) == np.arange(num_robots)[None])
     partner_held, partner_kept = np.take_along_axis(held, partner, 1), np.take_along_axis(kept, partner, 1)
     pooled = mutual & (held >= 0) & (partner_held >= 0) & ((kept >= 0) | (partner_kept >= 0))
     new_held, new_kept = traded.copy(), kept.copy()
@@ -173,9 +170,10 @@ def pooled_swaps(positions: np.ndarray, goals: np.ndarray, held: np.ndarray, kep
     return keeper_step(positions, goals, new_held, new_kept, min_gain)
 
 
-def unkept_goals_note(num_robots: int, goal_count: int) -> str | None:
-    """One line for the user when a goal list has goals no robot will ever keep (M > 2N), else None."""
-    if goal_count <= 2 * num_robots:
+def unkept_goals_note(config, num_robots: int, goal_count: int) -> str | None:
+    """One line for the user when a policy (ControllerConfig `config`) with the swap assignment meets a goal
+    list with goals no robot will ever keep (M > 2N), else None."""
+    if config.observation.goal_selection != "assigned" or goal_count <= 2 * num_robots:
         return None
     return (f"{goal_count} goals for {num_robots} robots: a robot keeps one free goal, so goals {2 * num_robots}.."
             f"{goal_count - 1} never enter the assignment")

@@ -205,9 +205,8 @@ def _with_custody(gain, view, xy, goals, holds, goal_xy, kept, min_gain):
     their pool's gain (custody.custody_pair_gain), or, where that is no swap but a custody-only trade brings
     the kept goals nearer by more than min_gain (custody_move), by that trade's rank: its gain times
     CUSTODY_MOVE_WEIGHT, below min_gain and so below every swap."""
-    batch = view.shape[0]
-    keeps = np.take_along_axis(kept, view.reshape(batch, -1), 1).reshape(view.shape) >= 0
-    kept_xy = gather_rows(goals, np.maximum(np.take_along_axis(kept, view.reshape(batch, -1), 1).reshape(view.shape), 0))
+    kept_in_view = np.take_along_axis(kept, view.reshape(view.shape[0], -1), 1).reshape(view.shape)
+    keeps, kept_xy = kept_in_view >= 0, gather_rows(goals, np.maximum(kept_in_view, 0))
     a, b = (slice(None), slice(None), slice(None), None), (slice(None), slice(None), None)
     pooled = holds[..., :, None] & holds[..., None, :] & (keeps[..., :, None] | keeps[..., None, :])
     swap = custody_pair_gain(xy[a], xy[b], goal_xy[a], goal_xy[b], kept_xy[a], kept_xy[b], keeps[..., :, None],
@@ -271,12 +270,18 @@ def swapped(own_goal: int, own_id: int, partner: int, partner_goal: int, partner
     return partner_goal if partner >= 0 and partner_proposal == own_id and partner_goal >= NO_GOAL else own_goal
 
 
+def mutual_partners(proposal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(partner [B, N], mutual [B, N]) of [B, N] `proposal`: each robot's proposed partner (0 where none) and
+    whether that partner proposed it back."""
+    partner = np.maximum(proposal, 0)
+    mutual = (proposal >= 0) & (np.take_along_axis(proposal, partner, 1) == np.arange(proposal.shape[1])[None])
+    return partner, mutual
+
+
 def apply_swaps(held: np.ndarray, proposal: np.ndarray) -> np.ndarray:
     """[B, N] goals after every mutual proposal of [B, N] `proposal` is carried out."""
-    batch = np.arange(held.shape[0])[:, None]
-    partner = np.maximum(proposal, 0)
-    mutual = (proposal >= 0) & (np.take_along_axis(proposal, partner, 1) == np.arange(held.shape[1])[None])
-    return np.where(mutual, held[batch, partner], held)
+    partner, mutual = mutual_partners(proposal)
+    return np.where(mutual, np.take_along_axis(held, partner, 1), held)
 
 
 def keeps_contested_goal(own_id: int, own_xy: np.ndarray, rival_ids, rival_xys: np.ndarray, goal_xy: np.ndarray) -> bool:

@@ -70,8 +70,8 @@ def main(argv=None) -> int:
                         joins=dict(parse_kill(text, "--join") for text in args.join))
     for scenario in scenarios:
         faults.check(scenario.num_robots)
-        note = unkept_goals_note(scenario.num_robots, len(scenario.goals))
-        if note and policy.config.observation.goal_selection == "assigned":
+        note = unkept_goals_note(policy.config, scenario.num_robots, len(scenario.goals))
+        if note:
             print(f"gpg-eval: note: {scenario.name}: {note}", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
