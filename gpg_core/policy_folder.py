@@ -16,6 +16,7 @@ import numpy as np
 from gpg_core.docking import dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
+from gpg_core.assignment.auction import AUCTION_ROUNDS
 from gpg_core.assignment.batched import NoAssignment, make_assignment
 from gpg_core.assignment.settle import SETTLE_LIMIT
 from gpg_core.assignment.swaps import SWAP_MIN_GAIN, SWAP_NEIGHBOURS
@@ -47,6 +48,8 @@ class ControllerConfig:
         swap_min_gain: least drop of the summed squared distance a swap must bring, m^2.
         settle_rounds: the most settle steps of the assignment at the start of a goal list
             (gpg_core.assignment.settle; 0: none, as in policies trained before it).
+        auction_rounds: the most rounds of the auction after the settle (gpg_core.assignment.auction; 0:
+            none, as in policies trained before it).
     """
 
     dynamics: Dynamics = field(default_factory=Dynamics)
@@ -58,6 +61,7 @@ class ControllerConfig:
     swap_k: int = SWAP_NEIGHBOURS
     swap_min_gain: float = SWAP_MIN_GAIN
     settle_rounds: int = SETTLE_LIMIT
+    auction_rounds: int = AUCTION_ROUNDS
 
     def to_dict(self) -> dict:
         return {
@@ -73,6 +77,7 @@ class ControllerConfig:
             "swap_k": self.swap_k,
             "swap_min_gain": self.swap_min_gain,
             "settle_rounds": self.settle_rounds,
+            "auction_rounds": self.auction_rounds,
         }
 
     @classmethod
@@ -87,6 +92,7 @@ class ControllerConfig:
             swap_k=int(data.get("swap_k", SWAP_NEIGHBOURS)),
             swap_min_gain=float(data.get("swap_min_gain", SWAP_MIN_GAIN)),
             settle_rounds=int(data.get("settle_rounds", 0)),
+            auction_rounds=int(data.get("auction_rounds", 0)),
         )
 
     def control_step(self, act, positions, velocities, goals, obstacles, assignment=None, safe: bool = True,

@@ -70,6 +70,8 @@ class RobotController:
         self._previous_poses: tuple[float | None, np.ndarray] | None = None
         self.step = -1
         self.settle_layer = policy.weights.num_layers  # settle rounds: the layer after the filter's last
+        self.auction_layer = self.settle_layer + 1  # auction rounds (gpg_core.assignment.auction): the one after
+        self._settle_steps = 0  # W of the settle under way (the auction's quiet window)
         self._settle_at = settle_at
         self._settle_left = 0  # settle steps still to come in this step
         self._settle_round = 0  # 0 or 1: the round of the settle step under way
@@ -98,14 +100,15 @@ class RobotController:
         self._settle_at = settle_at
 
     @property
-    def message_sizes(self) -> list[int]:
-        """Vector length of a message per layer: the filter's layers, then the settle rounds' (none)."""
-        return [int(h.shape[1]) for h in self.policy.weights.taps] + [0]
+    def message_sizes(self) -> list[int | None]:
+        """Vector length of a message per layer: the filter's layers, then the settle rounds' (none), then the
+        auction rounds' (None: any, a table of the goals the sender tracks)."""
+        return [int(h.shape[1]) for h in self.policy.weights.taps] + [0, None]
 
     @property
     def settling(self) -> bool:
-        """True while the settle steps of this step's assignment run (before the filter's rounds)."""
-        return self._settle_left > 0
+        """True while the settle steps or the auction of this step's assignment run (before the filter's rounds)."""
+        return self._settle_left > 0 or self.assignment.auctioning
 
     @property
     def goal(self) -> int:
@@ -121,6 +124,8 @@ class RobotController:
     @property
     def awaited(self) -> list[int]:
         """Robots whose message of the current round this robot needs before it goes on."""
+        if self.assignment.auctioning:
+            return self.assignment.auction_awaited()
         if not self.settling and (self._pass is None or self._pass.done):
             return list(self.neighbours)
         return self.assignment.awaited()
@@ -132,7 +137,9 @@ class RobotController:
     def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphan: int = -1,
              orphan_since: int = -1, taken: int = -1, taken_at: int = -1) -> None:
         """The assignment's fields of `sender`'s message of `step`, round (layer, hop), whenever it came
-        (late ones too; RobotSwapAssignment.hear)."""
+        (late ones too; RobotSwapAssignment.hear). An auction round's fields are not the swaps'."""
+        if round_[0] == self.auction_layer:
+            return
         self.assignment.hear(sender, step, round_, goal, proposal, orphan, orphan_since, taken, taken_at)
 
     def begin_step(self, positions: np.ndarray, velocity: np.ndarray, goals: np.ndarray,
@@ -165,7 +172,7 @@ class RobotController:
         if self._settle_at is not None and self.step >= self._settle_at:
             self._settle_at = None  # settled now, or this robot came too late for it (it joined a run under way)
         if settle > 0:
-            self._settle_left, self._settle_round = settle, 0
+            self._settle_left, self._settle_round, self._settle_steps = settle, 0, settle
             self.assignment.held_against(goals.shape[1])  # robots n >= M hold none (spares), as in the batched form
             self.assignment.begin_step(self.step, positions, goals, self.neighbours, settle_left=settle)
         else:
@@ -207,13 +214,19 @@ class RobotController:
     @property
     def current_round(self) -> tuple[int, int]:
         """(layer, hop) of the next exchange round; a settle round: (settle_layer, 2 x the settle steps left,
-        less 1 in the step's second round), so hops count down to 1 (RobotSwapAssignment.swap_step)."""
+        less 1 in the step's second round), so hops count down to 1 (RobotSwapAssignment.swap_step); an auction
+        round: (auction_layer, its number from 1)."""
+        if self.assignment.auctioning:
+            return self.auction_layer, self.assignment.auction.round + 1
         if self.settling:
             return self.settle_layer, 2 * self._settle_left - self._settle_round
         return self._pass.current_round
 
     def outgoing(self) -> np.ndarray:
-        """The vector this robot sends for the current round (none in a settle round)."""
+        """The vector this robot sends for the current round (none in a settle round, its table in an auction
+        round)."""
+        if self.assignment.auctioning:
+            return self.assignment.auction.outgoing()
         if self.settling:
             return np.zeros(0)
         return self._pass.outgoing()
@@ -223,6 +236,11 @@ class RobotController:
         proposal, neighbours)} as their `outgoing_swap()` gave them (of the robots `listening`);
         returns the graph neighbours that were missed."""
         missed = [j for j in self.neighbours if j not in received]
+        if self.assignment.auctioning:
+            self.assignment.hear_auction(received)
+            if not self.assignment.auctioning:
+                self._begin_filter()
+            return missed
         swaps = swaps or {}
         for j, fields in swaps.items():
             goal, proposal, _, *news = fields[:7]  # the kept goal (fields[7]) matters within the step only
@@ -237,7 +255,7 @@ class RobotController:
 
     def _next_settle_round(self) -> None:
         """After a settle round: the second round of the settle step, or its swap and the next settle step,
-        or, after the last, the step proper."""
+        or, after the last, the auction (when the policy runs one) or the step proper."""
         if self._settle_round == 0:
             self._settle_round = 1
             return
@@ -246,7 +264,7 @@ class RobotController:
         positions, _, goals, _, _ = self._step_inputs
         if self._settle_left > 0:
             self.assignment.begin_step(self.step, positions, goals, self.neighbours, settle_left=self._settle_left)
-        else:
+        elif not self.assignment.start_auction(positions, goals, self._settle_steps):
             self._begin_filter()
 
     def finish_step(self, safe: bool = True, in_flight: np.ndarray | None = None) -> np.ndarray:

@@ -429,7 +429,7 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
     progress.close()
     record = asdict(config)
     record.update({"swap_k": controller.swap_k, "swap_min_gain": controller.swap_min_gain,  # the assignment's
-                   "settle_rounds": controller.settle_rounds})
+                   "settle_rounds": controller.settle_rounds, "auction_rounds": controller.auction_rounds})
     record.update({"iterations": iteration, "episodes_seen": episodes_done, "wall_time_s": round(elapsed, 1),
                    "interrupted": stop.requested, "code_version": version})
     trained = Policy(controller, policy.to_weights(), record)

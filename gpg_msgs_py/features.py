@@ -7,12 +7,13 @@ and `ros2 bag` handle the standard type as it is.
 
 Layout of `data` (all float64; integers are exact below 2^53):
 
-    data[0]  format version (6)
+    data[0]  format version (7)
     data[1]  sender robot id j
     data[2]  control step k
     data[3]  layer l (from 0); l = L, one past the filter's L layers: a settle round of the assignment
              (gpg_core.assignment.settle), no vector, hop h = 2 x its settle steps left (less 1 in the
-             settle step's second round)
+             settle step's second round); l = L + 1: an auction round (gpg_core.assignment.auction), hop h
+             its number from 1, the vector the sender's table of any length (RobotAuction.outgoing)
     data[4]  hop h (from 1)
     data[5]  d = |N_s(j)|, the size of the sender's swap neighbourhood (at most the policy's swap_k)
     data[6]  goal j holds in the swap assignment (-1: none; gpg_core.assignment.swaps)
@@ -43,7 +44,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from gpg_msgs_py import cdr
 
-FORMAT_VERSION = 6
+FORMAT_VERSION = 7
 HEADER_SIZE = 13  # values before the neighbour list
 VECTOR_LABEL = "features"
 MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver is rejected
@@ -160,7 +161,7 @@ def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_
     if not (np.isfinite(listed).all() and (listed == np.round(listed)).all() and (listed >= 0).all()):
         raise FeatureRejected(f"feature message from robot_{sender} lists a neighbour that is no robot id")
     vector = data[HEADER_SIZE + degree:]
-    if vector.size != vector_sizes[layer]:
+    if vector_sizes[layer] is not None and vector.size != vector_sizes[layer]:
         raise FeatureRejected(f"feature message from robot_{sender} has {vector.size} values, expected {vector_sizes[layer]}")
     if not np.isfinite(vector).all():
         raise FeatureRejected(f"feature message from robot_{sender} has non-finite values")

@@ -7,12 +7,14 @@ goals apply from the next step, as they do for each robot of a ROS run, which
 hears its candidates' proposals only at the end of the step. RobotSwapAssignment
 (gpg_core.assignment.robot) is the same step for one robot from its messages.
 At the first step of a goal list the swap steps run on the unmoved positions
-first until they settle (gpg_core.assignment.settle).
+first until they settle (gpg_core.assignment.settle), then the robots holding
+goals trade them in an auction (gpg_core.assignment.auction).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from gpg_core.assignment.auction import candidate_lists, settle_auction
 from gpg_core.assignment.custody import initial_custody, pooled_swaps
 from gpg_core.assignment.settle import settle_steps
 from gpg_core.assignment.swaps import (apply_swaps, held_goals, initial_goals, mutual_partners, proposals,
@@ -39,11 +41,12 @@ class SwapAssignment:
         self.kept = None  # set against the goal list's length at the first step (held_against)
         self.settling = True
         self.settled_after = np.zeros(self.batch, dtype=np.int64)  # per scene: settle steps until no pair swapped
+        self.auction_rounds = np.zeros(self.batch, dtype=np.int64)  # per scene: auction rounds until all stopped
 
     def settle(self, positions: np.ndarray, goals: np.ndarray) -> None:
         """At the first step of a goal list (else nothing): up to W swap steps (gpg_core.assignment.settle, W per
         scene from its goal list) on positions [B, N, 2] before anyone moves, until a step swaps no pair and
-        hands on no custody."""
+        hands on no custody; then the auction (with auction_rounds > 0)."""
         if not self.settling:
             return
         self.settling = False
@@ -63,6 +66,18 @@ class SwapAssignment:
             self.settled_after[changed] = settle_step + 1
             if not changed.any():
                 break
+        if config.auction_rounds > 0:
+            self._auction(positions, goals, swap_graph, limits)
+
+    def _auction(self, positions: np.ndarray, goals: np.ndarray, swap_graph: GraphShift, limits: np.ndarray) -> None:
+        """The auction after the settle in every scene that settled (gpg_core.assignment.auction), between swap
+        candidates, its quiet window the scene's settle steps W."""
+        candidates, valid = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
+        held = self.held_against(goals.shape[1])
+        for b in np.flatnonzero(limits > 0):
+            self.held[b], self.kept[b], self.auction_rounds[b] = settle_auction(
+                positions[b], goals[b], held[b], self.kept[b], candidate_lists(candidates[b], valid[b]),
+                self.config.comm_radius, int(limits[b]), self.config.auction_rounds)
 
     def held_against(self, goal_count: int) -> np.ndarray:
         """[B, N] the goals held against a list of `goal_count` goals (robot n >= M: none), what the

@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from gpg_core.assignment.auction import RobotAuction
 from gpg_core.assignment.custody import NO_CUSTODY, initial_custody, keeper_step, pair_outcome
 from gpg_core.assignment.loss import GONE_AFTER_STEPS, LossWatch
 from gpg_core.assignment.swaps import (NO_GOAL, UNKNOWN, held_goals, keeps_contested_goal, possible_listeners,
@@ -94,6 +95,7 @@ class NoRobotAssignment:
     goal = -1
     held = None
     open_partner = -1
+    auctioning = False
     swap_neighbours = possible_listeners = ()
 
     def restart(self) -> None:
@@ -183,6 +185,8 @@ class RobotSwapAssignment:
         self._goals_left: list[int] = []  # goals this robot held before its present one, the latest last
         self._goal_before: dict[int, int] = {}  # robot -> the goal it announced before its latest one
         self._goal_at_begin = self.robot_id
+        self.auction: RobotAuction | None = None
+        self._auction_neighbours: list[int] = []
 
     @property
     def goal(self) -> int:
@@ -343,6 +347,35 @@ class RobotSwapAssignment:
     def finish(self) -> None:
         """End of the step: the swap, if the two proposed each other."""
         self._finish_swap()
+
+    def start_auction(self, positions: np.ndarray, goals: np.ndarray, quiet_rounds: int) -> bool:
+        """After the last settle step: open the auction (gpg_core.assignment.auction) on positions [1, N, 2] and
+        goals [1, G, 2] (m) among the swap candidates of that step; False when the policy runs none."""
+        if self.config.auction_rounds <= 0:
+            return False
+        self.auction = RobotAuction(self.robot_id, positions[0, self.robot_id], goals[0], self.goal,
+                                    NO_CUSTODY if self.kept is None else self.kept, self.config.comm_radius,
+                                    positions.shape[1], quiet_rounds, self.config.auction_rounds)
+        self._auction_neighbours = [j for j in self._candidates if j not in self.loss.gone]
+        return True
+
+    @property
+    def auctioning(self) -> bool:
+        """True while the auction runs (its rounds come before the step's filter rounds)."""
+        return self.auction is not None
+
+    def auction_awaited(self) -> list[int]:
+        """The robots whose auction message of the round this robot needs: its auction neighbours."""
+        return list(self._auction_neighbours)
+
+    def hear_auction(self, received: dict) -> None:
+        """One auction round from the messages heard in it ({robot id: vector}); the last closes the auction
+        with the goals it leaves (held, and none kept)."""
+        self.auction.hear([received[j] for j in self._auction_neighbours if j in received])
+        if self.auction.done:
+            goal, self.kept = self.auction.result()
+            self.held[0, 0] = goal
+            self.auction = None
 
     def _hear_swaps(self, swaps: dict[int, tuple]) -> None:
         """First round: the candidates C(n) (swap neighbours, and the robots whose list names this one), their

@@ -1,0 +1,341 @@
+"""An auction after the settle: the robots holding goals trade them by prices spread over messages.
+
+The settle's swaps (gpg_core.assignment.settle) stop in a pairwise local
+optimum: no two swap candidates would gain by trading, yet a chain of three
+or more would. On dense scenes that left some robots a long way to go (110
+robots / 100 goals, uniform: 1.36-1.43 x CAPT on 3 of 7 seeds, where CAPT's
+own assignment as the start took 0.98-1.04 x; benchmarks/settle_quality.py).
+An auction (Bertsekas) finds those chains: prices rise on goals many want,
+and an outbid robot moves on to its next best goal.
+
+Every robot n that holds a goal after the settle is a bidder; spares relay
+only. Robot n keeps a table over the goals it tracks (within d0_n + REACH_LIMIT
++ the communication radius of it, d0_n its distance to its nearest goal): per
+goal g, price p_g (m^2), owner o_g (-1: none) and known_g (g held or kept by a
+robot of n's component). Each auction round, one message:
+
+1. merge: per goal, the greatest (p_g, o_g) of its own table and of the tables
+   heard from its auction neighbours (the swap graph both ways: j in N_s(n) or
+   n in N_s(j)), known_g if any says so (max-consensus, one hop a round);
+2. outbid: a bidder whose goal now has another owner holds none, and its reach
+   r_n grows by REACH_GROWTH (at most d0_n + REACH_LIMIT);
+3. bid: a bidder holding none takes its best known goal within r_n,
+   value v_g = -|x_n - g|^2 - p_g, raising p_g by (best - second best value)
+   + epsilon and naming itself the owner.
+
+Only goals known to be held or kept in a robot's component are bid for, so
+the robots of a component trade the goals it holds among themselves and a
+robot cut off from the rest (an isolated start) keeps its own: the auction
+never holds a goal twice across robots that cannot hear each other. With M <= N
+(as many bidders as goals) epsilon-scaling: epsilon starts at EPSILON_START
+and falls 4-fold every PHASE_ROUNDS rounds (every robot counts the same rounds)
+down to EPSILON, each fall dropping every owner and keeping the prices. With
+M > N epsilon is EPSILON throughout: with goals left over, a phase's prices
+stay on goals the next phase leaves free and the result was 1.2-1.7 x CAPT's
+summed squares (100 robots / 120 goals, 6 scenes), against 1.000 without.
+
+Both forms run the same functions on arrays of table entries (robot, goal):
+`BatchedAuction` (gpg-eval, training) all robots at once, stopping at the first
+round in which nothing changes (every later round would repeat it);
+`RobotAuction` one robot from the tables it hears, for all AUCTION_ROUNDS
+rounds (it cannot know that the others have settled). After the last round a
+bidder holds its auction goal, or, outbid and not yet re-bid, its settled one.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+REACH_START = 4.0  # m beyond its nearest goal a robot first bids: a fixed 4 m fell into price wars among goals
+# with too few robots within reach; growing it REACH_GROWTH per outbid settled them
+REACH_GROWTH = 0.5  # m a robot's reach grows each time it is outbid
+REACH_LIMIT = 12.0  # m beyond its nearest goal, the most a robot's reach grows
+EPSILON = 0.05  # m^2: the last phase's least raise; the auction ends within M x EPSILON of the least summed squares
+EPSILON_START = 3.2  # m^2: the first phase's least raise (epsilon-scaling, M <= N)
+PHASE_ROUNDS = 100  # rounds per epsilon phase. 100 robots, uniform, seeds 60-64: 329-433 rounds in all (50 per
+# phase: 179-534; none: 1082-3683)
+AUCTION_ROUNDS = 2000  # rounds a robot takes in all
+
+
+class AuctionTables:
+    """The tables of R robots as entries (robot, goal), sorted by robot then goal, with the auction's state.
+
+    Over entries: robot (row 0..R-1), goal, cost |x - g|^2 (m^2), price (m^2), owner (swarm id, -1: none).
+    Over robots: ids (swarm ids), known (bit g of byte g // 8: goal g is held or kept in the robot's
+    component), d0 (m), reach (m), held (-1: none), bidder, settled (its goal after the settle), last_change
+    (the latest round of a change it knows of), stopped."""
+
+    def __init__(self, ids: np.ndarray, robot: np.ndarray, goal: np.ndarray, cost: np.ndarray, d0: np.ndarray,
+                 settled: np.ndarray, known: np.ndarray, goal_count: int):
+        self.ids = np.asarray(ids, dtype=np.int64)
+        self.robot, self.goal, self.cost = robot.astype(np.int64), goal.astype(np.int64), cost
+        self.key = self.robot * goal_count + self.goal  # sorted: entries ordered by robot, then goal
+        self.goal_count = goal_count
+        self.price = np.zeros(len(goal))
+        self.owner = np.full(len(goal), -1, dtype=np.int64)
+        self.known = np.packbits(np.asarray(known, dtype=bool), axis=1, bitorder="little")  # [R, ceil(M / 8)]
+        self.d0 = d0
+        self.reach = d0 + REACH_START
+        self.settled = np.asarray(settled, dtype=np.int64)
+        self.bidder = self.settled >= 0
+        self.held = np.full(len(d0), -1, dtype=np.int64)
+        self.last_change = np.zeros(len(d0), dtype=np.int64)
+        self.stopped = np.zeros(len(d0), dtype=bool)
+
+    @classmethod
+    def of(cls, ids, positions: np.ndarray, goals: np.ndarray, settled: np.ndarray, kept: np.ndarray,
+           comm_radius: float) -> "AuctionTables":
+        """The first tables of robots `ids` at positions [R, 2] (m) over goals [M, 2], holding `settled` [R]
+        and keeping `kept` [R] (-1: none): each knows the goals it holds and keeps."""
+        costs = ((positions[:, None, :] - goals[None, :, :]) ** 2).sum(-1)
+        robot, goal = np.nonzero(tracked(costs, comm_radius))
+        rows = np.arange(len(positions))
+        known = np.zeros(costs.shape, dtype=bool)
+        known[rows[settled >= 0], settled[settled >= 0]] = True
+        known[rows[kept >= 0], kept[kept >= 0]] = True
+        return cls(ids, robot, goal, costs[robot, goal], np.sqrt(costs.min(axis=1)), settled, known, len(goals))
+
+    def entries_of(self, goal: np.ndarray) -> np.ndarray:
+        """[R] the entry of each robot's `goal` [R] in its table (-1: goal -1 or untracked)."""
+        key = np.arange(len(goal)) * self.goal_count + goal
+        if not len(self.key):
+            return np.full(len(goal), -1)
+        at = np.minimum(np.searchsorted(self.key, key), len(self.key) - 1)
+        return np.where((goal >= 0) & (self.key[at] == key), at, -1)
+
+    def entry_known(self) -> np.ndarray:
+        """[E] whether each entry's goal is known to its robot."""
+        return (self.known[self.robot, self.goal >> 3] >> (self.goal & 7).astype(np.uint8)) & 1 > 0
+
+    def state(self) -> tuple:
+        """What a round may change, but the change round and the stop."""
+        return self.price.copy(), self.owner.copy(), self.known.copy(), self.held.copy(), self.reach.copy()
+
+    def result(self, kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(held [R], kept [R]) after the last round. A robot that stopped holds its auction goal and keeps no
+        goal in custody: a free goal may have been taken by a robot whose bid never reached its keeper (they
+        can be far apart), and custody handed on from there would give one goal two holders. One that ran out
+        of rounds holds and keeps its settled goals, and so does its whole component: they stop together or not
+        at all (module docstring)."""
+        held = np.where(self.stopped & self.bidder, self.held, self.settled)
+        return held, np.where(self.stopped, -1, np.asarray(kept, dtype=np.int64))
+
+
+def tracked(costs: np.ndarray, comm_radius: float) -> np.ndarray:
+    """[R, M] bool: the goals each robot tracks, within d0 + REACH_LIMIT + `comm_radius` (m) of it, from its
+    squared distances `costs` [R, M] (m^2)."""
+    distance = np.sqrt(costs)
+    return distance <= (distance.min(axis=1) + REACH_LIMIT + comm_radius)[:, None]
+
+
+def last_phase() -> int:
+    """The phase (from 0) in which epsilon reaches EPSILON: 3 for 3.2 -> 0.8 -> 0.2 -> 0.05 m^2."""
+    return max(0, math.ceil(math.log(EPSILON_START / EPSILON, 4) - 1e-9))
+
+
+def epsilon_at(round_: int, goal_count: int, robot_count: int) -> tuple[float, bool]:
+    """(the least raise of round `round_` (from 1), m^2; True when a new phase starts there, dropping every owner
+    and held goal). Epsilon-scaling with M <= N only (module docstring)."""
+    if goal_count > robot_count:
+        return EPSILON, False
+    phase = min((round_ - 1) // PHASE_ROUNDS, last_phase())
+    starts = 0 < phase and round_ - 1 == phase * PHASE_ROUNDS
+    return max(EPSILON, EPSILON_START / 4 ** phase), starts
+
+
+def final_round(round_: int, goal_count: int, robot_count: int) -> bool:
+    """True from the first round of the last phase on (epsilon EPSILON, no phase starts any more)."""
+    return goal_count > robot_count or round_ > last_phase() * PHASE_ROUNDS
+
+
+def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_rounds: int, source: np.ndarray,
+                  heard_price: np.ndarray, heard_owner: np.ndarray, heard_known: np.ndarray,
+                  heard_change: np.ndarray) -> None:
+    """Round `round_` (from 1) of the auction on `tables`, from what was heard: heard_price, heard_owner over the
+    entries of the tables sent in the round before and `source` [E, H] the heard entries of the same goal for
+    each entry of `tables` (-1: none); heard_known [R, bytes] the known goals its neighbours told of (OR);
+    `heard_change` [R] the latest change round they told of (0: none). Merge, outbid, bid (module docstring),
+    then the stop: a robot stops once the latest change it knows of is 2 x `quiet_rounds` rounds old, in the
+    last phase."""
+    epsilon, new_phase = epsilon_at(round_, tables.goal_count, robot_count)
+    before = (tables.price, tables.owner.copy(), tables.known, tables.held.copy())
+    if new_phase:
+        tables.owner[:] = -1
+        tables.held[:] = -1
+        heard_owner = np.full_like(heard_owner, -1)
+    tables.price, tables.owner = merge(tables.price, tables.owner, source, heard_price, heard_owner)
+    tables.known = tables.known | heard_known
+    _outbid(tables)
+    _bid(tables, epsilon)
+    entry_changed = (tables.price != before[0]) | (tables.owner != before[1])
+    changed = ((tables.held != before[3]) | (tables.known != before[2]).any(axis=1)
+               | (np.bincount(tables.robot, entry_changed, len(tables.held)) > 0)
+               | (tables.bidder & (tables.held < 0)))  # a bidder without a goal keeps its component from stopping
+    tables.last_change = np.where(changed, round_, np.maximum(tables.last_change, heard_change))
+    settled_since = round_ - 2 * quiet_rounds
+    if settled_since >= 1 and final_round(settled_since, tables.goal_count, robot_count):
+        tables.stopped |= tables.last_change <= settled_since
+
+
+def merge(price: np.ndarray, owner: np.ndarray, source: np.ndarray, heard_price: np.ndarray,
+          heard_owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Max-consensus: per entry the greatest (price, owner) of its own and of the heard entries `source` [E, H]
+    points at (-1: none)."""
+    valid = source >= 0
+    at = np.maximum(source, 0)
+    if not heard_price.size:
+        return price, owner
+    their_price = np.where(valid, heard_price[at], -np.inf)
+    best = np.maximum(price, their_price.max(axis=1, initial=-np.inf))
+    their_owner = np.where(valid & (their_price == best[:, None]), heard_owner[at], -1)
+    return best, np.maximum(np.where(price == best, owner, -1), their_owner.max(axis=1, initial=-1))
+
+
+def _outbid(tables: AuctionTables) -> None:
+    """A robot whose goal has another owner now holds none and reaches REACH_GROWTH further."""
+    entry = tables.entries_of(tables.held)
+    outbid = (tables.held >= 0) & ((entry < 0) | (tables.owner[np.maximum(entry, 0)] != tables.ids))
+    tables.reach = np.where(outbid, np.minimum(tables.d0 + REACH_LIMIT, tables.reach + REACH_GROWTH), tables.reach)
+    tables.held = np.where(outbid, -1, tables.held)
+
+
+def _bid(tables: AuctionTables, epsilon: float) -> None:
+    """Every bidder holding none takes its best known goal within reach, raising its price by the margin over
+    the second best + epsilon (none: reach^2; ties: the lower goal id); one with no known goal within reach
+    reaches REACH_GROWTH further."""
+    robot = tables.robot
+    market = (tables.bidder[robot] & (tables.held[robot] < 0) & tables.entry_known()
+              & (tables.cost <= tables.reach[robot] ** 2))
+    entries = np.flatnonzero(market)
+    seeking = tables.bidder & (tables.held < 0)
+    empty = seeking & (np.bincount(robot[entries], minlength=len(tables.held)) == 0)
+    tables.reach = np.where(empty, np.minimum(tables.d0 + REACH_LIMIT, tables.reach + REACH_GROWTH), tables.reach)
+    if not len(entries):
+        return
+    value = -tables.cost[entries] - tables.price[entries]
+    order = np.lexsort((tables.goal[entries], -value, robot[entries]))
+    entries, value = entries[order], value[order]
+    bidders = robot[entries]
+    first = np.flatnonzero(np.r_[True, bidders[1:] != bidders[:-1]])
+    has_second = np.diff(np.r_[first, len(entries)]) > 1
+    best = value[first]
+    second = np.where(has_second, value[np.minimum(first + 1, len(value) - 1)], best - tables.reach[bidders[first]] ** 2)
+    won = entries[first]
+    tables.price[won] += best - second + epsilon
+    tables.owner[won] = tables.ids[bidders[first]]
+    tables.held[bidders[first]] = tables.goal[won]
+
+
+def candidate_lists(candidates: np.ndarray, valid: np.ndarray) -> list[np.ndarray]:
+    """Per robot its auction neighbours, the swap candidates C(n) ([N, C] ids and valid mask of
+    gpg_core.assignment.swaps.swap_candidates, one scene)."""
+    return [np.unique(row[ok]) for row, ok in zip(candidates, valid)]
+
+
+def settle_auction(positions: np.ndarray, goals: np.ndarray, settled: np.ndarray, kept: np.ndarray,
+                   neighbours: list[np.ndarray], comm_radius: float, quiet_rounds: int,
+                   rounds: int = AUCTION_ROUNDS) -> tuple[np.ndarray, np.ndarray, int]:
+    """The auction of one scene, every robot at once, as RobotAuction for each: (held [N], kept [N], the round
+    the last robot stopped in, or `rounds`). positions [N, 2], goals [M, 2] (m); settled, kept [N]: each
+    robot's goals after the settle; neighbours[n]: robot n's auction neighbours (swap candidates)."""
+    num_robots = len(positions)
+    tables = AuctionTables.of(np.arange(num_robots), positions, goals, settled, kept, comm_radius)
+    source = _batched_sources(tables, neighbours)
+    width = max([len(j) for j in neighbours] + [1])
+    heard_from = np.full((num_robots, width), -1, dtype=np.int64)
+    for n, row in enumerate(neighbours):
+        heard_from[n, :len(row)] = row
+    quiet = False
+    for round_ in range(1, rounds + 1):
+        heard_change = np.where(heard_from >= 0, tables.last_change[np.maximum(heard_from, 0)], 0).max(axis=1)
+        if quiet:  # the tables stay as they are: only the news of the last change still spreads
+            seeking = tables.bidder & (tables.held < 0)
+            tables.last_change = np.where(seeking, round_, np.maximum(tables.last_change, heard_change))
+            settled_since = round_ - 2 * quiet_rounds
+            if settled_since >= 1:
+                tables.stopped |= tables.last_change <= settled_since
+        else:
+            before = tables.state()
+            heard_known = np.bitwise_or.reduce(np.where((heard_from >= 0)[..., None],
+                                                        tables.known[np.maximum(heard_from, 0)], 0), axis=1)
+            auction_round(tables, round_, num_robots, quiet_rounds, source, before[0], before[1],
+                          heard_known.astype(np.uint8), heard_change)
+            quiet = (final_round(round_, len(goals), num_robots)
+                     and all(np.array_equal(x, y) for x, y in zip(before, tables.state())))
+        if tables.stopped.all():
+            break
+    held, kept = tables.result(kept)
+    return held, kept, round_
+
+
+def _batched_sources(tables: AuctionTables, neighbours: list[np.ndarray]) -> np.ndarray:
+    """[E, H] for each entry (n, g) the entries (j, g) of n's neighbours j that track g (-1: none)."""
+    width = max([len(j) for j in neighbours] + [1])
+    padded = np.full((len(neighbours), width), -1, dtype=np.int64)
+    for n, row in enumerate(neighbours):
+        padded[n, :len(row)] = row
+    their = padded[tables.robot]  # [E, H]
+    key = their * tables.goal_count + tables.goal[:, None]
+    at = np.minimum(np.searchsorted(tables.key, key), max(len(tables.key) - 1, 0))
+    return np.where((their >= 0) & (tables.key[at] == key), at, -1)
+
+
+class RobotAuction:
+    """One robot's auction: its table, the tables it hears each round, the same `auction_round`.
+
+    Args:
+        robot_id: this robot's swarm id.
+        position: [2] m; goals: [M, 2] m; settled, kept: its goals after the settle (-1: none).
+        robot_count: N of the swarm (epsilon-scaling with M <= N).
+    """
+
+    def __init__(self, robot_id: int, position: np.ndarray, goals: np.ndarray, settled: int, kept: int,
+                 comm_radius: float, robot_count: int, quiet_rounds: int, rounds: int = AUCTION_ROUNDS):
+        self.tables = AuctionTables.of(np.array([robot_id]), np.asarray(position, dtype=np.float64)[None],
+                                       np.asarray(goals, dtype=np.float64), np.array([settled]), np.array([kept]),
+                                       comm_radius)
+        self.kept_before = int(kept)
+        self.robot_count = int(robot_count)
+        self.quiet_rounds, self.rounds = int(quiet_rounds), int(rounds)
+        self.round = 0
+
+    @property
+    def done(self) -> bool:
+        """True once this robot stopped, or ran out of rounds."""
+        return bool(self.tables.stopped[0]) or self.round >= self.rounds
+
+    def outgoing(self) -> np.ndarray:
+        """What it sends, flattened: the latest change round it knows of; the known goals, one byte a value
+        (bit g % 8 of value g // 8); its table as rows (goal, price m^2, owner)."""
+        t = self.tables
+        rows = np.stack([t.goal.astype(np.float64), t.price, t.owner.astype(np.float64)], axis=1)
+        return np.concatenate([[float(t.last_change[0])], t.known[0].astype(np.float64), rows.ravel()])
+
+    def hear(self, messages: list[np.ndarray]) -> None:
+        """The next round from what its auction neighbours sent in it (`outgoing` vectors)."""
+        width = self.tables.known.shape[1]
+        messages = [np.asarray(v, dtype=np.float64) for v in messages]
+        messages = [v for v in messages if v.size >= 1 + width and (v.size - 1 - width) % 3 == 0]
+        heard_change = max([int(v[0]) for v in messages] + [0])
+        heard_known = np.zeros((1, width), dtype=np.uint8)
+        for v in messages:
+            heard_known |= v[1:1 + width].astype(np.uint8)
+        rows = [v[1 + width:].reshape(-1, 3) for v in messages]
+        heard = np.concatenate(rows) if rows else np.zeros((0, 3))
+        source = np.full((len(self.tables.goal), max(len(rows), 1)), -1, dtype=np.int64)
+        offset = 0
+        for column, row in enumerate(rows):
+            goals = row[:, 0].astype(np.int64)
+            if len(goals):
+                at = np.minimum(np.searchsorted(goals, self.tables.goal), len(goals) - 1)
+                source[:, column] = np.where(goals[at] == self.tables.goal, offset + at, -1)
+            offset += len(row)
+        self.round += 1
+        auction_round(self.tables, self.round, self.robot_count, self.quiet_rounds, source, heard[:, 1],
+                      heard[:, 2].astype(np.int64), heard_known, np.array([heard_change]))
+
+    def result(self) -> tuple[int, int]:
+        """(goal held, goal kept) after the last round."""
+        held, kept = self.tables.result(np.array([self.kept_before]))
+        return int(held[0]), int(kept[0])
