@@ -62,12 +62,12 @@ class AuctionTables:
     """The tables of R robots as entries (robot, goal), sorted by robot then goal, with the auction's state.
 
     Over entries: robot (row 0..R-1), goal, cost |x - g|^2 (m^2), price (m^2), owner (swarm id, -1: none).
-    Over robots: ids (swarm ids), known (bit g of byte g // 8: goal g is held or kept in the robot's
-    component), d0 (m), reach (m), held (-1: none), bidder, settled (its goal after the settle), last_change
+    Over robots: ids (swarm ids), known (bit g % 8 of byte g // 8: goal g of its scene is held or kept in the
+    robot's component), d0 (m), reach (m), held (-1: none), bidder, settled (its goal after the settle), last_change
     (the latest round of a change it knows of), stopped."""
 
     def __init__(self, ids: np.ndarray, robot: np.ndarray, goal: np.ndarray, cost: np.ndarray, d0: np.ndarray,
-                 settled: np.ndarray, known: np.ndarray, goal_count: int):
+                 settled: np.ndarray, known: np.ndarray, goal_count: int, scene_goals: int):
         self.ids = np.asarray(ids, dtype=np.int64)
         self.robot, self.goal, self.cost = robot.astype(np.int64), goal.astype(np.int64), cost
         self.key = self.robot * goal_count + self.goal  # sorted: entries ordered by robot, then goal
@@ -82,19 +82,29 @@ class AuctionTables:
         self.held = np.full(len(d0), -1, dtype=np.int64)
         self.last_change = np.zeros(len(d0), dtype=np.int64)
         self.stopped = np.zeros(len(d0), dtype=bool)
+        self.scene_goals = scene_goals  # M of one scene: goal b M + g is goal g of scene b
 
     @classmethod
     def of(cls, ids, positions: np.ndarray, goals: np.ndarray, settled: np.ndarray, kept: np.ndarray,
            comm_radius: float) -> "AuctionTables":
-        """The first tables of robots `ids` at positions [R, 2] (m) over goals [M, 2], holding `settled` [R]
-        and keeping `kept` [R] (-1: none): each knows the goals it holds and keeps."""
-        costs = ((positions[:, None, :] - goals[None, :, :]) ** 2).sum(-1)
-        robot, goal = np.nonzero(tracked(costs, comm_radius))
-        rows = np.arange(len(positions))
-        known = np.zeros(costs.shape, dtype=bool)
-        known[rows[settled >= 0], settled[settled >= 0]] = True
-        known[rows[kept >= 0], kept[kept >= 0]] = True
-        return cls(ids, robot, goal, costs[robot, goal], np.sqrt(costs.min(axis=1)), settled, known, len(goals))
+        """The first tables of B scenes: robots at positions [B, N, 2] (m) over goals [B, M, 2], holding
+        `settled` [B, N] and keeping `kept` [B, N] (-1: none), swarm ids `ids` [B * N]. Robot n of scene b is
+        table row b N + n and goal g of its list goal b M + g; each robot knows the goals it holds and keeps."""
+        scenes, robots, goal_count = positions.shape[0], positions.shape[1], goals.shape[1]
+        parts, costs_all = [], []
+        for b in range(scenes):
+            costs = ((positions[b][:, None, :] - goals[b][None, :, :]) ** 2).sum(-1)
+            robot, goal = np.nonzero(tracked(costs, comm_radius))
+            parts.append((robot + b * robots, goal + b * goal_count, costs[robot, goal]))
+            costs_all.append(costs)
+        robot, goal, cost = (np.concatenate([part[i] for part in parts]) for i in range(3))
+        d0 = np.concatenate([np.sqrt(costs.min(axis=1)) for costs in costs_all])
+        flat_settled = np.where(settled >= 0, settled + goal_count * np.arange(scenes)[:, None], -1).ravel()
+        rows = np.arange(scenes * robots)
+        known = np.zeros((scenes * robots, goal_count), dtype=bool)  # over its own scene's goals
+        for goal_of in (settled.ravel(), kept.ravel()):
+            known[rows[goal_of >= 0], goal_of[goal_of >= 0]] = True
+        return cls(ids, robot, goal, cost, d0, flat_settled, known, scenes * goal_count, goal_count)
 
     def entries_of(self, goal: np.ndarray) -> np.ndarray:
         """[R] the entry of each robot's `goal` [R] in its table (-1: goal -1 or untracked)."""
@@ -106,7 +116,8 @@ class AuctionTables:
 
     def entry_known(self) -> np.ndarray:
         """[E] whether each entry's goal is known to its robot."""
-        return (self.known[self.robot, self.goal >> 3] >> (self.goal & 7).astype(np.uint8)) & 1 > 0
+        goal = self.goal % self.scene_goals
+        return (self.known[self.robot, goal >> 3] >> (goal & 7).astype(np.uint8)) & 1 > 0
 
     def state(self) -> tuple:
         """What a round may change, but the change round and the stop."""
@@ -144,12 +155,12 @@ def epsilon_at(round_: int, goal_count: int, robot_count: int) -> tuple[float, b
     return max(EPSILON, EPSILON_START / 4 ** phase), starts
 
 
-def final_round(round_: int, goal_count: int, robot_count: int) -> bool:
+def final_round(round_, goal_count: int, robot_count: int):
     """True from the first round of the last phase on (epsilon EPSILON, no phase starts any more)."""
-    return goal_count > robot_count or round_ > last_phase() * PHASE_ROUNDS
+    return (goal_count > robot_count) | (np.asarray(round_) > last_phase() * PHASE_ROUNDS)
 
 
-def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_rounds: int, source: np.ndarray,
+def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_rounds, source: np.ndarray,
                   heard_price: np.ndarray, heard_owner: np.ndarray, heard_known: np.ndarray,
                   heard_change: np.ndarray) -> None:
     """Round `round_` (from 1) of the auction on `tables`, from what was heard: heard_price, heard_owner over the
@@ -158,7 +169,7 @@ def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_ro
     `heard_change` [R] the latest change round they told of (0: none). Merge, outbid, bid (module docstring),
     then the stop: a robot stops once the latest change it knows of is 2 x `quiet_rounds` rounds old, in the
     last phase."""
-    epsilon, new_phase = epsilon_at(round_, tables.goal_count, robot_count)
+    epsilon, new_phase = epsilon_at(round_, tables.scene_goals, robot_count)
     before = (tables.price, tables.owner.copy(), tables.known, tables.held.copy())
     if new_phase:
         tables.owner[:] = -1
@@ -173,9 +184,9 @@ def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_ro
                | (np.bincount(tables.robot, entry_changed, len(tables.held)) > 0)
                | (tables.bidder & (tables.held < 0)))  # a bidder without a goal keeps its component from stopping
     tables.last_change = np.where(changed, round_, np.maximum(tables.last_change, heard_change))
-    settled_since = round_ - 2 * quiet_rounds
-    if settled_since >= 1 and final_round(settled_since, tables.goal_count, robot_count):
-        tables.stopped |= tables.last_change <= settled_since
+    settled_since = round_ - 2 * np.asarray(quiet_rounds)
+    last = final_round(np.maximum(settled_since, 1), tables.scene_goals, robot_count)
+    tables.stopped |= (settled_since >= 1) & last & (tables.last_change <= settled_since)
 
 
 def merge(price: np.ndarray, owner: np.ndarray, source: np.ndarray, heard_price: np.ndarray,
@@ -233,40 +244,56 @@ def candidate_lists(candidates: np.ndarray, valid: np.ndarray) -> list[np.ndarra
     return [np.unique(row[ok]) for row, ok in zip(candidates, valid)]
 
 
-def settle_auction(positions: np.ndarray, goals: np.ndarray, settled: np.ndarray, kept: np.ndarray,
-                   neighbours: list[np.ndarray], comm_radius: float, quiet_rounds: int,
-                   rounds: int = AUCTION_ROUNDS) -> tuple[np.ndarray, np.ndarray, int]:
-    """The auction of one scene, every robot at once, as RobotAuction for each: (held [N], kept [N], the round
-    the last robot stopped in, or `rounds`). positions [N, 2], goals [M, 2] (m); settled, kept [N]: each
-    robot's goals after the settle; neighbours[n]: robot n's auction neighbours (swap candidates)."""
-    num_robots = len(positions)
-    tables = AuctionTables.of(np.arange(num_robots), positions, goals, settled, kept, comm_radius)
-    source = _batched_sources(tables, neighbours)
-    width = max([len(j) for j in neighbours] + [1])
-    heard_from = np.full((num_robots, width), -1, dtype=np.int64)
-    for n, row in enumerate(neighbours):
+def settle_auctions(positions: np.ndarray, goals: np.ndarray, settled: np.ndarray, kept: np.ndarray,
+                    neighbours: list[list[np.ndarray]], comm_radius: float, quiet_rounds: np.ndarray,
+                    rounds: int = AUCTION_ROUNDS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The auctions of B scenes, every robot at once, as RobotAuction for each: (held [B, N], kept [B, N], per
+    scene the round its last robot stopped in, or `rounds`). positions [B, N, 2], goals [B, M, 2] (m);
+    settled, kept [B, N]: the goals after the settle; neighbours[b][n]: robot n's auction neighbours (swap
+    candidates) in scene b; quiet_rounds [B]: each scene's quiet window."""
+    scenes, num_robots, goal_count = positions.shape[0], positions.shape[1], goals.shape[1]
+    tables = AuctionTables.of(np.arange(scenes * num_robots), positions, goals, settled, kept, comm_radius)
+    flat = [row + b * num_robots for b in range(scenes) for row in neighbours[b]]
+    source = _batched_sources(tables, flat)
+    width = max([len(j) for j in flat] + [1])
+    heard_from = np.full((len(flat), width), -1, dtype=np.int64)
+    for n, row in enumerate(flat):
         heard_from[n, :len(row)] = row
-    quiet = False
+    quiet_rounds = np.repeat(np.asarray(quiet_rounds, dtype=np.int64), num_robots)
+    stopped_in = np.full(scenes * num_robots, rounds)
+    idle = False  # the last round changed no table: until a phase starts, every round would repeat it
     for round_ in range(1, rounds + 1):
         heard_change = np.where(heard_from >= 0, tables.last_change[np.maximum(heard_from, 0)], 0).max(axis=1)
-        if quiet:  # the tables stay as they are: only the news of the last change still spreads
+        if idle and not epsilon_at(round_, goal_count, num_robots)[1]:  # only the news of changes spreads
             seeking = tables.bidder & (tables.held < 0)
             tables.last_change = np.where(seeking, round_, np.maximum(tables.last_change, heard_change))
             settled_since = round_ - 2 * quiet_rounds
-            if settled_since >= 1:
-                tables.stopped |= tables.last_change <= settled_since
+            last = final_round(np.maximum(settled_since, 1), goal_count, num_robots)
+            tables.stopped |= (settled_since >= 1) & last & (tables.last_change <= settled_since)
         else:
             before = tables.state()
             heard_known = np.bitwise_or.reduce(np.where((heard_from >= 0)[..., None],
                                                         tables.known[np.maximum(heard_from, 0)], 0), axis=1)
             auction_round(tables, round_, num_robots, quiet_rounds, source, before[0], before[1],
                           heard_known.astype(np.uint8), heard_change)
-            quiet = (final_round(round_, len(goals), num_robots)
-                     and all(np.array_equal(x, y) for x, y in zip(before, tables.state())))
+            idle = all(np.array_equal(x, y) for x, y in zip(before, tables.state()))
+        stopped_in = np.where(tables.stopped & (stopped_in == rounds), round_, stopped_in)
         if tables.stopped.all():
             break
-    held, kept = tables.result(kept)
-    return held, kept, round_
+    held, kept = tables.result(kept.ravel())
+    offset = goal_count * np.arange(scenes)[:, None]
+    held = held.reshape(scenes, num_robots)
+    held = np.where(held >= 0, held - offset, -1)
+    return held, kept.reshape(scenes, num_robots), stopped_in.reshape(scenes, num_robots).max(axis=1)
+
+
+def settle_auction(positions: np.ndarray, goals: np.ndarray, settled: np.ndarray, kept: np.ndarray,
+                   neighbours: list[np.ndarray], comm_radius: float, quiet_rounds: int,
+                   rounds: int = AUCTION_ROUNDS) -> tuple[np.ndarray, np.ndarray, int]:
+    """`settle_auctions` of one scene: (held [N], kept [N], the round its last robot stopped in)."""
+    held, kept, stopped_in = settle_auctions(positions[None], goals[None], settled[None], kept[None], [neighbours],
+                                             comm_radius, np.array([quiet_rounds]), rounds)
+    return held[0], kept[0], int(stopped_in[0])
 
 
 def _batched_sources(tables: AuctionTables, neighbours: list[np.ndarray]) -> np.ndarray:
@@ -292,9 +319,9 @@ class RobotAuction:
 
     def __init__(self, robot_id: int, position: np.ndarray, goals: np.ndarray, settled: int, kept: int,
                  comm_radius: float, robot_count: int, quiet_rounds: int, rounds: int = AUCTION_ROUNDS):
-        self.tables = AuctionTables.of(np.array([robot_id]), np.asarray(position, dtype=np.float64)[None],
-                                       np.asarray(goals, dtype=np.float64), np.array([settled]), np.array([kept]),
-                                       comm_radius)
+        self.tables = AuctionTables.of(np.array([robot_id]), np.asarray(position, dtype=np.float64)[None, None],
+                                       np.asarray(goals, dtype=np.float64)[None], np.array([[settled]]),
+                                       np.array([[kept]]), comm_radius)
         self.kept_before = int(kept)
         self.robot_count = int(robot_count)
         self.quiet_rounds, self.rounds = int(quiet_rounds), int(rounds)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gpg_core.assignment.auction import candidate_lists, settle_auction
+from gpg_core.assignment.auction import candidate_lists, settle_auctions
 from gpg_core.assignment.custody import initial_custody, pooled_swaps
 from gpg_core.assignment.settle import settle_steps
 from gpg_core.assignment.swaps import (apply_swaps, held_goals, initial_goals, mutual_partners, proposals,
@@ -74,10 +74,12 @@ class SwapAssignment:
         candidates, its quiet window the scene's settle steps W."""
         candidates, valid = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
         held = self.held_against(goals.shape[1])
-        for b in np.flatnonzero(limits > 0):
-            self.held[b], self.kept[b], self.auction_rounds[b] = settle_auction(
-                positions[b], goals[b], held[b], self.kept[b], candidate_lists(candidates[b], valid[b]),
-                self.config.comm_radius, int(limits[b]), self.config.auction_rounds)
+        scenes = np.flatnonzero(limits > 0)
+        neighbours = [candidate_lists(candidates[b], valid[b]) for b in scenes]
+        held_after, kept_after, rounds = settle_auctions(positions[scenes], goals[scenes], held[scenes],
+                                                         self.kept[scenes], neighbours, self.config.comm_radius,
+                                                         limits[scenes], self.config.auction_rounds)
+        self.held[scenes], self.kept[scenes], self.auction_rounds[scenes] = held_after, kept_after, rounds
 
     def held_against(self, goal_count: int) -> np.ndarray:
         """[B, N] the goals held against a list of `goal_count` goals (robot n >= M: none), what the
