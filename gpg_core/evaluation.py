@@ -166,6 +166,14 @@ class BatchedControl:
         held = self.assignment.held_against(goal_count)
         return None if held is None else held[0]
 
+    def settle_report(self) -> dict:
+        """The settle of the last goal list: swap steps until no pair swapped, auction rounds until its last
+        robot stopped (the auction_rounds of the policy: it did not stop)."""
+        assignment = self.assignment
+        if not hasattr(assignment, "settled_after"):
+            return {}
+        return {"settle_steps": int(assignment.settled_after[0]), "auction_rounds": int(assignment.auction_rounds[0])}
+
     def commands(self, positions, velocities, goals, obstacles, step: int, dt: float, shield: bool) -> np.ndarray:
         """[N, 2] commands for positions, velocities [N, 2], goals [M, 2], obstacles [K, 3]."""
         step = self.policy.config.control_step(self.policy.act, positions[None], velocities[None], goals[None],
@@ -207,6 +215,8 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
             break
     run = monitor.run(dynamics.v_max, shield)
     run.goals_held = control.goals_held(len(goals))
+    if isinstance(control, BatchedControl):
+        run.metrics.update(control.settle_report())
     if faults.any:
         run.metrics.update(loss=faults.loss, copies=faults.copies, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
                            joined={str(r): t for r, t in sorted(faults.joins.items())}, messages_lost=control.messages_lost)

@@ -14,7 +14,6 @@ from gpg_core.capt import capt_assignment
 from gpg_core.dense_scenes import dense_scenario
 from gpg_core.evaluation import evaluate
 from gpg_core.policy_folder import Policy, load_policy
-from gpg_core.scenario import Scenario
 
 SI = load_policy("policies/single_integrator")
 CONFIG = dataclasses.replace(SI.config, auction_rounds=0)  # the settle alone, to feed the auction by hand

@@ -10,6 +10,6 @@ Strategies, each owning its state:
 `swaps` holds the math both forms share (candidates, proposals, the swap of a
 mutual pair, spares' stand-by points, contested goals); `custody` the free
 goals of a list longer than the swarm, kept by robots and traded in pairs'
-pools; `settle` the swap steps before anyone moves; `loss` the robots presumed
-gone and the goals they leave.
+pools; `settle` the swap steps before anyone moves; `auction` the auction that
+follows them; `loss` the robots presumed gone and the goals they leave.
 """

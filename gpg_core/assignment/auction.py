@@ -1,45 +1,54 @@
 """An auction after the settle: the robots holding goals trade them by prices spread over messages.
 
 The settle's swaps (gpg_core.assignment.settle) stop in a pairwise local
-optimum: no two swap candidates would gain by trading, yet a chain of three
-or more would. On dense scenes that left some robots a long way to go (110
-robots / 100 goals, uniform: 1.36-1.43 x CAPT on 3 of 7 seeds, where CAPT's
-own assignment as the start took 0.98-1.04 x; benchmarks/settle_quality.py).
-An auction (Bertsekas) finds those chains: prices rise on goals many want,
-and an outbid robot moves on to its next best goal.
+optimum: no two swap candidates would gain by trading, yet a chain of three or
+more would. On dense scenes that left robots a long way to go (110 robots /
+100 goals, uniform seeds 60-64: 1.00-1.43 x CAPT, where CAPT's own assignment
+as the start took 0.99-1.04 x; benchmarks/settle_quality.py). An auction
+(Bertsekas) finds those chains: prices rise on goals many robots want, and a
+robot outbid for its goal moves on to its next best.
 
-Every robot n that holds a goal after the settle is a bidder; spares relay
-only. Robot n keeps a table over the goals it tracks (within d0_n + REACH_LIMIT
-+ the communication radius of it, d0_n its distance to its nearest goal): per
-goal g, price p_g (m^2), owner o_g (-1: none) and known_g (g held or kept by a
-robot of n's component). Each auction round, one message:
+Every robot that holds a goal after the settle bids; spares only pass messages
+on. Robot n keeps a table over the goals it tracks (those within d0_n +
+REACH_LIMIT + the communication radius, d0_n its distance to its nearest
+goal): per goal g a price p_g (m^2) and an owner (-1: none); and the set of
+goals it knows to be held or kept in its component (M bits). Each round, one
+message to and from its auction neighbours, the swap candidates C(n):
 
-1. merge: per goal, the greatest (p_g, o_g) of its own table and of the tables
-   heard from its auction neighbours (the swap graph both ways: j in N_s(n) or
-   n in N_s(j)), known_g if any says so (max-consensus, one hop a round);
-2. outbid: a bidder whose goal now has another owner holds none, and its reach
-   r_n grows by REACH_GROWTH (at most d0_n + REACH_LIMIT);
-3. bid: a bidder holding none takes its best known goal within r_n,
-   value v_g = -|x_n - g|^2 - p_g, raising p_g by (best - second best value)
-   + epsilon and naming itself the owner.
+1. merge: per goal the greatest (p_g, owner) of its own table and those heard
+   (max-consensus, one hop a round); the known goals of all of them (OR);
+2. outbid: a robot whose goal now has another owner holds none and reaches
+   REACH_GROWTH further (at most d0_n + REACH_LIMIT);
+3. bid: a robot holding none takes its best known goal within its reach r_n
+   (from d0_n + REACH_START), value v_g = -|x_n - g|^2 - p_g, raising p_g by
+   (best - second best value) + epsilon and naming itself the owner; one with
+   no known goal within reach reaches further.
 
-Only goals known to be held or kept in a robot's component are bid for, so
-the robots of a component trade the goals it holds among themselves and a
-robot cut off from the rest (an isolated start) keeps its own: the auction
-never holds a goal twice across robots that cannot hear each other. With M <= N
-(as many bidders as goals) epsilon-scaling: epsilon starts at EPSILON_START
-and falls 4-fold every PHASE_ROUNDS rounds (every robot counts the same rounds)
-down to EPSILON, each fall dropping every owner and keeping the prices. With
-M > N epsilon is EPSILON throughout: with goals left over, a phase's prices
-stay on goals the next phase leaves free and the result was 1.2-1.7 x CAPT's
-summed squares (100 robots / 120 goals, 6 scenes), against 1.000 without.
+Only goals held or kept in a robot's own component are bid for, so robots that
+cannot hear each other (an isolated start, clusters apart) never both take one
+goal: each component trades the goals it holds. With M <= N epsilon-scaling:
+epsilon starts at EPSILON_START and falls 4-fold every PHASE_ROUNDS rounds (all
+count the same rounds) to EPSILON, each phase dropping every owner and keeping
+the prices. With M > N epsilon is EPSILON throughout: phases left prices on goals
+the next phase left free, 1.2-1.7 x CAPT's summed squares (100 robots / 120
+goals, 6 scenes) against 1.000 without.
 
-Both forms run the same functions on arrays of table entries (robot, goal):
-`BatchedAuction` (gpg-eval, training) all robots at once, stopping at the first
-round in which nothing changes (every later round would repeat it);
-`RobotAuction` one robot from the tables it hears, for all AUCTION_ROUNDS
-rounds (it cannot know that the others have settled). After the last round a
-bidder holds its auction goal, or, outbid and not yet re-bid, its settled one.
+Stop. Every robot tracks the latest round in which any robot it has heard of
+changed anything (its table, known goals, goal or reach; a bidder without a
+goal counts as a change every round) and passes it on (max-consensus). It
+stops once that round is 2 W rounds old in the last phase (W the settle steps:
+6 per communication radius of the goal list's diagonal, more than the hops
+across it). A round without any change in a component is a fixed point, so the
+robots of a component stop in the same round, 2 W after its last change; or
+none of them stops within `auction_rounds` and all keep the settle's goals. A
+robot that stopped holds its auction goal and keeps no goal in custody (a free
+goal may have been taken by a robot whose bid never reached its keeper).
+
+Both forms run `auction_round` on arrays of table entries (robot, goal):
+`settle_auctions` every robot of B scenes at once (gpg-eval, training), rounds
+without any change replayed as the news of changes alone; `RobotAuction` one
+robot from the messages it hears (RobotController), equal to it when every
+message arrives.
 """
 from __future__ import annotations
 
