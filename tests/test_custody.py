@@ -1,6 +1,8 @@
 """Custody of free goals with more goals than robots (gpg_core.assignment.custody): one holder or keeper per goal,
 outcomes both robots of a pair agree on, a summed squared distance that never rises, and a free goal beside a
 robot far from its own reaching it."""
+import dataclasses
+
 import numpy as np
 
 from gpg_core.assignment.batched import SwapAssignment
@@ -53,11 +55,12 @@ def test_a_robot_keeping_a_goal_nearer_than_its_own_trades_the_two():
 
 def test_a_free_goal_beside_a_robot_far_from_its_own_reaches_it():
     """Robot 0 holds goal 0, 6 m off; robot 1 stands on goal 1 and keeps goal 2, free, beside robot 0: their pool
-    gives robot 0 goal 2 and leaves goal 0 in custody, so the two goals near the robots are the ones held."""
+    gives robot 0 goal 2 and leaves goal 0 in custody, so the two goals near the robots are the ones held (the
+    settle's swaps alone: after the auction no goal is kept)."""
     policy = load_policy("policies/single_integrator")
     positions = np.array([[[0.0, 0.0], [1.0, 0.0]]])
     goals = np.array([[[6.0, 0.0], [1.0, 0.0], [0.0, 0.3]]])
-    assignment = SwapAssignment(policy.config, 1, 2)
+    assignment = SwapAssignment(dataclasses.replace(policy.config, auction_rounds=0), 1, 2)
     assignment.held_against(3)
     np.testing.assert_array_equal(assignment.kept, [[2, -1]])
     assignment.settle(positions, goals)

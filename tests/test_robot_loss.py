@@ -108,7 +108,8 @@ def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_th
 
     scenario = dense_scenario("uniform", 30, seed=3, goal_count=goal_count)
     policy = load_policy("policies/single_integrator")
-    control = BurstOfLoss(policy, scenario.robot_radius, 30, EvalFaults(loss=0.4, seed=2))
+    control = BurstOfLoss(policy, scenario.robot_radius, 30, EvalFaults(loss=0.4, seed=4))  # a burst that breaks
+    # the assignment with either goal count (with the auction, loss seeds 2 and 3 left 36 goals unbroken)
     world_xy, goals = scenario.starts.copy(), scenario.goals
     cost = lambda xy, held: float(((xy - goals[held]) ** 2).sum())  # noqa: E731
     broken = 0  # steps of the burst with a goal held twice or by none

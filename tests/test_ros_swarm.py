@@ -161,12 +161,17 @@ def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
     scenario = formation_scenario("grid", 10, "F2", goal_count=13).with_goals_shuffled(3)
     offline = evaluate(load_policy(SI), scenario, max_time=10.0)
     assert (offline.goals_held >= 10).any() and len(set(offline.goals_held.tolist())) == 10
-    path = save_scenario(scenario, tmp_path / "grid10x13.json")
+    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "grid10x13.json"), 10, tmp_path)
+
+
+def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path) -> None:
+    """A lockstep gpg-swarm run of the scenario file over DDS and its gpg-eval rollout agree within 1e-4 m at
+    every step."""
     with claimed_ros_domain() as variables:
         swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(path), "--bag", str(tmp_path / "bag"),
-                     "--lockstep", "--max-time", "10", "--quiet"], env={**os.environ, **variables})
+                     "--lockstep", "--max-time", str(max_time), "--quiet"], env={**os.environ, **variables})
     evaluation = run(["gpg_core.cli.eval", "--policy", SI, "--scenario", str(path), "--out", str(tmp_path / "eval"),
-                      "--max-time", "10", "--no-plots"])
+                      "--max-time", str(max_time), "--no-plots"])
     assert swarm.returncode == 0, swarm.stderr[-2000:]
     assert evaluation.returncode == 0, evaluation.stderr[-2000:]
     from gpg_ros.bag_analysis import read_bag
@@ -175,3 +180,24 @@ def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
     reference = np.load(next((tmp_path / "eval").glob("*/trajectory.npz")))["positions"]
     assert recorded.shape == reference.shape
     assert np.abs(recorded - reference).max() < 1e-4
+
+
+def test_lockstep_run_with_the_auction_reproduces_gpg_eval(tmp_path):
+    """13 robots for 12 goals spread among each other (uniform seed 2), where the settle's swaps leave 3.3 x CAPT's
+    summed squared distance: over DDS in lockstep every robot runs the auction's rounds from its neighbours'
+    tables, they all stop in the same round, and the run equals gpg-eval at every step."""
+    pytest.importorskip("rclpy")
+    import dataclasses
+
+    from gpg_core.dense_scenes import dense_scenario
+    from gpg_core.evaluation import evaluate
+    from gpg_core.policy_folder import Policy, load_policy
+
+    policy = load_policy(SI)
+    assert policy.config.auction_rounds > 0
+    scenario = dense_scenario("uniform", 13, 2, goal_count=12)
+    offline = evaluate(policy, scenario, max_time=8.0)
+    swaps_only = Policy(dataclasses.replace(policy.config, auction_rounds=0), policy.weights, policy.training)
+    assert offline.metrics["auction_rounds"] < policy.config.auction_rounds  # it stopped
+    assert not np.array_equal(evaluate(swaps_only, scenario, max_time=0.1).goals_held, offline.goals_held)
+    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "uniform13x12.json"), 8, tmp_path)

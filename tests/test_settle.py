@@ -81,24 +81,27 @@ def test_a_robot_settles_only_at_the_step_its_goal_list_came_into_force():
     assert settle > 0
 
     def rounds_of_step(robot, step):
+        """(settle rounds, auction rounds, filter rounds) of the robot's step, alone (it hears no one)."""
         robot.begin_step(scenario.starts, np.zeros(2), scenario.goals, step=step)
-        rounds = 0
+        layers = []
         while robot.exchanging:
+            layers.append(robot.current_round[0])
             robot.absorb({})
-            rounds += 1
         robot.finish_step()
-        return rounds
+        return (layers.count(robot.settle_layer), layers.count(robot.auction_layer),
+                sum(layer < robot.settle_layer for layer in layers))
 
     filter_rounds = policy.weights.exchange_rounds
-    robot = RobotController(policy, 0)  # in at the start: settles at step 0
-    assert rounds_of_step(robot, 0) == 2 * settle + filter_rounds
-    assert rounds_of_step(robot, 1) == filter_rounds
+    robot = RobotController(policy, 0)  # in at the start: settles at step 0, then its auction
+    settle_rounds, auction_rounds, rounds = rounds_of_step(robot, 0)
+    assert (settle_rounds, rounds) == (2 * settle, filter_rounds) and auction_rounds > 0
+    assert rounds_of_step(robot, 1) == (0, 0, filter_rounds)
     robot.reset_assignment(settle_at=5)  # a goal list in force from step 5, heard at step 2
-    assert rounds_of_step(robot, 5) == 2 * settle + filter_rounds
+    assert rounds_of_step(robot, 5) == (2 * settle, auction_rounds, filter_rounds)
     joiner = RobotController(policy, 3)  # switched on at step 8 of a run under way: never settles alone
-    assert rounds_of_step(joiner, 8) == filter_rounds
+    assert rounds_of_step(joiner, 8) == (0, 0, filter_rounds)
     real_time = RobotController(policy, 1, settle_at=None)
-    assert rounds_of_step(real_time, 0) == filter_rounds
+    assert rounds_of_step(real_time, 0) == (0, 0, filter_rounds)
 
 
 def test_a_robot_joining_after_the_settle_enters_the_assignment_and_every_goal_is_covered():

@@ -42,7 +42,8 @@ across it). A round without any change in a component is a fixed point, so the
 robots of a component stop in the same round, 2 W after its last change; or
 none of them stops within `auction_rounds` and all keep the settle's goals. A
 robot that stopped holds its auction goal and keeps no goal in custody (a free
-goal may have been taken by a robot whose bid never reached its keeper).
+goal may have been taken by a robot whose bid never reached its keeper). Goal
+lists longer than MAX_GOALS are not auctioned (at 1000 it never stopped).
 
 Both forms run `auction_round` on arrays of table entries (robot, goal):
 `settle_auctions` every robot of B scenes at once (gpg-eval, training), rounds
@@ -65,6 +66,16 @@ EPSILON_START = 3.2  # m^2: the first phase's least raise (epsilon-scaling, M <=
 PHASE_ROUNDS = 100  # rounds per epsilon phase. 100 robots, uniform, seeds 60-64: 329-433 rounds in all (50 per
 # phase: 179-534; none: 1082-3683)
 AUCTION_ROUNDS = 2000  # rounds a robot takes in all
+MAX_GOALS = 150  # the longest goal list auctioned: connected scenes of 100-120 goals stopped in 330-1,830 rounds. At N = M = 300
+# (uniform and gaussian seed 0) it had not stopped after 2,000 rounds (one robot without a goal, prices still rising, 42-59
+# s of batched rounds for nothing; 4,000 rounds with epsilon 0.2 neither); at N = M = 1000 neither: uniform, prices rising
+# after 2,500 rounds (75 ms a round batched, the swaps' goals kept after 150 s); the F2 grid, every goal tracked by
+# every robot, had not ended 2,000 rounds after 8 minutes
+
+
+def runs_auction(auction_rounds: int, goal_count: int) -> bool:
+    """True when a goal list of `goal_count` goals is auctioned after its settle."""
+    return auction_rounds > 0 and goal_count <= MAX_GOALS
 
 
 class AuctionTables:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gpg_core.assignment.auction import candidate_lists, settle_auctions
+from gpg_core.assignment.auction import candidate_lists, runs_auction, settle_auctions
 from gpg_core.assignment.custody import initial_custody, pooled_swaps
 from gpg_core.assignment.settle import settle_steps
 from gpg_core.assignment.swaps import (apply_swaps, held_goals, initial_goals, mutual_partners, proposals,
@@ -46,7 +46,7 @@ class SwapAssignment:
     def settle(self, positions: np.ndarray, goals: np.ndarray) -> None:
         """At the first step of a goal list (else nothing): up to W swap steps (gpg_core.assignment.settle, W per
         scene from its goal list) on positions [B, N, 2] before anyone moves, until a step swaps no pair and
-        hands on no custody; then the auction (with auction_rounds > 0)."""
+        hands on no custody; then the auction (gpg_core.assignment.auction.runs_auction)."""
         if not self.settling:
             return
         self.settling = False
@@ -66,7 +66,7 @@ class SwapAssignment:
             self.settled_after[changed] = settle_step + 1
             if not changed.any():
                 break
-        if config.auction_rounds > 0:
+        if runs_auction(config.auction_rounds, goals.shape[1]):
             self._auction(positions, goals, swap_graph, limits)
 
     def _auction(self, positions: np.ndarray, goals: np.ndarray, swap_graph: GraphShift, limits: np.ndarray) -> None:

@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from gpg_core.assignment.auction import RobotAuction
+from gpg_core.assignment.auction import RobotAuction, runs_auction
 from gpg_core.assignment.custody import NO_CUSTODY, initial_custody, keeper_step, pair_outcome
 from gpg_core.assignment.loss import GONE_AFTER_STEPS, LossWatch
 from gpg_core.assignment.swaps import (NO_GOAL, UNKNOWN, held_goals, keeps_contested_goal, possible_listeners,
@@ -350,8 +350,8 @@ class RobotSwapAssignment:
 
     def start_auction(self, positions: np.ndarray, goals: np.ndarray, quiet_rounds: int) -> bool:
         """After the last settle step: open the auction (gpg_core.assignment.auction) on positions [1, N, 2] and
-        goals [1, G, 2] (m) among the swap candidates of that step; False when the policy runs none."""
-        if self.config.auction_rounds <= 0:
+        goals [1, G, 2] (m) among the swap candidates of that step; False when it runs none (runs_auction)."""
+        if not runs_auction(self.config.auction_rounds, goals.shape[1]):
             return False
         self.auction = RobotAuction(self.robot_id, positions[0, self.robot_id], goals[0], self.goal,
                                     NO_CUSTODY if self.kept is None else self.kept, self.config.comm_radius,
