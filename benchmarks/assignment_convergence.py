@@ -7,7 +7,8 @@ beside their goals, robot n holding goal n of a list in random order) this runs
 `gpg-eval`'s rollout of the shipped single-integrator policy and watches the
 assignment (SwapAssignment.settle and .step, wrapped here): the settle steps
 before anyone moves (gpg_core.assignment.settle: until a step swaps no pair, at
-most W) and their wall time, the control step of the last swap (after it no pair
+most W), the auction's rounds until its last robot stopped (gpg_core.assignment.auction;
+"-": not run, more than 150 goals) and their wall time together, the control step of the last swap (after it no pair
 of swap candidates would trade), the summed squared distance robot-to-held-goal
 at the start (robot n: goal n), after settling and after the last swap against
 CAPT's from the same positions, the time to cover every goal against CAPT's
@@ -56,6 +57,7 @@ class AssignmentWatch:
             watch.original_settle(assignment, positions, goals)
             if first:
                 watch.settle = {"steps": int(assignment.settled_after[0]), "seconds": time.perf_counter() - started,
+                                "auction_rounds": int(assignment.auction_rounds[0]),
                                 "start": {"positions": positions[0].copy(), "goals": goals[0], "held": before},
                                 "settled": {"positions": positions[0].copy(), "goals": goals[0],
                                             "held": assignment.held[0].copy()}}
@@ -94,6 +96,7 @@ def measure(policy, kind: str, robots: int, seed: int) -> dict:
     settled = steps[min(last_swap + 1, len(steps) - 1)]
     settle = watch.settle
     return {"kind": kind, "robots": robots, "settle_steps": settle["steps"], "settle_s": settle["seconds"],
+            "auction_rounds": settle["auction_rounds"],
             "last_swap_step": last_swap + 1, "swaps": sum(s["swaps"] for s in steps),
             "start_cost": cost_against_capt(settle["start"]), "after_settle_cost": cost_against_capt(settle["settled"]),
             "settled_cost": cost_against_capt(settled),
@@ -110,17 +113,18 @@ def main() -> int:
     p.add_argument("--policy", default=str(POLICY), help="policy folder (default the shipped single integrator)")
     args = p.parse_args()
     policy = load_policy(args.policy)
-    print("| N | scene | settle steps | settle wall s | control steps to the last swap | swaps while moving | "
-          "cost / CAPT at start | after settling | at the last swap | time / CAPT | coverage | collisions | "
-          "assignment us / robot-step |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| N | scene | settle steps | auction rounds | settle wall s | control steps to the last swap | "
+          "swaps while moving | cost / CAPT at start | after settling | at the last swap | time / CAPT | coverage | "
+          "collisions | assignment us / robot-step |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for robots in [int(n) for n in args.robots.split(",") if n]:
         for kind in [k for k in args.kinds.split(",") if k]:
             row = measure(policy, kind, robots, args.seed)
             rows.append(row)
             ratio = "-" if row["time_ratio"] is None else f"{row['time_ratio']:.3f}"
-            print(f"| {robots} | {kind} | {row['settle_steps']} | {row['settle_s']:.2f} | {row['last_swap_step']} | "
+            auction = "-" if row["auction_rounds"] == 0 else str(row["auction_rounds"])
+            print(f"| {robots} | {kind} | {row['settle_steps']} | {auction} | {row['settle_s']:.2f} | {row['last_swap_step']} | "
                   f"{row['swaps']} | {row['start_cost']:.2f} | {row['after_settle_cost']:.3f} | "
                   f"{row['settled_cost']:.3f} | {ratio} | {row['coverage']:.3f} | {row['collisions']} | "
                   f"{row['us_per_robot_step']:.1f} |", flush=True)

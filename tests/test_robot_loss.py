@@ -8,7 +8,7 @@ import pytest
 from gpg_core.evaluation import evaluate
 from gpg_core.faults import EvalFaults, FaultError, PerRobotControl, parse_kill
 from gpg_core.formations import formation_scenario
-from gpg_core.policy_folder import load_policy
+from gpg_core.policy_folder import Policy, load_policy
 from gpg_core.scenario import Scenario
 from gpg_core.assignment.loss import GONE_AFTER_STEPS, TAKEN_NEWS_STEPS, LossWatch
 
@@ -88,9 +88,10 @@ def test_lost_messages_cost_time_not_coverage():
     assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
 
 
-@pytest.mark.parametrize("goal_count", [30, 36])
-def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_the_cost(goal_count):
-    """30 robots on a dense scene of 30 goals (and of 36: free goals kept in custody), 40 % of the messages lost
+@pytest.mark.parametrize("goal_count, auction", [(30, True), (36, False)])
+def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_the_cost(goal_count, auction):
+    """30 robots on a dense scene of 30 goals (and of 36 with the settle's swaps alone, so that free goals stay in
+    custody: after the auction none is kept, and its bursts left 36 goals unbroken), 40 % of the messages lost
     for the first 3 s, none after. Once the messages have flowed for 3 s: every robot holds a goal of its own
     (no robot without a goal while one is free, none held twice), and every step's swaps lower the summed
     squared distance at that step's positions (the invariants the settle and completion paths restore)."""
@@ -108,8 +109,9 @@ def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_th
 
     scenario = dense_scenario("uniform", 30, seed=3, goal_count=goal_count)
     policy = load_policy("policies/single_integrator")
-    control = BurstOfLoss(policy, scenario.robot_radius, 30, EvalFaults(loss=0.4, seed=4))  # a burst that breaks
-    # the assignment with either goal count (with the auction, loss seeds 2 and 3 left 36 goals unbroken)
+    if not auction:
+        policy = Policy(dataclasses.replace(policy.config, auction_rounds=0), policy.weights, policy.training)
+    control = BurstOfLoss(policy, scenario.robot_radius, 30, EvalFaults(loss=0.4, seed=2))
     world_xy, goals = scenario.starts.copy(), scenario.goals
     cost = lambda xy, held: float(((xy - goals[held]) ** 2).sum())  # noqa: E731
     broken = 0  # steps of the burst with a goal held twice or by none

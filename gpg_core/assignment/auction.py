@@ -165,19 +165,25 @@ def last_phase() -> int:
     return max(0, math.ceil(math.log(EPSILON_START / EPSILON, 4) - 1e-9))
 
 
-def epsilon_at(round_: int, goal_count: int, robot_count: int) -> tuple[float, bool]:
-    """(the least raise of round `round_` (from 1), m^2; True when a new phase starts there, dropping every owner
-    and held goal). Epsilon-scaling with M <= N only (module docstring)."""
+def epsilon_at(local, goal_count: int, robot_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per robot, at bidding round `local` [R] (from 1; rounds before the bidding opens are 0 and below): the
+    least raise (m^2), and True where a new phase starts, dropping the robot's owners and held goal.
+    Epsilon-scaling with M <= N only (module docstring)."""
+    local = np.asarray(local)
     if goal_count > robot_count:
-        return EPSILON, False
-    phase = min((round_ - 1) // PHASE_ROUNDS, last_phase())
-    starts = 0 < phase and round_ - 1 == phase * PHASE_ROUNDS
-    return max(EPSILON, EPSILON_START / 4 ** phase), starts
+        return np.full(local.shape, EPSILON), np.zeros(local.shape, dtype=bool)
+    phase = np.clip((local - 1) // PHASE_ROUNDS, 0, last_phase())
+    return np.maximum(EPSILON, EPSILON_START / 4.0 ** phase), (phase > 0) & (local - 1 == phase * PHASE_ROUNDS)
 
 
-def final_round(round_, goal_count: int, robot_count: int):
-    """True from the first round of the last phase on (epsilon EPSILON, no phase starts any more)."""
-    return (goal_count > robot_count) | (np.asarray(round_) > last_phase() * PHASE_ROUNDS)
+def final_round(local, goal_count: int, robot_count: int):
+    """True from the first bidding round of the last phase on (epsilon EPSILON, no phase starts any more)."""
+    return (goal_count > robot_count) | (np.asarray(local) > last_phase() * PHASE_ROUNDS)
+
+
+def scheduled(local, goal_count: int, robot_count: int) -> np.ndarray:
+    """True where round `local` [R] opens the bidding or a phase: something changes though nothing was heard."""
+    return (np.asarray(local) == 1) | epsilon_at(local, goal_count, robot_count)[1]
 
 
 def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_rounds, source: np.ndarray,
@@ -186,40 +192,46 @@ def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_ro
     """Round `round_` (from 1) of the auction on `tables`, from what was heard: heard_price, heard_owner over the
     entries of the tables sent in the round before and `source` [E, H] the heard entries of the same goal for
     each entry of `tables` (-1: none); heard_known [R, bytes] the known goals its neighbours told of (OR);
-    `heard_change` [R] the latest change round they told of (0: none). Merge, outbid, bid (module docstring),
-    then the stop: a robot stops once the latest change it knows of is 2 x `quiet_rounds` rounds old, in the
-    last phase."""
-    epsilon, new_phase = epsilon_at(round_, tables.scene_goals, robot_count)
+    `heard_change` [R] the latest change round they told of (0: none). The first W = `quiet_rounds` rounds
+    ([R] or one for all) only spread the known goals; then merge, outbid, bid (module docstring), and the stop:
+    a robot stops once the latest change it knows of is 2 W rounds old, in the last phase."""
+    quiet_rounds = np.broadcast_to(np.asarray(quiet_rounds), tables.held.shape)
+    local = round_ - quiet_rounds  # the bidding round
+    epsilon, new_phase = epsilon_at(local, tables.scene_goals, robot_count)
     before = (tables.price, tables.owner.copy(), tables.known, tables.held.copy())
-    if new_phase:
-        tables.owner[:] = -1
-        tables.held[:] = -1
-        heard_owner = np.full_like(heard_owner, -1)
-    tables.price, tables.owner = merge(tables.price, tables.owner, source, heard_price, heard_owner)
+    forget = new_phase[tables.robot]  # entries of robots starting a phase: owners dropped, heard ones too
+    tables.owner[forget] = -1
+    tables.held[new_phase] = -1
+    tables.price, tables.owner = merge(tables.price, tables.owner, source, heard_price, heard_owner, forget)
     tables.known = tables.known | heard_known
     _outbid(tables)
-    _bid(tables, epsilon)
+    _bid(tables, epsilon, local >= 1)
     entry_changed = (tables.price != before[0]) | (tables.owner != before[1])
     changed = ((tables.held != before[3]) | (tables.known != before[2]).any(axis=1)
                | (np.bincount(tables.robot, entry_changed, len(tables.held)) > 0)
                | (tables.bidder & (tables.held < 0)))  # a bidder without a goal keeps its component from stopping
     tables.last_change = np.where(changed, round_, np.maximum(tables.last_change, heard_change))
-    settled_since = round_ - 2 * np.asarray(quiet_rounds)
-    last = final_round(np.maximum(settled_since, 1), tables.scene_goals, robot_count)
+    _stop(tables, round_, quiet_rounds, robot_count)
+
+
+def _stop(tables: AuctionTables, round_: int, quiet_rounds: np.ndarray, robot_count: int) -> None:
+    """A robot stops once the latest change it knows of is 2 W rounds old and the last phase had begun by then."""
+    settled_since = round_ - 2 * quiet_rounds
+    last = final_round(settled_since - quiet_rounds, tables.scene_goals, robot_count)
     tables.stopped |= (settled_since >= 1) & last & (tables.last_change <= settled_since)
 
 
 def merge(price: np.ndarray, owner: np.ndarray, source: np.ndarray, heard_price: np.ndarray,
-          heard_owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+          heard_owner: np.ndarray, forget: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Max-consensus: per entry the greatest (price, owner) of its own and of the heard entries `source` [E, H]
-    points at (-1: none)."""
+    points at (-1: none); the heard owners of entries `forget` [E] count as none."""
     valid = source >= 0
     at = np.maximum(source, 0)
     if not heard_price.size:
         return price, owner
     their_price = np.where(valid, heard_price[at], -np.inf)
     best = np.maximum(price, their_price.max(axis=1, initial=-np.inf))
-    their_owner = np.where(valid & (their_price == best[:, None]), heard_owner[at], -1)
+    their_owner = np.where(valid & (their_price == best[:, None]) & ~forget[:, None], heard_owner[at], -1)
     return best, np.maximum(np.where(price == best, owner, -1), their_owner.max(axis=1, initial=-1))
 
 
@@ -231,15 +243,16 @@ def _outbid(tables: AuctionTables) -> None:
     tables.held = np.where(outbid, -1, tables.held)
 
 
-def _bid(tables: AuctionTables, epsilon: float) -> None:
+def _bid(tables: AuctionTables, epsilon: np.ndarray, open_: np.ndarray) -> None:
     """Every bidder holding none takes its best known goal within reach, raising its price by the margin over
     the second best + epsilon (none: reach^2; ties: the lower goal id); one with no known goal within reach
-    reaches REACH_GROWTH further."""
+    reaches REACH_GROWTH further. epsilon [R], m^2; only robots `open_` [R] bid."""
     robot = tables.robot
-    market = (tables.bidder[robot] & (tables.held[robot] < 0) & tables.entry_known()
+    bidding = tables.bidder & open_
+    market = (bidding[robot] & (tables.held[robot] < 0) & tables.entry_known()
               & (tables.cost <= tables.reach[robot] ** 2))
     entries = np.flatnonzero(market)
-    seeking = tables.bidder & (tables.held < 0)
+    seeking = bidding & (tables.held < 0)
     empty = seeking & (np.bincount(robot[entries], minlength=len(tables.held)) == 0)
     tables.reach = np.where(empty, np.minimum(tables.d0 + REACH_LIMIT, tables.reach + REACH_GROWTH), tables.reach)
     if not len(entries):
@@ -253,7 +266,7 @@ def _bid(tables: AuctionTables, epsilon: float) -> None:
     best = value[first]
     second = np.where(has_second, value[np.minimum(first + 1, len(value) - 1)], best - tables.reach[bidders[first]] ** 2)
     won = entries[first]
-    tables.price[won] += best - second + epsilon
+    tables.price[won] += best - second + epsilon[bidders[first]]
     tables.owner[won] = tables.ids[bidders[first]]
     tables.held[bidders[first]] = tables.goal[won]
 
@@ -284,12 +297,10 @@ def settle_auctions(positions: np.ndarray, goals: np.ndarray, settled: np.ndarra
     idle = False  # the last round changed no table: until a phase starts, every round would repeat it
     for round_ in range(1, rounds + 1):
         heard_change = np.where(heard_from >= 0, tables.last_change[np.maximum(heard_from, 0)], 0).max(axis=1)
-        if idle and not epsilon_at(round_, goal_count, num_robots)[1]:  # only the news of changes spreads
+        if idle and not scheduled(round_ - quiet_rounds, goal_count, num_robots).any():  # only news spreads
             seeking = tables.bidder & (tables.held < 0)
             tables.last_change = np.where(seeking, round_, np.maximum(tables.last_change, heard_change))
-            settled_since = round_ - 2 * quiet_rounds
-            last = final_round(np.maximum(settled_since, 1), goal_count, num_robots)
-            tables.stopped |= (settled_since >= 1) & last & (tables.last_change <= settled_since)
+            _stop(tables, round_, quiet_rounds, num_robots)
         else:
             before = tables.state()
             heard_known = np.bitwise_or.reduce(np.where((heard_from >= 0)[..., None],
