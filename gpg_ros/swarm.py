@@ -64,7 +64,9 @@ from gpg_ros.recorder import BagRecorder, run_topics
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 MAX_ROBOTS_PER_PROCESS = 50  # default cap: one Python process runs its agents on one core
-LOCKSTEP_COMMAND_TIMEOUT_S = 5.0  # wall s a lockstep step waits for missing commands (sim_node command_timeout)
+LOCKSTEP_COMMAND_TIMEOUT_S = 10.0  # wall s a lockstep step waits for missing commands (sim_node command_timeout).
+# With 5 s (a round's deadline 1.7 s), two test suites at once on 2 cores with the auction's rounds left one robot a
+# neighbour short in one step of the 11-robot lockstep run (3.7 mm off gpg-eval)
 EXPIRED_WARNING = 0.02  # share of expired commands above which a real-time run says the agents fell behind
 
 
