@@ -8,7 +8,8 @@ beside their goals, robot n holding goal n of a list in random order) this runs
 assignment (SwapAssignment.settle and .step, wrapped here): the settle steps
 before anyone moves (gpg_core.assignment.settle: until a step swaps no pair, at
 most W), the auction's rounds until its last robot stopped (gpg_core.assignment.auction;
-"-": not run, more than 150 goals) and their wall time together, the control step of the last swap (after it no pair
+"-": not run, more than 150 goals; "ran out": a group never stopped and kept the swaps' goals) and their
+wall time together, the control step of the last swap (after it no pair
 of swap candidates would trade), the summed squared distance robot-to-held-goal
 at the start (robot n: goal n), after settling and after the last swap against
 CAPT's from the same positions, the time to cover every goal against CAPT's
@@ -123,7 +124,8 @@ def main() -> int:
             row = measure(policy, kind, robots, args.seed)
             rows.append(row)
             ratio = "-" if row["time_ratio"] is None else f"{row['time_ratio']:.3f}"
-            auction = "-" if row["auction_rounds"] == 0 else str(row["auction_rounds"])
+            auction = ("-" if row["auction_rounds"] == 0 else f"{row['auction_rounds']} (ran out)"
+                       if row["auction_rounds"] >= policy.config.auction_rounds else str(row["auction_rounds"]))
             print(f"| {robots} | {kind} | {row['settle_steps']} | {auction} | {row['settle_s']:.2f} | {row['last_swap_step']} | "
                   f"{row['swaps']} | {row['start_cost']:.2f} | {row['after_settle_cost']:.3f} | "
                   f"{row['settled_cost']:.3f} | {ratio} | {row['coverage']:.3f} | {row['collisions']} | "
