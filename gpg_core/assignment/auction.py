@@ -210,12 +210,15 @@ def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_ro
     changed = ((tables.held != before[3]) | (tables.known != before[2]).any(axis=1)
                | (np.bincount(tables.robot, entry_changed, len(tables.held)) > 0)
                | (tables.bidder & (tables.held < 0)))  # a bidder without a goal keeps its component from stopping
+    _spread_news(tables, round_, changed, heard_change, quiet_rounds, robot_count)
+
+
+def _spread_news(tables: AuctionTables, round_: int, changed: np.ndarray, heard_change: np.ndarray,
+                 quiet_rounds: np.ndarray, robot_count: int) -> None:
+    """The latest change round each robot knows of (this round where it `changed`, else the newest it or its
+    neighbours knew), then the stop: a robot stops once that round is 2 W rounds old and the last phase had begun
+    by then."""
     tables.last_change = np.where(changed, round_, np.maximum(tables.last_change, heard_change))
-    _stop(tables, round_, quiet_rounds, robot_count)
-
-
-def _stop(tables: AuctionTables, round_: int, quiet_rounds: np.ndarray, robot_count: int) -> None:
-    """A robot stops once the latest change it knows of is 2 W rounds old and the last phase had begun by then."""
     settled_since = round_ - 2 * quiet_rounds
     last = final_round(settled_since - quiet_rounds, tables.scene_goals, robot_count)
     tables.stopped |= (settled_since >= 1) & last & (tables.last_change <= settled_since)
@@ -286,21 +289,15 @@ def settle_auctions(positions: np.ndarray, goals: np.ndarray, settled: np.ndarra
     candidates) in scene b; quiet_rounds [B]: each scene's quiet window."""
     scenes, num_robots, goal_count = positions.shape[0], positions.shape[1], goals.shape[1]
     tables = AuctionTables.of(np.arange(scenes * num_robots), positions, goals, settled, kept, comm_radius)
-    flat = [row + b * num_robots for b in range(scenes) for row in neighbours[b]]
-    source = _batched_sources(tables, flat)
-    width = max([len(j) for j in flat] + [1])
-    heard_from = np.full((len(flat), width), -1, dtype=np.int64)
-    for n, row in enumerate(flat):
-        heard_from[n, :len(row)] = row
+    heard_from = _padded([row + b * num_robots for b in range(scenes) for row in neighbours[b]])
+    source = _batched_sources(tables, heard_from)
     quiet_rounds = np.repeat(np.asarray(quiet_rounds, dtype=np.int64), num_robots)
     stopped_in = np.full(scenes * num_robots, rounds)
     idle = False  # the last round changed no table: until a phase starts, every round would repeat it
     for round_ in range(1, rounds + 1):
         heard_change = np.where(heard_from >= 0, tables.last_change[np.maximum(heard_from, 0)], 0).max(axis=1)
         if idle and not scheduled(round_ - quiet_rounds, goal_count, num_robots).any():  # only news spreads
-            seeking = tables.bidder & (tables.held < 0)
-            tables.last_change = np.where(seeking, round_, np.maximum(tables.last_change, heard_change))
-            _stop(tables, round_, quiet_rounds, num_robots)
+            _spread_news(tables, round_, tables.bidder & (tables.held < 0), heard_change, quiet_rounds, num_robots)
         else:
             before = tables.state()
             heard_known = np.bitwise_or.reduce(np.where((heard_from >= 0)[..., None],
@@ -327,13 +324,18 @@ def settle_auction(positions: np.ndarray, goals: np.ndarray, settled: np.ndarray
     return held[0], kept[0], int(stopped_in[0])
 
 
-def _batched_sources(tables: AuctionTables, neighbours: list[np.ndarray]) -> np.ndarray:
-    """[E, H] for each entry (n, g) the entries (j, g) of n's neighbours j that track g (-1: none)."""
-    width = max([len(j) for j in neighbours] + [1])
-    padded = np.full((len(neighbours), width), -1, dtype=np.int64)
+def _padded(neighbours: list[np.ndarray]) -> np.ndarray:
+    """[R, H] each robot's neighbour ids, padded with -1."""
+    padded = np.full((len(neighbours), max([len(j) for j in neighbours] + [1])), -1, dtype=np.int64)
     for n, row in enumerate(neighbours):
         padded[n, :len(row)] = row
-    their = padded[tables.robot]  # [E, H]
+    return padded
+
+
+def _batched_sources(tables: AuctionTables, heard_from: np.ndarray) -> np.ndarray:
+    """[E, H] for each entry (n, g) the entries (j, g) of n's neighbours j (`heard_from` [R, H], -1 padded) that
+    track g (-1: none)."""
+    their = heard_from[tables.robot]  # [E, H]
     key = their * tables.goal_count + tables.goal[:, None]
     at = np.minimum(np.searchsorted(tables.key, key), max(len(tables.key) - 1, 0))
     return np.where((their >= 0) & (tables.key[at] == key), at, -1)
