@@ -253,7 +253,8 @@ SUMMARY_COLUMNS = [
 
 
 def summary_table(metrics: list[dict]) -> str:
-    """A Markdown table of runs plus a totals row (mean coverage, median ratio, summed collisions)."""
+    """A Markdown table of runs plus a totals row (mean coverage, median ratio, summed collisions). A run with
+    goal changes has a row per goal list under its own (`goal_list_rows`); the totals count each run once."""
     def cell(value):
         if value is None:
             return "-"
@@ -266,6 +267,8 @@ def summary_table(metrics: list[dict]) -> str:
     rows = [header, rule]
     for m in metrics:
         rows.append("| " + " | ".join(cell(m.get(key)) for key, _ in SUMMARY_COLUMNS) + " |")
+        rows.extend("| " + " | ".join(cell(row.get(key)) for key, _ in SUMMARY_COLUMNS) + " |"
+                    for row in goal_list_rows(m))
     totals = summarize(metrics)
     rows.append(
         f"| **all ({totals['scenarios']})** | | **{totals['mean_coverage']:.3f}** | | | "
@@ -273,6 +276,16 @@ def summary_table(metrics: list[dict]) -> str:
         f"**{cell(totals['min_separation_m'])}** |"
     )
     return "\n".join(rows)
+
+
+def goal_list_rows(metrics: dict) -> list[dict]:
+    """Table rows of each goal list of a run with goal changes (none without): coverage reached before the
+    next list came, time to cover it from its arrival (s), CAPT's makespan from where the robots stood then
+    (s) and their ratio, named "<scenario> list k (from t s)"."""
+    return [{"scenario": f"{metrics['scenario']} list {k} (from {row['t_s']:g} s)",
+             "final_coverage": row["final_coverage"], "time_to_cover_all_s": row["time_to_cover_all_s"],
+             "capt_makespan_s": row["capt_makespan_s"], "time_ratio": row["time_ratio"]}
+            for k, row in enumerate(metrics.get("goal_lists", []))]
 
 
 def summarize(metrics: list[dict]) -> dict:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gpg_core.evaluation import RunMonitor, evaluate
+from gpg_core.evaluation import RunMonitor, evaluate, summary_table
 from gpg_core.formations import formation_scenario
 from gpg_core.policy_folder import load_policy
 from gpg_core.scenario import ScenarioError, load_scenario, save_scenario, scenario_from_mapping
@@ -119,6 +119,10 @@ def test_each_goal_list_is_covered_and_reported_on_its_own():
     for positions in run.positions[1:]:
         monitor.record(positions)
     assert monitor.run(1.0, True).metrics["goal_lists"] == run.metrics["goal_lists"]  # the bag's bookkeeping
+    table = summary_table([run.metrics]).splitlines()  # what gpg-eval, gpg-swarm and gpg-analyze print
+    assert table[3].startswith("| ring-then-grid list 0 (from 0 s) | - | 1.000 |")
+    assert table[4].startswith("| ring-then-grid list 1 (from 15 s) | - | 1.000 |")
+    assert f"| {lists[1]['time_ratio']:.3f} |" in table[4] and table[5].startswith("| **all (1)**")
 
 
 def test_without_root_the_laboratory_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
