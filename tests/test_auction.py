@@ -100,3 +100,36 @@ def test_gpg_eval_with_the_auction_covers_a_scene_the_swaps_leave_slow():
     metrics = evaluate(policy, dense_scenario("uniform", 110, 63, goal_count=100), max_time=40.0).metrics
     assert metrics["final_coverage"] == 1.0 and metrics["collisions"] == 0
     assert metrics["time_ratio"] < 1.3
+
+
+def test_goals_no_one_won_stay_in_custody():
+    """12 robots for 15 goals, uniform seed 2: after the auction the three free goals are not forgotten: each is
+    kept by the robot whose won goal is the nearest won goal to it (the run's swaps hand it on from there)."""
+    scene = dense_scenario("uniform", 12, 2, goal_count=15)
+    held, kept, neighbours, quiet = settled(scene.starts, scene.goals)
+    after, kept_after, rounds = settle_auction(scene.starts, scene.goals, held, kept, neighbours,
+                                               CONFIG.comm_radius, quiet)
+    assert rounds < AUCTION_ROUNDS
+    free = set(range(15)) - set(after.tolist())
+    assert len(free) == 3 and set(kept_after[kept_after >= 0].tolist()) == free
+    for keeper in np.flatnonzero(kept_after >= 0):
+        gaps = np.linalg.norm(scene.goals[after] - scene.goals[kept_after[keeper]], axis=1)
+        assert after[gaps.argmin()] == after[keeper]
+
+
+def test_a_robot_holding_a_goal_beyond_its_reach_limit_still_bids_for_it_and_stops():
+    """A lone robot 0.5 m from a free goal, holding one 42 m away (beyond its nearest goal + 12 m): it can bid for
+    its own goal, so it stops and keeps it (it knows no other). Before, it sought a goal within its reach for
+    all 2,000 rounds."""
+    scene = dense_scenario("uniform", 12, 4)
+    starts = np.concatenate([scene.starts, [[30.0, 30.0]]])
+    goals = np.concatenate([scene.goals, [[0.3, 0.2], [30.5, 30.0]]])  # 12: the lone robot's, 13: free
+    held = np.arange(13)
+    kept = np.full(13, -1)
+    kept[0] = 13
+    graph = CONFIG.swap_graph(starts[None])
+    candidates, valid = swap_candidates(starts[None], graph.index, graph.weight > 0)
+    neighbours = candidate_lists(candidates[0], valid[0])
+    after, kept_after, rounds = settle_auction(starts, goals, held, kept, neighbours, CONFIG.comm_radius,
+                                               quiet_rounds=20)
+    assert rounds < AUCTION_ROUNDS and after[12] == 12 and sorted(after[:12].tolist()) == list(range(12))

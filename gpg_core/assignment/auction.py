@@ -9,16 +9,16 @@ as the start took 0.99-1.04 x; benchmarks/settle_quality.py). An auction
 robot outbid for its goal moves on to its next best.
 
 Every robot that holds a goal after the settle bids; spares only pass messages
-on. Robot n keeps a table over the goals it tracks (those within d0_n +
-REACH_LIMIT + the communication radius, d0_n its distance to its nearest
-goal): per goal g a price p_g (m^2) and an owner (-1: none); and the set of
+on. Robot n keeps a table over the goals it tracks (those within its reach
+limit, d0_n + REACH_LIMIT or as far as the goals it holds and keeps, + the
+communication radius, d0_n its distance to its nearest goal): per goal g a price p_g (m^2) and an owner (-1: none); and the set of
 goals it knows to be held or kept in its component (M bits). Each round, one
 message to and from its auction neighbours, the swap candidates C(n):
 
 1. merge: per goal the greatest (p_g, owner) of its own table and those heard
    (max-consensus, one hop a round); the known goals of all of them (OR);
 2. outbid: a robot whose goal now has another owner holds none and reaches
-   REACH_GROWTH further (at most d0_n + REACH_LIMIT);
+   REACH_GROWTH further (at most its reach limit);
 3. bid: a robot holding none takes its best known goal within its reach r_n
    (from d0_n + REACH_START), value v_g = -|x_n - g|^2 - p_g, raising p_g by
    (best - second best value) + epsilon and naming itself the owner; one with
@@ -41,9 +41,10 @@ stops once that round is 2 W rounds old in the last phase (W the settle steps:
 across it). A round without any change in a component is a fixed point, so the
 robots of a component stop in the same round, 2 W after its last change; or
 none of them stops within `auction_rounds` and all keep the settle's goals. A
-robot that stopped holds its auction goal and keeps no goal in custody (a free
-goal may have been taken by a robot whose bid never reached its keeper). Goal
-lists longer than MAX_GOALS are not auctioned (at 1000 it never stopped).
+robot that stopped holds its auction goal; the goals its component knew and no
+one won (M > N) are kept in custody by the holders of the won goals nearest to
+them (AuctionTables.custody_after), for the swaps of the run. Goal lists longer
+than MAX_GOALS are not auctioned (at 1000 it never stopped).
 
 Both forms run `auction_round` on arrays of table entries (robot, goal):
 `settle_auctions` every robot of B scenes at once (gpg-eval, training), rounds
@@ -87,7 +88,8 @@ class AuctionTables:
     (the latest round of a change it knows of), stopped."""
 
     def __init__(self, ids: np.ndarray, robot: np.ndarray, goal: np.ndarray, cost: np.ndarray, d0: np.ndarray,
-                 settled: np.ndarray, known: np.ndarray, goal_count: int, scene_goals: int):
+                 settled: np.ndarray, known: np.ndarray, goal_count: int, scene_goals: int,
+                 reach_limit: np.ndarray | None = None, goal_xy: np.ndarray | None = None):
         self.ids = np.asarray(ids, dtype=np.int64)
         self.robot, self.goal, self.cost = robot.astype(np.int64), goal.astype(np.int64), cost
         self.key = self.robot * goal_count + self.goal  # sorted: entries ordered by robot, then goal
@@ -96,7 +98,9 @@ class AuctionTables:
         self.owner = np.full(len(goal), -1, dtype=np.int64)
         self.known = np.packbits(np.asarray(known, dtype=bool), axis=1, bitorder="little")  # [R, ceil(M / 8)]
         self.d0 = d0
-        self.reach = d0 + REACH_START
+        self.reach_limit = d0 + REACH_LIMIT if reach_limit is None else reach_limit  # m: see reach_limits
+        self.reach = np.minimum(d0 + REACH_START, self.reach_limit)
+        self.goal_xy = goal_xy  # [goal_count, 2] m, every scene's goals one after the other (custody_after)
         self.settled = np.asarray(settled, dtype=np.int64)
         self.bidder = self.settled >= 0
         self.held = np.full(len(d0), -1, dtype=np.int64)
@@ -111,12 +115,14 @@ class AuctionTables:
         `settled` [B, N] and keeping `kept` [B, N] (-1: none), swarm ids `ids` [B * N]. Robot n of scene b is
         table row b N + n and goal g of its list goal b M + g; each robot knows the goals it holds and keeps."""
         scenes, robots, goal_count = positions.shape[0], positions.shape[1], goals.shape[1]
-        parts, costs_all = [], []
+        parts, costs_all, limits = [], [], []
         for b in range(scenes):
             costs = ((positions[b][:, None, :] - goals[b][None, :, :]) ** 2).sum(-1)
-            robot, goal = np.nonzero(tracked(costs, comm_radius))
+            limit = reach_limits(costs, settled[b], kept[b])
+            robot, goal = np.nonzero(np.sqrt(costs) <= (limit + comm_radius)[:, None])
             parts.append((robot + b * robots, goal + b * goal_count, costs[robot, goal]))
             costs_all.append(costs)
+            limits.append(limit)
         robot, goal, cost = (np.concatenate([part[i] for part in parts]) for i in range(3))
         d0 = np.concatenate([np.sqrt(costs.min(axis=1)) for costs in costs_all])
         flat_settled = np.where(settled >= 0, settled + goal_count * np.arange(scenes)[:, None], -1).ravel()
@@ -124,7 +130,8 @@ class AuctionTables:
         known = np.zeros((scenes * robots, goal_count), dtype=bool)  # over its own scene's goals
         for goal_of in (settled.ravel(), kept.ravel()):
             known[rows[goal_of >= 0], goal_of[goal_of >= 0]] = True
-        return cls(ids, robot, goal, cost, d0, flat_settled, known, scenes * goal_count, goal_count)
+        return cls(ids, robot, goal, cost, d0, flat_settled, known, scenes * goal_count, goal_count,
+                   np.concatenate(limits), np.asarray(goals, dtype=np.float64).reshape(-1, 2))
 
     def entries_of(self, goal: np.ndarray) -> np.ndarray:
         """[R] the entry of each robot's `goal` [R] in its table (-1: goal -1 or untracked)."""
@@ -144,20 +151,57 @@ class AuctionTables:
         return self.price.copy(), self.owner.copy(), self.known.copy(), self.held.copy(), self.reach.copy()
 
     def result(self, kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(held [R], kept [R]) after the last round. A robot that stopped holds its auction goal and keeps no
-        goal in custody: a free goal may have been taken by a robot whose bid never reached its keeper (they
-        can be far apart), and custody handed on from there would give one goal two holders. One that ran out
+        """(held [R], kept [R], goals of their own scene) after the last round. A robot that stopped holds its
+        auction goal and keeps the free goal `custody_after` gives it (custody from before the auction would be
+        stale: a free goal may have been taken by a robot whose bid never reached its keeper). One that ran out
         of rounds holds and keeps its settled goals, and so does its whole component: they stop together or not
         at all (module docstring)."""
         held = np.where(self.stopped & self.bidder, self.held, self.settled)
-        return held, np.where(self.stopped, -1, np.asarray(kept, dtype=np.int64))
+        return held, np.where(self.stopped, self.custody_after(), np.asarray(kept, dtype=np.int64))
+
+    def custody_after(self) -> np.ndarray:
+        """[R] the free goal each robot keeps in custody once the auction stopped (-1: none; goal ids of its
+        scene). Goals known in a component that no robot won (M > N) stay free; each is kept by the robot
+        holding the won goal nearest to it in the keeper's table (ties: the lower goal id), one goal a keeper,
+        the nearest to its own. (Keeping the custody from before the auction where that goal was still free
+        did worse: 100 robots / 120 goals, gaussian seeds 50-52 and 70-74, two scenes above 1.3 x CAPT, 1.65
+        and 1.38, against one, 1.65.) The swaps of the run then trade held goals for kept ones that are nearer
+        (gpg_core.assignment.custody). Dropped instead, a free goal was forgotten for good: a robot alone at
+        the start, 0.58 m from a free goal its neighbours' auction had known, drove 3.65 m to another (100 robots
+        / 120 goals, uniform seed 51). Robots whose tables lack a nearer holder may both keep one goal; two
+        holders of it meet and settle it as any goal held twice (gpg_core.assignment.robot)."""
+        kept = np.full(len(self.held), -1, dtype=np.int64)
+        free = self.entry_known() & (self.owner < 0)
+        if not free.any() or self.goal_xy is None:
+            return kept
+        won = self.owner >= 0
+        for row in np.unique(self.robot[free]):
+            held = self.held[row]
+            if held < 0 or not self.bidder[row]:
+                continue
+            entries = np.flatnonzero(self.robot == row)
+            owned, open_ = entries[won[entries]], entries[free[entries]]
+            gap = np.linalg.norm(self.goal_xy[self.goal[open_]][:, None] - self.goal_xy[self.goal[owned]][None], axis=-1)
+            mine = open_[self.goal[owned][gap.argmin(axis=1)] == held]  # entries sorted by goal: ties to the lower id
+            if len(mine):
+                near = np.linalg.norm(self.goal_xy[self.goal[mine]] - self.goal_xy[held], axis=-1)
+                kept[row] = self.goal[mine[near.argmin()]] % self.scene_goals
+        return kept
 
 
-def tracked(costs: np.ndarray, comm_radius: float) -> np.ndarray:
-    """[R, M] bool: the goals each robot tracks, within d0 + REACH_LIMIT + `comm_radius` (m) of it, from its
-    squared distances `costs` [R, M] (m^2)."""
+def reach_limits(costs: np.ndarray, settled: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """[R] the farthest each robot ever bids (m): d0 + REACH_LIMIT, or as far as the goals it holds and keeps
+    after the settle (`settled`, `kept` [R], -1: none), from its squared distances to the goals `costs` [R, M]
+    (m^2). It tracks the goals within that + the communication radius. A robot alone in a gaussian tail held a
+    goal 13.7 m away, beyond d0 + 12 m: it could bid for nothing it knew, sought for the whole 2,000 rounds and
+    kept its component from stopping (100 robots / 120 goals, gaussian seed 50)."""
     distance = np.sqrt(costs)
-    return distance <= (distance.min(axis=1) + REACH_LIMIT + comm_radius)[:, None]
+    limit = distance.min(axis=1) + REACH_LIMIT
+    rows = np.arange(len(costs))
+    for own in (np.asarray(settled), np.asarray(kept)):
+        limit = np.where(own >= 0, np.maximum(limit, distance[rows, np.maximum(own, 0)] + 1e-9), limit)  # the
+        # margin: reach^2 >= cost despite rounding
+    return limit
 
 
 def last_phase() -> int:
@@ -242,7 +286,7 @@ def _outbid(tables: AuctionTables) -> None:
     """A robot whose goal has another owner now holds none and reaches REACH_GROWTH further."""
     entry = tables.entries_of(tables.held)
     outbid = (tables.held >= 0) & ((entry < 0) | (tables.owner[np.maximum(entry, 0)] != tables.ids))
-    tables.reach = np.where(outbid, np.minimum(tables.d0 + REACH_LIMIT, tables.reach + REACH_GROWTH), tables.reach)
+    tables.reach = np.where(outbid, np.minimum(tables.reach_limit, tables.reach + REACH_GROWTH), tables.reach)
     tables.held = np.where(outbid, -1, tables.held)
 
 
@@ -257,7 +301,7 @@ def _bid(tables: AuctionTables, epsilon: np.ndarray, open_: np.ndarray) -> None:
     entries = np.flatnonzero(market)
     seeking = bidding & (tables.held < 0)
     empty = seeking & (np.bincount(robot[entries], minlength=len(tables.held)) == 0)
-    tables.reach = np.where(empty, np.minimum(tables.d0 + REACH_LIMIT, tables.reach + REACH_GROWTH), tables.reach)
+    tables.reach = np.where(empty, np.minimum(tables.reach_limit, tables.reach + REACH_GROWTH), tables.reach)
     if not len(entries):
         return
     value = -tables.cost[entries] - tables.price[entries]
