@@ -56,7 +56,7 @@ def test_a_robot_keeping_a_goal_nearer_than_its_own_trades_the_two():
 def test_a_free_goal_beside_a_robot_far_from_its_own_reaches_it():
     """Robot 0 holds goal 0, 6 m off; robot 1 stands on goal 1 and keeps goal 2, free, beside robot 0: their pool
     gives robot 0 goal 2 and leaves goal 0 in custody, so the two goals near the robots are the ones held (the
-    settle's swaps alone: after the auction no goal is kept)."""
+    settle's swaps alone: the auction would deal the goals itself before any swap)."""
     policy = load_policy("policies/single_integrator")
     positions = np.array([[[0.0, 0.0], [1.0, 0.0]]])
     goals = np.array([[[6.0, 0.0], [1.0, 0.0], [0.0, 0.3]]])
