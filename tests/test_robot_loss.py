@@ -91,10 +91,11 @@ def test_lost_messages_cost_time_not_coverage():
 @pytest.mark.parametrize("goal_count, auction", [(30, True), (36, False)])
 def test_after_a_burst_of_loss_every_goal_has_one_holder_and_swaps_only_lower_the_cost(goal_count, auction):
     """30 robots on a dense scene of 30 goals (and of 36 with the settle's swaps alone, so that free goals stay in
-    custody from the first step: the auction re-deals them first, and its bursts left 36 goals unbroken), 40 % of the messages lost
-    for the first 3 s, none after. Once the messages have flowed for 3 s: every robot holds a goal of its own
-    (no robot without a goal while one is free, none held twice), and every step's swaps lower the summed
-    squared distance at that step's positions (the invariants the settle and completion paths restore)."""
+    custody from the first step: the auction re-deals them first, and its bursts left 36 goals unbroken), 40 %
+    of the messages lost for the first 3 s, none after. Once the messages have flowed for 3 s: every robot holds
+    a goal of its own (no robot without a goal while one is free, none held twice), and every step's swaps lower
+    the summed squared distance at that step's positions (the invariants the settle and completion paths
+    restore)."""
     from gpg_core.dense_scenes import dense_scenario
 
     class BurstOfLoss(PerRobotControl):

@@ -11,8 +11,9 @@ robot outbid for its goal moves on to its next best.
 Every robot that holds a goal after the settle bids; spares only pass messages
 on. Robot n keeps a table over the goals it tracks (those within its reach
 limit, d0_n + REACH_LIMIT or as far as the goals it holds and keeps, + the
-communication radius, d0_n its distance to its nearest goal): per goal g a price p_g (m^2) and an owner (-1: none); and the set of
-goals it knows to be held or kept in its component (M bits). Each round, one
+communication radius, d0_n its distance to its nearest goal): per goal g a
+price p_g (m^2) and an owner (-1: none); and the set of goals it knows to be
+held or kept in its component (M bits). Each round, one
 message to and from its auction neighbours, the swap candidates C(n):
 
 1. merge: per goal the greatest (p_g, owner) of its own table and those heard
@@ -181,7 +182,8 @@ class AuctionTables:
                 continue
             entries = np.flatnonzero(self.robot == row)
             owned, open_ = entries[won[entries]], entries[free[entries]]
-            gap = np.linalg.norm(self.goal_xy[self.goal[open_]][:, None] - self.goal_xy[self.goal[owned]][None], axis=-1)
+            open_xy, owned_xy = self.goal_xy[self.goal[open_]], self.goal_xy[self.goal[owned]]
+            gap = np.linalg.norm(open_xy[:, None] - owned_xy[None], axis=-1)
             mine = open_[self.goal[owned][gap.argmin(axis=1)] == held]  # entries sorted by goal: ties to the lower id
             if len(mine):
                 near = np.linalg.norm(self.goal_xy[self.goal[mine]] - self.goal_xy[held], axis=-1)

@@ -370,7 +370,7 @@ class RobotSwapAssignment:
 
     def hear_auction(self, received: dict) -> None:
         """One auction round from the messages heard in it ({robot id: vector}); the last closes the auction
-        with the goals it leaves: held, and the free goal kept (gpg_core.assignment.auction.AuctionTables.custody_after)."""
+        with the goals it leaves: held, and the free goal kept (auction.AuctionTables.custody_after)."""
         self.auction.hear([received[j] for j in self._auction_neighbours if j in received])
         if self.auction.done:
             goal, self.kept = self.auction.result()
