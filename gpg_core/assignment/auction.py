@@ -152,9 +152,10 @@ class AuctionTables:
         return self.price.copy(), self.owner.copy(), self.known.copy(), self.held.copy(), self.reach.copy()
 
     def result(self, kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(held [R], kept [R], goals of their own scene) after the last round. A robot that stopped holds its
-        auction goal and keeps the free goal `custody_after` gives it (custody from before the auction would be
-        stale: a free goal may have been taken by a robot whose bid never reached its keeper). One that ran out
+        """(held [R], table goal ids; kept [R], goal ids of the robot's own scene) after the last round. A robot
+        that stopped holds its auction goal and keeps the free goal `custody_after` gives it (custody from before
+        the auction would be stale: a free goal may have been taken by a robot whose bid never reached its
+        keeper). One that ran out
         of rounds holds and keeps its settled goals, and so does its whole component: they stop together or not
         at all (module docstring)."""
         held = np.where(self.stopped & self.bidder, self.held, self.settled)
