@@ -133,3 +133,12 @@ def test_a_robot_holding_a_goal_beyond_its_reach_limit_still_bids_for_it_and_sto
     after, kept_after, rounds = settle_auction(starts, goals, held, kept, neighbours, CONFIG.comm_radius,
                                                quiet_rounds=20)
     assert rounds < AUCTION_ROUNDS and after[12] == 12 and sorted(after[:12].tolist()) == list(range(12))
+
+
+def test_gpg_eval_hands_a_lone_robot_the_free_goal_beside_it():
+    """100 robots for 120 goals, uniform seed 51: a robot alone at the start, 0.58 m from a goal its neighbours'
+    auction knew and left free. Kept in custody after the auction, that goal reaches it in the run's swaps:
+    within 1.1 x the rectangular CAPT (1.35 x when free goals were dropped after the auction)."""
+    metrics = evaluate(SI, dense_scenario("uniform", 100, 51, goal_count=120), max_time=20.0).metrics
+    assert metrics["final_coverage"] == 1.0 and metrics["collisions"] == 0
+    assert metrics["time_ratio"] < 1.1
