@@ -85,12 +85,13 @@ class AuctionTables:
 
     Over entries: robot (row 0..R-1), goal, cost |x - g|^2 (m^2), price (m^2), owner (swarm id, -1: none).
     Over robots: ids (swarm ids), known (bit g % 8 of byte g // 8: goal g of its scene is held or kept in the
-    robot's component), d0 (m), reach (m), held (-1: none), bidder, settled (its goal after the settle), last_change
-    (the latest round of a change it knows of), stopped."""
+    robot's component), d0 (m), reach (m), reach_limit (m), held (-1: none), bidder, settled (its goal after the
+    settle), last_change (the latest round of a change it knows of), stopped. Over goals: goal_xy (m), every
+    scene's goals one after the other."""
 
     def __init__(self, ids: np.ndarray, robot: np.ndarray, goal: np.ndarray, cost: np.ndarray, d0: np.ndarray,
                  settled: np.ndarray, known: np.ndarray, goal_count: int, scene_goals: int,
-                 reach_limit: np.ndarray | None = None, goal_xy: np.ndarray | None = None):
+                 reach_limit: np.ndarray, goal_xy: np.ndarray):
         self.ids = np.asarray(ids, dtype=np.int64)
         self.robot, self.goal, self.cost = robot.astype(np.int64), goal.astype(np.int64), cost
         self.key = self.robot * goal_count + self.goal  # sorted: entries ordered by robot, then goal
@@ -99,7 +100,7 @@ class AuctionTables:
         self.owner = np.full(len(goal), -1, dtype=np.int64)
         self.known = np.packbits(np.asarray(known, dtype=bool), axis=1, bitorder="little")  # [R, ceil(M / 8)]
         self.d0 = d0
-        self.reach_limit = d0 + REACH_LIMIT if reach_limit is None else reach_limit  # m: see reach_limits
+        self.reach_limit = reach_limit  # m: see reach_limits
         self.reach = np.minimum(d0 + REACH_START, self.reach_limit)
         self.goal_xy = goal_xy  # [goal_count, 2] m, every scene's goals one after the other (custody_after)
         self.settled = np.asarray(settled, dtype=np.int64)
@@ -174,12 +175,12 @@ class AuctionTables:
         holders of it meet and settle it as any goal held twice (gpg_core.assignment.robot)."""
         kept = np.full(len(self.held), -1, dtype=np.int64)
         free = self.entry_known() & (self.owner < 0)
-        if not free.any() or self.goal_xy is None:
+        if not free.any():
             return kept
         won = self.owner >= 0
         for row in np.unique(self.robot[free]):
             held = self.held[row]
-            if held < 0 or not self.bidder[row]:
+            if held < 0:  # a spare (no bidder) or a robot left without a goal keeps nothing
                 continue
             entries = np.flatnonzero(self.robot == row)
             owned, open_ = entries[won[entries]], entries[free[entries]]
