@@ -24,6 +24,14 @@ step old (asynchronous robots), the deadbeat approach x' = x - (x_prev - g) has
 its poles on the unit circle (z^2 - z + 1 = 0) and circles the goal for good;
 gain 1/2 (z^2 - z + 1/2 = 0, |z| = 0.71) settles. gpg-eval and lockstep runs use 1.
 
+A robot on its final approach takes no deadlock-breaking detour in the safety
+filter (gpg_core.safety): its approach is blocked only by a robot standing at
+or beside its goal, and the sideways detour pushed it off the goal and back
+every few steps. A robot stopped 0.12 m from a goal (gpg-eval --kill) let the
+robot holding that goal reach 0.09 m of it, within the 0.1 m goal radius, and
+the detour took it out again every 0.5 s for the rest of the run (110 robots /
+100 goals, gaussian seed 3: covered at 1.35 x CAPT, then 6.5 x by the 2 s hold).
+
 `in_flight` (m, asynchronous robots) is how far the robot's own commands already
 sent will still move it before this one acts (its odometry is older than the
 next step of its base): the approach aims from there, a Smith predictor. Without
@@ -43,21 +51,30 @@ from gpg_core.observation import ObservationSpec
 DOCK_TIME = 0.5  # s: the point mass closes the remaining gap by dt / DOCK_TIME per step
 
 
+def approach_share(spec: ObservationSpec, dock_radius: float, observation: np.ndarray, in_flight=None) -> np.ndarray:
+    """[...] share in [0, 1] of the final approach in each robot's action: 1 within dock_radius / 2 of its
+    target (m), 0 beyond dock_radius or with no free target; `in_flight` as in `dock`."""
+    if dock_radius <= 0:
+        return np.zeros(observation.shape[:-1])
+    target = observation[..., 0:2] * spec.feature_scale  # exact within the saturation distance
+    if in_flight is not None:
+        target = target - in_flight
+    radius = min(dock_radius, spec.feature_scale)
+    share = np.clip(2 * (radius - np.linalg.norm(target, axis=-1)) / radius, 0.0, 1.0)
+    return np.where(observation[..., 2] > 0, share, 0.0)
+
+
 def dock(dynamics: Dynamics, spec: ObservationSpec, dock_radius: float, observation: np.ndarray, action: np.ndarray,
          gain: float = 1.0, in_flight=None):
     """Actions [..., 2] with the final approach applied where the target is within `dock_radius` (m);
     `gain`: share of the remaining gap the single integrator closes per step; `in_flight` [..., 2]:
     own displacement (m) still to come from commands already sent (None: none)."""
-    if dock_radius <= 0:
-        return action
-    target = observation[..., 0:2] * spec.feature_scale  # exact within the saturation distance
-    if in_flight is not None:
-        target = target - in_flight
-    radius = min(dock_radius, spec.feature_scale)
-    share = np.clip(2 * (radius - np.linalg.norm(target, axis=-1)) / radius, 0.0, 1.0)  # 1 within radius / 2
-    share = np.where(observation[..., 2] > 0, share, 0.0)
+    share = approach_share(spec, dock_radius, observation, in_flight)
     if not share.any():
         return action
+    target = observation[..., 0:2] * spec.feature_scale
+    if in_flight is not None:
+        target = target - in_flight
     if dynamics.kind == "single_integrator":
         approach = gain * target / (dynamics.dt * dynamics.v_max)
     else:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gpg_core.docking import dock
+from gpg_core.docking import approach_share, dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
 from gpg_core.assignment.auction import AUCTION_ROUNDS
@@ -111,7 +111,8 @@ class ControllerConfig:
         assignment.step(positions, goals, shift)
         action = act(observation, shift)
         approached = self.final_approach(observation, action)
-        command = self.command(approached, positions, velocities, obstacles, safe=safe, robot_radius=robot_radius)
+        command = self.command(approached, positions, velocities, obstacles, safe=safe, robot_radius=robot_radius,
+                               approaching=self.approaching(observation))
         return ControlStep(observation, shift, action, approached, command)
 
     def make_assignment(self, batch: int, num_robots: int):
@@ -141,8 +142,12 @@ class ControllerConfig:
         """The policy's action [B, Q, 2] with gpg_core.docking's final approach where it applies."""
         return dock(self.dynamics, self.observation, self.dock_radius, observation, action, gain, in_flight)
 
+    def approaching(self, observation, in_flight=None) -> np.ndarray:
+        """[B, Q] bool: the robots on their final approach (gpg_core.docking.approach_share > 0)."""
+        return approach_share(self.observation, self.dock_radius, observation, in_flight) > 0
+
     def command(self, action, positions, velocities, obstacles, rows=None, safe: bool = True,
-                robot_radius: float | None = None) -> np.ndarray:
+                robot_radius: float | None = None, approaching=None) -> np.ndarray:
         """Policy action (units of the control limit) -> command, through the safety filter if `safe`.
 
         The filter protects `robot_radius` (m; default the radius the policy was trained for):
@@ -152,7 +157,8 @@ class ControllerConfig:
         if not safe:
             return command
         spec = SafetySpec(robot_radius=self.robot_radius if robot_radius is None else robot_radius)
-        return shield(spec, self.dynamics, positions, command, obstacles, velocities, rows)
+        may_detour = None if approaching is None else ~np.asarray(approaching, dtype=bool)
+        return shield(spec, self.dynamics, positions, command, obstacles, velocities, rows, may_detour)
 
 
 @dataclass

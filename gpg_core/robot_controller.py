@@ -271,12 +271,13 @@ class RobotController:
         """The command [2] of this step (m/s or m/s^2, see module docstring); `in_flight` [2]: own
         displacement (m) that commands already sent will still make (asynchronous robots: the final
         approach aims from there, gpg_core.docking)."""
+        in_flight = None if in_flight is None else np.asarray(in_flight)[None, None]
         action = self.config.final_approach(self._observation, self._pass.mean_action()[None, None],
-                                            self.approach_gain,
-                                            None if in_flight is None else np.asarray(in_flight)[None, None])
+                                            self.approach_gain, in_flight)
         positions, velocities, obstacles = self._state
         command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
-                                      safe=safe, robot_radius=self.robot_radius)
+                                      safe=safe, robot_radius=self.robot_radius,
+                                      approaching=self.config.approaching(self._observation, in_flight))
         self.assignment.finish()
         self._pass = None
         return command[0, 0]

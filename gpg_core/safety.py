@@ -185,8 +185,10 @@ def shield(
     obstacles: np.ndarray | None = None,
     velocities: np.ndarray | None = None,
     rows: np.ndarray | None = None,
+    may_detour: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Safe commands of robots `rows` (default all).
+    """Safe commands of robots `rows` (default all); `may_detour` [B, Q] bool: the robots that may take the
+    deadlock-breaking detour (default all; a robot on its final approach does not, gpg_core.docking).
 
     Args:
         positions: [B, N, 2] all robot positions, m (each robot uses those it senses).
@@ -209,7 +211,7 @@ def shield(
     reach = (own_velocity, dynamics.a_max * dynamics.dt) if point_mass else None
     safe = project_velocity(desired, normals, bounds, valid, dynamics.v_max, spec.iterations, reach)
     if spec.detour_angle:
-        safe = _break_deadlocks(spec, dynamics, desired, safe, normals, bounds, valid, reach)
+        safe = _break_deadlocks(spec, dynamics, desired, safe, normals, bounds, valid, reach, may_detour)
     if not point_mass:
         return safe
     # The half-planes above steer; the braking segments make it exact (see gpg_core.braking).
@@ -217,10 +219,14 @@ def shield(
     return (safe - own_velocity) / dynamics.dt
 
 
-def _break_deadlocks(spec: SafetySpec, dynamics: Dynamics, desired, safe, normals, bounds, valid, reach):
-    """Take the clockwise detour where it beats a blocked straight command (see module docstring)."""
+def _break_deadlocks(spec: SafetySpec, dynamics: Dynamics, desired, safe, normals, bounds, valid, reach,
+                     may_detour=None):
+    """Take the clockwise detour where it beats a blocked straight command (see module docstring), for
+    the robots that `may_detour` [B, Q] (None: all)."""
     speed = np.linalg.norm(desired, axis=-1)
     blocked = np.linalg.norm(safe, axis=-1) < 0.5 * np.minimum(speed, dynamics.v_max)
+    if may_detour is not None:
+        blocked &= may_detour
     if not blocked.any():
         return safe
     cos, sin = np.cos(spec.detour_angle), np.sin(spec.detour_angle)
