@@ -27,7 +27,7 @@ def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until
     assert other.orphans == {7: 0}
     far = np.zeros((8, 2))
     far[7] = [20.0, 0.0]  # 20 m away: out of reach at first, within it once nearer spares had their chance
-    assert other.adopt(np.zeros(2), far, step=11) == -1 and other.orphans == {7: 0}
+    assert other.adopt(np.zeros(2), far, step=5) == -1 and other.orphans == {7: 0}
     assert other.adopt(np.zeros(2), far, step=170) == 7 and not other.orphans
     both = LossWatch()  # two orphans, and a spare heard nearer to the first: this spare takes the second
     both.heard(sender=2, step=11, goal=3, orphan=5, orphan_since=0)

@@ -22,23 +22,45 @@ such a run waited 3 s for the one spare left, 14 m away; at 1.0 m (as at 1.5 m) 
 spares that took the same orphan meet as two holders of one goal and settle it
 like any goal held twice (gpg_core.assignment.robot).
 
-Timeout: 7 steps (0.7 s). A live robot sends rounds x feature_repeats = 4 messages
-per step in the laboratory; at 50 % loss all of them are lost for 7 steps in a
-row with probability 0.5^28 = 4e-9 (gpg-eval --loss 0.3, one copy of 2 rounds:
-0.09^7 = 5e-8), so a live robot is not taken for gone; a dead one's goal is free
-again after 0.7 s, against CAPT makespans of 2.5-25 s. With 10 steps (1 s) the
-uniform scenes of benchmarks/robot_loss.py (CAPT 2.7 s, ten robots stopped at
-0.9 s) were covered at 2.04 and 2.01 x CAPT, with 7 at 1.93 and 1.90; the gaussian
-and formation scenes changed by less than 0.04.
+Timeout: chosen per robot from the silences it has seen (`timeout_steps`). At
+each step a robot counts, of the robots it has listened to since the step
+before, those it heard nothing from since then. Its estimate q of that
+per-step silence is Laplace's, (silent + 1) / (counted + 2), over the last
+SILENCE_WINDOW counts. A live robot stays silent k steps in a row only if at
+least the first message of each of those steps is lost, so with independent
+losses it does so with probability at most q^k. The timeout is the least k of
+at least MIN_GONE_AFTER_STEPS with q^k <= FALSE_GONE_PROBABILITY (1e-6 per
+robot listened to per step: a 100-robot run of 1,000 steps, each robot
+listening to about 5, then takes a live robot for gone 0.5 times in a thousand
+runs), and at most GONE_AFTER_STEPS:
+- links that have lost nothing: 4 steps after 8 steps with 5 robots listened to
+  (q = 1/42), 3 steps from 100 counts on (q = 1/102);
+- `gpg-eval --loss 0.3` (q = 0.3 per step, 2 rounds of one copy: a live robot
+  silent 7 steps with probability 0.3^13 = 2e-7) and the laboratory at 50 % loss
+  (4 messages per step: 0.5^25 = 3e-8): GONE_AFTER_STEPS, 7 steps (0.7 s);
+- an asynchronous robot whose neighbours' steps come late: q near 1, 7 steps.
+A dead robot's goal is thus free again after 0.3-0.7 s, against CAPT makespans
+of 2.5-25 s. On the uniform scenes of benchmarks/robot_loss.py (CAPT 2.7 s, ten
+robots stopped at 0.9 s) a fixed 10 steps (1 s) covered at 2.04 and 2.01 x CAPT,
+7 steps at 1.93 and 1.90, before the other changes there. A live robot taken for
+gone costs time, not coverage: its goal spreads as an orphan until it is heard
+holding it again, and a spare that took it meanwhile yields it (the nearer
+holder keeps a goal held twice).
 """
 from __future__ import annotations
 
+import math
+from collections import deque
+
 import numpy as np
 
-GONE_AFTER_STEPS = 7
+GONE_AFTER_STEPS = 7  # the longest timeout (steps): links that lose messages (module docstring)
+MIN_GONE_AFTER_STEPS = 3  # the shortest: links that have lost nothing
+FALSE_GONE_PROBABILITY = 1e-6  # per robot listened to and step: a live robot taken for gone
+SILENCE_WINDOW = 200  # the newest per-step silence counts the estimate is made from
 TAKEN_NEWS_STEPS = 50  # steps a robot tells that an orphan was taken (news floods a hop a step: 50 hops)
 ADOPT_RADIUS_M = 3.0  # a spare this near an orphan takes it at once (the sensing radius)
-ADOPT_GROWTH_M = 1.0  # m per step since the orphan's holder was last heard by which that reach grows (0.5, 1.0 and 1.5 tried: module docstring)
+ADOPT_GROWTH_M = 2.0  # m per step since the orphan's holder was last heard by which that reach grows (0.5, 1.0 and 1.5 tried: module docstring)
 
 
 class LossWatch:
@@ -55,6 +77,9 @@ class LossWatch:
         self.taken: dict[int, int] = {}  # former orphan -> step it was heard held: news this robot tells
         self.taken_learned: dict[int, int] = {}  # former orphan -> step this robot learned that news
         self.first_step: int | None = None  # of the first listen(): robots silent since then never started
+        self.silences: deque[bool] = deque(maxlen=SILENCE_WINDOW)  # per robot listened to and step: heard nothing
+        self._last_listen: int | None = None  # the step of the last listen()
+        self._silent_steps: dict[int, int] = {}  # robot -> steps it has been silent, not yet counted
 
     def heard(self, sender: int, step: int, goal: int, orphan: int, orphan_since: int, taken: int = -1,
               taken_at: int = -1) -> None:
@@ -93,10 +118,14 @@ class LossWatch:
         orphan."""
         robots = set(robots)
         self.first_step = step if self.first_step is None else self.first_step
+        if self._last_listen is not None and step > self._last_listen:
+            self._count_silences(sorted(robots & set(self.listened_since) & set(self.last_heard)))
+        self._last_listen = step
         self.listened_since = {j: self.listened_since.get(j, step) for j in robots}
+        timeout = self.timeout_steps()
         for j in robots - self.gone:
             quiet_since = max(self.last_heard.get(j, -1), self.listened_since[j])
-            if step - quiet_since < GONE_AFTER_STEPS:
+            if step - quiet_since < timeout:
                 continue
             self.gone.add(j)
             if j in self.last_heard and self.last_heard[j] < self.listened_since[j] - 1:
@@ -107,6 +136,30 @@ class LossWatch:
             goal, heard_step = goal_left_by(j) or (-1, -1)
             if goal >= 0 and self.held_at.get(goal, -1) <= heard_step:
                 self._know(goal, heard_step, step)
+
+    def _count_silences(self, robots: list[int]) -> None:
+        """Count a step of each of `robots`, listened to since the last listen(): heard since then, or not.
+        The steps a robot was silent count once it is heard again, so a dead robot's silence does not
+        lengthen the timeout it is judged by."""
+        for j in robots:
+            if self.last_heard[j] > self._last_listen:
+                self.silences.extend([True] * self._silent_steps.pop(j, 0) + [False])
+            else:
+                self._silent_steps[j] = self._silent_steps.get(j, 0) + 1
+
+    @property
+    def links_clean(self) -> bool:
+        """No robot listened to has yet been silent for a step and then heard again: no message was lost or
+        late, so no swap can have been left one-sided."""
+        return not any(self.silences)
+
+    def timeout_steps(self) -> int:
+        """Steps of silence after which a robot listened to is presumed gone: the least k in
+        [MIN_GONE_AFTER_STEPS, GONE_AFTER_STEPS] with q^k <= FALSE_GONE_PROBABILITY, q the Laplace estimate
+        of a robot's per-step silence from the counts in `silences` (module docstring)."""
+        q = (sum(self.silences) + 1) / (len(self.silences) + 2)
+        steps = math.ceil(math.log(FALSE_GONE_PROBABILITY) / math.log(q) - 1e-9)
+        return min(GONE_AFTER_STEPS, max(MIN_GONE_AFTER_STEPS, steps))
 
     def _know(self, goal: int, since: int, step: int) -> None:
         if goal not in self.orphans:

@@ -174,6 +174,7 @@ class RobotSwapAssignment:
         self.kept: int | None = None  # the free goal kept in custody, set at the list's first step (begin_step)
         self._unconfirmed = None
         self._contested: tuple[int, int, int] | None = None  # (goal, step first and step last seen held twice)
+        self._adopted = NO_GOAL  # the orphan this robot took as a spare (gpg_core.assignment.loss.adopt)
         self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
         self._proposals_heard = StepMemory()  # (robot, step) -> its swap proposal then
         self.loss = LossWatch()  # robots presumed gone, the goals they left (gpg_core.assignment.loss)
@@ -392,15 +393,19 @@ class RobotSwapAssignment:
             self._neighbour_kept = {j: int(swaps[j][7]) if len(swaps[j]) > 7 else NO_CUSTODY
                                     for j in self._neighbour_goals}
             self._occupant_goals = {j: int(swaps[j][0]) for j in self._occupants if j in swaps}
+            self._goals_heard_now = {j: int(fields[0]) for j, fields in swaps.items() if 0 <= fields[0] < goal_count}
             announced = self.goal
             self.loss.listen(self.step, self.listening, self._goal_left_by)
             if self.goal == NO_GOAL:  # a spare takes a goal whose holder is gone
                 spares = [j for j, g in self._neighbour_goals.items() if g == NO_GOAL and j not in self.loss.gone]
                 self.held[0, 0] = self.loss.adopt(self._positions[0, self.robot_id], self._goals[0], self.step,
                                                   self._positions[0, spares])
+                self._adopted = self.goal
             locked = self._resolve_pending_swap()
-            self._settle_contested_goal()
-            if self.goal != announced or locked:  # neighbours heard the old goal, or a swap is still open
+            contested = self._settle_contested_goal()
+            if self.goal != announced or locked or contested:  # neighbours heard the old goal, a swap is still
+                # open, or the goal is held twice: it stays where it is until settled (traded on, it wandered
+                # from robot to robot, and no holder heard the rival for SETTLE_AFTER_STEPS steps in a row)
                 self._proposal = -1
                 return
             self._proposal = self._best_proposal()
@@ -488,7 +493,7 @@ class RobotSwapAssignment:
         self._unconfirmed = None
         return False
 
-    def _settle_contested_goal(self) -> None:
+    def _settle_contested_goal(self) -> bool:
         """Candidates, or robots standing on its goal, heard holding this robot's goal too (only after lost
         messages, past an open swap's record) for SETTLE_AFTER_STEPS steps (a swap left one-sided by a late
         message is completed sooner, and settling it instead moved the second holder to a goal held by a
@@ -501,31 +506,32 @@ class RobotSwapAssignment:
         (no robot heard in the last HELD_MEMORY_STEPS steps holds it, no candidate keeps it). Before kept goals
         counted, a robot yielding a goal took a kept one, whose keeper took it back later, and a goal held twice
         wandered from goal to goal (100 robots / 120 goals, gaussian seed 51, gpg-eval --loss 0.3: the last goal
-        covered at 8.1 x CAPT)."""
+        covered at 8.1 x CAPT). A spare that took an orphan (`_adopted`) and hears it held already settles at
+        once: no swap of its own made it a second holder. Returns True while this robot holds a goal it hears
+        held twice and keeps it for now: it proposes no swap then (`_hear_swaps`)."""
         goal = self.goal
         open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
-        heard = {**self._neighbour_goals, **self._occupant_goals}
-        rivals = [j for j, g in heard.items() if g == goal and j != open_partner]
+        rivals = [j for j, g in self._goals_heard_now.items() if g == goal and j != open_partner]
         if self._contested is not None and (self._contested[0] != goal
                                             or self.step - self._contested[2] > SETTLE_AFTER_STEPS):
             self._contested = None  # another goal now, or no rival heard on it for SETTLE_AFTER_STEPS steps
         if goal < 0 or not rivals:
-            return
+            return False
         first = self._contested[1] if self._contested is not None else self.step
         self._contested = (goal, first, self.step)
-        if self.step - first < SETTLE_AFTER_STEPS:
-            return
+        if self.step - first < SETTLE_AFTER_STEPS and goal != self._adopted and not self.loss.links_clean:
+            return True
         self._contested = None
         positions, goals = self._positions[0], self._goals[0]
         own_xy = positions[self.robot_id]
         if keeps_contested_goal(self.robot_id, own_xy, rivals, positions[rivals], goals[goal]):
-            return
+            return True
         if len(positions) > len(goals):  # robots to spare: the yielding one becomes a spare
             self.held[0, 0] = NO_GOAL
-            return
+            return False
         if self.kept is not None and self.kept >= 0:  # goals to spare: take the free goal it keeps
             self.held[0, 0], self.kept = self.kept, NO_CUSTODY
-            return
+            return False
         sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
         sensed[self.robot_id] = False
         held = (set(self._neighbour_goals.values()) | set(self._neighbour_kept.values())
@@ -537,9 +543,10 @@ class RobotSwapAssignment:
             # held instead was often held by a robot out of earshot, and the duplicate wandered from goal to
             # goal (clusters-100-s0 at 30 % loss: 0.99 covered in 60 s)
             self.held[0, 0] = min(left, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
-            return
+            return False
         self.held[0, 0] = replacement_goal(own_xy, goals, held, positions[sensed],
                                                       self.config.observation.hold_radius)
+        return False
 
     def _goal_left_by(self, robot: int) -> tuple[int, int] | None:
         """(goal robot `robot` held after the last step it was heard in, that step; (robot, -1) for one never
