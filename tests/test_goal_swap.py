@@ -312,23 +312,28 @@ def test_exactly_one_holder_keeps_a_contested_goal_and_the_other_takes_a_free_on
 
 
 def test_a_goal_held_twice_is_settled_after_a_few_steps_onto_a_goal_no_robot_was_heard_holding():
-    """Robots 0 and 1 both hold goal 0 (messages were lost). Robot 1, the farther, yields only after
-    SETTLE_AFTER_STEPS steps of it (a one-sided swap completes sooner), and then passes over goal 2,
-    the nearest, because robot 2 was heard holding it a while ago although it is no neighbour now."""
+    """Robots 0 and 1 both hold goal 0 after a step of lost messages. Robot 1, the farther, yields only
+    after SETTLE_AFTER_STEPS steps of it (a swap left one-sided by a lost message completes sooner), and then
+    passes over goal 2, the nearest, because robot 2 was heard holding it a while ago although it is no
+    neighbour now. On links that have lost nothing (no swap can be one-sided) it yields in the first step."""
     from gpg_core.assignment.robot import SETTLE_AFTER_STEPS
 
     policy = load_policy("policies/single_integrator")
     positions = np.array([[0.2, 0.0], [1.0, 0.0], [100.0, 0.0]])
     goals = np.array([[0.0, 0.0], [5.0, 0.0], [1.5, 0.0]])
-    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
-    robots[1].assignment.held[0, 0] = 0
-    robots[1].hear(2, step=0, round_=(0, 1), goal=2, proposal=-1)  # robot 2, long out of range
-    held = []
-    for step in range(1, SETTLE_AFTER_STEPS + 3):
-        pair_step(robots, positions, goals, step=step)
-        held.append(robots[1].goal)
-    assert held[:SETTLE_AFTER_STEPS] == [0] * SETTLE_AFTER_STEPS
-    assert held[-1] == 1 and robots[0].goal == 0
+    for lost_first in (True, False):
+        robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
+        robots[1].hear(2, step=0, round_=(0, 1), goal=2, proposal=-1)  # robot 2, long out of range
+        pair_step(robots, positions, goals, step=1)
+        pair_step(robots, positions, goals, step=2, delivered_to=(set(), set()) if lost_first else ({0, 1}, {0, 1}))
+        robots[1].assignment.held[0, 0] = 0
+        held = []
+        for step in range(3, SETTLE_AFTER_STEPS + 5):
+            pair_step(robots, positions, goals, step=step)
+            held.append(robots[1].goal)
+        wait = SETTLE_AFTER_STEPS if lost_first else 0
+        assert held[:wait] == [0] * wait and held[wait] == 1
+        assert held[-1] == 1 and robots[0].goal == 0
 
 
 def test_a_goal_held_twice_is_settled_with_the_robot_standing_on_it_though_it_is_no_swap_candidate():

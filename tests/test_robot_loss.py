@@ -203,3 +203,37 @@ def test_a_partner_that_dies_right_after_a_swap_has_the_goal_it_took_freed_by_th
     assert run.goals_held[0] == 1  # robot 0 took the goal on its side, then stopped short of it
     assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
     assert sorted(run.goals_held[1:]) == [0, 1]  # robot 1 and the spare hold both goals
+
+
+def test_a_goal_beside_a_stopped_robot_stays_covered_once_reached():
+    """Robot 0 stops at the start 0.12 m from its goal (robot radius 0.1: it covers nothing, and no other robot
+    gets nearer to it than 0.2 m); the spare takes the goal and reaches 0.08-0.1 m of it on the far side.
+    It stays there: a robot on its final approach takes no deadlock-breaking detour (before, the detour
+    pushed it out of the 0.1 m goal radius every 0.5 s)."""
+    scenario = Scenario(name="stopped-beside-goal", starts=np.array([[0.12, 0.0], [-2.5, 0.4]]),
+                        goals=np.array([[0.0, 0.0]]), robot_radius=0.1, goal_radius=0.1)
+    run = evaluate(load_policy("policies/single_integrator"), scenario, max_time=20.0, hold_time=6.0,
+                   faults=EvalFaults(kills={0: 0.0}))
+    assert run.metrics["final_coverage"] == 1.0 and run.metrics["collisions"] == 0
+    reached = int(np.argmax(run.coverage >= 1.0))
+    assert reached > 0 and run.coverage[reached:].min() == 1.0  # covered from then on, not on and off
+    assert run.metrics["min_separation_m"] >= 0.2 - 1e-6
+
+
+def test_the_gone_timeout_is_short_on_links_that_lose_nothing_and_long_on_lossy_ones():
+    """Five robots heard every step for 40 steps: the estimate of a live robot's per-step silence is 1 / 197,
+    and a robot silent for 3 steps is presumed gone; its own silence does not lengthen that timeout. A robot
+    heard every other step keeps the longest timeout, GONE_AFTER_STEPS."""
+    clean = LossWatch()
+    for step in range(43):
+        for j in range(1, 6 if step < 40 else 5):  # robot 5 last heard at step 39
+            clean.heard(sender=j, step=step, goal=j, orphan=-1, orphan_since=-1)
+        clean.listen(step, range(1, 6), {5: (5, 39)}.get)
+        assert (5 in clean.gone) == (step >= 42)
+    assert clean.timeout_steps() == 3 and clean.orphans == {5: 39}
+    lossy = LossWatch()
+    for step in range(200):
+        if step % 2 == 0:
+            lossy.heard(sender=1, step=step, goal=1, orphan=-1, orphan_since=-1)
+        lossy.listen(step, [1], {1: (1, step)}.get)
+    assert lossy.timeout_steps() == GONE_AFTER_STEPS and not lossy.gone

@@ -18,9 +18,11 @@ robots far from an adopter kept the orphan, and spares crossed the field for goa
 100 goals, uniform, 10 stopped: 3.35 and 3.62 x CAPT; with every such orphan dropped at once, 1.97 and 2.52;
 with the news, 2.08 and 2.78). A spare's reach grows ADOPT_GROWTH_M per step: at 0.5 m the last orphan of
 such a run waited 3 s for the one spare left, 14 m away; at 1.0 m (as at 1.5 m) the two runs took 2.04 and
-2.52 x, gaussian seed 2 1.31 x (1.54 x at 0.5 m), the F2 grid 1.026 x (1.013 x). Two
-spares that took the same orphan meet as two holders of one goal and settle it
-like any goal held twice (gpg_core.assignment.robot).
+2.52 x, gaussian seed 2 1.31 x (1.54 x at 0.5 m), the F2 grid 1.026 x (1.013 x). Once goals held twice
+were settled at once where no message was lost (gpg_core.assignment.robot), 2 m per step left the
+worst of uniform seeds 1-6 at 2.03 x against 2.45 x with 1 m: an orphan at the field's edge no longer
+waited for the reach of the one spare left. Two spares that took the same orphan meet as two holders of
+one goal and settle it like any goal held twice (gpg_core.assignment.robot).
 
 Timeout: chosen per robot from the silences it has seen (`timeout_steps`). At
 each step a robot counts, of the robots it has listened to since the step

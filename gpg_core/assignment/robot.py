@@ -164,7 +164,7 @@ class RobotSwapAssignment:
         self._neighbour_proposals: dict[int, int] = {}
         self._neighbour_lists: dict[int, list[int]] = {}  # candidate -> its N_s, heard in the first round
         self._occupants: list[int] = []  # sensed robots standing on this robot's goal (_robots_on_goal)
-        self._occupant_goals: dict[int, int] = {}  # the goals they were heard holding this step
+        self._goals_heard_now: dict[int, int] = {}  # every robot heard in this step's first round -> its goal
         self.restart()
 
     def restart(self) -> None:
@@ -392,7 +392,6 @@ class RobotSwapAssignment:
             self._neighbour_lists = {j: [int(k) for k in swaps[j][2]] for j in self._neighbour_goals}
             self._neighbour_kept = {j: int(swaps[j][7]) if len(swaps[j]) > 7 else NO_CUSTODY
                                     for j in self._neighbour_goals}
-            self._occupant_goals = {j: int(swaps[j][0]) for j in self._occupants if j in swaps}
             self._goals_heard_now = {j: int(fields[0]) for j, fields in swaps.items() if 0 <= fields[0] < goal_count}
             announced = self.goal
             self.loss.listen(self.step, self.listening, self._goal_left_by)
@@ -494,8 +493,8 @@ class RobotSwapAssignment:
         return False
 
     def _settle_contested_goal(self) -> bool:
-        """Candidates, or robots standing on its goal, heard holding this robot's goal too (only after lost
-        messages, past an open swap's record) for SETTLE_AFTER_STEPS steps (a swap left one-sided by a late
+        """Robots heard holding this robot's goal too (after lost messages, past an open swap's record; or two
+        spares that took one orphan) for SETTLE_AFTER_STEPS steps (a swap left one-sided by a late
         message is completed sooner, and settling it instead moved the second holder to a goal held by a
         robot it had not heard: 64 steps with a goal held twice where completion takes 1-3; a step in which
         the rival is not heard does not restart the count, SETTLE_AFTER_STEPS such steps do): the one nearest
@@ -506,9 +505,14 @@ class RobotSwapAssignment:
         (no robot heard in the last HELD_MEMORY_STEPS steps holds it, no candidate keeps it). Before kept goals
         counted, a robot yielding a goal took a kept one, whose keeper took it back later, and a goal held twice
         wandered from goal to goal (100 robots / 120 goals, gaussian seed 51, gpg-eval --loss 0.3: the last goal
-        covered at 8.1 x CAPT). A spare that took an orphan (`_adopted`) and hears it held already settles at
-        once: no swap of its own made it a second holder. Returns True while this robot holds a goal it hears
-        held twice and keeps it for now: it proposes no swap then (`_hear_swaps`)."""
+        covered at 8.1 x CAPT). Settled at once instead by a spare that took an orphan (`_adopted`) and hears it
+        held already (no swap of its own made it a second holder), and on links that have lost nothing
+        (LossWatch.links_clean: no swap can be one-sided, so two spares that took one orphan are the cause).
+        Every robot heard counts as a rival, not only swap candidates: two holders of one orphan, each some way
+        from it, were neither's candidates and traded it on from robot to robot (110 robots / 100 goals,
+        uniform seed 4, ten stopped: held twice for 0.8 s). Returns True while this robot holds a goal it
+        hears held twice and keeps it for now: it proposes no swap then (`_hear_swaps`), so that the goal
+        stays with the two that settle it."""
         goal = self.goal
         open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
         rivals = [j for j, g in self._goals_heard_now.items() if g == goal and j != open_partner]
