@@ -31,6 +31,12 @@ every few steps. A robot stopped 0.12 m from a goal (gpg-eval --kill) let the
 robot holding that goal reach 0.09 m of it, within the 0.1 m goal radius, and
 the detour took it out again every 0.5 s for the rest of the run (110 robots /
 100 goals, gaussian seed 3: covered at 1.35 x CAPT, then 6.5 x by the 2 s hold).
+Except beside a disk: within dock_radius + detour_clearance of a disk's edge
+the target may be the obstacle detour's waypoint (gpg_core.detour: at the
+tangent distance sqrt(d^2 - R^2) <= dock_radius only if d - rho <= clearance +
+dock_radius), not the goal, and the detour is what takes the robot round the
+disk (without it, four obstacle formations ended at 0.98-0.99 covered, a robot
+rocking beside a disk 1.5 m from its goal).
 
 `in_flight` (m, asynchronous robots) is how far the robot's own commands already
 sent will still move it before this one acts (its odometry is older than the
@@ -62,6 +68,16 @@ def approach_share(spec: ObservationSpec, dock_radius: float, observation: np.nd
     radius = min(dock_radius, spec.feature_scale)
     share = np.clip(2 * (radius - np.linalg.norm(target, axis=-1)) / radius, 0.0, 1.0)
     return np.where(observation[..., 2] > 0, share, 0.0)
+
+
+def disks_within(positions: np.ndarray, obstacles, distance: float, rows=None) -> np.ndarray:
+    """[B, Q] bool: robots `rows` (default all) of positions [B, N, 2] within `distance` (m) of the edge of
+    a disk of obstacles [B, M, 3] (x, y, radius; None or M = 0: none)."""
+    own = positions if rows is None else positions[:, np.asarray(rows, dtype=np.int64)]
+    if obstacles is None or obstacles.shape[-2] == 0:
+        return np.zeros(own.shape[:-1], dtype=bool)
+    gap = np.linalg.norm(own[:, :, None] - obstacles[:, None, :, :2], axis=-1) - obstacles[:, None, :, 2]
+    return (gap <= distance).any(-1)
 
 
 def dock(dynamics: Dynamics, spec: ObservationSpec, dock_radius: float, observation: np.ndarray, action: np.ndarray,

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gpg_core.docking import approach_share, dock
+from gpg_core.docking import approach_share, disks_within, dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
 from gpg_core.assignment.auction import AUCTION_ROUNDS
@@ -157,7 +157,10 @@ class ControllerConfig:
         if not safe:
             return command
         spec = SafetySpec(robot_radius=self.robot_radius if robot_radius is None else robot_radius)
-        may_detour = None if approaching is None else ~np.asarray(approaching, dtype=bool)
+        may_detour = None
+        if approaching is not None:  # on the final approach, no detour, unless beside a disk (module of docking)
+            near = self.dock_radius + self.observation.detour_clearance
+            may_detour = ~np.asarray(approaching, dtype=bool) | disks_within(positions, obstacles, near, rows)
         return shield(spec, self.dynamics, positions, command, obstacles, velocities, rows, may_detour)
 
 
