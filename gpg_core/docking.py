@@ -57,14 +57,18 @@ from gpg_core.observation import ObservationSpec
 DOCK_TIME = 0.5  # s: the point mass closes the remaining gap by dt / DOCK_TIME per step
 
 
+def _target(spec: ObservationSpec, observation: np.ndarray, in_flight=None) -> np.ndarray:
+    """[..., 2] m: the target's relative vector (exact within the saturation distance), less `in_flight`."""
+    target = observation[..., 0:2] * spec.feature_scale
+    return target if in_flight is None else target - in_flight
+
+
 def approach_share(spec: ObservationSpec, dock_radius: float, observation: np.ndarray, in_flight=None) -> np.ndarray:
     """[...] share in [0, 1] of the final approach in each robot's action: 1 within dock_radius / 2 of its
     target (m), 0 beyond dock_radius or with no free target; `in_flight` as in `dock`."""
     if dock_radius <= 0:
         return np.zeros(observation.shape[:-1])
-    target = observation[..., 0:2] * spec.feature_scale  # exact within the saturation distance
-    if in_flight is not None:
-        target = target - in_flight
+    target = _target(spec, observation, in_flight)
     radius = min(dock_radius, spec.feature_scale)
     share = np.clip(2 * (radius - np.linalg.norm(target, axis=-1)) / radius, 0.0, 1.0)
     return np.where(observation[..., 2] > 0, share, 0.0)
@@ -88,9 +92,7 @@ def dock(dynamics: Dynamics, spec: ObservationSpec, dock_radius: float, observat
     share = approach_share(spec, dock_radius, observation, in_flight)
     if not share.any():
         return action
-    target = observation[..., 0:2] * spec.feature_scale
-    if in_flight is not None:
-        target = target - in_flight
+    target = _target(spec, observation, in_flight)
     if dynamics.kind == "single_integrator":
         approach = gain * target / (dynamics.dt * dynamics.v_max)
     else:

@@ -80,6 +80,7 @@ class LossWatch:
         self.taken_learned: dict[int, int] = {}  # former orphan -> step this robot learned that news
         self.first_step: int | None = None  # of the first listen(): robots silent since then never started
         self.silences: deque[bool] = deque(maxlen=SILENCE_WINDOW)  # per robot listened to and step: heard nothing
+        self.silent_count = 0  # True entries of `silences`
         self._last_listen: int | None = None  # the step of the last listen()
         self._silent_steps: dict[int, int] = {}  # robot -> steps it has been silent, not yet counted
 
@@ -145,21 +146,29 @@ class LossWatch:
         lengthen the timeout it is judged by."""
         for j in robots:
             if self.last_heard[j] > self._last_listen:
-                self.silences.extend([True] * self._silent_steps.pop(j, 0) + [False])
+                for silent in [True] * self._silent_steps.pop(j, 0) + [False]:
+                    self._count(silent)
             else:
                 self._silent_steps[j] = self._silent_steps.get(j, 0) + 1
+
+    def _count(self, silent: bool) -> None:
+        """One count into the window `silences`, `silent_count` kept alongside (no sum over it per step)."""
+        if len(self.silences) == SILENCE_WINDOW:
+            self.silent_count -= self.silences[0]
+        self.silences.append(silent)
+        self.silent_count += silent
 
     @property
     def links_clean(self) -> bool:
         """No robot listened to has yet been silent for a step and then heard again: no message was lost or
         late, so no swap can have been left one-sided."""
-        return not any(self.silences)
+        return self.silent_count == 0
 
     def timeout_steps(self) -> int:
         """Steps of silence after which a robot listened to is presumed gone: the least k in
         [MIN_GONE_AFTER_STEPS, GONE_AFTER_STEPS] with q^k <= FALSE_GONE_PROBABILITY, q the Laplace estimate
         of a robot's per-step silence from the counts in `silences` (module docstring)."""
-        q = (sum(self.silences) + 1) / (len(self.silences) + 2)
+        q = (self.silent_count + 1) / (len(self.silences) + 2)
         steps = math.ceil(math.log(FALSE_GONE_PROBABILITY) / math.log(q) - 1e-9)
         return min(GONE_AFTER_STEPS, max(MIN_GONE_AFTER_STEPS, steps))
 
