@@ -248,6 +248,31 @@ def test_an_open_swap_runs_out_after_undo_steps_unheard_and_the_goal_held_twice_
     assert [r.goal for r in robots] == [1, 0]
 
 
+@pytest.mark.parametrize("farther", [0, 1])
+def test_a_one_sided_swap_run_out_with_spares_about_leaves_no_goal_without_a_holder(farther):
+    """As above, with a spare robot far off (more robots than goals): robot 1 swapped alone and robot 0's
+    record ran out unheard (a partner stalled for UNDO_STEPS steps: 33 robots / 30 goals over ROS, one
+    agent's step took 1.4 s), so both hold goal 0 and goal 1 has none. The one farther from goal 0 yields it
+    and takes goal 1, the other goal of that swap, rather than standing by as a spare: a yielding robot that
+    became a spare left goal 1 uncovered for the rest of the run."""
+    from gpg_core.assignment.robot import SETTLE_AFTER_STEPS, UNDO_STEPS
+
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0], [50.0, 50.0]])  # robot 2: a spare no one hears
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
+    pair_step(robots, positions, goals, [{0, 1}, {1}])  # robot 0 misses robot 1's proposal
+    for _ in range(UNDO_STEPS):
+        pair_step(robots, positions, goals, [{1}, {1}])  # robot 0 hears nothing
+    assert robots[0].assignment.open_partner == -1 and [r.goal for r in robots] == [0, 0]
+    near = positions.copy()
+    near[1 - farther] = goals[0] - [0.0, 0.5]  # the other one is now the nearer to goal 0
+    for _ in range(2 * UNDO_STEPS + SETTLE_AFTER_STEPS + 1):
+        pair_step(robots, near, goals)
+    assert sorted(r.goal for r in robots) == [0, 1]
+    assert robots[1 - farther].goal == 0
+
+
 def test_a_late_message_closes_an_open_swap_although_its_round_is_over():
     """Robot 1 swapped alone; next step robot 0 misses robot 1's messages by the deadline, but one
     arrives during the step after (delayed links): its goal alone completes the swap, where waiting

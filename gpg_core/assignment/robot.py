@@ -23,8 +23,10 @@ of that step arrives after all (late messages count, `hear`), or when it sees a
 hold b's old goal, and then takes a's old goal; a, seeing b still hold it, waits
 for that. Goals held twice for other reasons (a record that ran out after
 UNDO_STEPS steps unheard) are settled between neighbours: the one nearer the goal
-keeps it and the other becomes a spare (more robots than goals) or takes the
-nearest goal it knows to be free (`_settle_contested_goal`). None of this changes
+keeps it and the other takes the goal left free: the other goal of a swap with
+that rival whose record ran out (each of the two remembers the pair), else, with
+more robots than goals, it becomes a spare, or takes the nearest goal it knows to
+be free (`_settle_contested_goal`). None of this changes
 anything when every message arrives, so lockstep runs equal the batched rollout.
 """
 from __future__ import annotations
@@ -46,6 +48,8 @@ UNDO_STEPS = 5  # steps an open swap waits for word from its partner, proposing 
 # scenes, median 1.86 x CAPT with 10 steps, 1.79 with 5; with --copies 2, 1.55 with 10, 1.49 with 5 and with 3
 SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours before one holder yields it
 GOALS_LEFT_KEPT = 8  # goals a robot remembers having held (the one it yields a goal for is often among them)
+RUN_OUT_MEMORY_STEPS = 50  # steps a robot remembers the goals of a swap whose record ran out (UNDO_STEPS + the
+# SETTLE_AFTER_STEPS of the contest it may leave, with room for the two to meet again)
 HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
 HEARD_MEMORY_STEPS = max(UNDO_STEPS, GONE_AFTER_STEPS) + 2  # steps the goals and proposals heard are kept: a robot
 # presumed gone is judged by its last swap, up to GONE_AFTER_STEPS (+ a step of listening) after it (kept 10,
@@ -181,6 +185,8 @@ class RobotSwapAssignment:
         self._goals_heard = StepMemory()  # (robot, step) -> the goal it announced then
         self._my_swaps: dict[int, tuple[int, int]] = {}  # step -> (partner, the goal it took from this robot)
         self._control_step = 0  # the control step under way, numbered as a swap step (begin_step)
+        self._run_out: dict[int, tuple[tuple[int, int], int]] = {}  # partner -> ((own goal, partner's goal)
+        # before a swap whose record ran out unresolved, the step it did): `_goal_left_by_run_out_swap`
         self._recent_partners: dict[int, int] = {}  # partner -> the control step of the swap (as a swap step,
         # k + settle_rounds: settle steps take no time, so a partner of the settle counts from the list's first step)
         self._goals_left: list[int] = []  # goals this robot held before its present one, the latest last
@@ -228,6 +234,8 @@ class RobotSwapAssignment:
         self._goals_heard.forget_before(self.step - HEARD_MEMORY_STEPS)
         self._my_swaps = {s: swap for s, swap in self._my_swaps.items() if self.step - s <= HEARD_MEMORY_STEPS}
         self._control_step = int(step) + self._step_offset  # this step's number, also while it settles
+        self._run_out = {j: (pair, at) for j, (pair, at) in self._run_out.items()
+                         if self.step - at <= RUN_OUT_MEMORY_STEPS}
         self._recent_partners = {j: at for j, at in self._recent_partners.items()
                                  if self._control_step - at <= GONE_AFTER_STEPS + 1}
         swap_graph = self.config.swap_graph(positions, rows=np.array([self.robot_id]))
@@ -478,19 +486,25 @@ class RobotSwapAssignment:
             heard = None  # nothing the partner said after the swap's step yet
         waiting = (partner, before, partner_before, waited + 1, took, made, outcome) if waited + 1 < UNDO_STEPS else None
         if heard is None:
-            self._unconfirmed = waiting
-            return waiting is not None
+            return self._wait_for_partner(waiting, partner, (before, partner_before))
         if took:
             if heard == partner_before and self.goal == partner_before:
-                self._unconfirmed = waiting
-                return waiting is not None
+                return self._wait_for_partner(waiting, partner, (before, partner_before))
         elif (heard == before or took_mine) and self.goal == before:
             self.held[0, 0], self.kept = outcome
         elif self.goal == before:  # the partner still holds its own goal: it may be waiting for this
-            self._unconfirmed = waiting  # robot's proposal as this robot waits for its answer
-            return waiting is not None
+            return self._wait_for_partner(waiting, partner, (before, partner_before))  # robot's proposal
         self._unconfirmed = None
         return False
+
+    def _wait_for_partner(self, waiting, partner: int, pair: tuple[int, int]) -> bool:
+        """Keep the open swap's record `waiting`, or, None, close it as it stands (UNDO_STEPS without a
+        decision), remembering the swap's two goals `pair` in `_run_out` (the partner may yet have swapped:
+        then one of them is held twice and the other by no one). True while it stays open."""
+        if waiting is None:
+            self._run_out[partner] = (pair, self.step)
+        self._unconfirmed = waiting
+        return waiting is not None
 
     def _settle_contested_goal(self) -> bool:
         """Robots heard holding this robot's goal too (after lost messages, past an open swap's record; or two
@@ -530,16 +544,16 @@ class RobotSwapAssignment:
         own_xy = positions[self.robot_id]
         if keeps_contested_goal(self.robot_id, own_xy, rivals, positions[rivals], goals[goal]):
             return True
-        if len(positions) > len(goals):  # robots to spare: the yielding one becomes a spare
-            self.held[0, 0] = NO_GOAL
-            return False
+        held = (set(self._neighbour_goals.values()) | set(self._neighbour_kept.values())
+                | {g for (order, g) in self._latest_goals.values() if self.step - order[0] <= HELD_MEMORY_STEPS})
+        if len(positions) > len(goals):  # robots to spare: the yielding one becomes a spare, unless the goal is
+            self.held[0, 0] = self._goal_left_by_run_out_swap(goal, rivals, held)  # held twice after a swap
+            return False  # with a rival that ran out unresolved: then it takes the swap's other goal
         if self.kept is not None and self.kept >= 0:  # goals to spare: take the free goal it keeps
             self.held[0, 0], self.kept = self.kept, NO_CUSTODY
             return False
         sensed = np.linalg.norm(positions - own_xy, axis=-1) <= self.config.observation.sense_radius
         sensed[self.robot_id] = False
-        held = (set(self._neighbour_goals.values()) | set(self._neighbour_kept.values())
-                | {g for (order, g) in self._latest_goals.values() if self.step - order[0] <= HELD_MEMORY_STEPS})
         left = [g for g in self._goals_left + [self._goal_before.get(j, -1) for j in rivals]
                 if 0 <= g < len(goals) and g != goal and g not in held and len(goals) == len(positions)]
         if left:  # a goal held twice leaves one free, most likely one of those the two held before (a swap
@@ -551,6 +565,21 @@ class RobotSwapAssignment:
         self.held[0, 0] = replacement_goal(own_xy, goals, held, positions[sensed],
                                                       self.config.observation.hold_radius)
         return False
+
+    def _goal_left_by_run_out_swap(self, goal: int, rivals: list[int], held: set[int]) -> int:
+        """The goal a robot yielding `goal` takes with robots to spare: of the swaps with `rivals` whose
+        records ran out unresolved (`_run_out`), the nearest goal other than `goal` that no robot is heard
+        holding (`held`); NO_GOAL, a spare, without one. Such a swap made one-sided leaves one of its two goals
+        held twice and the other by no one, and both its robots know the pair: whichever yields takes the
+        other, and no goal is left without a holder (33 robots / 30 goals over ROS, 3 stopped: an agent whose
+        step took 1.4 s swapped after its partner had given up waiting; the partner, yielding the goal both
+        then held, stood by as a spare, and the swap's other goal stayed uncovered to the end in 2 runs of 3)."""
+        goals, own_xy = self._goals[0], self._positions[0, self.robot_id]
+        free = {g for j in rivals if j in self._run_out for g in self._run_out[j][0]
+                if 0 <= g < len(goals) and g != goal and g not in held}
+        if not free:
+            return NO_GOAL
+        return min(free, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
 
     def _goal_left_by(self, robot: int) -> tuple[int, int] | None:
         """(goal robot `robot` held after the last step it was heard in, that step; (robot, -1) for one never
