@@ -205,6 +205,42 @@ def test_a_partner_that_dies_right_after_a_swap_has_the_goal_it_took_freed_by_th
     assert sorted(run.goals_held[1:]) == [0, 1]  # robot 1 and the spare hold both goals
 
 
+def test_a_partner_that_dies_before_completing_a_one_sided_swap_leaves_the_goal_it_was_given_to_a_spare():
+    """Robots 0 and 1 hold each other's goals and propose a swap; robot 0 misses robot 1's answer, so robot 1
+    swaps alone (both hold goal 0). Robot 0 is heard once more, still on goal 0, and stops before it hears
+    robot 1 again: it never takes goal 1. Robot 1, the only one that knows the swap, frees goal 1 (the goal it
+    gave the partner that never took it), not goal 0, which it holds itself; the spare takes goal 1. Before,
+    goal 1 stayed without a holder for good (33 robots / 30 goals over ROS, a robot stopped 0.2 s after such a
+    swap: 0.967 covered at 40 s)."""
+    from gpg_core.robot_controller import RobotController
+
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, -1.0]])  # robot 2: a spare
+    goals = np.array([[1.0, 5.0], [0.0, 5.0]])  # crossed: robot n starts with goal n
+    robots = [RobotController(policy, n, settle_at=None) for n in range(3)]
+
+    def step(number, alive, lost):
+        """One control step of the robots `alive`; lost: (round, receiver, sender) messages that do not arrive."""
+        for n in alive:
+            robots[n].begin_step(positions, np.zeros(2), goals, step=number)
+        for round_ in range(2):
+            sent = {n: (robots[n].outgoing(), robots[n].outgoing_swap()) for n in alive}
+            for n in alive:
+                heard = [j for j in robots[n].listening if j in sent and (round_, n, j) not in lost]
+                robots[n].absorb({j: sent[j][0] for j in heard}, {j: sent[j][1] for j in heard})
+        for n in alive:
+            robots[n].finish_step()
+
+    step(0, [0, 1, 2], lost={(1, 0, 1)})  # robot 0 misses robot 1's answer: robot 1 swaps alone
+    assert [r.goal for r in robots] == [0, 0, -1]
+    step(1, [0, 1, 2], lost={(0, 0, 1), (1, 0, 1)})  # robot 1 hears robot 0 still on goal 0; robot 0 hears nothing
+    assert [r.goal for r in robots] == [0, 0, -1]
+    for number in range(2, 2 + 3 * GONE_AFTER_STEPS):  # robot 0 has stopped
+        step(number, [1, 2], lost=set())
+    assert 0 in robots[1].assignment.loss.gone
+    assert [robots[1].goal, robots[2].goal] == [0, 1]
+
+
 def test_a_goal_beside_a_stopped_robot_stays_covered_once_reached():
     """Robot 0 stops at the start 0.12 m from its goal (robot radius 0.1: it covers nothing, and no other robot
     gets nearer to it than 0.2 m); the spare takes the goal and reaches 0.08-0.1 m of it on the far side.

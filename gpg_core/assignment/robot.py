@@ -566,6 +566,17 @@ class RobotSwapAssignment:
                                                       self.config.observation.hold_radius)
         return False
 
+    def _unresolved_swap_goals(self, robot: int) -> tuple[int, int] | None:
+        """(own goal, partner's goal) before a swap with `robot` not known to be complete on both sides: an
+        open record's, or one that ran out (`_run_out`); None without one. A partner announcing this
+        robot's present goal when last heard after such a swap either never took the goal this robot gave it
+        (this robot swapped alone) or took this robot's and left its own (it swapped alone): either way the
+        pair's other goal has no holder, and once the partner is presumed gone that goal is the orphan
+        (`_goal_left_by`)."""
+        if self._unconfirmed is not None and self._unconfirmed[0] == robot:
+            return self._unconfirmed[1], self._unconfirmed[2]
+        return self._run_out[robot][0] if robot in self._run_out else None
+
     def _goal_left_by_run_out_swap(self, goal: int, rivals: list[int], held: set[int]) -> int:
         """The goal a robot yielding `goal` takes with robots to spare: of the swaps with `rivals` whose
         records ran out unresolved (`_run_out`), the nearest goal other than `goal` that no robot is heard
@@ -589,6 +600,9 @@ class RobotSwapAssignment:
         (step, _), goal = self._latest_goals.get(robot, ((-1, ()), -1))
         if step < 0:  # never heard: it holds the goal it started with (robot n: goal n), unless it is a spare
             return (robot, -1) if robot < self._goals.shape[1] else None
+        pair = self._unresolved_swap_goals(robot)
+        if pair is not None and goal == self.goal and goal in pair:  # a swap with it left one-sided: it last
+            return (pair[1] if goal == pair[0] else pair[0]), step  # held this robot's goal, so it left the other
         proposal = self._proposals_heard.get(robot, step, -1)
         if proposal < 0:
             return goal, step
