@@ -361,6 +361,25 @@ def test_a_goal_held_twice_is_settled_after_a_few_steps_onto_a_goal_no_robot_was
         assert held[-1] == 1 and robots[0].goal == 0
 
 
+def test_a_robot_heard_on_another_goal_since_its_first_round_is_no_rival_for_the_goal_it_left():
+    """Robots 0 and 1 both hold goal 0 and robot 1 is nearer to it, but robot 1's second-round message, on goal 1
+    (it completed a swap), reaches robot 0 before robot 0 is done with the first round (real time). Robot 0
+    keeps goal 0: yielding to a robot that has left the goal would leave it with no holder."""
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [1.0, 0.0]])
+    goals = np.array([[1.2, 0.0], [5.0, 5.0]])
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
+    robots[1].assignment.held[0, 0] = 0
+    for robot in robots:
+        robot.begin_step(positions, np.zeros(2), goals, step=1)
+    layer, hop = robots[1].current_round
+    sent = robots[1].outgoing(), robots[1].outgoing_swap()
+    assert sent[1][0] == 0
+    robots[0].hear(1, 1, (layer, hop + 1), goal=1, proposal=-1)  # robot 1's next round, early
+    robots[0].absorb({1: sent[0]}, {1: sent[1]})
+    assert robots[0].goal == 0
+
+
 def test_a_goal_held_twice_is_settled_with_the_robot_standing_on_it_though_it_is_no_swap_candidate():
     """Robots 0 and 1 both hold goal 0, robot 1 standing on it, but with one swap neighbour each (robots
     2 and 3, nearer) neither is the other's swap candidate. Robot 0 listens to the robot on its goal, so

@@ -524,12 +524,16 @@ class RobotSwapAssignment:
         (LossWatch.links_clean: no swap can be one-sided, so two spares that took one orphan are the cause).
         Every robot heard counts as a rival, not only swap candidates: two holders of one orphan, each some way
         from it, were neither's candidates and traded it on from robot to robot (110 robots / 100 goals,
-        uniform seed 4, ten stopped: held twice for 0.8 s). Returns True while this robot holds a goal it
+        uniform seed 4, ten stopped: held twice for 0.8 s). A robot heard on another goal since its first-round
+        message (in real time a later round's message may come first) is no rival: it left the goal, and
+        yielding to it left the goal with no holder (33 robots / 30 goals over ROS: the rival had completed a
+        swap off it in that round). Returns True while this robot holds a goal it
         hears held twice and keeps it for now: it proposes no swap then (`_hear_swaps`), so that the goal
         stays with the two that settle it."""
         goal = self.goal
         open_partner = self._unconfirmed[0] if self._unconfirmed is not None else -1
-        rivals = [j for j, g in self._goals_heard_now.items() if g == goal and j != open_partner]
+        rivals = [j for j, g in self._goals_heard_now.items() if g == goal and j != open_partner
+                  and self._latest_goals.get(j, ((-1, ()), g))[1] == goal]  # not since heard on another goal
         if self._contested is not None and (self._contested[0] != goal
                                             or self.step - self._contested[2] > SETTLE_AFTER_STEPS):
             self._contested = None  # another goal now, or no rival heard on it for SETTLE_AFTER_STEPS steps
