@@ -77,9 +77,11 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
+import logging
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -92,6 +94,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray, String
 
+from gpg_core.assignment import robot as assignment_robot
 from gpg_core.docking import commands_in_flight
 from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_from_planar
 from gpg_core.dynamics import clip_norm, velocity_from_command
@@ -154,6 +157,8 @@ PARAMETERS = {
     "approach_gain": (-1.0, "share of the gap to the goal the final approach closes per step; -1: 1 in lockstep "
                             "(as gpg-eval), 0.5 in real time, where the robot's own odometry can be a step old "
                             "and the full step overshoots and circles the goal (gpg_core.docking)"),
+    "assignment_log": ("", "folder: every change of the goal this robot holds, with its cause, is appended to "
+                           "robot_<i>.log there (gpg_core.assignment.robot.LOG); empty: none"),
     "feature_repeats": (0, "times each feature message is published (best-effort links lose each copy "
                            "independently); 0: 1 in lockstep, 2 in real time"),
 }
@@ -170,6 +175,25 @@ def _configured_policy(policy: Policy, sense_radius: float, comm_radius: float, 
                                  graph_k=neighbours if neighbours > 0 else config.graph_k,
                                  comm_radius=comm_radius if comm_radius > 0 else config.comm_radius)
     return Policy(config, policy.weights, policy.training)
+
+
+def log_assignment_to(folder: str, robot_id: int) -> Path:
+    """Append robot `robot_id`'s lines of the assignment log (gpg_core.assignment.robot.LOG, every goal change and
+    its cause) to FOLDER/robot_<robot_id>.log, written through at each line so that a killed agent's log is
+    complete."""
+    path = Path(folder) / f"robot_{robot_id}.log"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handler = logging.FileHandler(path)
+    except OSError as error:
+        raise ValueError(f"assignment_log {folder}: cannot write {path}: {error.strerror}") from None
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    handler.addFilter(lambda record: getattr(record, "robot", None) == robot_id)  # one process may run many robots
+    assignment_log = logging.getLogger(assignment_robot.__name__)
+    assignment_log.addHandler(handler)
+    assignment_log.setLevel(logging.DEBUG)
+    assignment_log.propagate = False
+    return path
 
 
 class RobotAgent(Node):
@@ -203,6 +227,8 @@ class RobotAgent(Node):
         # robots start at different moments and none would hear the others' settle rounds
         self.controller = RobotController(policy, robot_id, self.protected_radius, approach_gain=approach_gain,
                                           await_listeners=p["lockstep"], settle_at=0 if p["lockstep"] else None)
+        if p["assignment_log"]:
+            log_assignment_to(p["assignment_log"], robot_id)
         self.pose_age = PoseAge()
         self.vector_sizes = self.controller.message_sizes
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])

@@ -29,6 +29,21 @@ def test_two_robots_holding_each_others_goals_swap():
     np.testing.assert_array_equal(proposals(positions, goals, np.array([[0, 1]]), neighbours, valid), [[-1, -1]])
 
 
+def test_every_change_of_a_robots_goal_is_logged_with_its_cause(caplog):
+    """The per-robot assignment logs each goal change at DEBUG (robot_agent's assignment_log writes it to a
+    file): the two crossed robots' swap, with the partner named."""
+    import logging
+
+    caplog.set_level(logging.DEBUG, logger="gpg_core.assignment.robot")
+    policy = load_policy("policies/single_integrator")
+    robots = [RobotController(policy, n, settle_at=None) for n in range(2)]
+    pair_step(robots, np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[1.0, 5.0], [0.0, 5.0]]))
+    assert [r.goal for r in robots] == [1, 0]
+    lines = [r.getMessage() for r in caplog.records if r.name == "gpg_core.assignment.robot"]
+    assert any("robot 0: goal 0 -> 1: swapped with robot 1 " in line for line in lines)
+    assert any("robot 1: goal 1 -> 0: swapped with robot 0 " in line for line in lines)
+
+
 def test_a_robot_whose_best_partner_is_taken_trades_with_the_next():
     """Robots 2 and 3 gain most trading with each other (16 m^2); robot 0 gains most with 2 (12 m^2) but 2 is
     taken, so in the greedy matching of its view it trades with robot 1 (2 m^2). Proposing its best alone

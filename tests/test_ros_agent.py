@@ -234,3 +234,27 @@ def test_real_time_simulator_stops_a_robot_whose_command_expired(ros_domain, tmp
     finally:
         test.close()
         stop(sim)
+
+
+def test_an_agents_assignment_log_is_written_through_to_its_file_and_a_bad_folder_is_a_clear_error(tmp_path):
+    import logging
+
+    from gpg_ros.robot_agent import log_assignment_to
+
+    log = logging.getLogger("gpg_core.assignment.robot")
+    handlers, propagate, level = list(log.handlers), log.propagate, log.level
+    try:
+        path = log_assignment_to(str(tmp_path / "logs"), 7)
+        log_assignment_to(str(tmp_path / "logs"), 8)  # another robot of the same process
+        log.debug("step 3 robot 7: goal 1 -> 2: test", extra={"robot": 7})
+        log.debug("step 3 robot 8: goal 2 -> 1: test", extra={"robot": 8})
+        assert path == tmp_path / "logs" / "robot_7.log"
+        assert path.read_text() == "step 3 robot 7: goal 1 -> 2: test\n"  # its own lines, on disk at once
+        assert (tmp_path / "logs" / "robot_8.log").read_text() == "step 3 robot 8: goal 2 -> 1: test\n"
+        (tmp_path / "a_file").write_text("")
+        with pytest.raises(ValueError, match="assignment_log .*a_file: cannot write"):
+            log_assignment_to(str(tmp_path / "a_file"), 7)
+    finally:
+        for handler in log.handlers[len(handlers):]:
+            handler.close()
+        log.handlers[:], log.propagate, log.level = handlers, propagate, level

@@ -31,6 +31,7 @@ anything when every message arrives, so lockstep runs equal the batched rollout.
 """
 from __future__ import annotations
 
+import logging
 from typing import NamedTuple
 
 import numpy as np
@@ -54,6 +55,10 @@ HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken f
 HEARD_MEMORY_STEPS = max(UNDO_STEPS, GONE_AFTER_STEPS) + 2  # steps the goals and proposals heard are kept: a robot
 # presumed gone is judged by its last swap, up to GONE_AFTER_STEPS (+ a step of listening) after it (kept 10,
 # its swap answer was forgotten a step early and the goal it had given away declared free)
+
+
+LOG = logging.getLogger(__name__)  # every change of the goal held, with its cause, at DEBUG (robot_agent's
+# assignment_log writes them to a file per robot: how the goals lost over ROS were traced)
 
 
 class StepMemory:
@@ -383,8 +388,17 @@ class RobotSwapAssignment:
         self.auction.hear([received[j] for j in self._auction_neighbours if j in received])
         if self.auction.done:
             goal, self.kept = self.auction.result()
-            self.held[0, 0] = goal
+            before, self.held[0, 0] = self.goal, goal
             self.auction = None
+            self._log_change("won in the auction", before)
+
+    def _log_change(self, cause: str, before: int, *cause_args) -> None:
+        """Log a change of the goal held from `before` (LOG, DEBUG): its cause (`cause % cause_args`), and what
+        this robot knows then of open swaps and lost robots; the record's `robot` is this robot's id."""
+        if self.goal != before and LOG.isEnabledFor(logging.DEBUG):
+            LOG.debug("step %d robot %d: goal %d -> %d: " + cause + " (open swap %s, gone %s, orphans %s)", self.step,
+                      self.robot_id, before, self.goal, *cause_args, self._unconfirmed, sorted(self.loss.gone),
+                      dict(self.loss.orphans), extra={"robot": self.robot_id})
 
     def _hear_swaps(self, swaps: dict[int, tuple]) -> None:
         """First round: the candidates C(n) (swap neighbours, and the robots whose list names this one), their
@@ -408,8 +422,13 @@ class RobotSwapAssignment:
                 self.held[0, 0] = self.loss.adopt(self._positions[0, self.robot_id], self._goals[0], self.step,
                                                   self._positions[0, spares])
                 self._adopted = self.goal
+                self._log_change("adopted an orphan", NO_GOAL)
+            before = self.goal
             locked = self._resolve_pending_swap()
+            self._log_change("completed a one-sided swap", before)
+            before = self.goal
             contested = self._settle_contested_goal()
+            self._log_change("yielded a goal held twice", before)
             if self.goal != announced or locked or contested:  # neighbours heard the old goal, a swap is still
                 # open, or the goal is held twice: it stays where it is until settled (traded on, it wandered
                 # from robot to robot, and no holder heard the rival for SETTLE_AFTER_STEPS steps in a row)
@@ -633,6 +652,7 @@ class RobotSwapAssignment:
         outcome, partner_takes = self._swap_outcome(partner, partner_goal)
         if swapped(before, self.robot_id, partner, partner_goal, self._neighbour_proposals.get(partner, -1)) != before:
             self.held[0, 0], self.kept = outcome  # mutual (a pool's outcome may leave this robot its goal)
+        self._log_change("swapped with robot %d", before, partner)
         if self.goal != before:
             self._my_swaps[self.step] = (partner, before if partner_takes is None else partner_takes)
             self._recent_partners.pop(partner, None)
