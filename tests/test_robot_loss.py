@@ -241,46 +241,6 @@ def test_a_partner_that_dies_before_completing_a_one_sided_swap_leaves_the_goal_
     assert [robots[1].goal, robots[2].goal] == [0, 1]
 
 
-def test_the_free_goal_of_a_one_sided_swap_whose_record_ran_out_is_an_orphan_a_spare_takes():
-    """Robot 1 swaps alone (robot 0 missed its answer), then stalls for UNDO_STEPS steps, the two unheard by
-    each other, and both records run out; then robot 1 drives off out of range before robot 0 would presume
-    it gone. Goal 1 (which
-    robot 1 held before it swapped) becomes an orphan of the swap's step in robot 0's record; the spare,
-    robot 2, hears of it from robot 0 and takes it. Before, only the two robots of the swap knew of that goal,
-    and it stayed without a holder."""
-    from gpg_core.assignment.robot import UNDO_STEPS
-    from gpg_core.robot_controller import RobotController
-
-    policy = load_policy("policies/single_integrator")
-    positions = np.array([[0.0, 0.0], [1.0, 0.0], [-0.5, -1.5]])  # robot 2: a spare, out of robot 1's range
-    goals = np.array([[1.0, 5.0], [0.0, 5.0]])
-    robots = [RobotController(policy, n, settle_at=None) for n in range(3)]
-
-    def step(number, lost, where=positions):
-        for robot in robots:
-            robot.begin_step(where, np.zeros(2), goals, step=number)
-        for round_ in range(2):
-            sent = {n: (r.outgoing(), r.outgoing_swap()) for n, r in enumerate(robots)}
-            for n, robot in enumerate(robots):
-                heard = [j for j in robot.listening if (round_, n, j) not in lost and {n, j} != {1, 2}]
-                robot.absorb({j: sent[j][0] for j in heard}, {j: sent[j][1] for j in heard})
-        for robot in robots:
-            robot.finish_step()
-
-    step(0, lost={(1, 0, 1)})  # robot 0 misses robot 1's answer: robot 1 swaps alone
-    assert [r.goal for r in robots] == [0, 0, -1]
-    silent = {(round_, a, b) for round_ in range(2) for a, b in ((0, 1), (1, 0))}  # robot 1 stalls
-    for number in range(1, UNDO_STEPS + 1):
-        step(number, lost=silent)
-    assert robots[0].assignment.open_partner == -1 and 1 not in robots[0].assignment.loss.gone
-    away = positions.copy()
-    away[1] = [30.0, 0.0]  # out of everyone's range
-    for number in range(UNDO_STEPS + 1, UNDO_STEPS + 6):
-        step(number, lost=set(), where=away)
-    assert 1 not in robots[0].assignment.loss.gone
-    assert robots[2].goal == 1 and robots[0].goal == robots[1].goal == 0
-
-
 def test_a_goal_beside_a_stopped_robot_stays_covered_once_reached():
     """Robot 0 stops at the start 0.12 m from its goal (robot radius 0.1: it covers nothing, and no other robot
     gets nearer to it than 0.2 m); the spare takes the goal and reaches 0.08-0.1 m of it on the far side.

@@ -172,12 +172,6 @@ class LossWatch:
         steps = math.ceil(math.log(FALSE_GONE_PROBABILITY) / math.log(q) - 1e-9)
         return min(GONE_AFTER_STEPS, max(MIN_GONE_AFTER_STEPS, steps))
 
-    def suspect(self, goal: int, since: int, step: int) -> None:
-        """`goal` may have had no holder since step `since` (a swap of that step left one-sided): an orphan of
-        that step unless a robot was heard holding it since; anyone who hears it held later drops it."""
-        if goal >= 0 and self.held_at.get(goal, -1) <= since:
-            self._know(goal, since, step)
-
     def _know(self, goal: int, since: int, step: int) -> None:
         if goal not in self.orphans:
             self.learned[goal] = step

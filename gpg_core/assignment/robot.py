@@ -505,29 +505,23 @@ class RobotSwapAssignment:
             heard = None  # nothing the partner said after the swap's step yet
         waiting = (partner, before, partner_before, waited + 1, took, made, outcome) if waited + 1 < UNDO_STEPS else None
         if heard is None:
-            return self._wait_for_partner(waiting, partner, (before, partner_before), took, made)
+            return self._wait_for_partner(waiting, partner, (before, partner_before))
         if took:
             if heard == partner_before and self.goal == partner_before:
-                return self._wait_for_partner(waiting, partner, (before, partner_before), took, made)
+                return self._wait_for_partner(waiting, partner, (before, partner_before))
         elif (heard == before or took_mine) and self.goal == before:
             self.held[0, 0], self.kept = outcome
         elif self.goal == before:  # the partner still holds its own goal: it may be waiting for this
-            return self._wait_for_partner(waiting, partner, (before, partner_before), took, made)  # robot's proposal
+            return self._wait_for_partner(waiting, partner, (before, partner_before))  # robot's proposal
         self._unconfirmed = None
         return False
 
-    def _wait_for_partner(self, waiting, partner: int, pair: tuple[int, int], took: bool, made: int) -> bool:
+    def _wait_for_partner(self, waiting, partner: int, pair: tuple[int, int]) -> bool:
         """Keep the open swap's record `waiting`, or, None, close it as it stands (UNDO_STEPS without a
-        decision), remembering the swap's two goals `pair` (own, partner's before) in `_run_out`: the swap
-        (of step `made`) may be one-sided, one goal of the pair held twice and the other by no one. That
-        other one, the goal this robot gave if it swapped (`took`), else the partner's, becomes an orphan of
-        step `made` (LossWatch.suspect): dropped as soon as anyone is heard holding it since, taken by a spare
-        otherwise. Before, only the two robots of the swap knew, and a goal held twice that wandered on from
-        them left that goal uncovered for good (33 robots / 30 goals over ROS, agents stalled). True while
-        the record stays open."""
+        decision), remembering the swap's two goals `pair` in `_run_out` (the partner may yet have swapped:
+        then one of them is held twice and the other by no one). True while it stays open."""
         if waiting is None:
             self._run_out[partner] = (pair, self.step)
-            self.loss.suspect(pair[0] if took else pair[1], made, self.step)
         self._unconfirmed = waiting
         return waiting is not None
 
