@@ -583,7 +583,7 @@ class RobotSwapAssignment:
             # left one-sided: the goal the taker gave up): take the nearest such. The nearest goal not heard
             # held instead was often held by a robot out of earshot, and the duplicate wandered from goal to
             # goal (clusters-100-s0 at 30 % loss: 0.99 covered in 60 s)
-            self.held[0, 0] = min(left, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
+            self.held[0, 0] = self._nearest_goal(left)
             return False
         self.held[0, 0] = replacement_goal(own_xy, goals, held, positions[sensed],
                                                       self.config.observation.hold_radius)
@@ -608,12 +608,15 @@ class RobotSwapAssignment:
         other, and no goal is left without a holder (33 robots / 30 goals over ROS, 3 stopped: an agent whose
         step took 1.4 s swapped after its partner had given up waiting; the partner, yielding the goal both
         then held, stood by as a spare, and the swap's other goal stayed uncovered to the end in 2 runs of 3)."""
+        pairs = [self._unresolved_swap_goals(j) for j in rivals]  # an open record's partner is no rival: run-outs
+        free = {g for pair in pairs if pair is not None for g in pair
+                if 0 <= g < self._goals.shape[1] and g != goal and g not in held}
+        return self._nearest_goal(free) if free else NO_GOAL
+
+    def _nearest_goal(self, candidates) -> int:
+        """Of the goal indices `candidates`, the one nearest to this robot (ties: the lower index)."""
         goals, own_xy = self._goals[0], self._positions[0, self.robot_id]
-        free = {g for j in rivals if j in self._run_out for g in self._run_out[j][0]
-                if 0 <= g < len(goals) and g != goal and g not in held}
-        if not free:
-            return NO_GOAL
-        return min(free, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
+        return min(candidates, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
 
     def _goal_left_by(self, robot: int) -> tuple[int, int] | None:
         """(goal robot `robot` held after the last step it was heard in, that step; (robot, -1) for one never
