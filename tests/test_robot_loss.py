@@ -241,6 +241,57 @@ def test_a_partner_that_dies_before_completing_a_one_sided_swap_leaves_the_goal_
     assert [robots[1].goal, robots[2].goal] == [0, 1]
 
 
+def test_a_spare_whose_swap_is_still_open_takes_no_orphan_until_the_swap_is_closed():
+    """Robot 1 stops after step 0; just before the others presume it gone, robot 0 hands its goal to the spare,
+    robot 2, which misses robot 0's answer: robot 0 is now a spare and robot 2's side of the swap is open when
+    goal 1 becomes an orphan. Robot 2 first closes the swap (it takes goal 0, which robot 0 was heard to
+    leave), and robot 0 takes the orphan. Before, robot 2 took the orphan and dropped the open swap, so goal 0
+    had no holder for good (33 robots / 30 goals over ROS, a robot not yet heard 0.8 s into the run taken for
+    gone: 0.967 covered)."""
+    import copy
+
+    from gpg_core.robot_controller import RobotController
+
+    policy = load_policy("policies/single_integrator")
+    apart = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 0.0]])  # the spare no nearer to either goal than its holder
+    beside = apart.copy()
+    beside[2] = [0.0, 3.0]  # the spare 2 m from goal 0, which robot 0 holds 5 m away: robot 0 hands it over
+    goals = np.array([[0.0, 5.0], [3.0, 5.0]])
+    robots = [RobotController(policy, n, settle_at=None) for n in range(3)]
+
+    def step(controllers, number, positions, lost=frozenset()):
+        """Control step `number` of robots 0 and 2 (robot 1 is heard in step 0 only); lost: (round, receiver,
+        sender) messages that do not arrive."""
+        alive = [0, 1, 2] if number == 0 else [0, 2]
+        for n in alive:
+            controllers[n].begin_step(positions, np.zeros(2), goals, step=number)
+        for round_ in range(2):
+            sent = {n: (controllers[n].outgoing(), controllers[n].outgoing_swap()) for n in alive}
+            for n in alive:
+                heard = [j for j in controllers[n].listening if j in sent and (round_, n, j) not in lost]
+                controllers[n].absorb({j: sent[j][0] for j in heard}, {j: sent[j][1] for j in heard})
+        for n in alive:
+            controllers[n].finish_step()
+
+    number = 0
+    while True:  # up to the step before the one in which robot 1 is presumed gone (a probe runs both ahead)
+        probe = copy.deepcopy(robots)
+        step(probe, number, apart)
+        step(probe, number + 1, apart)
+        if probe[2].goal == 1:  # the spare took robot 1's goal in step number + 1
+            break
+        step(robots, number, apart)
+        assert [r.goal for r in robots] == [0, 1, -1]
+        number += 1
+        assert number < 3 * GONE_AFTER_STEPS
+    step(robots, number, beside, lost={(1, 2, 0)})  # robot 2 misses robot 0's answer
+    assert (robots[0].goal, robots[2].goal) == (-1, -1) and robots[2].assignment.open_partner == 0
+    for later in range(number + 1, number + 4):
+        step(robots, later, beside)
+    assert 1 in robots[0].assignment.loss.gone and 1 in robots[2].assignment.loss.gone
+    assert (robots[0].goal, robots[2].goal) == (1, 0)
+
+
 def test_a_goal_beside_a_stopped_robot_stays_covered_once_reached():
     """Robot 0 stops at the start 0.12 m from its goal (robot radius 0.1: it covers nothing, and no other robot
     gets nearer to it than 0.2 m); the spare takes the goal and reaches 0.08-0.1 m of it on the far side.
