@@ -420,14 +420,16 @@ class RobotSwapAssignment:
             before = self.goal
             locked = self._resolve_pending_swap()
             self._log_change("completed a one-sided swap", before)
-            if self.goal == NO_GOAL and not locked:  # a spare takes a goal whose holder is gone; not while a
-                # swap of its own is open: the holder it proposed to may have handed it that goal (a spare that
-                # took an orphan first dropped the swap, and the goal handed over had no holder for good)
-                spares = [j for j, g in self._neighbour_goals.items() if g == NO_GOAL and j not in self.loss.gone]
-                self.held[0, 0] = self.loss.adopt(self._positions[0, self.robot_id], self._goals[0], self.step,
-                                                  self._positions[0, spares])
-                self._adopted = self.goal
-                self._log_change("adopted an orphan", NO_GOAL)
+            if before == NO_GOAL:  # a spare takes a goal whose holder is gone; not while a swap of its own is
+                # open: the holder it proposed to may have handed it that goal (a spare that took an orphan first
+                # dropped the swap, and the goal handed over had no holder for good)
+                self._adopted = NO_GOAL
+                if self.goal == NO_GOAL and not locked:
+                    spares = [j for j, g in self._neighbour_goals.items() if g == NO_GOAL and j not in self.loss.gone]
+                    self.held[0, 0] = self.loss.adopt(self._positions[0, self.robot_id], self._goals[0], self.step,
+                                                      self._positions[0, spares])
+                    self._adopted = self.goal
+                    self._log_change("adopted an orphan", NO_GOAL)
             before = self.goal
             contested = self._settle_contested_goal()
             self._log_change("yielded a goal held twice", before)
