@@ -324,3 +324,20 @@ def test_the_gone_timeout_is_short_on_links_that_lose_nothing_and_long_on_lossy_
             lossy.heard(sender=1, step=step, goal=1, orphan=-1, orphan_since=-1)
         lossy.listen(step, [1], {1: (1, step)}.get)
     assert lossy.timeout_steps() == GONE_AFTER_STEPS and not lossy.gone
+
+
+def test_a_robot_that_stalled_and_was_heard_again_makes_the_timeout_outlast_that_stall():
+    """Five robots heard every step for 300 steps (a timeout of 3 steps), but robot 1 silent for steps
+    100-103 and heard again at 104, a stalled agent: from then on a robot is presumed gone only after 5 steps
+    of silence, one more than that stall, though the estimate of a per-step silence alone would say 3. Robot 2
+    silent from step 300 on is presumed gone at step 304 with it, at step 302 without."""
+    watch = LossWatch()
+    for step in range(306):
+        for j in range(1, 6):
+            if not (j == 1 and 100 <= step < 104) and not (j == 2 and step >= 300):
+                watch.heard(sender=j, step=step, goal=j, orphan=-1, orphan_since=-1)
+        watch.listen(step, range(1, 6), {2: (2, 299)}.get)
+        if step == 99:
+            assert watch.timeout_steps() == 3
+        assert (2 in watch.gone) == (step >= 304)
+    assert watch.longest_silence == 4 and watch.timeout_steps() == 5 and 1 not in watch.gone

@@ -40,7 +40,12 @@ runs), and at most GONE_AFTER_STEPS:
 - `gpg-eval --loss 0.3` (q = 0.3 per step, 2 rounds of one copy: a live robot
   silent 7 steps with probability 0.3^13 = 2e-7) and the laboratory at 50 % loss
   (4 messages per step: 0.5^25 = 3e-8): GONE_AFTER_STEPS, 7 steps (0.7 s);
-- an asynchronous robot whose neighbours' steps come late: q near 1, 7 steps.
+- an asynchronous robot whose neighbours' steps come late: q near 1, 7 steps;
+- and never shorter than one step more than the longest silence of a robot later heard again
+  (`longest_silence`): a stalled agent's silence says nothing of the next one's, and on an idle
+  machine at rate 0.5 agents stalled for 0.3-0.5 s early in a run, when few counts kept the
+  timeout at 3-4 steps, and were taken for gone (33 robots / 30 goals over ROS: robot 18 presumed
+  robots 25 and 31 gone at 2.3 s, before any robot stopped, and spares took their goals).
 A dead robot's goal is thus free again after 0.3-0.7 s, against CAPT makespans
 of 2.5-25 s. On the uniform scenes of benchmarks/robot_loss.py (CAPT 2.7 s, ten
 robots stopped at 0.9 s) a fixed 10 steps (1 s) covered at 2.04 and 2.01 x CAPT,
@@ -83,6 +88,7 @@ class LossWatch:
         self.silent_count = 0  # True entries of `silences`
         self._last_listen: int | None = None  # the step of the last listen()
         self._silent_steps: dict[int, int] = {}  # robot -> steps it has been silent, not yet counted
+        self.longest_silence = 0  # steps: the longest a robot was silent before it was heard again
 
     def heard(self, sender: int, step: int, goal: int, orphan: int, orphan_since: int, taken: int = -1,
               taken_at: int = -1) -> None:
@@ -146,7 +152,9 @@ class LossWatch:
         lengthen the timeout it is judged by."""
         for j in robots:
             if self.last_heard[j] > self._last_listen:
-                for silent in [True] * self._silent_steps.pop(j, 0) + [False]:
+                silent_run = self._silent_steps.pop(j, 0)
+                self.longest_silence = max(self.longest_silence, silent_run)
+                for silent in [True] * silent_run + [False]:
                     self._count(silent)
             else:
                 self._silent_steps[j] = self._silent_steps.get(j, 0) + 1
@@ -167,10 +175,11 @@ class LossWatch:
     def timeout_steps(self) -> int:
         """Steps of silence after which a robot listened to is presumed gone: the least k in
         [MIN_GONE_AFTER_STEPS, GONE_AFTER_STEPS] with q^k <= FALSE_GONE_PROBABILITY, q the Laplace estimate
-        of a robot's per-step silence from the counts in `silences` (module docstring)."""
+        of a robot's per-step silence from the counts in `silences`, and k > `longest_silence` (module
+        docstring)."""
         q = (self.silent_count + 1) / (len(self.silences) + 2)
         steps = math.ceil(math.log(FALSE_GONE_PROBABILITY) / math.log(q) - 1e-9)
-        return min(GONE_AFTER_STEPS, max(MIN_GONE_AFTER_STEPS, steps))
+        return min(GONE_AFTER_STEPS, max(MIN_GONE_AFTER_STEPS, steps, self.longest_silence + 1))
 
     def _know(self, goal: int, since: int, step: int) -> None:
         if goal not in self.orphans:
