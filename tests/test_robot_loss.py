@@ -205,6 +205,20 @@ def test_a_partner_that_dies_right_after_a_swap_has_the_goal_it_took_freed_by_th
     assert sorted(run.goals_held[1:]) == [0, 1]  # robot 1 and the spare hold both goals
 
 
+def control_step(controllers, number, alive, positions, goals, lost=frozenset()):
+    """Control step `number` of the RobotControllers `alive` (indices into `controllers`), each message to
+    every robot listening except those in lost: (round, receiver, sender) messages that do not arrive."""
+    for n in alive:
+        controllers[n].begin_step(positions, np.zeros(2), goals, step=number)
+    for round_ in range(2):
+        sent = {n: (controllers[n].outgoing(), controllers[n].outgoing_swap()) for n in alive}
+        for n in alive:
+            heard = [j for j in controllers[n].listening if j in sent and (round_, n, j) not in lost]
+            controllers[n].absorb({j: sent[j][0] for j in heard}, {j: sent[j][1] for j in heard})
+    for n in alive:
+        controllers[n].finish_step()
+
+
 def test_a_partner_that_dies_before_completing_a_one_sided_swap_leaves_the_goal_it_was_given_to_a_spare():
     """Robots 0 and 1 hold each other's goals and propose a swap; robot 0 misses robot 1's answer, so robot 1
     swaps alone (both hold goal 0). Robot 0 is heard once more, still on goal 0, and stops before it hears
@@ -220,16 +234,7 @@ def test_a_partner_that_dies_before_completing_a_one_sided_swap_leaves_the_goal_
     robots = [RobotController(policy, n, settle_at=None) for n in range(3)]
 
     def step(number, alive, lost):
-        """One control step of the robots `alive`; lost: (round, receiver, sender) messages that do not arrive."""
-        for n in alive:
-            robots[n].begin_step(positions, np.zeros(2), goals, step=number)
-        for round_ in range(2):
-            sent = {n: (robots[n].outgoing(), robots[n].outgoing_swap()) for n in alive}
-            for n in alive:
-                heard = [j for j in robots[n].listening if j in sent and (round_, n, j) not in lost]
-                robots[n].absorb({j: sent[j][0] for j in heard}, {j: sent[j][1] for j in heard})
-        for n in alive:
-            robots[n].finish_step()
+        control_step(robots, number, alive, positions, goals, lost)
 
     step(0, [0, 1, 2], lost={(1, 0, 1)})  # robot 0 misses robot 1's answer: robot 1 swaps alone
     assert [r.goal for r in robots] == [0, 0, -1]
@@ -262,16 +267,7 @@ def test_a_spare_whose_swap_is_still_open_takes_no_orphan_until_the_swap_is_clos
     def step(controllers, number, positions, lost=frozenset()):
         """Control step `number` of robots 0 and 2 (robot 1 is heard in step 0 only); lost: (round, receiver,
         sender) messages that do not arrive."""
-        alive = [0, 1, 2] if number == 0 else [0, 2]
-        for n in alive:
-            controllers[n].begin_step(positions, np.zeros(2), goals, step=number)
-        for round_ in range(2):
-            sent = {n: (controllers[n].outgoing(), controllers[n].outgoing_swap()) for n in alive}
-            for n in alive:
-                heard = [j for j in controllers[n].listening if j in sent and (round_, n, j) not in lost]
-                controllers[n].absorb({j: sent[j][0] for j in heard}, {j: sent[j][1] for j in heard})
-        for n in alive:
-            controllers[n].finish_step()
+        control_step(controllers, number, [0, 1, 2] if number == 0 else [0, 2], positions, goals, lost)
 
     number = 0
     while True:  # up to the step before the one in which robot 1 is presumed gone (a probe runs both ahead)
