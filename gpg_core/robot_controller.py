@@ -134,13 +134,13 @@ class RobotController:
         """The assignment's fields sent with this round's vector (gpg_core.assignment.robot.SwapFields)."""
         return self.assignment.outgoing()
 
-    def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphan: int = -1,
-             orphan_since: int = -1, taken: int = -1, taken_at: int = -1) -> None:
+    def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphans=(),
+             taken=()) -> None:
         """The assignment's fields of `sender`'s message of `step`, round (layer, hop), whenever it came
         (late ones too; RobotSwapAssignment.hear). An auction round's fields are not the swaps'."""
         if round_[0] == self.auction_layer:
             return
-        self.assignment.hear(sender, step, round_, goal, proposal, orphan, orphan_since, taken, taken_at)
+        self.assignment.hear(sender, step, round_, goal, proposal, orphans, taken)
 
     def begin_step(self, positions: np.ndarray, velocity: np.ndarray, goals: np.ndarray,
                    obstacles: np.ndarray | None = None, stamp: float | None = None,
@@ -243,7 +243,7 @@ class RobotController:
             return missed
         swaps = swaps or {}
         for j, fields in swaps.items():
-            goal, proposal, _, *news = fields[:7]  # the kept goal (fields[7]) matters within the step only
+            goal, proposal, _, *news = fields[:5]  # the kept goal (fields[5]) matters within the step only
             self.hear(j, self.step, self.current_round, goal, proposal, *news)
         if self.settling:
             self.assignment.absorb(swaps)

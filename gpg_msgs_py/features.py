@@ -7,7 +7,7 @@ and `ros2 bag` handle the standard type as it is.
 
 Layout of `data` (all float64; integers are exact below 2^53):
 
-    data[0]  format version (7)
+    data[0]  format version (8)
     data[1]  sender robot id j
     data[2]  control step k
     data[3]  layer l (from 0); l = L, one past the filter's L layers: a settle round of the assignment
@@ -19,15 +19,18 @@ Layout of `data` (all float64; integers are exact below 2^53):
     data[6]  goal j holds in the swap assignment (-1: none; gpg_core.assignment.swaps)
     data[7]  j's swap proposal: the robot it would trade goals with (-1: none); in a step's first round,
              its proposal of the step before (replayed for a receiver that lost that second round)
-    data[8]  an orphan goal j knows of, whose holder is presumed gone (-1: none; gpg_core.assignment.loss)
-    data[9]  the step that holder was last heard (-1 with no orphan)
-    data[10] a former orphan j knows to be taken again (-1: none; gpg_core.assignment.loss)
-    data[11] the step it was heard held (-1 with none)
-    data[12] a free goal j keeps in custody (-1: none; more goals than robots, gpg_core.assignment.custody)
-    data[13:13+d]  N_s(j), j's swap neighbours (a robot it lists may swap goals with it; gpg_core.assignment.swaps)
-    data[13+d:]    the vector, F values
+    data[8]  a free goal j keeps in custody (-1: none; more goals than robots, gpg_core.assignment.custody)
+    data[9:9+2S]    S = NEWS_SLOTS orphan goals j knows of, whose holders are presumed gone, as pairs (goal,
+                    step its holder was last heard); (-1, -1): an empty slot (gpg_core.assignment.loss)
+    data[9+2S:9+7S] S former orphans j knows to be taken again, as (goal, step it was heard held, and the
+                    best claim j heard on it: the step the orphan's holder was last heard, the distance in cm
+                    of the spare that took it, that spare's id); all -1: an empty slot, the last two -1: no
+                    claim known
+    data[H:H+d]     H = 9 + 7S = HEADER_SIZE: N_s(j), j's swap neighbours (a robot it lists may swap goals
+                    with it; gpg_core.assignment.swaps)
+    data[H+d:]      the vector, F values
 
-`layout.data_offset` = 13 + d marks the header as padding in front of the array,
+`layout.data_offset` = H + d marks the header as padding in front of the array,
 and `layout.dim[0]` = ("features", F, F) describes the vector, so generic
 tools see a plain F-vector. The receiver i weighs the vector with its own row
 of the shift operator, S_ij = 1 / |neighbours heard|: nothing else from the
@@ -42,10 +45,13 @@ from dataclasses import dataclass
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
+from gpg_core.assignment.loss import NEWS_SLOTS  # orphans, and taken orphans, per message
 from gpg_msgs_py import cdr
 
-FORMAT_VERSION = 7
-HEADER_SIZE = 13  # values before the neighbour list
+FORMAT_VERSION = 8
+ORPHAN_WIDTH, TAKEN_WIDTH = 2, 5  # values per orphan slot, per taken slot
+FIXED_SIZE = 9  # values before the news slots
+HEADER_SIZE = FIXED_SIZE + (ORPHAN_WIDTH + TAKEN_WIDTH) * NEWS_SLOTS  # values before the neighbour list
 VECTOR_LABEL = "features"
 MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver is rejected
 
@@ -66,17 +72,14 @@ class FeatureMessage:
     vector: np.ndarray
     goal: int = -1
     proposal: int = -1
-    orphan: int = -1
-    orphan_since: int = -1
-    taken: int = -1
-    taken_at: int = -1
+    orphans: tuple = ()  # ((goal, step its holder was last heard), ...), at most NEWS_SLOTS
+    taken: tuple = ()  # ((goal, step heard held, claim: orphan step, distance cm, claimant id), ...), at most NEWS_SLOTS
     kept: int = -1
 
     @property
     def swap_fields(self) -> tuple:
         """The assignment's fields, in the order of gpg_core.assignment.robot.SwapFields."""
-        return (self.goal, self.proposal, self.listed, self.orphan, self.orphan_since, self.taken, self.taken_at,
-                self.kept)
+        return (self.goal, self.proposal, self.listed, self.orphans, self.taken, self.kept)
 
     @property
     def sender_degree(self) -> int:
@@ -96,10 +99,26 @@ def encode(message: FeatureMessage) -> Float64MultiArray:
 def _values(message: FeatureMessage) -> np.ndarray:
     """Header, neighbour list, vector, as the float64 `data` of the message."""
     header = [FORMAT_VERSION, message.sender, message.step, message.layer, message.hop, message.sender_degree,
-              message.goal, message.proposal, message.orphan, message.orphan_since, message.taken, message.taken_at,
-              message.kept,
-              *message.listed]
+              message.goal, message.proposal, message.kept,
+              *_slots(message.orphans, ORPHAN_WIDTH), *_slots(message.taken, TAKEN_WIDTH), *message.listed]
     return np.concatenate([np.asarray(header, dtype=np.float64), np.asarray(message.vector, dtype=np.float64).ravel()])
+
+
+def _slots(news, width: int) -> list[int]:
+    """News items (tuples of at most `width` integers, at most NEWS_SLOTS of them) as NEWS_SLOTS x `width`
+    values, padded with -1."""
+    if len(news) > NEWS_SLOTS:
+        raise ValueError(f"{len(news)} news items for {NEWS_SLOTS} slots")
+    values = [-1] * (NEWS_SLOTS * width)
+    for slot, item in enumerate(news):
+        values[slot * width:slot * width + len(item)] = [int(v) for v in item]
+    return values
+
+
+def _news(values: np.ndarray, width: int) -> tuple:
+    """The filled slots of NEWS_SLOTS x `width` header values: those whose goal (first value) is not -1."""
+    rows = values.reshape(NEWS_SLOTS, width).astype(np.int64)
+    return tuple(tuple(int(v) for v in row) for row in rows if row[0] >= 0)
 
 
 def encode_cdr(message: FeatureMessage) -> bytes:
@@ -139,17 +158,18 @@ def decode(
 def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_steps_ahead) -> FeatureMessage:
     if data.size < HEADER_SIZE:
         raise FeatureRejected(f"feature message of {data.size} values, shorter than its {HEADER_SIZE}-value header")
-    version, sender, step, layer, hop, degree, goal, proposal, orphan, orphan_since, taken, taken_at, kept = (
-        data[:HEADER_SIZE])
+    version, sender, step, layer, hop, degree, goal, proposal, kept = data[:FIXED_SIZE]
     if version != FORMAT_VERSION:
         raise FeatureRejected(f"feature message format {version:g}, this node reads format {FORMAT_VERSION}")
     for name, value in (("sender", sender), ("step", step), ("layer", layer), ("hop", hop), ("degree", degree)):
         if not math.isfinite(value) or value != int(value) or value < 0:
             raise FeatureRejected(f"feature message {name} {value!r} is not a non-negative integer")
-    for name, value in (("goal", goal), ("proposal", proposal), ("orphan", orphan), ("orphan step", orphan_since),
-                        ("taken goal", taken), ("taken step", taken_at), ("kept goal", kept)):
+    news = data[FIXED_SIZE:HEADER_SIZE]
+    for name, value in (("goal", goal), ("proposal", proposal), ("kept goal", kept)):
         if not math.isfinite(value) or value != int(value) or value < -1:
             raise FeatureRejected(f"feature message {name} {value!r} is not an integer >= -1")
+    if not (np.isfinite(news).all() and (news == np.round(news)).all() and (news >= -1).all()):
+        raise FeatureRejected("feature message news of orphans holds a value that is no integer >= -1")
     sender, step, layer, hop, degree = int(sender), int(step), int(layer), int(hop), int(degree)
     if known_senders is not None and sender not in known_senders:
         raise FeatureRejected(f"feature message from unknown sender robot_{sender}")
@@ -170,5 +190,6 @@ def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_
     if current_step is not None and step > current_step + max_steps_ahead:
         raise FeatureRejected(f"feature message from robot_{sender} is for step {step}, {step - current_step} steps "
                               f"ahead of this robot's step {current_step}")
+    split = ORPHAN_WIDTH * NEWS_SLOTS
     return FeatureMessage(sender, step, layer, hop, tuple(int(j) for j in listed), vector, int(goal), int(proposal),
-                          int(orphan), int(orphan_since), int(taken), int(taken_at), int(kept))
+                          _news(news[:split], ORPHAN_WIDTH), _news(news[split:], TAKEN_WIDTH), int(kept))

@@ -495,10 +495,9 @@ class RobotAgent(Node):
     def _send_round(self) -> None:
         """Publish this robot's message of the current round (feature_repeats copies)."""
         layer, hop = self.controller.current_round
-        goal, proposal, listed, orphan, orphan_since, taken, taken_at, kept = self.controller.outgoing_swap()
+        goal, proposal, listed, orphans, taken, kept = self.controller.outgoing_swap()
         data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, tuple(listed),
-                                                   self.controller.outgoing(), goal, proposal, orphan, orphan_since,
-                                                   taken, taken_at, kept))
+                                                   self.controller.outgoing(), goal, proposal, orphans, taken, kept))
         for _ in range(self.feature_repeats):
             self.feature_pub.publish(data)
         self.round_started = self._now()
@@ -549,7 +548,7 @@ class RobotAgent(Node):
             self._warn(f"features: {error}", f"rejected a feature message: {error}")
             return
         self.controller.hear(message.sender, message.step, (message.layer, message.hop), message.goal,
-                             message.proposal, message.orphan, message.orphan_since, message.taken, message.taken_at)
+                             message.proposal, message.orphans, message.taken)
         if message.step < (self.step if self.step is not None else self.last_step + 1):
             return  # a late message: only its swap fields count (they may close an open swap)
         round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})

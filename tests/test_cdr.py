@@ -47,13 +47,20 @@ def test_feature_messages_built_as_bytes_equal_rclpy_serialisation():
 
     rng = np.random.default_rng(1)
     for size in (0, 1, 18, 32):
-        message = wire.FeatureMessage(3, 41, 1, 1, (0, 5, 12), rng.normal(size=size), goal=7, proposal=-1)
+        message = wire.FeatureMessage(3, 41, 1, 1, (0, 5, 12), rng.normal(size=size), goal=7, proposal=-1,
+                                      orphans=((4, 30), (9, -1)), taken=((2, 35, 30, 250, 17), (6, 36, -1, -1, -1)),
+                                      kept=11)
         raw = wire.encode_cdr(message)
         assert deserialize_message(raw, Float64MultiArray) == wire.encode(message)
         decoded = wire.decode_cdr(serialize_message(wire.encode(message)), [size, size])
         assert decoded.vector.tolist() == message.vector.tolist()
         assert (decoded.sender, decoded.step, decoded.layer, decoded.goal, decoded.proposal) == (3, 41, 1, 7, -1)
         assert decoded.listed == (0, 5, 12) and decoded.sender_degree == 3
+        assert decoded.swap_fields[3:] == (((4, 30), (9, -1)), ((2, 35, 30, 250, 17), (6, 36, -1, -1, -1)), 11)
+    bad_news = wire.encode(message)
+    bad_news.data[wire.FIXED_SIZE + 1] = 2.5  # an orphan's step that is no integer
+    with pytest.raises(wire.FeatureRejected, match="news of orphans"):
+        wire.decode(bad_news, [size, size])
     with pytest.raises(wire.FeatureRejected, match="not a Float64MultiArray"):
         wire.decode_cdr(b"\x00\x01\x00\x00\x01", [18])
     for text in ("", "a", '{"robot": 3}'):

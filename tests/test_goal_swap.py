@@ -327,7 +327,7 @@ def test_a_late_answer_decides_an_open_swap_as_it_would_have_on_time(answer):
     second_round = robots[1].current_round
     sent = [(r.outgoing(), r.outgoing_swap()) for r in robots]
     robots[0].absorb({}, {})  # robot 0 hears nothing by the deadline
-    robots[1].absorb({0: sent[0][0]}, {0: sent[0][1]} if answer == 0 else {0: (0, -1, [1], -1, -1)})
+    robots[1].absorb({0: sent[0][0]}, {0: sent[0][1]} if answer == 0 else {0: (0, -1, [1])})
     for robot in robots:
         robot.finish_step()
     assert robots[0].goal == 0

@@ -15,30 +15,30 @@ from gpg_core.assignment.loss import GONE_AFTER_STEPS, TAKEN_NEWS_STEPS, LossWat
 
 def test_a_silent_robot_is_presumed_gone_and_its_goal_spreads_as_an_orphan_until_someone_holds_it():
     watch = LossWatch()
-    watch.heard(sender=4, step=0, goal=7, orphan=-1, orphan_since=-1)
+    watch.heard(sender=4, step=0, goal=7)
     goals_heard = {4: (7, 0)}.get
     for step in range(GONE_AFTER_STEPS):
         watch.listen(step, [4], goals_heard)
         assert 4 not in watch.gone and not watch.orphans
     watch.listen(GONE_AFTER_STEPS, [4], goals_heard)
-    assert watch.gone == {4} and watch.orphans == {7: 0} and watch.told(GONE_AFTER_STEPS) == (7, 0, -1, -1)
+    assert watch.gone == {4} and watch.orphans == {7: 0} and watch.told(GONE_AFTER_STEPS) == (((7, 0),), ())
     other = LossWatch()  # a robot that never heard robot 4 learns of the orphan from a message
-    other.heard(sender=2, step=11, goal=3, orphan=7, orphan_since=0)
+    other.heard(sender=2, step=11, goal=3, orphans=((7, 0),))
     assert other.orphans == {7: 0}
     far = np.zeros((8, 2))
     far[7] = [20.0, 0.0]  # 20 m away: out of reach at first, within it once nearer spares had their chance
     assert other.adopt(np.zeros(2), far, step=5) == -1 and other.orphans == {7: 0}
     assert other.adopt(np.zeros(2), far, step=170) == 7 and not other.orphans
     both = LossWatch()  # two orphans, and a spare heard nearer to the first: this spare takes the second
-    both.heard(sender=2, step=11, goal=3, orphan=5, orphan_since=0)
-    both.heard(sender=2, step=11, goal=3, orphan=6, orphan_since=0)
+    both.heard(sender=2, step=11, goal=3, orphans=((5, 0),))
+    both.heard(sender=2, step=11, goal=3, orphans=((6, 0),))
     two = np.zeros((8, 2))
     two[5], two[6] = [1.0, 0.0], [-2.0, 0.0]
     assert both.adopt(np.zeros(2), two, step=11, rivals_xy=np.array([[1.2, 0.0]])) == 6 and both.orphans == {5: 0}
     assert both.adopt(np.zeros(2), two, step=11, rivals_xy=np.array([[1.2, 0.0]])) == -1  # the rival's to take
-    watch.heard(sender=9, step=12, goal=7, orphan=-1, orphan_since=-1)  # an adopter announces it
+    watch.heard(sender=9, step=12, goal=7)  # an adopter announces it
     assert not watch.orphans
-    watch.heard(sender=4, step=13, goal=7, orphan=-1, orphan_since=-1)  # robot 4 back from a partition
+    watch.heard(sender=4, step=13, goal=7)  # robot 4 back from a partition
     assert 4 not in watch.gone
 
 
@@ -47,22 +47,37 @@ def test_news_that_an_orphan_was_taken_spreads_and_drops_older_orphans_of_that_g
     holder drops the orphan on that news alone (and passes it on), and so does one told of the orphan by a
     robot that had not heard the news; an orphan of the same goal from after the news stays."""
     near = LossWatch()  # heard of the orphan, then hears the adopter hold it
-    near.heard(sender=2, step=11, goal=3, orphan=7, orphan_since=0)
-    near.heard(sender=9, step=20, goal=7, orphan=-1, orphan_since=-1)
-    assert not near.orphans and near.told(40, step=20)[2:] == (7, 20)
+    near.heard(sender=2, step=11, goal=3, orphans=((7, 0),))
+    near.heard(sender=9, step=20, goal=7)
+    assert not near.orphans and near.told(40, step=20)[1] == ((7, 20, -1, -1, -1),)
     far = LossWatch()  # knows the orphan, never hears the adopter, hears the news
-    far.heard(sender=2, step=11, goal=3, orphan=7, orphan_since=0)
-    far.heard(sender=5, step=21, goal=4, orphan=-1, orphan_since=-1, taken=7, taken_at=20)
-    assert not far.orphans and far.told(42, step=21)[2:] == (7, 20)
+    far.heard(sender=2, step=11, goal=3, orphans=((7, 0),))
+    far.heard(sender=5, step=21, goal=4, taken=((7, 20),))
+    assert not far.orphans and far.told(42, step=21)[1] == ((7, 20, -1, -1, -1),)
     told_late = LossWatch()  # knows it held: told of the stale orphan, it tells the news instead of keeping it
-    told_late.heard(sender=5, step=21, goal=4, orphan=-1, orphan_since=-1, taken=7, taken_at=20)
-    told_late.heard(sender=6, step=22, goal=1, orphan=7, orphan_since=0)
+    told_late.heard(sender=5, step=21, goal=4, taken=((7, 20),))
+    told_late.heard(sender=6, step=22, goal=1, orphans=((7, 0),))
     assert not told_late.orphans
     later = LossWatch()  # goal 7's new holder went silent after the news: that orphan stands
-    later.heard(sender=6, step=30, goal=1, orphan=7, orphan_since=25)
-    later.heard(sender=5, step=31, goal=4, orphan=-1, orphan_since=-1, taken=7, taken_at=20)
+    later.heard(sender=6, step=30, goal=1, orphans=((7, 25),))
+    later.heard(sender=5, step=31, goal=4, taken=((7, 20),))
     assert later.orphans == {7: 25}
-    assert far.told(44, step=21 + TAKEN_NEWS_STEPS + 1)[2:] == (-1, -1)  # told for TAKEN_NEWS_STEPS steps
+    assert far.told(44, step=21 + TAKEN_NEWS_STEPS + 1)[1] == ()  # told for TAKEN_NEWS_STEPS steps
+
+
+def test_a_spare_yields_an_orphan_only_to_a_better_claim_on_that_same_orphan():
+    """A spare takes orphan 7 (its holder last heard at step 30), 3 m away. A nearer spare's claim on an
+    earlier orphan of goal 7 (step 10) is stale and never makes it yield: goal 7 would be left with no
+    holder. A nearer spare's claim on the same orphan does."""
+    watch = LossWatch()
+    watch.heard(sender=2, step=40, goal=3, orphans=((7, 30),))
+    watch.heard(sender=5, step=41, goal=4, taken=((7, 12, 10, 50, 9),))  # held at step 12, before the orphan
+    goals = np.zeros((8, 2))
+    goals[7] = [3.0, 0.0]
+    assert watch.adopt(np.zeros(2), goals, step=41, robot=1) == 7 and not watch.outclaimed(7)
+    assert watch.told(0, step=41)[1] == ((7, 41, 30, 300, 1),)  # its own claim, told as taken news
+    watch.heard(sender=6, step=42, goal=1, taken=((7, 41, 30, 250, 4),))
+    assert watch.outclaimed(7)
 
 
 def test_goals_of_stopped_robots_are_taken_by_spares():
@@ -288,6 +303,30 @@ def test_a_spare_whose_swap_is_still_open_takes_no_orphan_until_the_swap_is_clos
     assert (robots[0].goal, robots[2].goal) == (1, 0)
 
 
+def test_two_spares_out_of_earshot_that_take_one_orphan_settle_it_by_the_news_before_they_meet():
+    """Robot 0 holds goal 0 and stops after step 0. Spares 2 and 3, 2.5 m and 2.8 m from that goal on either
+    side of it and 5.3 m apart (beyond the 3 m radius: neither hears the other), both presume robot 0 gone in
+    the same step and take its goal. Robot 1, which hears both, passes on each one's claim; spare 3, the
+    farther, yields the goal to spare 2 and stands by again, while they still cannot hear each other. Before,
+    both held it until they met at the goal, and an orphan that needed spare 3 waited for it (110 robots /
+    100 goals, uniform seed 7, ten stopped: a spare was free again only 0.6 s after such a double take)."""
+    from gpg_core.robot_controller import RobotController
+
+    policy = load_policy("policies/single_integrator")
+    positions = np.array([[0.0, 0.0], [0.0, 1.0], [-2.5, 0.0], [2.8, 0.0]])
+    goals = np.array([[0.0, 0.0], [0.0, 1.0]])
+    robots = [RobotController(policy, n, settle_at=None) for n in range(4)]
+    control_step(robots, 0, [0, 1, 2, 3], positions, goals)
+    both_took = None
+    for number in range(1, 3 * GONE_AFTER_STEPS):
+        control_step(robots, number, [1, 2, 3], positions, goals)
+        assert 3 not in robots[2].listening and 2 not in robots[3].listening  # out of earshot throughout
+        if both_took is None and robots[2].goal == robots[3].goal == 0:
+            both_took = number
+    assert both_took is not None  # the double take this test is about happened
+    assert [r.goal for r in robots[1:]] == [1, 0, -1]
+
+
 def test_a_goal_beside_a_stopped_robot_stays_covered_once_reached():
     """Robot 0 stops at the start 0.12 m from its goal (robot radius 0.1: it covers nothing, and no other robot
     gets nearer to it than 0.2 m); the spare takes the goal and reaches 0.08-0.1 m of it on the far side.
@@ -310,14 +349,14 @@ def test_the_gone_timeout_is_short_on_links_that_lose_nothing_and_long_on_lossy_
     clean = LossWatch()
     for step in range(43):
         for j in range(1, 6 if step < 40 else 5):  # robot 5 last heard at step 39
-            clean.heard(sender=j, step=step, goal=j, orphan=-1, orphan_since=-1)
+            clean.heard(sender=j, step=step, goal=j)
         clean.listen(step, range(1, 6), {5: (5, 39)}.get)
         assert (5 in clean.gone) == (step >= 42)
     assert clean.timeout_steps() == 3 and clean.orphans == {5: 39}
     lossy = LossWatch()
     for step in range(200):
         if step % 2 == 0:
-            lossy.heard(sender=1, step=step, goal=1, orphan=-1, orphan_since=-1)
+            lossy.heard(sender=1, step=step, goal=1)
         lossy.listen(step, [1], {1: (1, step)}.get)
     assert lossy.timeout_steps() == GONE_AFTER_STEPS and not lossy.gone
 
@@ -331,7 +370,7 @@ def test_a_robot_that_stalled_and_was_heard_again_makes_the_timeout_outlast_that
     for step in range(306):
         for j in range(1, 6):
             if not (j == 1 and 100 <= step < 104) and not (j == 2 and step >= 300):
-                watch.heard(sender=j, step=step, goal=j, orphan=-1, orphan_since=-1)
+                watch.heard(sender=j, step=step, goal=j)
         watch.listen(step, range(1, 6), {2: (2, 299)}.get)
         if step == 99:
             assert watch.timeout_steps() == 3

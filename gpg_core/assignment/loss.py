@@ -7,9 +7,9 @@ goal g_j after the last step heard from it becomes an *orphan*: the goal of a
 robot last heard at step s. A robot listened to from this robot's first step
 and never heard at all (one not yet switched on, `gpg-eval --join`) leaves the
 goal every robot knows it starts with, its own index's, as an orphan of step
--1: dropped by anyone who heard that goal held. An orphan is carried on in
-every feature message (one per message, in turn), so it spreads hop by hop to
-robots that never heard j; a spare (a robot holding no goal) that knows one takes
+-1: dropped by anyone who heard that goal held. Orphans are carried on in
+every feature message (NEWS_SLOTS of them: the newest and the others in turn),
+so they spread hop by hop to robots that never heard j; a spare (a robot holding no goal) that knows one takes
 the nearest within its reach (`adopt`). Any robot heard holding g after step s shows that g has a holder
 again (an adopter, or j back from a partition), and the orphan is dropped. That news spreads too: a robot
 that drops an orphan, or is told of one it knows to be held since, carries (g, step it was heard held) in
@@ -21,8 +21,20 @@ such a run waited 3 s for the one spare left, 14 m away; at 1.0 m (as at 1.5 m) 
 2.52 x, gaussian seed 2 1.31 x (1.54 x at 0.5 m), the F2 grid 1.026 x (1.013 x). Once goals held twice
 were settled at once where no message was lost (gpg_core.assignment.robot), 2 m per step left the
 worst of uniform seeds 1-6 at 2.03 x against 2.45 x with 1 m: an orphan at the field's edge no longer
-waited for the reach of the one spare left. Two spares that took the same orphan meet as two holders of
-one goal and settle it like any goal held twice (gpg_core.assignment.robot).
+waited for the reach of the one spare left.
+
+Claims. Spares out of earshot of each other often take the same orphan in the same step: the news reaches
+them together. A spare that takes one tells it as taken news with its claim (the step the orphan's holder was
+last heard, its own distance to the goal then in cm, its id); the taken news carries the best claim heard
+(`claim_order`: of the newest orphan of that goal, the nearest spare, then the lowest id), so each of two spares
+that took one goal learns of the other's claim as fast as news spreads, and the farther one yields the goal
+and takes another orphan or stands by (gpg_core.assignment.robot, `outclaimed`). A spare keeps the orphan it
+took out of every swap for CLAIM_STEPS steps meanwhile, so that the claims meet before the goal is traded on.
+Before, two spares that took one orphan kept it until they met as two holders of one goal, and the last orphan
+waited for the one that yielded then (110 robots / 100 goals, uniform seeds 1-10, ten robots stopped at a third
+of CAPT's makespan, `benchmarks/robot_loss.py --seeds 10`: median 1.96 x CAPT, 5 of 10 above 2 x; with four
+news slots a message, 1.91 x, 3 above; with the claims as well, 1.75 x, 2 above). Two holders of one goal that
+meet still settle it like any goal held twice (gpg_core.assignment.robot).
 
 Timeout: chosen per robot from the silences it has seen (`timeout_steps`). At
 each step a robot counts, of the robots it has listened to since the step
@@ -65,6 +77,9 @@ GONE_AFTER_STEPS = 7  # the longest timeout (steps): links that lose messages (m
 MIN_GONE_AFTER_STEPS = 3  # the shortest: links that have lost nothing
 FALSE_GONE_PROBABILITY = 1e-6  # per robot listened to and step: a live robot taken for gone
 SILENCE_WINDOW = 200  # the newest per-step silence counts the estimate is made from
+NEWS_SLOTS = 4  # orphans (and as many taken orphans) one message carries: with one, the ten orphans of ten robots
+# stopped at once spread a hop every other message for the newest, every 20 for the others; 4 and 10 slots did
+# alike on the uniform kill scenes (module docstring)
 TAKEN_NEWS_STEPS = 50  # steps a robot tells that an orphan was taken (news floods a hop a step: 50 hops)
 ADOPT_RADIUS_M = 3.0  # a spare this near an orphan takes it at once (the sensing radius)
 ADOPT_GROWTH_M = 2.0  # m per step since the orphan's holder was last heard by which that reach grows (0.5, 1.0 and 1.5 tried: module docstring)
@@ -83,6 +98,9 @@ class LossWatch:
         self.learned: dict[int, int] = {}  # orphan -> step this robot first knew of it
         self.taken: dict[int, int] = {}  # former orphan -> step it was heard held: news this robot tells
         self.taken_learned: dict[int, int] = {}  # former orphan -> step this robot learned that news
+        self.claims: dict[int, tuple[int, int, int]] = {}  # former orphan -> the best claim heard (`claim_order`),
+        # told with the taken news
+        self.own_claim: tuple[int, tuple[int, int, int]] | None = None  # (goal, claim) of the orphan it took last
         self.first_step: int | None = None  # of the first listen(): robots silent since then never started
         self.silences: deque[bool] = deque(maxlen=SILENCE_WINDOW)  # per robot listened to and step: heard nothing
         self.silent_count = 0  # True entries of `silences`
@@ -90,22 +108,25 @@ class LossWatch:
         self._silent_steps: dict[int, int] = {}  # robot -> steps it has been silent, not yet counted
         self.longest_silence = 0  # steps: the longest a robot was silent before it was heard again
 
-    def heard(self, sender: int, step: int, goal: int, orphan: int, orphan_since: int, taken: int = -1,
-              taken_at: int = -1) -> None:
-        """A message of `step` from `sender`, holding `goal`, telling of `orphan` (-1: none), whose holder was
-        last heard at `orphan_since`, and of `taken` (-1: none), an orphan heard held at step `taken_at`."""
+    def heard(self, sender: int, step: int, goal: int, orphans=(), taken=()) -> None:
+        """A message of `step` from `sender`, holding `goal`, telling of `orphans` ((goal, step its holder was
+        last heard), ...) and of `taken` ((former orphan, step it was heard held), ...); -1 entries are none."""
         self.last_heard[sender] = max(step, self.last_heard.get(sender, step))
         self.gone.discard(sender)
         if goal >= 0:
             self._held(goal, step, step)
-        if taken >= 0:
-            self._held(taken, taken_at, step)
-        if orphan < 0:
-            return
-        if self.held_at.get(orphan, -1) <= orphan_since:
-            self._know(orphan, orphan_since, step)
-        else:  # told of an orphan this robot knows to be held since: tell that in turn
-            self._tell_taken(orphan, self.held_at[orphan], step)
+        for goal_taken, taken_at, *claim in taken:
+            if goal_taken >= 0:
+                self._held(goal_taken, taken_at, step)
+                if len(claim) == 3 and claim[1] >= 0 and claim[2] >= 0:
+                    self._claim(goal_taken, (int(claim[0]), int(claim[1]), int(claim[2])), step)
+        for orphan, orphan_since in orphans:
+            if orphan < 0:
+                continue
+            if self.held_at.get(orphan, -1) <= orphan_since:
+                self._know(orphan, orphan_since, step)
+            else:  # told of an orphan this robot knows to be held since: tell that in turn
+                self._tell_taken(orphan, self.held_at[orphan], step)
 
     def _held(self, goal: int, at: int, step: int) -> None:
         """`goal` was held at step `at` (heard at `step`): an older orphan of it is dropped, and the news told."""
@@ -119,6 +140,23 @@ class LossWatch:
     def _tell_taken(self, goal: int, at: int, step: int) -> None:
         if at > self.taken.get(goal, -1):
             self.taken[goal], self.taken_learned[goal] = at, step
+
+    def _claim(self, goal: int, claim: tuple[int, int, int], step: int) -> None:
+        """A spare's claim on former orphan `goal`: kept, and told as news, if it is the best heard."""
+        if goal in self.claims and claim_order(self.claims[goal]) <= claim_order(claim):
+            return
+        self.claims[goal] = claim
+        self.taken.setdefault(goal, self.held_at.get(goal, step))
+        self.taken_learned[goal] = step
+
+    def outclaimed(self, goal: int) -> bool:
+        """True when this robot took orphan `goal` as a spare and has heard a better claim on the same orphan
+        (one of a robot gone at the same step): a nearer spare took it too. A claim on an earlier orphan of
+        that goal never counts."""
+        if self.own_claim is None or self.own_claim[0] != goal or goal not in self.claims:
+            return False
+        best, own = self.claims[goal], self.own_claim[1]
+        return best[0] == own[0] and claim_order(best) < claim_order(own)
 
     def listen(self, step: int, robots, goal_left_by) -> None:
         """This step listens to `robots`; those silent for GONE_AFTER_STEPS steps of listening are presumed
@@ -186,19 +224,21 @@ class LossWatch:
             self.learned[goal] = step
         self.orphans[goal] = max(since, self.orphans.get(goal, since))
 
-    def told(self, message: int, step: int | None = None) -> tuple[int, int, int, int]:
-        """(orphan, step its holder was last heard, taken orphan, step it was heard held) to carry in this
-        robot's message number `message` (step x rounds + round) of `step`; -1 for none. Of each kind, every
-        other message the one this robot learned of last (with 2 rounds, every step's first: news floods a hop
-        a step), between them the others in turn (none starves). Taken news is told for TAKEN_NEWS_STEPS."""
+    def told(self, message: int, step: int | None = None) -> tuple[tuple, tuple]:
+        """(orphans, taken) to carry in this robot's message number `message` (step x rounds + round) of
+        `step`: up to NEWS_SLOTS orphans as (goal, step its holder was last heard) and as many taken orphans
+        as (goal, step it was heard held). Of each kind the one this robot learned of last (news floods a hop
+        a message), and the others in turn (none starves). Taken news is told for TAKEN_NEWS_STEPS."""
         if step is not None:
             for goal in [g for g, learned in self.taken_learned.items() if step - learned > TAKEN_NEWS_STEPS]:
                 del self.taken[goal], self.taken_learned[goal]
-        orphan = _in_turn(self.orphans, self.learned, message)
-        taken = _in_turn(self.taken, self.taken_learned, message)
-        return (orphan, self.orphans.get(orphan, -1), taken, self.taken.get(taken, -1))
+                self.claims.pop(goal, None)
+        return (tuple((g, self.orphans[g]) for g in _in_turn(self.orphans, self.learned, message)),
+                tuple((g, self.taken[g], *self.claims.get(g, (-1, -1, -1)))
+                      for g in _in_turn(self.taken, self.taken_learned, message)))
 
-    def adopt(self, own_xy: np.ndarray, goals: np.ndarray, step: int, rivals_xy: np.ndarray | None = None) -> int:
+    def adopt(self, own_xy: np.ndarray, goals: np.ndarray, step: int, rivals_xy: np.ndarray | None = None,
+              robot: int = -1) -> int:
         """The orphan nearest to own_xy (m) that a spare takes, dropped from the orphans (-1: none it may take).
         A spare takes only an orphan within its reach, ADOPT_RADIUS_M + ADOPT_GROWTH_M per step since the
         orphan's holder was last heard: nearer spares have the first chance, and an orphan that was taken
@@ -218,15 +258,30 @@ class LossWatch:
         if not known:
             return -1
         goal = min(known, key=lambda g: (float(np.linalg.norm(goals[g] - own_xy)), g))
-        del self.orphans[goal]
+        since = self.orphans.pop(goal)
+        claim = (since, int(round(float(np.linalg.norm(goals[goal] - own_xy)) * 100)), int(robot))
+        self.own_claim = (goal, claim)
+        self._held(goal, step, step)
+        self._tell_taken(goal, step, step)
+        self._claim(goal, claim, step)
         return goal
 
 
-def _in_turn(news: dict[int, int], learned: dict[int, int], message: int) -> int:
-    """The item of `news` to tell in message number `message` (-1: none): on even messages the one learned
-    last, on odd ones each in turn."""
-    if not news:
-        return -1
-    if message % 2 == 0:
-        return max(news, key=lambda g: (learned.get(g, -1), g))
-    return sorted(news)[(message // 2) % len(news)]
+def claim_order(claim: tuple[int, int, int]) -> tuple[int, int, int]:
+    """The sort key of a claim (since, distance cm, robot): the spare that took an orphan of goal g left by a
+    robot last heard at step `since`, `distance` from g when it took it. Lower is better: the newest orphan
+    first (a claim on an earlier orphan of g is stale), then the nearest spare, then the lowest id."""
+    since, distance, robot = claim
+    return -since, distance, robot
+
+
+def _in_turn(news: dict[int, int], learned: dict[int, int], message: int) -> list[int]:
+    """The items of `news` told in message number `message`: all of them when they fit in NEWS_SLOTS; else
+    the one learned last, then NEWS_SLOTS - 1 of the others in turn, from a place that moves on by as many
+    every message."""
+    if len(news) <= NEWS_SLOTS:
+        return sorted(news)
+    newest = max(news, key=lambda g: (learned.get(g, -1), g))
+    others = sorted(g for g in news if g != newest)
+    start = message * (NEWS_SLOTS - 1)
+    return [newest] + [others[(start + i) % len(others)] for i in range(NEWS_SLOTS - 1)]

@@ -12,9 +12,11 @@ messages bring, and the same step is spread over its exchange rounds:
 3. second round: sends that proposal and hears theirs;
 4. `finish`: a mutual pair swaps.
 
-Every message also carries an orphan goal it knows of (gpg_core.assignment.loss).
-A spare (more robots than goals) holds none and takes a goal handed to it, or an
-orphan left by a robot presumed gone. A lost second-round message can make a swap
+Every message also carries orphan goals it knows of and news of orphans taken
+(gpg_core.assignment.loss). A spare (more robots than goals) holds none and takes
+a goal handed to it, or an orphan left by a robot presumed gone; it keeps that
+orphan out of swaps for CLAIM_STEPS steps and yields it when told of a nearer
+spare's claim on it. A lost second-round message can make a swap
 one-sided: robot a heard b's proposal and took b's goal, b did not hear a's and
 kept its own. Such a swap is completed, never undone (`_resolve_pending_swap`):
 each of the two keeps a pending record, listens to its partner (neighbour or not)
@@ -51,6 +53,9 @@ SETTLE_AFTER_STEPS = 5  # steps a goal must stay held twice among neighbours bef
 GOALS_LEFT_KEPT = 8  # goals a robot remembers having held (the one it yields a goal for is often among them)
 RUN_OUT_MEMORY_STEPS = 50  # steps a robot remembers the goals of a swap whose record ran out (UNDO_STEPS + the
 # SETTLE_AFTER_STEPS of the contest it may leave, with room for the two to meet again)
+CLAIM_STEPS = 3  # steps a spare keeps the orphan it took out of swaps, while the claims of other spares that took it
+# may still come (gpg_core.assignment.loss: news spreads two hops a step). Uniform kill scenes, seeds 1-10: 2, 3
+# and 4 steps a median 1.84 / 1.75 / 1.84 x CAPT, 2 / 2 / 3 scenes above 2 x; with none, 1.82 x, 3 above
 HELD_MEMORY_STEPS = 20  # steps a goal heard held by any robot counts as taken for a yielding robot
 HEARD_MEMORY_STEPS = max(UNDO_STEPS, GONE_AFTER_STEPS) + 2  # steps the goals and proposals heard are kept: a robot
 # presumed gone is judged by its last swap, up to GONE_AFTER_STEPS (+ a step of listening) after it (kept 10,
@@ -84,17 +89,15 @@ class StepMemory:
 class SwapFields(NamedTuple):
     """The assignment's fields of one feature message (gpg_msgs_py.features carries them): the sender's goal
     (-1: none), its swap proposal (-1: none; in a first round, its proposal of the step before), its swap
-    neighbours N_s, an orphan goal it knows of and the step that orphan's holder was last heard (-1, -1: none),
-    and an orphan it knows to be taken and the step it was heard held (-1, -1: none; gpg_core.assignment.loss),
-    and the free goal it keeps in custody (-1: none; gpg_core.assignment.custody)."""
+    neighbours N_s, orphan goals it knows of with the step each one's holder was last heard ((goal, step), ...),
+    orphans it knows to be taken with the step each was heard held (both at most loss.NEWS_SLOTS;
+    gpg_core.assignment.loss), and the free goal it keeps in custody (-1: none; gpg_core.assignment.custody)."""
 
     goal: int
     proposal: int
     listed: list
-    orphan: int
-    orphan_since: int
-    taken: int = -1
-    taken_at: int = -1
+    orphans: tuple = ()
+    taken: tuple = ()
     kept: int = -1
 
 
@@ -117,7 +120,7 @@ class NoRobotAssignment:
         self._neighbours = list(neighbours)
 
     def outgoing(self) -> SwapFields:
-        return SwapFields(-1, -1, [], -1, -1, -1, -1, -1)
+        return SwapFields(-1, -1, [])
 
     @property
     def listening(self) -> list[int]:
@@ -184,6 +187,7 @@ class RobotSwapAssignment:
         self._unconfirmed = None
         self._contested: tuple[int, int, int] | None = None  # (goal, step first and step last seen held twice)
         self._adopted = NO_GOAL  # the orphan this robot took as a spare (gpg_core.assignment.loss.adopt)
+        self._adopted_at = -1  # the step it took it
         self._latest_goals: dict[int, tuple[tuple, int]] = {}  # robot -> ((step, (layer, hop)), goal)
         self._proposals_heard = StepMemory()  # (robot, step) -> its swap proposal then
         self.loss = LossWatch()  # robots presumed gone, the goals they left (gpg_core.assignment.loss)
@@ -275,9 +279,9 @@ class RobotSwapAssignment:
     def outgoing(self) -> SwapFields:
         """The fields of this round's message. N_s(n) tells the robots it lists that they are its swap
         candidates (swaps.swap_candidates); the orphan spreads a gone robot's goal (gpg_core.assignment.loss)."""
-        orphan, since, taken, taken_at = self.loss.told(self.step * self.rounds + self._round, self.step)
+        orphans, taken = self.loss.told(self.step * self.rounds + self._round, self.step)
         return SwapFields(self.goal, self._proposal if self._round >= 1 else self._replayed_proposal(),
-                          list(self.swap_neighbours), orphan, since, taken, taken_at,
+                          list(self.swap_neighbours), orphans, taken,
                           NO_CUSTODY if self.kept is None else self.kept)
 
     def _replayed_proposal(self) -> int:
@@ -330,14 +334,14 @@ class RobotSwapAssignment:
             wanted = list(self._neighbours)
         return [j for j in wanted if j not in self.loss.gone]
 
-    def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphan: int = -1,
-             orphan_since: int = -1, taken: int = -1, taken_at: int = -1) -> None:
+    def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphans=(),
+             taken=()) -> None:
         """The swap fields of `sender`'s message of `step`, round (layer, hop), whenever that message
         came: late ones too, and those of robots that are no graph neighbour now. An open swap is
         closed from them (`_resolve_pending_swap`), so a late message is not lost: the partner's
         proposal of the swap's step, or its newest goal."""
         step, round_ = self.swap_step(step, round_)
-        self.loss.heard(int(sender), int(step), int(goal), int(orphan), int(orphan_since), int(taken), int(taken_at))
+        self.loss.heard(int(sender), int(step), int(goal), orphans, taken)
         self._goals_heard.set(int(sender), int(step), int(goal))
         order = (int(step), tuple(round_))
         latest_order, latest_goal = self._latest_goals.get(sender, ((-1, ()), -1))
@@ -412,7 +416,7 @@ class RobotSwapAssignment:
             self._neighbour_goals = {j: int(swaps[j][0]) for j in self._candidates
                                      if j in swaps and NO_GOAL <= swaps[j][0] < goal_count}
             self._neighbour_lists = {j: [int(k) for k in swaps[j][2]] for j in self._neighbour_goals}
-            self._neighbour_kept = {j: int(swaps[j][7]) if len(swaps[j]) > 7 else NO_CUSTODY
+            self._neighbour_kept = {j: int(swaps[j][5]) if len(swaps[j]) > 5 else NO_CUSTODY
                                     for j in self._neighbour_goals}
             self._goals_heard_now = {j: int(fields[0]) for j, fields in swaps.items() if 0 <= fields[0] < goal_count}
             announced = self.goal
@@ -420,6 +424,10 @@ class RobotSwapAssignment:
             before = self.goal
             locked = self._resolve_pending_swap()
             self._log_change("completed a one-sided swap", before)
+            if self.goal == self._adopted >= 0 and not locked and self.loss.outclaimed(self.goal):
+                self.held[0, 0] = NO_GOAL  # a nearer spare took this orphan too: it holds it, this one stands by
+                self._log_change("yielded an orphan to a nearer spare", before)
+                before = NO_GOAL
             if before == NO_GOAL:  # a spare takes a goal whose holder is gone; not while a swap of its own is
                 # open: the holder it proposed to may have handed it that goal (a spare that took an orphan first
                 # dropped the swap, and the goal handed over had no holder for good)
@@ -427,13 +435,15 @@ class RobotSwapAssignment:
                 if self.goal == NO_GOAL and not locked:
                     spares = [j for j, g in self._neighbour_goals.items() if g == NO_GOAL and j not in self.loss.gone]
                     self.held[0, 0] = self.loss.adopt(self._positions[0, self.robot_id], self._goals[0], self.step,
-                                                      self._positions[0, spares])
+                                                      self._positions[0, spares], self.robot_id)
                     self._adopted = self.goal
+                    self._adopted_at = self.step
                     self._log_change("adopted an orphan", NO_GOAL)
             before = self.goal
             contested = self._settle_contested_goal()
             self._log_change("yielded a goal held twice", before)
-            if self.goal != announced or locked or contested:  # neighbours heard the old goal, a swap is still
+            claiming = self.goal == self._adopted >= 0 and self.step - self._adopted_at < CLAIM_STEPS
+            if self.goal != announced or locked or contested or claiming:  # neighbours heard the old goal, a swap is still
                 # open, or the goal is held twice: it stays where it is until settled (traded on, it wandered
                 # from robot to robot, and no holder heard the rival for SETTLE_AFTER_STEPS steps in a row)
                 self._proposal = -1
