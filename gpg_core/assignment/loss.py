@@ -110,7 +110,8 @@ class LossWatch:
 
     def heard(self, sender: int, step: int, goal: int, orphans=(), taken=()) -> None:
         """A message of `step` from `sender`, holding `goal`, telling of `orphans` ((goal, step its holder was
-        last heard), ...) and of `taken` ((former orphan, step it was heard held), ...); -1 entries are none."""
+        last heard), ...) and of `taken` ((former orphan, step it was heard held[, claim: orphan step, distance
+        cm, spare id]), ...); -1 entries are none."""
         self.last_heard[sender] = max(step, self.last_heard.get(sender, step))
         self.gone.discard(sender)
         if goal >= 0:

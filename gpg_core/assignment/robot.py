@@ -443,9 +443,10 @@ class RobotSwapAssignment:
             contested = self._settle_contested_goal()
             self._log_change("yielded a goal held twice", before)
             claiming = self.goal == self._adopted >= 0 and self.step - self._adopted_at < CLAIM_STEPS
-            if self.goal != announced or locked or contested or claiming:  # neighbours heard the old goal, a swap is still
-                # open, or the goal is held twice: it stays where it is until settled (traded on, it wandered
-                # from robot to robot, and no holder heard the rival for SETTLE_AFTER_STEPS steps in a row)
+            if self.goal != announced or locked or contested or claiming:  # neighbours heard the old goal, a
+                # swap is still open, the goal is held twice, or it is an orphan just taken whose claims may still
+                # come: it stays where it is until settled (traded on, it wandered from robot to robot, and no
+                # holder heard the rival for SETTLE_AFTER_STEPS steps in a row)
                 self._proposal = -1
                 return
             self._proposal = self._best_proposal()
