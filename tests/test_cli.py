@@ -158,6 +158,25 @@ def test_the_hand_written_controller_refuses_message_faults_in_one_line(tmp_path
     assert "--controller straight" in error[-1] and "--loss" in error[-1]
 
 
+def test_gpg_eval_says_when_robots_start_in_groups_out_of_range_of_each_other(tmp_path, capsys):
+    """Two triples of robots 20 m apart (communication radius 3 m) trade goals only within each triple until
+    they meet: gpg-eval says so in one line, with the groups' sizes, and runs; the triples side by side draw
+    no note."""
+    triple = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    goals = np.array([[float(i), 2.0] for i in range(6)])
+    for gap, noted in ((20.0, True), (1.0, False)):
+        starts = np.concatenate([triple, triple + [2.0 + gap, 0.0]])
+        scenario = save_scenario(Scenario(name=f"apart-{gap:g}", starts=starts, goals=goals),
+                                 tmp_path / f"apart{gap:g}.json")
+        assert eval_cli.main(["--policy", str(SHIPPED_SI), "--scenario", str(scenario), "--out",
+                              str(tmp_path / f"o{gap:g}"), "--max-time", "1", "--no-plots"]) == 0
+        notes = [line for line in capsys.readouterr().err.splitlines() if "out of communication range" in line]
+        assert len(notes) == int(noted)
+        if noted:
+            assert notes[0].startswith("gpg-eval: note: apart-20: the robots start in 2 groups out of "
+                                       "communication range of each other (3, 3 robots)")
+
+
 def test_gpg_eval_says_when_goals_will_never_enter_the_assignment(tmp_path, capsys):
     """3 robots for 8 goals: a robot keeps one free goal, so goals 6 and 7 never enter; gpg-eval says so in one
     line and runs; 3 robots for 6 goals draw no note."""

@@ -11,5 +11,6 @@ Strategies, each owning its state:
 mutual pair, spares' stand-by points, contested goals); `custody` the free
 goals of a list longer than the swarm, kept by robots and traded in pairs'
 pools; `settle` the swap steps before anyone moves; `auction` the auction that
-follows them; `loss` the robots presumed gone and the goals they leave.
+follows them; `loss` the robots presumed gone and the goals they leave;
+`groups` the robots that start out of each other's earshot.
 """
