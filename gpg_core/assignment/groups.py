@@ -15,7 +15,7 @@ group's and swap. Measured with the shipped single-integrator policy
   makespan of 31.6 s;
 - 100 robots / 120 goals, clusters seeds 50-52, 4 groups of 25: 1.55-1.91 x;
 - 100 robots / 120 goals, gaussian seed 50, groups of 95, 3, 1 and 1: 1.68 x
-  (seeds 51 and 52, groups of 97, 2 and 1 and of 99 and 1: 0.99 x). One robot of
+  (seeds 51 and 52, groups of 97, 2 and 1 and of 99 and 1: 0.99 and 0.98 x). One robot of
   the group of 3 held a goal 10 m away and traded it for one 3 m away only
   when it met a robot of the large group 2.3 s into the run.
 
