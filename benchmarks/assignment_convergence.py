@@ -3,7 +3,9 @@
     .venv/bin/python benchmarks/assignment_convergence.py [--robots 100,300,1000] [--seed 0] [--policy DIR]
 
 For each N and dense scene kind (gpg_core.dense_scenes: robots start among or
-beside their goals, robot n holding goal n of a list in random order) this runs
+beside their goals, robot n holding goal n of a list in random order; "start
+groups": how many groups out of each other's range they start in,
+gpg_core.assignment.groups) this runs
 `gpg-eval`'s rollout of the shipped single-integrator policy and watches the
 assignment (SwapAssignment.settle and .step, wrapped here): the settle steps
 before anyone moves (gpg_core.assignment.settle: until a step swaps no pair, at
@@ -34,6 +36,7 @@ from gpg_core.capt import capt_assignment  # noqa: E402
 from gpg_core.dense_scenes import DENSE_KINDS, dense_scenario  # noqa: E402
 from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.assignment.batched import SwapAssignment  # noqa: E402
+from gpg_core.assignment.groups import start_groups  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
 
 POLICY = ROOT / "policies" / "single_integrator"
@@ -96,7 +99,8 @@ def measure(policy, kind: str, robots: int, seed: int) -> dict:
     last_swap = max((k for k, s in enumerate(steps) if s["swaps"]), default=-1)
     settled = steps[min(last_swap + 1, len(steps) - 1)]
     settle = watch.settle
-    return {"kind": kind, "robots": robots, "settle_steps": settle["steps"], "settle_s": settle["seconds"],
+    return {"kind": kind, "robots": robots, "groups": len(start_groups(policy.config, scenario.starts)),
+            "settle_steps": settle["steps"], "settle_s": settle["seconds"],
             "auction_rounds": settle["auction_rounds"],
             "last_swap_step": last_swap + 1, "swaps": sum(s["swaps"] for s in steps),
             "start_cost": cost_against_capt(settle["start"]), "after_settle_cost": cost_against_capt(settle["settled"]),
@@ -114,10 +118,10 @@ def main() -> int:
     p.add_argument("--policy", default=str(POLICY), help="policy folder (default the shipped single integrator)")
     args = p.parse_args()
     policy = load_policy(args.policy)
-    print("| N | scene | settle steps | auction rounds | settle wall s | control steps to the last swap | "
+    print("| N | scene | start groups | settle steps | auction rounds | settle wall s | control steps to the last swap | "
           "swaps while moving | cost / CAPT at start | after settling | at the last swap | time / CAPT | coverage | "
           "collisions | assignment us / robot-step |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for robots in [int(n) for n in args.robots.split(",") if n]:
         for kind in [k for k in args.kinds.split(",") if k]:
@@ -126,7 +130,7 @@ def main() -> int:
             ratio = "-" if row["time_ratio"] is None else f"{row['time_ratio']:.3f}"
             auction = ("-" if row["auction_rounds"] == 0 else f"{row['auction_rounds']} (ran out)"
                        if row["auction_rounds"] >= policy.config.auction_rounds else str(row["auction_rounds"]))
-            print(f"| {robots} | {kind} | {row['settle_steps']} | {auction} | {row['settle_s']:.2f} | {row['last_swap_step']} | "
+            print(f"| {robots} | {kind} | {row['groups']} | {row['settle_steps']} | {auction} | {row['settle_s']:.2f} | {row['last_swap_step']} | "
                   f"{row['swaps']} | {row['start_cost']:.2f} | {row['after_settle_cost']:.3f} | "
                   f"{row['settled_cost']:.3f} | {ratio} | {row['coverage']:.3f} | {row['collisions']} | "
                   f"{row['us_per_robot_step']:.1f} |", flush=True)
