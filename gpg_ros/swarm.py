@@ -48,8 +48,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, String
 
-from gpg_core.assignment.custody import unkept_goals_note
-from gpg_core.assignment.groups import separated_groups_note
+from gpg_core.assignment.notes import scene_notes
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import summary_table
 from gpg_core.policy_folder import load_policy
@@ -332,10 +331,8 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     RobotController(policy, 0)  # a clear error now rather than N of them in the children
-    for note in (unkept_goals_note(policy.config, scenario.num_robots, len(scenario.goals)),
-                 separated_groups_note(policy.config, scenario.starts)):
-        if note:
-            print(f"gpg-swarm: note: {note}", file=sys.stderr)
+    for note in scene_notes(policy.config, scenario):
+        print(f"gpg-swarm: note: {note}", file=sys.stderr)
     if not args.rate > 0:
         raise FaultPlanError(f"--rate {args.rate}: expected a positive real-time factor")
     if args.lockstep and args.rate != 1.0:

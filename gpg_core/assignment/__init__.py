@@ -12,5 +12,6 @@ mutual pair, spares' stand-by points, contested goals); `custody` the free
 goals of a list longer than the swarm, kept by robots and traded in pairs'
 pools; `settle` the swap steps before anyone moves; `auction` the auction that
 follows them; `loss` the robots presumed gone and the goals they leave;
-`groups` the robots that start out of each other's earshot.
+`groups` the robots that start out of each other's earshot; `notes` what
+gpg-eval and gpg-swarm tell the user of a scene.
 """

@@ -26,7 +26,8 @@ wandered from holder to holder for 14 s, and with as many goals as robots
 (clusters-100 seeds 0 and 1) 0.93 and 0.91 covered after 60 s: two groups that
 both took a goal leave another goal that no robot knows to be free.
 
-`gpg-eval` and `gpg-swarm` say when a scene starts in such groups (`separated_groups_note`).
+`gpg-eval` and `gpg-swarm` say when a scene starts in such groups (`separated_groups_note`, through
+gpg_core.assignment.notes).
 """
 from __future__ import annotations
 

@@ -228,7 +228,8 @@ class LossWatch:
     def told(self, message: int, step: int | None = None) -> tuple[tuple, tuple]:
         """(orphans, taken) to carry in this robot's message number `message` (step x rounds + round) of
         `step`: up to NEWS_SLOTS orphans as (goal, step its holder was last heard) and as many taken orphans
-        as (goal, step it was heard held). Of each kind the one this robot learned of last (news floods a hop
+        as (goal, step it was heard held, the best claim heard on it: orphan step, distance cm, spare id; -1s
+        without one). Of each kind the one this robot learned of last (news floods a hop
         a message), and the others in turn (none starves). Taken news is told for TAKEN_NEWS_STEPS."""
         if step is not None:
             for goal in [g for g, learned in self.taken_learned.items() if step - learned > TAKEN_NEWS_STEPS]:

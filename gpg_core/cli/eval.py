@@ -18,8 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from gpg_core.assignment.custody import unkept_goals_note
-from gpg_core.assignment.groups import separated_groups_note
+from gpg_core.assignment.notes import scene_notes
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import evaluate, summarize, summary_table, write_run
 from gpg_core.faults import EvalFaults, FaultError, parse_kill
@@ -71,10 +70,8 @@ def main(argv=None) -> int:
                         joins=dict(parse_kill(text, "--join") for text in args.join))
     for scenario in scenarios:
         faults.check(scenario.num_robots)
-        for note in (unkept_goals_note(policy.config, scenario.num_robots, len(scenario.goals)),
-                     separated_groups_note(policy.config, scenario.starts)):
-            if note:
-                print(f"gpg-eval: note: {scenario.name}: {note}", file=sys.stderr)
+        for note in scene_notes(policy.config, scenario):
+            print(f"gpg-eval: note: {scenario.name}: {note}", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress(len(scenarios), "gpg-eval", interval=0.0)
