@@ -150,10 +150,13 @@ class RunMonitor:
 
 class BatchedControl:
     """Every robot's command at once: ControllerConfig.control_step with the policy's centralised numpy
-    forward pass (`policy.act`; any object with `config` and `act` will do, e.g. a hand-written controller). gpg_core.faults.PerRobotControl is the same step robot by robot."""
+    forward pass (`policy.actor()`, made once per run: a delayed filter keeps the messages of the step before;
+    any object with `config` and `actor` will do, e.g. a hand-written controller). gpg_core.faults.PerRobotControl
+    is the same step robot by robot."""
 
     def __init__(self, policy: Policy, robot_radius: float, num_robots: int):
         self.policy, self.robot_radius, self.num_robots = policy, robot_radius, num_robots
+        self.act = policy.actor()
         self.assignment = policy.config.make_assignment(1, num_robots)
 
     def new_goals(self, step: int) -> None:
@@ -176,7 +179,7 @@ class BatchedControl:
 
     def commands(self, positions, velocities, goals, obstacles, step: int, dt: float, shield: bool) -> np.ndarray:
         """[N, 2] commands for positions, velocities [N, 2], goals [M, 2], obstacles [K, 3]."""
-        step = self.policy.config.control_step(self.policy.act, positions[None], velocities[None], goals[None],
+        step = self.policy.config.control_step(self.act, positions[None], velocities[None], goals[None],
                                                obstacles[None], self.assignment, safe=shield, robot_radius=self.robot_radius)
         return step.command[0]
 

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from gpg_core.delayed_filter import EXCHANGES, delayed_layers, message_layout
 from gpg_core.graph_filter import FilterWeights
 
 
@@ -66,10 +67,15 @@ class GraphFilterPolicy(nn.Module):
         layers: L.
         taps: K.
         init_log_std: initial log standard deviation (action units).
+        exchange: "exact" (every hop within the step) or "delayed" (one message per step).
     """
 
-    def __init__(self, input_size: int, hidden: int = 32, layers: int = 2, taps: int = 3, init_log_std: float = -0.5):
+    def __init__(self, input_size: int, hidden: int = 32, layers: int = 2, taps: int = 3, init_log_std: float = -0.5,
+                 exchange: str = "exact"):
         super().__init__()
+        if exchange not in EXCHANGES:
+            raise ValueError(f"exchange {exchange!r}, expected one of {EXCHANGES}")
+        self.exchange = exchange
         sizes = [input_size] + [hidden] * (layers - 1) + [2]
         self.taps = nn.ParameterList()
         self.biases = nn.ParameterList()
@@ -89,8 +95,26 @@ class GraphFilterPolicy(nn.Module):
                 z = torch.tanh(z)
         return z
 
+    def delayed_step(self, observation: torch.Tensor, apply_shift: ShiftOperator,
+                     previous: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step of the delayed network: [B, N, F] observation, x -> S_t x, and the messages [B, N, M] of
+        the step before (None: the first step, zeros) -> (mean [B, N, 2], this step's messages [B, N, M])."""
+        if previous is None:
+            previous = observation.new_zeros(observation.shape[:-1] + (self.message_size,))
+        return delayed_layers(list(self.taps), list(self.biases), torch.tanh, lambda parts: torch.cat(parts, dim=-1),
+                              observation, apply_shift(previous))
+
+    @property
+    def message_size(self) -> int:
+        """Numbers in a robot's message of the delayed network: sum_l (K_l - 1) F_l."""
+        layout = message_layout([int(t.shape[0]) for t in self.taps], [int(t.shape[1]) for t in self.taps])
+        return layout[-1][1]
+
     def distribution(self, observation: torch.Tensor, apply_shift: ShiftOperator) -> torch.distributions.Normal:
-        mean = self.mean(observation, apply_shift)
+        return self.normal(self.mean(observation, apply_shift))
+
+    def normal(self, mean: torch.Tensor) -> torch.distributions.Normal:
+        """The Gaussian policy about `mean` [..., 2]."""
         return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
 
     def to_weights(self) -> FilterWeights:
@@ -102,8 +126,9 @@ class GraphFilterPolicy(nn.Module):
         )
 
     @classmethod
-    def from_weights(cls, weights: FilterWeights) -> "GraphFilterPolicy":
-        policy = cls(weights.input_size, hidden=weights.taps[0].shape[2], layers=weights.num_layers, taps=weights.taps[0].shape[0])
+    def from_weights(cls, weights: FilterWeights, exchange: str = "exact") -> "GraphFilterPolicy":
+        policy = cls(weights.input_size, hidden=weights.taps[0].shape[2], layers=weights.num_layers,
+                     taps=weights.taps[0].shape[0], exchange=exchange)
         with torch.no_grad():
             for param, value in zip(policy.taps, weights.taps):
                 param.copy_(torch.from_numpy(np.asarray(value, dtype=np.float64)))

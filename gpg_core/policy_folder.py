@@ -2,7 +2,9 @@
 
 `policy.json` holds everything needed to rebuild the controller: dynamics and
 limits, observation sizes and radii, graph k and communication radius, filter
-taps and layers, and how it was trained. The weights are a plain npz (no
+taps and layers, how the filter exchanges its hop values (`filter.exchange`:
+"exact", every hop within the step, or "delayed", one message per step,
+gpg_core.delayed_filter; "exact" when absent), and how it was trained. The weights are a plain npz (no
 pickle). Nothing here imports torch.
 """
 from __future__ import annotations
@@ -20,6 +22,7 @@ from gpg_core.assignment.auction import AUCTION_ROUNDS
 from gpg_core.assignment.batched import NoAssignment, make_assignment
 from gpg_core.assignment.settle import SETTLE_LIMIT
 from gpg_core.assignment.swaps import SWAP_MIN_GAIN, SWAP_NEIGHBOURS
+from gpg_core.delayed_filter import EXCHANGES, DelayedFilter
 from gpg_core.graph_filter import FilterWeights, policy_mean
 from gpg_core.observation import ObservationSpec, observe
 from gpg_core.safety import SafetySpec, shield
@@ -183,6 +186,7 @@ class Policy:
     config: ControllerConfig
     weights: FilterWeights
     training: dict = field(default_factory=dict)
+    exchange: str = "exact"  # how the filter's hop values pass between robots (delayed_filter.EXCHANGES)
 
     def act(self, observation: np.ndarray, shift: GraphShift) -> np.ndarray:
         """The filter's mean action [B, N, 2] (units of the control limit) for observation [B, N, F], the
@@ -192,7 +196,20 @@ class Policy:
         neighbourhood, so computing all rows at once equals computing each robot's
         row on its own (see graph_filter.LocalFilterPass).
         """
+        if self.exchange != "exact":
+            raise ValueError(f"a policy with exchange {self.exchange!r} keeps state between steps: use actor()")
         return policy_mean(self.weights, shift, observation)
+
+    def actor(self):
+        """The filter stage for one run, called once per control step like `act`: `act` itself for the exact
+        exchange; for the delayed one a DelayedFilter that keeps the messages of the step before."""
+        return self.act if self.exchange == "exact" else DelayedFilter(self.weights)
+
+    @property
+    def messages_per_step(self) -> int:
+        """Feature messages a robot sends per control step: one per hop beyond the first of every layer (exact),
+        or one (delayed)."""
+        return self.weights.exchange_rounds if self.exchange == "exact" else 1
 
     def save(self, folder: str | Path) -> Path:
         folder = Path(folder)
@@ -206,7 +223,8 @@ class Policy:
                     "taps": [int(h.shape[0]) for h in weights.taps],
                     "widths": [int(h.shape[1]) for h in weights.taps] + [2],
                     "activation": weights.activation,
-                    "exchange_rounds": weights.exchange_rounds,
+                    "exchange_rounds": self.messages_per_step,
+                    **({} if self.exchange == "exact" else {"exchange": self.exchange}),  # absent: exact
                 },
                 "weights": WEIGHTS_FILE,
                 "training": self.training,
@@ -239,4 +257,7 @@ def load_policy(folder: str | Path) -> Policy:
         raise PolicyError(
             f"{folder}: weights take {weights.input_size} features, the observation in {CONFIG_FILE} has {config.observation.size}"
         )
-    return Policy(config, weights, description.get("training", {}))
+    exchange = description.get("filter", {}).get("exchange", "exact")
+    if exchange not in EXCHANGES:
+        raise PolicyError(f"{config_path}: filter.exchange is {exchange!r}, expected one of {', '.join(EXCHANGES)}")
+    return Policy(config, weights, description.get("training", {}), exchange)

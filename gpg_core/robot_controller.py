@@ -58,6 +58,9 @@ class RobotController:
 
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
                  approach_gain: float = 1.0, await_listeners: bool = True, settle_at: int | None = 0):
+        if policy.exchange != "exact":
+            raise PolicyError(f"the per-robot runtime (robot_agent; gpg-eval with --kill, --join or --loss) does not "
+                              f"run {policy.exchange} filters yet: only gpg-eval's batched rollout does")
         self.policy = policy
         self.approach_gain = approach_gain
         self.config = policy.config

@@ -40,7 +40,7 @@ def straight_action(config: ControllerConfig, observation: np.ndarray) -> np.nda
 
 class StraightController:
     """The hand-written controller with `policy`'s observation, assignment, final approach and shield;
-    `evaluation.BatchedControl` runs it as it runs a policy (`config`, `act`)."""
+    `evaluation.BatchedControl` runs it as it runs a policy (`config`, `actor`)."""
 
     def __init__(self, policy: Policy):
         self.config = policy.config
@@ -48,3 +48,7 @@ class StraightController:
 
     def act(self, observation: np.ndarray, shift: GraphShift) -> np.ndarray:
         return straight_action(self.config, observation)
+
+    def actor(self):
+        """The filter stage for one run (as Policy.actor): stateless, `act` itself."""
+        return self.act

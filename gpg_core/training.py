@@ -11,7 +11,9 @@ One iteration:
                                         G_t of the other rollouts of the same random
                                         scenario, each scenario being played `repeats`
                                         times; reward with mean-distance and coverage terms)
-     computed in one batched forward pass over all T x B graphs;
+     computed in one batched forward pass over all T x B graphs (a delayed filter,
+     whose hop terms are the messages of the step before, goes step by step:
+     gpg_core.delayed_filter; it is rolled out and trained with the same delays);
   4. one Adam step;
   or, algo "ppo", `ppo_epochs` passes of minibatches over the episodes with the
      clipped surrogate -min(rho A, clip(rho, 1 - eps, 1 + eps) A), rho the
@@ -37,6 +39,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from gpg_core.delayed_filter import EXCHANGES
 from gpg_core.dynamics import Dynamics
 from gpg_core.metrics import coverage
 from gpg_core.observation import ObservationSpec
@@ -104,6 +107,9 @@ class TrainConfig:
     """Graph filter layers L."""
     taps: int = 3
     """Filter taps K per layer (K - 1 neighbour exchanges per layer); fc forces 1."""
+    exchange: str = "exact"
+    """exact: the K - 1 hops of every layer exchanged within the step; delayed: one message per robot per step,
+    the k-hop term k steps late (gpg_core.delayed_filter), trained with the delays the robots will see."""
     graph_k: int = 3
     """Neighbours per robot in the communication graph."""
     comm_radius: float = 3.0
@@ -191,12 +197,18 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
     obstacles = world.obstacles.numpy()
     goals = world.goals.numpy()
     assignment = controller.make_assignment(world.batch, world.num_robots)
+    messages = None  # the delayed filter's messages of the step before (None: the first step)
     with torch.no_grad():
         std = policy.log_std.exp()
 
         def sample(observation, shift):  # the filter stage of the control step: the Gaussian policy's draw
-            mean = policy.mean(torch.from_numpy(observation),
-                               dense_shift(torch.from_numpy(shift.index), torch.from_numpy(shift.weight)))
+            nonlocal messages
+            observation = torch.from_numpy(observation)
+            apply_shift = dense_shift(torch.from_numpy(shift.index), torch.from_numpy(shift.weight))
+            if policy.exchange == "delayed":
+                mean, messages = policy.delayed_step(observation, apply_shift, messages)
+            else:
+                mean = policy.mean(observation, apply_shift)
             drawn = mean if noise is None else mean + std * torch.randn(mean.shape, generator=noise, dtype=mean.dtype)
             return drawn.numpy()
 
@@ -243,10 +255,19 @@ def advantages(returns: torch.Tensor, algo: str, repeats: int = 1) -> torch.Tens
 
 
 def log_probs(policy: GraphFilterPolicy, batch: Rollout, episodes: slice = slice(None)) -> torch.Tensor:
-    """[T, b, N] log pi(a_nt | x_t, S_t) of the chosen episodes, one forward pass over all T*b graphs."""
+    """[T, b, N] log pi(a_nt | x_t, S_t) of the chosen episodes: one forward pass over all T*b graphs, or for a
+    delayed filter T steps in order, each from the messages of the step before (the gradient flows through
+    them to the earlier steps' inputs, as the action's mean depends on them)."""
     pick = lambda x: x[:, episodes]  # noqa: E731
     observations = pick(batch.observations)
     steps, count = observations.shape[:2]
+    if policy.exchange == "delayed":
+        means, messages = [], None
+        for t in range(steps):
+            apply_shift = dense_shift(pick(batch.shift_index)[t], pick(batch.shift_weight)[t])
+            mean, messages = policy.delayed_step(observations[t], apply_shift, messages)
+            means.append(mean)
+        return policy.normal(torch.stack(means)).log_prob(pick(batch.actions)).sum(dim=-1)
     flat = lambda x: pick(x).reshape(steps * count, *x.shape[2:])  # noqa: E731
     distribution = policy.distribution(flat(batch.observations), dense_shift(flat(batch.shift_index), flat(batch.shift_weight)))
     return distribution.log_prob(flat(batch.actions)).sum(dim=-1).reshape(steps, count, -1)
@@ -304,7 +325,7 @@ def code_version() -> str:
 
 def make_policy(config: TrainConfig, input_size: int) -> GraphFilterPolicy:
     taps = 1 if config.policy == "fc" else config.taps
-    return GraphFilterPolicy(input_size, config.hidden, config.layers, taps, config.init_log_std)
+    return GraphFilterPolicy(input_size, config.hidden, config.layers, taps, config.init_log_std, config.exchange)
 
 
 class _StopRequest:
@@ -349,6 +370,8 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
         raise ValueError(f"algo {config.algo!r}, expected one of {ALGOS}")
     if config.policy not in ("gcn", "fc"):
         raise ValueError(f"policy {config.policy!r}, expected gcn or fc")
+    if config.exchange not in EXCHANGES:
+        raise ValueError(f"exchange {config.exchange!r}, expected one of {EXCHANGES}")
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     version = code_version()  # of the code that starts training (edits made while it runs do not count)
@@ -428,10 +451,12 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
         _save_checkpoint(checkpoint_path, policy, optimizer, iteration, episodes_done, elapsed, noise)
     progress.close()
     record = asdict(config)
+    if config.exchange == "exact":
+        del record["exchange"]  # absent means exact, as in policy.json's filter (folders trained before it stay as made)
     record.update({"swap_k": controller.swap_k, "swap_min_gain": controller.swap_min_gain,  # the assignment's
                    "settle_rounds": controller.settle_rounds, "auction_rounds": controller.auction_rounds})
     record.update({"iterations": iteration, "episodes_seen": episodes_done, "wall_time_s": round(elapsed, 1),
                    "interrupted": stop.requested, "code_version": version})
-    trained = Policy(controller, policy.to_weights(), record)
+    trained = Policy(controller, policy.to_weights(), record, config.exchange)
     trained.save(out)
     return trained

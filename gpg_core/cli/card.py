@@ -107,8 +107,11 @@ def main(argv=None) -> int:
         f"GPG graph-filter policy for unlabeled goal coverage, {config.dynamics.kind.replace('_', ' ')} dynamics "
         f"(dt {config.dynamics.dt} s, v_max {config.dynamics.v_max} m/s"
         + (f", a_max {config.dynamics.a_max} m/s^2" if config.dynamics.kind == "double_integrator" else "")
-        + f"), robot radius {config.robot_radius} m. Runs on any N; robots exchange "
-        f"{description['filter']['exchange_rounds']} feature vectors with their {config.graph_k} graph neighbours per step.",
+        + f"), robot radius {config.robot_radius} m. Runs on any N; "
+        + (f"robots exchange {description['filter']['exchange_rounds']} feature vectors with their {config.graph_k} "
+           "graph neighbours per step." if policy.exchange == "exact" else
+           f"each robot sends one feature message per step to its {config.graph_k} graph neighbours, and the filter's "
+           "k-hop terms come k steps late (delayed exchange, gpg_core.delayed_filter)."),
         "",
         f"Observation: {config.observation.n_goals} candidate goals ({config.observation.goal_selection}), "
         f"{config.observation.n_robots} nearest robots, {config.observation.n_obstacles} obstacles within "

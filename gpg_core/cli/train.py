@@ -12,6 +12,7 @@ import sys
 from dataclasses import fields
 
 from gpg_core.cli.errors import reports_user_errors
+from gpg_core.delayed_filter import EXCHANGES
 from gpg_core.dynamics import DYNAMICS
 from gpg_core.observation import GOAL_SELECTIONS
 from gpg_core.training import ALGOS, TrainConfig, TrainingError, train
@@ -39,6 +40,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.pt")
     p.add_argument("--algo", choices=ALGOS, default=defaults.algo, help="paper: plain REINFORCE (default %(default)s)")
     p.add_argument("--policy", choices=("gcn", "fc"), default=defaults.policy, help="gcn: GPG; fc: fully connected VPG baseline")
+    p.add_argument("--exchange", choices=EXCHANGES, default=defaults.exchange,
+                   help="exact (default): every filter hop exchanged within the step; delayed: one message per robot "
+                        "per step, the k-hop term k steps late (gpg_core.delayed_filter)")
     for name in ("episodes", "episode_steps", "repeats", "hidden", "layers", "taps", "graph_k", "max_iterations"):
         p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(defaults, name))
     for name in ("gamma", "learning_rate", "init_log_std", "comm_radius", "mean_goal_weight", "coverage_weight", "goal_offset_max",
