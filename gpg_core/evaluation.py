@@ -157,7 +157,7 @@ class BatchedControl:
     def __init__(self, policy: Policy, robot_radius: float, num_robots: int):
         self.policy, self.robot_radius, self.num_robots = policy, robot_radius, num_robots
         self.act = policy.actor()
-        self.assignment = policy.config.make_assignment(1, num_robots)
+        self.assignment = policy.config.make_assignment(1, num_robots, getattr(policy, "exchange", "exact"))
 
     def new_goals(self, step: int) -> None:
         """A new goal list from control step `step`: a new assignment (robot n holds goal n), settled at its

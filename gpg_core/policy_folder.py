@@ -118,10 +118,10 @@ class ControllerConfig:
                                approaching=self.approaching(observation))
         return ControlStep(observation, shift, action, approached, command)
 
-    def make_assignment(self, batch: int, num_robots: int):
+    def make_assignment(self, batch: int, num_robots: int, exchange: str = "exact"):
         """The batched assignment strategy of this goal selection, every robot n holding goal n
-        (gpg_core.assignment.batched)."""
-        return make_assignment(self, batch, num_robots)
+        (gpg_core.assignment.batched); with a delayed filter's exchange a swap step spans two control steps."""
+        return make_assignment(self, batch, num_robots, steps_per_swap=2 if exchange == "delayed" else 1)
 
     def swap_graph(self, positions, rows=None) -> GraphShift:
         """The swap graph N_s of robots `rows` (default all): their swap_k nearest within the communication

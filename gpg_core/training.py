@@ -196,7 +196,7 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
     observations, indices, shift_weights, actions, rewards, collided = [], [], [], [], [], []
     obstacles = world.obstacles.numpy()
     goals = world.goals.numpy()
-    assignment = controller.make_assignment(world.batch, world.num_robots)
+    assignment = controller.make_assignment(world.batch, world.num_robots, policy.exchange)
     messages = None  # the delayed filter's messages of the step before (None: the first step)
     with torch.no_grad():
         std = policy.log_std.exp()

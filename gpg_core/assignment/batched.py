@@ -9,6 +9,11 @@ hears its candidates' proposals only at the end of the step. RobotSwapAssignment
 At the first step of a goal list the swap steps run on the unmoved positions
 first until they settle (gpg_core.assignment.settle), then the robots holding
 goals trade them in an auction (gpg_core.assignment.auction).
+
+With a delayed filter (one message per robot per control step, gpg_core.delayed_filter)
+the swap step's two rounds ride on two consecutive messages: a swap step begun at
+control step t takes its proposals from the positions of t, and its swaps apply
+from step t + 2, when the next begins (`steps_per_swap` 2).
 """
 from __future__ import annotations
 
@@ -29,10 +34,14 @@ class SwapAssignment:
     Args:
         config: the policy's ControllerConfig (swap graph k, communication radius, least gain).
         batch, num_robots: B scenes of N robots.
+        steps_per_swap: control steps a swap step spans: 1 (its two rounds within the step) or 2 (one round a
+            step: a delayed filter's one message per step).
     """
 
-    def __init__(self, config, batch: int, num_robots: int):
-        self.config, self.batch, self.num_robots = config, batch, num_robots
+    def __init__(self, config, batch: int, num_robots: int, steps_per_swap: int = 1):
+        if steps_per_swap not in (1, 2):
+            raise ValueError(f"steps_per_swap {steps_per_swap}, expected 1 or 2")
+        self.config, self.batch, self.num_robots, self.steps_per_swap = config, batch, num_robots, steps_per_swap
         self.restart()
 
     def restart(self) -> None:
@@ -42,6 +51,9 @@ class SwapAssignment:
         self.settling = True
         self.settled_after = np.zeros(self.batch, dtype=np.int64)  # per scene: settle steps until no pair swapped
         self.auction_rounds = np.zeros(self.batch, dtype=np.int64)  # per scene: auction rounds until all stopped
+        self._steps = 0  # control steps of this goal list so far
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None  # (held, kept) a swap step spanning two
+        # control steps leaves, from the step after its second
 
     def settle(self, positions: np.ndarray, goals: np.ndarray) -> None:
         """At the first step of a goal list (else nothing): up to W swap steps (gpg_core.assignment.settle, W per
@@ -93,7 +105,14 @@ class SwapAssignment:
         """One swap step from positions [B, N, 2] and goals [B, G, 2] (m). `shift` is the filter's graph of
         this step (the swap graph too when swap_k is graph_k)."""
         config = self.config
+        first_of_two, self._steps = self._steps % self.steps_per_swap == 0, self._steps + 1
+        if not first_of_two:  # the second step of a swap step: its swaps, heard now, apply from the next
+            self.held, self.kept = self._pending
+            return
+        before = self.held_against(goals.shape[1]).copy(), self.kept.copy()
         self._swap_step(positions, goals, shift if config.swap_k == config.graph_k else config.swap_graph(positions))
+        if self.steps_per_swap == 2:
+            self._pending, (self.held, self.kept) = (self.held, self.kept), before
 
     def _swap_step(self, positions: np.ndarray, goals: np.ndarray, swap_graph: GraphShift) -> None:
         held = self.held_against(goals.shape[1])
@@ -126,8 +145,8 @@ class NoAssignment:
         pass
 
 
-def make_assignment(config, batch: int, num_robots: int) -> SwapAssignment | NoAssignment:
-    """The batched assignment strategy of a policy's goal selection."""
+def make_assignment(config, batch: int, num_robots: int, steps_per_swap: int = 1) -> SwapAssignment | NoAssignment:
+    """The batched assignment strategy of a policy's goal selection (steps_per_swap: see SwapAssignment)."""
     if config.observation.goal_selection == "assigned":
-        return SwapAssignment(config, batch, num_robots)
+        return SwapAssignment(config, batch, num_robots, steps_per_swap)
     return NoAssignment()
