@@ -79,13 +79,17 @@ def parse_kill(text: str, flag: str = "--kill") -> tuple[int, float]:
 
 
 class PerRobotControl:
-    """The robots of one scenario, each on its own RobotController, messages passed with the faults."""
+    """The robots of one scenario, each on its own RobotController, messages passed with the faults: every
+    round's within the step, or, for a delayed filter, each robot's one message of a step taken at the next
+    (RobotController.take_messages), each lost independently with the same probability."""
 
     def __init__(self, policy, robot_radius: float, num_robots: int, faults: EvalFaults):
         self.robots = [RobotController(policy, n, robot_radius) for n in range(num_robots)]
         self.faults = faults
         self.random = np.random.default_rng(faults.seed)
         self.messages_lost = 0
+        self._last_sent: dict[int, tuple] = {}  # delayed filters: every live robot's message of the last step
+        self._last_sent_step = -1
 
     def new_goals(self, step: int) -> None:
         """A new goal list in force from control step `step` (it settles there, gpg_core.assignment.settle)."""
@@ -111,9 +115,16 @@ class PerRobotControl:
             for n in exchanging:
                 heard = {j: sent[j] for j in self.robots[n].listening if j in sent and self._delivered()}
                 self.robots[n].absorb({j: v for j, (v, _) in heard.items()}, {j: s for j, (_, s) in heard.items()})
+        if self.robots and self.robots[0].delayed:  # one message a step: each robot takes those of the step before
+            last = self._last_sent if self._last_sent_step == step - 1 else {}
+            for n in alive:
+                self.robots[n].take_messages({j: last[j] for j in self.robots[n].wanted if j in last and self._delivered()})
         commands = np.zeros_like(positions)
         for n in alive:
             commands[n] = self.robots[n].finish_step(safe=shield)
+        if self.robots and self.robots[0].delayed:
+            self._last_sent = {n: (self.robots[n].outgoing(), self.robots[n].outgoing_swap()) for n in alive}
+            self._last_sent_step = step
         return commands
 
     def _delivered(self) -> bool:

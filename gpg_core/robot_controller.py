@@ -27,6 +27,14 @@ With every neighbour heard, the commands equal those of the centralised
 `ControllerConfig.control_step` with `Policy.act` of gpg-eval (float64, same
 operations per row), which is what makes a lockstep ROS run reproduce the
 gpg-eval rollout.
+
+A policy with the delayed exchange (gpg_core.delayed_filter) has no rounds in a
+step beyond the settle's: `begin_step`, then `take_messages` with the messages of
+the step before (the feature vector and the assignment's fields of each robot it
+listens to), then `finish_step`, which absorbs them, runs the delayed filter and
+makes this step's one message (`outgoing()`, `outgoing_swap()`). The assignment's
+swap step then spans two control steps, one round each (`DELAYED_ROUNDS`), as
+the batched SwapAssignment's `steps_per_swap` 2 does.
 """
 from __future__ import annotations
 
@@ -35,8 +43,11 @@ import numpy as np
 from gpg_core.assignment.robot import NoRobotAssignment, RobotSwapAssignment, SwapFields
 from gpg_core.assignment.settle import settle_steps
 from gpg_core.braking import velocities_from_positions
+from gpg_core.delayed_filter import LocalDelayedPass
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.policy_folder import Policy, PolicyError
+
+DELAYED_ROUNDS = 2  # the swap step's rounds with a delayed filter, one per control step (layer 0, hops 1 and 2)
 
 
 class RobotController:
@@ -58,10 +69,12 @@ class RobotController:
 
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
                  approach_gain: float = 1.0, await_listeners: bool = True, settle_at: int | None = 0):
-        if policy.exchange != "exact":
-            raise PolicyError(f"the per-robot runtime (robot_agent; gpg-eval with --kill, --join or --loss) does not "
-                              f"run {policy.exchange} filters yet: only gpg-eval's batched rollout does")
         self.policy = policy
+        self.delayed = policy.exchange == "delayed"
+        self._inbox: dict[int, tuple] = {}  # delayed: robot -> (vector, SwapFields) of its message of the step before
+        self._outbox: tuple | None = None  # delayed: this step's message
+        self._swap_round: int | None = None  # delayed: the round of the open swap step this step hears (None: none)
+        self._list_start = 0 if settle_at is None else int(settle_at)  # delayed: the goal list's first control step
         self.approach_gain = approach_gain
         self.config = policy.config
         self.robot_id = int(robot_id)
@@ -80,20 +93,22 @@ class RobotController:
         self._settle_round = 0  # 0 or 1: the round of the settle step under way
         self._step_inputs = None  # (positions, velocities, goals, obstacles, graph) of this step, kept while it settles
         # (layer, hop) of every step's first exchange round, whose messages carry no swap proposal yet
-        first_round = LocalFilterPass(policy.weights, np.zeros(policy.weights.input_size), {}).current_round
+        first_round = ((0, 1) if self.delayed else
+                       LocalFilterPass(policy.weights, np.zeros(policy.weights.input_size), {}).current_round)
         if self.config.observation.goal_selection != "assigned":
             self.assignment = NoRobotAssignment()
             return
         try:
-            self.assignment = RobotSwapAssignment(self.config, self.robot_id, self.rounds, first_round,
+            self.assignment = RobotSwapAssignment(self.config, self.robot_id,
+                                                  DELAYED_ROUNDS if self.delayed else self.rounds, first_round,
                                                   await_listeners, self.settle_layer)
         except ValueError as error:
             raise PolicyError(str(error)) from None
 
     @property
     def rounds(self) -> int:
-        """Exchange rounds per control step (sum over layers of taps - 1)."""
-        return self.policy.weights.exchange_rounds
+        """Exchange rounds per control step: sum over layers of taps - 1, or one message (delayed)."""
+        return self.policy.messages_per_step
 
     def reset_assignment(self, settle_at: int | None = None) -> None:
         """A new goal list: robot n holds goal n again, as gpg-eval restarts the assignment at a goal change;
@@ -101,6 +116,9 @@ class RobotController:
         that one (None: no settling)."""
         self.assignment.restart()
         self._settle_at = settle_at
+        self._swap_round = None  # a swap step open on the old list is dropped with it
+        if settle_at is not None:
+            self._list_start = int(settle_at)
 
     @property
     def message_sizes(self) -> list[int | None]:
@@ -129,12 +147,16 @@ class RobotController:
         """Robots whose message of the current round this robot needs before it goes on."""
         if self.assignment.auctioning:
             return self.assignment.auction_awaited()
+        if self.delayed and not self.settling:
+            return []  # nothing is waited for within a delayed step
         if not self.settling and (self._pass is None or self._pass.done):
             return list(self.neighbours)
         return self.assignment.awaited()
 
     def outgoing_swap(self) -> SwapFields:
         """The assignment's fields sent with this round's vector (gpg_core.assignment.robot.SwapFields)."""
+        if self.delayed and not self.settling:
+            return self._outbox[1]
         return self.assignment.outgoing()
 
     def hear(self, sender: int, step: int, round_: tuple[int, int], goal: int, proposal: int, orphans=(),
@@ -183,7 +205,10 @@ class RobotController:
         return list(self.neighbours)
 
     def _begin_filter(self) -> None:
-        """The step proper, once settled: observation from the goal held, the filter's first round."""
+        """The step proper, once settled: observation from the goal held, the filter's first round (delayed: all
+        of it comes in finish_step, from the messages of the step before)."""
+        if self.delayed:
+            return
         positions, velocities, goals, obstacles, shift = self._step_inputs
         observation = self.config.observation_of(positions, velocities, goals, obstacles, rows=np.array([self.robot_id]),
                                                  held=self.assignment.held_against(goals.shape[1]))
@@ -211,8 +236,58 @@ class RobotController:
 
     @property
     def exchanging(self) -> bool:
-        """True while exchange rounds remain in this step (settle rounds first, then the filter's)."""
-        return self.settling or (self._pass is not None and not self._pass.done)
+        """True while exchange rounds remain in this step (settle rounds first, then the filter's; a delayed
+        filter has none)."""
+        return self.settling or (not self.delayed and self._pass is not None and not self._pass.done)
+
+    @property
+    def wanted(self) -> list[int]:
+        """Delayed: the robots whose message of the step before this step takes (`take_messages`): its graph
+        neighbours (the filter) and those the assignment listens to."""
+        return list(dict.fromkeys(self.neighbours + self.assignment.listening))
+
+    def take_messages(self, messages: dict[int, tuple]) -> None:
+        """Delayed: the messages of the step before that came, {robot id: (vector, SwapFields)}, of the robots
+        `wanted` (others are ignored); a robot not in it was not heard."""
+        wanted = set(self.wanted)
+        self._inbox = {int(j): message for j, message in messages.items() if j in wanted}
+
+    def swap_clock(self, step: int) -> int:
+        """Delayed: the number of the swap step begun at control step `step` (>= the goal list's first step): swap
+        steps begin every DELAYED_ROUNDS steps from the list's first and number on by one, so the assignment's
+        step counts (memory, timeouts) count swap steps as they do in the exact exchange."""
+        return self._list_start + (int(step) - self._list_start) // DELAYED_ROUNDS
+
+    def _delayed_step(self) -> None:
+        """The step proper of a delayed filter: the open swap step hears the round the messages of the step before
+        carry (and swaps after its last), then the observation from the goal held, the delayed filter from those
+        messages, a new swap step when none is open, and this step's message."""
+        positions, velocities, goals, obstacles, shift = self._step_inputs
+        heard, self._inbox = self._inbox, {}
+        if self._swap_round is not None:
+            swaps = {j: fields for j, (_, fields) in heard.items() if fields is not None}
+            round_ = (0, 1 + self._swap_round)
+            for j, fields in swaps.items():
+                goal, proposal, _, *news = fields[:5]
+                self.assignment.hear(j, self._swap_begun, round_, goal, proposal, *news)
+            self.assignment.absorb(swaps)
+            self._swap_round += 1
+            if self._swap_round == DELAYED_ROUNDS:
+                self.assignment.finish()
+                self._swap_round = None
+        observation = self.config.observation_of(positions, velocities, goals, obstacles, rows=np.array([self.robot_id]),
+                                                 held=self.assignment.held_against(goals.shape[1]))
+        valid = shift.weight[0, 0] > 0
+        weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
+        self._pass = LocalDelayedPass(self.policy.weights, observation[0, 0], weights,
+                                      {j: vector for j, (vector, _) in heard.items() if j in weights})
+        self._observation = observation
+        self._state = (positions, velocities, obstacles)
+        if self._swap_round is None and (self.step - self._list_start) % DELAYED_ROUNDS == 0:
+            self._swap_begun = self.swap_clock(self.step)
+            self.assignment.begin_step(self._swap_begun, positions, goals, self.neighbours)
+            self._swap_round = 0
+        self._outbox = (self._pass.message, self.assignment.outgoing())
 
     @property
     def current_round(self) -> tuple[int, int]:
@@ -227,11 +302,13 @@ class RobotController:
 
     def outgoing(self) -> np.ndarray:
         """The vector this robot sends for the current round (none in a settle round, its table in an auction
-        round)."""
+        round; delayed: this step's message, made in finish_step)."""
         if self.assignment.auctioning:
             return self.assignment.auction.outgoing()
         if self.settling:
             return np.zeros(0)
+        if self.delayed:
+            return self._outbox[0]
         return self._pass.outgoing()
 
     def absorb(self, received: dict[int, np.ndarray], swaps: dict[int, tuple] | None = None) -> list[int]:
@@ -274,6 +351,8 @@ class RobotController:
         """The command [2] of this step (m/s or m/s^2, see module docstring); `in_flight` [2]: own
         displacement (m) that commands already sent will still make (asynchronous robots: the final
         approach aims from there, gpg_core.docking)."""
+        if self.delayed:
+            self._delayed_step()
         in_flight = None if in_flight is None else np.asarray(in_flight)[None, None]
         action = self.config.final_approach(self._observation, self._pass.mean_action()[None, None],
                                             self.approach_gain, in_flight)
@@ -281,6 +360,7 @@ class RobotController:
         command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
                                       safe=safe, robot_radius=self.robot_radius,
                                       approaching=self.config.approaching(self._observation, in_flight))
-        self.assignment.finish()
+        if not self.delayed:  # a delayed swap step finishes when its last round is heard (_delayed_step)
+            self.assignment.finish()
         self._pass = None
         return command[0, 0]

@@ -164,6 +164,14 @@ PARAMETERS = {
 }
 
 
+def check_runs_on_ros(policy: Policy) -> None:
+    """Raise PolicyError, in one sentence, for a policy this agent cannot run yet: a delayed filter's one message
+    per step (gpg_core.delayed_filter) runs in gpg-eval, batched and robot by robot, not over ROS yet."""
+    if policy.exchange != "exact":
+        raise PolicyError(f"robot_agent does not run {policy.exchange} filters over ROS yet: evaluate this policy "
+                          "with gpg-eval (batched, or robot by robot with --kill, --join or --loss)")
+
+
 def _configured_policy(policy: Policy, sense_radius: float, comm_radius: float, neighbours: int) -> Policy:
     """The policy with the node's radius / neighbour overrides (0 keeps the policy's value)."""
     config = policy.config
@@ -211,6 +219,7 @@ class RobotAgent(Node):
         if not policy_path:
             raise PolicyError("no policy folder given: set the parameter policy:=/path/to/policy")
         policy = _configured_policy(load_policy(policy_path), p["sense_radius"], p["comm_radius"], p["neighbours"])
+        check_runs_on_ros(policy)
         robot_id = p["robot_id"] if p["robot_id"] >= 0 else topics.robot_id_from_name(self.get_namespace())
         if p["drive_model"] not in DRIVE_MODELS:
             raise ValueError(f"drive_model {p['drive_model']!r}, expected one of {DRIVE_MODELS}")

@@ -127,11 +127,8 @@ def test_gpg_train_delayed_makes_a_delayed_policy_folder_that_gpg_eval_rolls_out
                           "--out", str(tmp_path / "eval")]) == 0
     summary = json.loads((tmp_path / "eval" / "summary.json").read_text())
     assert summary["totals"]["collisions"] == 0
-    capsys.readouterr()
     assert eval_cli.main(["--policy", str(out), "--scenario", str(scenario), "--max-time", "3", "--no-plots",
-                          "--out", str(tmp_path / "eval2"), "--kill", "1:1.0"]) == 2  # robot by robot: not yet
-    error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and "does not run delayed filters yet" in error[0]
+                          "--out", str(tmp_path / "eval2"), "--kill", "1:1.0", "--loss", "0.2"]) == 0  # robot by robot
 
 
 def test_training_recomputes_the_delayed_means_the_rollout_acted_on():
@@ -161,13 +158,10 @@ def test_a_delayed_policy_is_refused_where_it_cannot_run_yet_in_one_sentence(tmp
     import json
 
     from gpg_core.policy_folder import ControllerConfig, Policy, PolicyError, load_policy
-    from gpg_core.robot_controller import RobotController
 
     config = ControllerConfig()
     folder = Policy(config, random_weights(config.observation.size, taps=2), {}, "delayed").save(tmp_path / "p")
     policy = load_policy(folder)
-    with pytest.raises(PolicyError, match="does not run delayed filters yet"):
-        RobotController(policy, 0)
     with pytest.raises(ValueError, match="use actor"):
         policy.act(np.zeros((1, 1, config.observation.size)), graph_shift(np.zeros((1, 1, 2)), 3, 3.0))
     description = json.loads((folder / "policy.json").read_text())
@@ -175,3 +169,43 @@ def test_a_delayed_policy_is_refused_where_it_cannot_run_yet_in_one_sentence(tmp
     (folder / "policy.json").write_text(json.dumps(description))
     with pytest.raises(PolicyError, match="filter.exchange is 'sometimes', expected one of exact, delayed"):
         load_policy(folder)
+
+
+def test_per_robot_delayed_controllers_reproduce_the_batched_rollout_through_goal_changes():
+    """Lockstep exactness of the delayed mode (one message per step, the swap step over two steps): each robot
+    on its own RobotController, taking the messages of the step before, moves as gpg-eval's batched rollout,
+    with spares, and with a new goal list at an odd step (the swap steps restart from the list's first step)."""
+    import dataclasses
+    from pathlib import Path
+
+    from gpg_core.evaluation import evaluate
+    from gpg_core.formations import formation_scenario
+    from gpg_core.policy_folder import load_policy
+
+    shipped = load_policy(Path(__file__).resolve().parents[1] / "policies" / "single_integrator")
+    policy = dataclasses.replace(shipped, exchange="delayed")
+    ring = formation_scenario("ring", 10, "F1").with_goals_shuffled(3)
+    grid = formation_scenario("grid", 10, "F2").with_goals_shuffled(4)
+    spares = dataclasses.replace(ring, goals=ring.goals[:8], name="ring-10-robots-8-goals",
+                                 goal_changes=[(4.1, grid.goals[:8])])
+    for scenario in (ring, spares):
+        batched = evaluate(policy, scenario, max_time=9.0, hold_time=1e9)
+        robots = evaluate(policy, scenario, max_time=9.0, hold_time=1e9, per_robot=True)
+        assert np.abs(batched.positions - robots.positions).max() < 1e-9, scenario.name
+        assert list(robots.goals_held) != list(range(len(scenario.goals))), scenario.name  # the robots swapped
+
+
+def test_gpg_swarm_refuses_a_delayed_policy_in_one_line_until_robot_agent_runs_it(tmp_path, capsys):
+    pytest.importorskip("rclpy")
+    from gpg_core.formations import formation_scenario
+    from gpg_core.policy_folder import ControllerConfig, Policy
+    from gpg_core.scenario import save_scenario
+    from gpg_ros import swarm
+
+    config = ControllerConfig()
+    folder = Policy(config, random_weights(config.observation.size, taps=2), {}, "delayed").save(tmp_path / "p")
+    scenario = save_scenario(formation_scenario("ring", 4, "F1"), tmp_path / "ring4.json")
+    assert swarm.main(["--policy", str(folder), "--scenario", str(scenario), "--bag", str(tmp_path / "bag")]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert error == ["gpg-swarm: error: robot_agent does not run delayed filters over ROS yet: evaluate this policy "
+                     "with gpg-eval (batched, or robot by robot with --kill, --join or --loss)"]
