@@ -43,7 +43,7 @@ import numpy as np
 from gpg_core.assignment.robot import NoRobotAssignment, RobotSwapAssignment, SwapFields
 from gpg_core.assignment.settle import settle_steps
 from gpg_core.braking import velocities_from_positions
-from gpg_core.delayed_filter import LocalDelayedPass
+from gpg_core.delayed_filter import LocalDelayedPass, message_size
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.policy_folder import Policy, PolicyError
 
@@ -124,6 +124,8 @@ class RobotController:
     def message_sizes(self) -> list[int | None]:
         """Vector length of a message per layer: the filter's layers, then the settle rounds' (none), then the
         auction rounds' (None: any, a table of the goals the sender tracks)."""
+        if self.delayed:  # every message of a step is layer 0's (the settle's and the auction's come after)
+            return [message_size(self.policy.weights)] * self.policy.weights.num_layers + [0, None]
         return [int(h.shape[1]) for h in self.policy.weights.taps] + [0, None]
 
     @property
@@ -165,6 +167,8 @@ class RobotController:
         (late ones too; RobotSwapAssignment.hear). An auction round's fields are not the swaps'."""
         if round_[0] == self.auction_layer:
             return
+        if self.delayed and round_[0] != self.settle_layer:  # hop h of control step k: round h - 1 of the swap
+            step, round_ = self.swap_clock(int(step) - (int(round_[1]) - 1)), (0, int(round_[1]))  # step begun k - h + 1
         self.assignment.hear(sender, step, round_, goal, proposal, orphans, taken)
 
     def begin_step(self, positions: np.ndarray, velocity: np.ndarray, goals: np.ndarray,
@@ -246,6 +250,24 @@ class RobotController:
         neighbours (the filter) and those the assignment listens to."""
         return list(dict.fromkeys(self.neighbours + self.assignment.listening))
 
+    def followed(self, margin: float) -> list[int]:
+        """Delayed: the robots whose messages to keep receiving (subscribe to): those `wanted`, and every robot
+        within the communication radius + `margin` (m) now, so that one that becomes a neighbour at the next
+        step has had its message of this step heard (two robots close at most 2 v_max dt a step)."""
+        positions = self._step_inputs[0][0]
+        near = np.linalg.norm(positions - positions[self.robot_id], axis=-1) <= self.config.comm_radius + margin
+        near[self.robot_id] = False
+        return list(dict.fromkeys(self.wanted + [int(j) for j in np.flatnonzero(near)]))
+
+    @property
+    def delayed_awaited(self) -> list[int]:
+        """Delayed, lockstep: the robots whose message of the step before this step waits for (a deadline
+        bounds it): those `wanted` that the assignment does not presume gone; none at a run's first step."""
+        if self.step <= 0:
+            return []
+        gone = self.assignment.loss.gone if isinstance(self.assignment, RobotSwapAssignment) else set()
+        return [j for j in self.wanted if j not in gone]
+
     def take_messages(self, messages: dict[int, tuple]) -> None:
         """Delayed: the messages of the step before that came, {robot id: (vector, SwapFields)}, of the robots
         `wanted` (others are ignored); a robot not in it was not heard."""
@@ -288,6 +310,7 @@ class RobotController:
             self.assignment.begin_step(self._swap_begun, positions, goals, self.neighbours)
             self._swap_round = 0
         self._outbox = (self._pass.message, self.assignment.outgoing())
+        self._outbox_round = self._swap_round if self._swap_round is not None else 0
 
     @property
     def current_round(self) -> tuple[int, int]:
@@ -298,6 +321,8 @@ class RobotController:
             return self.auction_layer, self.assignment.auction.round + 1
         if self.settling:
             return self.settle_layer, 2 * self._settle_left - self._settle_round
+        if self.delayed:  # this step's message: layer 0, hop 1 + the round of the swap step its fields carry
+            return 0, 1 + self._outbox_round
         return self._pass.current_round
 
     def outgoing(self) -> np.ndarray:

@@ -28,6 +28,15 @@ A neighbour that has not been heard `hop_deadline` seconds
 after a round began is left out of that round (its row of S is reweighted
 over those heard) and counted in the diagnostics; the node never blocks.
 
+A policy with the delayed exchange (gpg_core.delayed_filter) has no rounds in
+a step (beyond the settle's at the first step of a goal list): the step takes
+the neighbours' messages of the step before, computes its command at once and
+publishes its one message of the step before the command. In lockstep it
+first waits for those messages of every robot it needs (at most hop_deadline);
+in real time it uses whatever has come. It subscribes to every robot within
+the communication radius + FOLLOW_MARGIN_M, so that a robot that becomes a
+neighbour was heard the step before.
+
 Topics (relative names, placed by the namespace): subscribes `odom`
 (nav_msgs/Odometry), `/swarm/poses`, `/goals` (geometry_msgs/PoseArray),
 `/obstacles` (std_msgs/Float64MultiArray) and `/robot_<j>/gpg/features` of
@@ -121,6 +130,9 @@ EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command t
 STALE_STEP_AFTER = 0.75  # real time: steps of dt after a step is due at which it starts on the newest poses it has
 RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
 COMMAND_LOG = 32  # commands remembered for the in-flight displacement (3 s at 10 Hz)
+FOLLOW_MARGIN_M = 1.0  # delayed filters: subscribed to every robot within the communication radius + this (m), so
+# that a robot that becomes a neighbour has been heard the step before (pairs close 2 v_max dt = 0.2 m a step; a
+# new subscription may take some steps to be matched)
 
 PARAMETERS = {
     # name: (default, description)
@@ -164,14 +176,6 @@ PARAMETERS = {
 }
 
 
-def check_runs_on_ros(policy: Policy) -> None:
-    """Raise PolicyError, in one sentence, for a policy this agent cannot run yet: a delayed filter's one message
-    per step (gpg_core.delayed_filter) runs in gpg-eval, batched and robot by robot, not over ROS yet."""
-    if policy.exchange != "exact":
-        raise PolicyError(f"robot_agent does not run {policy.exchange} filters over ROS yet: evaluate this policy "
-                          "with gpg-eval (batched, or robot by robot with --kill, --join or --loss)")
-
-
 def _configured_policy(policy: Policy, sense_radius: float, comm_radius: float, neighbours: int) -> Policy:
     """The policy with the node's radius / neighbour overrides (0 keeps the policy's value)."""
     config = policy.config
@@ -182,7 +186,7 @@ def _configured_policy(policy: Policy, sense_radius: float, comm_radius: float, 
     config = dataclasses.replace(config, observation=observation,
                                  graph_k=neighbours if neighbours > 0 else config.graph_k,
                                  comm_radius=comm_radius if comm_radius > 0 else config.comm_radius)
-    return Policy(config, policy.weights, policy.training)
+    return dataclasses.replace(policy, config=config)  # the weights, the training record and the exchange kept
 
 
 def log_assignment_to(folder: str, robot_id: int) -> Path:
@@ -219,7 +223,6 @@ class RobotAgent(Node):
         if not policy_path:
             raise PolicyError("no policy folder given: set the parameter policy:=/path/to/policy")
         policy = _configured_policy(load_policy(policy_path), p["sense_radius"], p["comm_radius"], p["neighbours"])
-        check_runs_on_ros(policy)
         robot_id = p["robot_id"] if p["robot_id"] >= 0 else topics.robot_id_from_name(self.get_namespace())
         if p["drive_model"] not in DRIVE_MODELS:
             raise ValueError(f"drive_model {p['drive_model']!r}, expected one of {DRIVE_MODELS}")
@@ -482,9 +485,11 @@ class RobotAgent(Node):
         self.odom_step = odom_step
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
                                                 stamp=state.stamp_to_seconds(stamp), step=step)
-        self.followed = self.controller.listening
+        self.followed = (self.controller.followed(FOLLOW_MARGIN_M) if self.controller.delayed
+                         else self.controller.listening)
         self._follow(self.followed)
-        self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= step}
+        oldest = step - 1 if self.controller.delayed else step  # a delayed step takes the messages of the step before
+        self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= oldest}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
         self.heard_total = 0
         self.settle_rounds = 0  # settle rounds of the assignment in this step (its first of a goal list)
@@ -518,7 +523,24 @@ class RobotAgent(Node):
             if not all(j in heard for j in self.controller.awaited):
                 return  # wait for messages or the deadline
             self._absorb(heard)
+        if self.controller.delayed and self.params["lockstep"]:
+            self.round_started = self._now()  # the deadline of the wait for the step before's messages
+            if not self._previous_step_heard():
+                return
         self._finish_step()
+
+    def _previous_messages(self) -> dict[int, wire.FeatureMessage]:
+        """Delayed: the messages of the step before that came (layer 0, either hop)."""
+        heard = {}
+        for (step, layer, _), messages in self.inbox.items():
+            if step == self.step - 1 and layer == 0:
+                heard.update(messages)
+        return heard
+
+    def _previous_step_heard(self) -> bool:
+        """Delayed, lockstep: every robot the step waits for has its message of the step before here."""
+        heard = self._previous_messages()
+        return all(j in heard for j in self.controller.delayed_awaited)
 
     def _heard(self, layer: int, hop: int) -> dict[int, wire.FeatureMessage]:
         """Neighbours' messages of this round: of this step; in real time, where missing, of the next
@@ -558,7 +580,8 @@ class RobotAgent(Node):
             return
         self.controller.hear(message.sender, message.step, (message.layer, message.hop), message.goal,
                              message.proposal, message.orphans, message.taken)
-        if message.step < (self.step if self.step is not None else self.last_step + 1):
+        current = self.step if self.step is not None else self.last_step + 1
+        if message.step < current - int(self.controller.delayed):  # (a delayed step takes the step before's)
             return  # a late message: only its swap fields count (they may close an open swap)
         round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})
         if message.sender in round_inbox:
@@ -566,6 +589,10 @@ class RobotAgent(Node):
         arrivals = self.arrivals_by_step.setdefault(message.step, {})
         arrivals[message.sender] = arrivals.get(message.sender, 0) + 1
         round_inbox[message.sender] = message
+        if (self.step is not None and self.controller.delayed and not self.controller.exchanging
+                and message.step == self.step - 1 and self._previous_step_heard()):
+            self._finish_step()  # lockstep: the last message of the step before that it waited for
+            return
         if self.step is not None and message.step - self.step in self.step_window and self.controller.exchanging:
             layer, hop = self.controller.current_round
             heard = self._heard(layer, hop)
@@ -574,7 +601,15 @@ class RobotAgent(Node):
                 self._start_round()
 
     def _check_deadline(self) -> None:
-        if self.step is None or not self.controller.exchanging:
+        if self.step is None:
+            return
+        if self.controller.delayed and not self.controller.exchanging:  # lockstep: waiting for the step before's
+            if self._now() - self.round_started >= self.params["hop_deadline"] - 1e-9:  # messages
+                self.stats["hops_late"] += 1
+                self.period["late_rounds"] += 1
+                self._finish_step()
+            return
+        if not self.controller.exchanging:
             return
         if self._now() - self.round_started >= self.params["hop_deadline"] - 1e-9:
             layer, hop = self.controller.current_round
@@ -590,8 +625,18 @@ class RobotAgent(Node):
             self.controller.robot_radius = self.protected_radius + self.v_max * min(age + self.own_lag, MAX_POSE_AGE_S)
         in_flight = None if self.params["lockstep"] else commands_in_flight(self.sent_commands, self.odom_step,
                                                                              self._now(), self.dt)
+        if self.controller.delayed:
+            previous = self._previous_messages()
+            self.controller.take_messages({j: (m.vector, m.swap_fields) for j, m in previous.items()})
+            wanted = set(self.controller.neighbours)
+            self.heard_total = sum(1 for j in previous if j in wanted)
+            self.period["rounds"] += 1
+            self.period["heard"] += self.heard_total
+            self.period["expected"] += len(wanted)
         command = self.controller.finish_step(safe=self.params["shield"], in_flight=in_flight)
-        arrivals = self.arrivals_by_step.pop(self.step, {})
+        if self.controller.delayed:
+            self._send_round()  # the step's one message, before its command: the simulator's next step waits for that
+        arrivals = self.arrivals_by_step.pop(self.step - 1 if self.controller.delayed else self.step, {})
         if publish:  # a cut step's command would answer poses the simulator has left behind
             self._publish_command(velocity_from_command(self.dynamics, self.velocity, command), self.stamp)
         latency = time.perf_counter() - self.step_wall_started

@@ -60,7 +60,6 @@ from gpg_ros.fault_plan import Event, FaultPlan, FaultPlanError, fault_plan, hos
 from gpg_ros.fault_report import fault_lines
 from gpg_ros.netlab import LabUnavailable, NetworkLab
 from gpg_ros.recorder import BagRecorder, run_topics
-from gpg_ros.robot_agent import check_runs_on_ros
 
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -332,7 +331,6 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     RobotController(policy, 0)  # a clear error now rather than N of them in the children
-    check_runs_on_ros(policy)
     for note in scene_notes(policy.config, scenario):
         print(f"gpg-swarm: note: {note}", file=sys.stderr)
     if not args.rate > 0:

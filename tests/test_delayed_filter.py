@@ -194,18 +194,3 @@ def test_per_robot_delayed_controllers_reproduce_the_batched_rollout_through_goa
         assert np.abs(batched.positions - robots.positions).max() < 1e-9, scenario.name
         assert list(robots.goals_held) != list(range(len(scenario.goals))), scenario.name  # the robots swapped
 
-
-def test_gpg_swarm_refuses_a_delayed_policy_in_one_line_until_robot_agent_runs_it(tmp_path, capsys):
-    pytest.importorskip("rclpy")
-    from gpg_core.formations import formation_scenario
-    from gpg_core.policy_folder import ControllerConfig, Policy
-    from gpg_core.scenario import save_scenario
-    from gpg_ros import swarm
-
-    config = ControllerConfig()
-    folder = Policy(config, random_weights(config.observation.size, taps=2), {}, "delayed").save(tmp_path / "p")
-    scenario = save_scenario(formation_scenario("ring", 4, "F1"), tmp_path / "ring4.json")
-    assert swarm.main(["--policy", str(folder), "--scenario", str(scenario), "--bag", str(tmp_path / "bag")]) == 2
-    error = capsys.readouterr().err.strip().splitlines()
-    assert error == ["gpg-swarm: error: robot_agent does not run delayed filters over ROS yet: evaluate this policy "
-                     "with gpg-eval (batched, or robot by robot with --kill, --join or --loss)"]

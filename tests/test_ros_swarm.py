@@ -74,14 +74,7 @@ def test_bag_opens_with_rosbags_and_mcap_and_analysis_matches_the_live_run(locks
 
 def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_step(lockstep_run):
     tmp, _, _ = lockstep_run
-    from rosbags.highlevel import AnyReader
-
-    by_robot_step = {}
-    with AnyReader([tmp / "run_bag"]) as reader:
-        diagnostics = [c for c in reader.connections if c.topic.endswith("/gpg/diagnostics")]
-        for connection, _, raw in reader.messages(connections=diagnostics):
-            d = json.loads(reader.deserialize(raw, connection.msgtype).data)
-            by_robot_step[d["robot"], d["step"]] = d
+    by_robot_step = diagnostics_by_robot_step(tmp / "run_bag")
     assert len(by_robot_step) >= 11 * 150
     last_step = min(max(step for r, step in by_robot_step if r == robot) for robot in range(11))  # every
     # robot's diagnostics of the run's very last step may not reach the bag before it closes
@@ -95,6 +88,19 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
             # neighbours, robots that may list it, a swap partner): an early message of one it left
             earlier = [by_robot_step.get((robot, step - k)) for k in (1, 2)]
             assert any(e is not None and set(e["listening"]) != set(d["listening"]) for e in earlier), d
+
+
+def diagnostics_by_robot_step(bag: Path) -> dict:
+    """{(robot, step): the agent's gpg/diagnostics record of that step} from a recorded bag."""
+    from rosbags.highlevel import AnyReader
+
+    records = {}
+    with AnyReader([bag]) as reader:
+        diagnostics = [c for c in reader.connections if c.topic.endswith("/gpg/diagnostics")]
+        for connection, _, raw in reader.messages(connections=diagnostics):
+            d = json.loads(reader.deserialize(raw, connection.msgtype).data)
+            records[d["robot"], d["step"]] = d
+    return records
 
 
 def test_robot_agent_never_imports_torch():
@@ -164,13 +170,13 @@ def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
     assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "grid10x13.json"), 10, tmp_path)
 
 
-def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path) -> None:
+def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path, policy: str = SI) -> None:
     """A lockstep gpg-swarm run of the scenario file over DDS and its gpg-eval rollout agree within 1e-4 m at
     every step."""
     with claimed_ros_domain() as variables:
-        swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(path), "--bag", str(tmp_path / "bag"),
+        swarm = run(["gpg_ros.swarm", "--policy", policy, "--scenario", str(path), "--bag", str(tmp_path / "bag"),
                      "--lockstep", "--max-time", str(max_time), "--quiet"], env={**os.environ, **variables})
-    evaluation = run(["gpg_core.cli.eval", "--policy", SI, "--scenario", str(path), "--out", str(tmp_path / "eval"),
+    evaluation = run(["gpg_core.cli.eval", "--policy", policy, "--scenario", str(path), "--out", str(tmp_path / "eval"),
                       "--max-time", str(max_time), "--no-plots"])
     assert swarm.returncode == 0, swarm.stderr[-2000:]
     assert evaluation.returncode == 0, evaluation.stderr[-2000:]
@@ -201,3 +207,25 @@ def test_lockstep_run_with_the_auction_reproduces_gpg_eval(tmp_path):
     assert offline.metrics["auction_rounds"] < policy.config.auction_rounds  # it stopped
     assert not np.array_equal(evaluate(swaps_only, scenario, max_time=0.1).goals_held, offline.goals_held)
     assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "uniform13x12.json"), 8, tmp_path)
+
+
+def test_lockstep_run_of_a_delayed_policy_sends_one_message_a_step_and_reproduces_gpg_eval(tmp_path):
+    """10 robots for 9 goals, the delayed exchange (one feature message per robot per step, taken at the next,
+    the swap step over two steps): over DDS in lockstep the run equals gpg-eval's at every step, and after the
+    first step every robot heard each of its neighbours' one message of the step before, never late."""
+    pytest.importorskip("rclpy")
+    import shutil
+
+    folder = tmp_path / "delayed"
+    shutil.copytree(SI, folder)
+    description = json.loads((folder / "policy.json").read_text())
+    description["filter"].update(exchange="delayed", exchange_rounds=1)
+    (folder / "policy.json").write_text(json.dumps(description))
+    scenario = formation_scenario("chevron", 10, "F3", goal_count=9).with_goals_shuffled(2)
+    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "chevron10x9.json"), 10, tmp_path, str(folder))
+    steps = diagnostics_by_robot_step(tmp_path / "bag")
+    assert len(steps) >= 10 * 90
+    for (robot, step), d in steps.items():
+        assert d["rounds"] == 1 and d["hops_late"] == 0, d
+        if step >= 1:
+            assert d["heard"] == len(d["neighbours"]), d
