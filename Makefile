@@ -17,6 +17,11 @@ $(STAMP): setup.py setup.cfg
 	$(MAKE) --no-print-directory lab-tools
 	touch $(STAMP)
 
+# The profiler benchmarks/profile_runtime.py uses (py-spy, the profile extra); not needed to run or test.
+$(VENV)/.profile: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[profile]'
+	touch $@
+
 # The network laboratory (gpg-swarm --hosts, --loss) needs iproute2's ip and nftables' nft, from the
 # distribution; as root they are installed when missing, otherwise the lab tests skip and say why.
 lab-tools:

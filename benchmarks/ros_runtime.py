@@ -1,9 +1,10 @@
 """ROS 2 runtime figures, measured side by side in one run on this machine.
 
     .venv/bin/python benchmarks/ros_runtime.py [--sizes 10,30,100] [--sim-time 10] [--repeats 1]
+        [--policies policies/single_integrator,policies/single_integrator_delayed]
 
-Prints, for each swarm size N (a ring formation at F2, lockstep gpg-swarm,
-real DDS, bag recorded):
+Prints, for each swarm size N and each policy (a ring formation at F2, lockstep
+gpg-swarm, real DDS, bag recorded; the policies one after the other at each N):
   - simulated-to-wall time ratio and steps per second of wall time,
   - per-step latency of the agents (pose arrival -> command: observation,
     exchange rounds, filter, shield), median and 90th percentile over robots
@@ -53,13 +54,13 @@ except BaseException:
 """
 
 
-def swarm_figures(n: int, sim_time: float, workdir: Path, run: int = 0) -> dict:
+def swarm_figures(n: int, sim_time: float, workdir: Path, run: int = 0, policy: Path = POLICY) -> dict:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
     scenario = save_scenario(formation_scenario("ring", n, "F2"), workdir / f"ring{n}.json")
-    bag = workdir / f"ring{n}_run{run}_bag"
-    result = subprocess.run([sys.executable, "-m", "gpg_ros.swarm", "--policy", str(POLICY), "--scenario", str(scenario),
+    bag = workdir / f"ring{n}_{policy.name}_run{run}_bag"
+    result = subprocess.run([sys.executable, "-m", "gpg_ros.swarm", "--policy", str(policy), "--scenario", str(scenario),
                              "--bag", str(bag), "--lockstep", "--max-time", str(sim_time), "--quiet", "--no-plots"],
                             capture_output=True, text=True, cwd=ROOT, timeout=3600)
     if result.returncode != 0:
@@ -149,18 +150,23 @@ def main() -> int:
     p.add_argument("--sizes", default="10,30,100")
     p.add_argument("--sim-time", type=float, default=10.0, help="simulated seconds per run (default 10: 100 steps)")
     p.add_argument("--repeats", type=int, default=1, help="runs per N; the table shows medians")
+    p.add_argument("--policies", default=str(POLICY), help="comma list of policy folders, run side by side at each N")
     args = p.parse_args()
+    policies = [Path(v) for v in args.policies.split(",")]
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     print(f"DDS domain {os.environ['ROS_DOMAIN_ID']}, localhost discovery; lockstep gpg-swarm, ring at F2, "
-          f"{args.sim_time:g} s simulated, policy {POLICY.name}, median of {args.repeats} run(s) per N")
-    print("| N | steps | sim/wall | steps/s | agent step latency median [ms] | p90 [ms] |")
-    print("|---|---|---|---|---|---|")
+          f"{args.sim_time:g} s simulated, median of {args.repeats} run(s) per N and policy")
+    print("| N | policy | exchange | steps | sim/wall | steps/s | agent step latency median [ms] | p90 [ms] |")
+    print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(v) for v in args.sizes.split(",")):
-            f = median_figures([swarm_figures(n, args.sim_time, Path(tmp), run) for run in range(args.repeats)])
-            print(f"| {n} | {f['steps']} | {f['ratio']:.2f} | {f['steps_per_s']:.1f} | {f['latency_median_ms']:.1f} | "
-                  f"{f['latency_p90_ms']:.1f} |", flush=True)
+            for policy in policies:
+                exchange = json.loads((policy / "policy.json").read_text())["filter"].get("exchange", "exact")
+                f = median_figures([swarm_figures(n, args.sim_time, Path(tmp), run, policy)
+                                    for run in range(args.repeats)])
+                print(f"| {n} | {policy.name} | {exchange} | {f['steps']} | {f['ratio']:.2f} | {f['steps_per_s']:.1f} | "
+                      f"{f['latency_median_ms']:.1f} | {f['latency_p90_ms']:.1f} |", flush=True)
     print(f"one-hop DDS round trip (two processes, 18 floats, median of 200): {dds_round_trip():.2f} ms")
     start, memory = agent_start_and_memory()
     print(f"robot_agent: start-up {start:.2f} s (process start -> node ready), resident memory {memory:.0f} MiB "

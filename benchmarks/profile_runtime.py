@@ -1,0 +1,151 @@
+"""Where a lockstep gpg-swarm run spends its CPU: py-spy samples of every agent process and of the simulator.
+
+    make .venv/.profile   # once: py-spy, the project's `profile` extra
+    .venv/bin/python benchmarks/profile_runtime.py [--robots 100] [--sim-time 10] [--policy DIR] [--out DIR]
+
+Runs the ring formation at F2 in lockstep (real DDS, bag recorded, as
+benchmarks/ros_runtime.py does) and, while it runs, records each agent-host
+process and the simulator node with py-spy (sampling at --rate Hz, idle threads
+left out, so a sample is CPU work or a blocking call). Each sample is charged to
+the innermost frame in this project's code (gpg_core, gpg_ros, gpg_msgs_py,
+gpg_sim_node; "outside the project" when there is none: rclpy's executor, DDS,
+the interpreter; a module's body: start-up) and the table lists, per process kind,
+the functions with the largest share of samples, with their module; --out keeps py-spy's raw stacks
+(flamegraph.pl or speedscope read them). The run's simulated-to-wall ratio is
+printed beside it (py-spy's sampling slows the processes a little).
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import random
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from gpg_core.formations import formation_scenario  # noqa: E402
+from gpg_core.scenario import save_scenario  # noqa: E402
+
+PROJECT = ("gpg_core/", "gpg_ros/", "gpg_msgs_py/", "gpg_sim_node/")
+KINDS = {"gpg_ros.agent_host": "agents", "gpg_ros.robot_agent": "agents", "gpg_sim_node": "simulator"}
+FRAME = re.compile(r"^(?P<name>.*) \((?P<path>[^()]*):(?P<line>\d+)\)$")
+
+
+def charged_frame(stack: str) -> str:
+    """The innermost frame of `stack` (py-spy raw: frames joined by ';', outermost first) in this project's code,
+    as 'module.py: function'; 'outside the project' when no frame is, 'start-up (imports)' for a module's body."""
+    for frame in reversed(stack.split(";")):
+        match = FRAME.match(frame.strip())
+        if match is None:
+            continue
+        path = match["path"].replace("\\", "/")
+        for package in PROJECT:
+            if package in path:
+                if match["name"] == "<module>":
+                    return "start-up (imports)"
+                return f"{package}{path.split(package, 1)[1]}: {match['name']}"
+    return "outside the project"
+
+
+def read_raw(path: Path) -> collections.Counter:
+    """py-spy raw output -> samples per charged frame."""
+    counts: collections.Counter = collections.Counter()
+    for line in path.read_text().splitlines():
+        stack, _, count = line.rpartition(" ")
+        if stack and count.isdigit():
+            counts[charged_frame(stack)] += int(count)
+    return counts
+
+
+def run_processes(parent: int) -> dict[int, str]:
+    """{pid: kind} of the agent hosts and the simulator among the descendants of `parent`."""
+    children: dict[int, list[int]] = collections.defaultdict(list)
+    commands: dict[int, str] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            commands[int(entry.name)] = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        children[int(fields[1])].append(int(entry.name))
+    found, todo = {}, [parent]
+    while todo:
+        pid = todo.pop()
+        for child in children.get(pid, []):
+            todo.append(child)
+            kind = next((k for marker, k in KINDS.items() if marker in commands.get(child, "")), None)
+            if kind:
+                found[child] = kind
+    return found
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--robots", type=int, default=100)
+    p.add_argument("--sim-time", type=float, default=10.0, help="simulated seconds (default 10: 100 steps)")
+    p.add_argument("--policy", default=str(ROOT / "policies" / "single_integrator"))
+    p.add_argument("--rate", type=int, default=50, help="py-spy samples per second per process")
+    p.add_argument("--top", type=int, default=15, help="functions listed per process kind")
+    p.add_argument("--out", default="", help="keep py-spy's raw stacks here (default: a temporary folder)")
+    args = p.parse_args()
+    spy = Path(sys.executable).with_name("py-spy")
+    if not spy.exists():
+        p.error(f"{spy} not found: install the profile extra first (make .venv/.profile)")
+    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(args.out or tmp)
+        out.mkdir(parents=True, exist_ok=True)
+        scenario = save_scenario(formation_scenario("ring", args.robots, "F2"), Path(tmp) / "ring.json")
+        swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", args.policy, "--scenario",
+                                  str(scenario), "--bag", str(Path(tmp) / "bag"), "--lockstep", "--max-time",
+                                  str(args.sim_time), "--no-plots", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT, text=True)
+        spies, watched = [], set()
+        deadline = time.monotonic() + 120
+        while swarm.poll() is None and time.monotonic() < deadline:
+            for pid, kind in run_processes(swarm.pid).items():
+                if pid not in watched:
+                    watched.add(pid)
+                    raw = out / f"{kind}_{pid}.txt"
+                    spies.append((kind, raw, subprocess.Popen(
+                        [str(spy), "record", "--pid", str(pid), "--rate", str(args.rate), "--format", "raw",
+                         "--nonblocking", "-o", str(raw)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)))
+            if len(watched) >= 2 and any(kind == "simulator" for kind, _, _ in spies):
+                break
+            time.sleep(0.2)
+        log, _ = swarm.communicate(timeout=3600)
+        for _, _, spy_process in spies:
+            try:
+                spy_process.wait(timeout=30)  # py-spy writes its file when the process it records exits
+            except subprocess.TimeoutExpired:
+                spy_process.terminate()
+        ratio = re.search(r"ratio ([0-9.]+)\)", log)
+        print(f"lockstep ring at F2, N = {args.robots}, {args.sim_time:g} s simulated, policy {Path(args.policy).name}: "
+              f"sim/wall {ratio.group(1) if ratio else '?'} (under py-spy at {args.rate} Hz)")
+        for kind in ("agents", "simulator"):
+            counts = collections.Counter()
+            for spy_kind, raw, _ in spies:
+                if spy_kind == kind and raw.exists():
+                    counts.update(read_raw(raw))
+            total = sum(counts.values())
+            print(f"\n{kind}: {total} samples ({len([s for s in spies if s[0] == kind])} processes)")
+            print("| share | function |\n|---|---|")
+            for frame, count in counts.most_common(args.top):
+                print(f"| {100 * count / max(total, 1):.1f} % | {frame} |")
+        if args.out:
+            print(f"\nraw stacks: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
