@@ -252,11 +252,16 @@ class RobotController:
 
     def followed(self, margin: float) -> list[int]:
         """Delayed: the robots whose messages to keep receiving (subscribe to): those `wanted`, and every robot
-        within the communication radius + `margin` (m) now, so that one that becomes a neighbour at the next
-        step has had its message of this step heard (two robots close at most 2 v_max dt a step)."""
+        that could be a graph neighbour at the next step, so that its message of this step is heard: those within
+        r + `margin` (m), r the distance of the k-th nearest robot within the communication radius (the radius
+        when fewer are): the next step's k nearest are within r + 4 v_max dt now (each robot moves v_max dt)."""
         positions = self._step_inputs[0][0]
-        near = np.linalg.norm(positions - positions[self.robot_id], axis=-1) <= self.config.comm_radius + margin
-        near[self.robot_id] = False
+        distance = np.linalg.norm(positions - positions[self.robot_id], axis=-1)
+        distance[self.robot_id] = np.inf
+        within = np.sort(distance[distance <= self.config.comm_radius])
+        k = self.config.graph_k
+        reach = within[k - 1] if len(within) >= k else self.config.comm_radius
+        near = distance <= min(reach, self.config.comm_radius) + margin
         return list(dict.fromkeys(self.wanted + [int(j) for j in np.flatnonzero(near)]))
 
     @property

@@ -155,7 +155,41 @@ def decode(
                       max_steps_ahead)
 
 
+# least value of each header entry: the version and sender .. degree >= 0, goal, proposal, kept and news >= -1
+_HEADER_LEAST = np.array([0.0] * 6 + [-1.0] * (HEADER_SIZE - 6))
+
+
 def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_steps_ahead) -> FeatureMessage:
+    """The decoded message, or FeatureRejected with the reason. A message that passes a few whole-array checks
+    (every value finite, the header and neighbour list integers within their bounds) is read at once; any other
+    goes through the checks one by one (`_checked`), which name what is wrong. The receivers of a 100-robot run
+    decode thousands of these a step: the one-by-one checks were the agents' largest Python cost."""
+    if data.size >= HEADER_SIZE and data[0] == FORMAT_VERSION and np.isfinite(data).all():
+        head = data[:HEADER_SIZE]
+        degree = data[5]
+        if (head == np.rint(head)).all() and (head >= _HEADER_LEAST).all() and data.size >= HEADER_SIZE + degree:
+            values = data[:HEADER_SIZE + int(degree)].tolist()
+            _, sender, step, layer, hop, degree, goal, proposal, kept = (int(v) for v in values[:FIXED_SIZE])
+            listed = values[HEADER_SIZE:]
+            vector = data[HEADER_SIZE + degree:]
+            if (all(v == int(v) and v >= 0 for v in listed) and hop >= 1 and layer < len(vector_sizes)
+                    and (vector_sizes[layer] is None or vector.size == vector_sizes[layer])
+                    and (known_senders is None or sender in known_senders)
+                    and (current_step is None or step <= current_step + max_steps_ahead)):
+                orphans = values[FIXED_SIZE:FIXED_SIZE + ORPHAN_WIDTH * NEWS_SLOTS]
+                taken = values[FIXED_SIZE + ORPHAN_WIDTH * NEWS_SLOTS:HEADER_SIZE]
+                return FeatureMessage(sender, step, layer, hop, tuple(int(j) for j in listed), vector, goal, proposal,
+                                      _filled_slots(orphans, ORPHAN_WIDTH), _filled_slots(taken, TAKEN_WIDTH), kept)
+    return _checked(data, vector_sizes, known_senders, current_step, max_steps_ahead)
+
+
+def _filled_slots(values: list, width: int) -> tuple:
+    """`_news` of header values already read into a list."""
+    return tuple(tuple(int(v) for v in values[i:i + width]) for i in range(0, len(values), width) if values[i] >= 0)
+
+
+def _checked(data: np.ndarray, vector_sizes, known_senders, current_step, max_steps_ahead) -> FeatureMessage:
+    """`_validated` check by check: the first that fails raises FeatureRejected naming the field."""
     if data.size < HEADER_SIZE:
         raise FeatureRejected(f"feature message of {data.size} values, shorter than its {HEADER_SIZE}-value header")
     version, sender, step, layer, hop, degree, goal, proposal, kept = data[:FIXED_SIZE]

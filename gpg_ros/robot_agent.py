@@ -33,9 +33,10 @@ a step (beyond the settle's at the first step of a goal list): the step takes
 the neighbours' messages of the step before, computes its command at once and
 publishes its one message of the step before the command. In lockstep it
 first waits for those messages of every robot it needs (at most hop_deadline);
-in real time it uses whatever has come. It subscribes to every robot within
-the communication radius + FOLLOW_MARGIN_M, so that a robot that becomes a
-neighbour was heard the step before.
+in real time it uses whatever has come. Besides the robots the assignment
+listens to, it subscribes to every robot within FOLLOW_MARGIN_M of its k-th
+nearest neighbour's distance, so that a robot that becomes a neighbour was
+heard the step before.
 
 Topics (relative names, placed by the namespace): subscribes `odom`
 (nav_msgs/Odometry), `/swarm/poses`, `/goals` (geometry_msgs/PoseArray),
@@ -130,9 +131,9 @@ EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command t
 STALE_STEP_AFTER = 0.75  # real time: steps of dt after a step is due at which it starts on the newest poses it has
 RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
 COMMAND_LOG = 32  # commands remembered for the in-flight displacement (3 s at 10 Hz)
-FOLLOW_MARGIN_M = 1.0  # delayed filters: subscribed to every robot within the communication radius + this (m), so
-# that a robot that becomes a neighbour has been heard the step before (pairs close 2 v_max dt = 0.2 m a step; a
-# new subscription may take some steps to be matched)
+FOLLOW_MARGIN_M = 1.0  # delayed filters: subscribed to every robot within the k-th nearest's distance + this (m),
+# so that a robot that becomes a neighbour has been heard the step before (the next step's k nearest are within
+# that distance + 4 v_max dt = 0.4 m; the rest leaves a new subscription some steps to be matched)
 
 PARAMETERS = {
     # name: (default, description)

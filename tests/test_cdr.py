@@ -67,6 +67,33 @@ def test_feature_messages_built_as_bytes_equal_rclpy_serialisation():
         assert deserialize_message(cdr.string_to_cdr(text), String).data == text
 
 
+def test_the_fast_decode_reads_what_the_field_by_field_checks_read_and_rejects_what_they_reject():
+    from gpg_msgs_py import features as wire
+
+    rng = np.random.default_rng(2)
+    message = wire.FeatureMessage(3, 41, 0, 2, (0, 5, 12), rng.normal(size=50), goal=7, proposal=5,
+                                  orphans=((4, 30),), taken=((2, 35, 30, 250, 17),), kept=-1)
+    good = wire._values(message)
+    sizes, senders = [50, 50, 0, None], range(20)
+    fast, checked = wire._validated(good, sizes, senders, 40, 2), wire._checked(good, sizes, senders, 40, 2)
+    fields = lambda m: (m.sender, m.step, m.layer, m.hop, m.swap_fields, m.vector.tolist())  # noqa: E731
+    assert fields(fast) == fields(checked) == fields(message)
+    corruptions = {"vector NaN": (-1, np.nan), "listed 2.5": (wire.HEADER_SIZE + 1, 2.5),
+                   "listed -1": (wire.HEADER_SIZE, -1.0), "version": (0, 7.0), "goal -2": (6, -2.0),
+                   "sender 99": (1, 99.0), "step far ahead": (2, 80.0), "hop 0": (4, 0.0), "layer 5": (3, 5.0),
+                   "degree past the end": (5, 90.0), "news 2.5": (wire.FIXED_SIZE + 1, 2.5)}
+    for name, (index, value) in corruptions.items():
+        bad = good.copy()
+        bad[index] = value
+        with pytest.raises(wire.FeatureRejected) as checked:
+            wire._checked(bad, sizes, senders, 40, 2)
+        with pytest.raises(wire.FeatureRejected) as fast:
+            wire._validated(bad, sizes, senders, 40, 2)
+        assert str(fast.value) == str(checked.value), name
+    with pytest.raises(wire.FeatureRejected, match="has 49 values, expected 50"):
+        wire._validated(good[:-1], sizes, senders, 40, 2)
+
+
 def test_command_templates_render_what_rclpy_would_serialize():
     from geometry_msgs.msg import Twist, TwistStamped
 
