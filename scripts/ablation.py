@@ -7,7 +7,9 @@ suite of a shipped policy. Prints one markdown table per policy (the model cards
 
 Each row is what `gpg-eval` reports for that policy folder and suite; `--controller straight` is the same
 command with the flag. ROS column: whether `robot_agent` can run the row (the swaps ride on the filter's
-exchange rounds, so a controller without two or more of them cannot carry them).
+messages: two or more exchange rounds, or the delayed exchange's one message a step; a fully connected filter
+with no exchange cannot carry them). A delayed policy's table also has the exact-exchange policy it mirrors
+(`MIRRORS`), trained alike but with every hop within the step.
 """
 from __future__ import annotations
 
@@ -31,18 +33,29 @@ SUITES = {  # policy folder -> suites it is judged on
     "single_integrator": ("n100", "dense_n100", "n110x100"),
     "double_integrator": ("n100", "dense_n100"),
     "single_integrator_obstacles": ("n100_obstacles",),
+    "single_integrator_delayed": ("n100", "dense_n100", "n110x100"),
 }
+MIRRORS = {"single_integrator_delayed": "single_integrator"}  # delayed policy -> the exact one trained alike
+
+
+def runs_on_ros(policy) -> bool:
+    """Whether robot_agent can carry the swaps on this policy's feature messages."""
+    return policy.exchange == "delayed" or policy.weights.exchange_rounds >= 2
 
 
 def rows_of(name: str):
     """(label, controller object, runs on ROS) of one shipped policy folder."""
     folder = ROOT / "policies" / name
     policy = load_policy(folder)
-    rows = [("GPG (shipped)", policy, policy.weights.exchange_rounds >= 2)]
+    rows = [("GPG (shipped)" if policy.exchange == "exact" else "GPG, delayed exchange (shipped)", policy,
+             runs_on_ros(policy))]
+    if name in MIRRORS:
+        exact = load_policy(ROOT / "policies" / MIRRORS[name])
+        rows.append((f"GPG, exact exchange ({MIRRORS[name]})", exact, runs_on_ros(exact)))
     vpg = folder / "baselines" / "vpg_fc"
     if vpg.is_dir():
         baseline = load_policy(vpg)
-        rows.append(("VPG (fully connected)", baseline, baseline.weights.exchange_rounds >= 2))
+        rows.append(("VPG (fully connected)", baseline, runs_on_ros(baseline)))
     rows.append(("hand-written (straight)", StraightController(policy), False))
     return rows
 

@@ -15,6 +15,10 @@ $bin/gpg-eval --policy $si --scenario scenarios/n1000/*.json --out $out/si_n1000
 $bin/gpg-eval --policy $si --scenario scenarios/dense_n100/*.json --out $out/si_dense_n100 --max-time 60
 $bin/gpg-eval --policy $si --scenario scenarios/n110x100/*.json --out $out/si_n110x100 --max-time 60
 
+sid=policies/single_integrator_delayed
+$bin/gpg-eval --policy $sid --scenario scenarios/n100/*.json --out $out/sid_n100 --max-time 60
+$bin/gpg-eval --policy $sid --scenario scenarios/dense_n100/*.json --out $out/sid_dense_n100 --max-time 60
+
 di=policies/double_integrator
 $bin/gpg-eval --policy $di --scenario scenarios/n100/*.json --out $out/di_n100 --max-time 60
 $bin/gpg-eval --policy $di --scenario scenarios/dense_n100/*.json --out $out/di_dense_n100 --max-time 60
