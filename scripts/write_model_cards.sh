@@ -18,7 +18,6 @@ $card $si --eval $out/si_n100 --eval $out/si_n100_no_shield --eval $out/si_n100_
   --notes "$(cat $si/CARD_NOTES.md; ablation single_integrator)"
 sid=policies/single_integrator_delayed
 $card $sid --eval $out/sid_n100 --eval $out/sid_dense_n100 \
-  --compare "GPG, delayed exchange (this policy)=$sid/training_log.csv" \
   --compare "GPG, exact exchange (single_integrator)=$si/training_log.csv" \
   --notes "$(cat $sid/CARD_NOTES.md; ablation single_integrator_delayed)"
 $card policies/double_integrator --eval $out/di_n100 --eval $out/di_dense_n100 \

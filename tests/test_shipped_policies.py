@@ -16,13 +16,14 @@ assert HELD_BACK_SEED != VALIDATION_SEED
 
 @pytest.mark.parametrize(
     "name, obstacles, least_coverage",
-    [("single_integrator", 0, 0.95), ("double_integrator", 0, 0.95), ("single_integrator_obstacles", 3, 0.8)],
+    [("single_integrator", 0, 0.95), ("double_integrator", 0, 0.95), ("single_integrator_obstacles", 3, 0.8),
+     ("single_integrator_delayed", 0, 0.95)],
 )
 def test_shipped_policy_covers_held_back_five_robot_scenarios(name, obstacles, least_coverage):
     policy = load_policy(POLICIES / name)
     world = World(policy.config.dynamics)
     world.reset(seed=HELD_BACK_SEED, batch=32, num_robots=5, random_spec=RandomScenarioSpec(num_obstacles=obstacles))
-    run = rollout(GraphFilterPolicy.from_weights(policy.weights), policy.config, world, 150, RewardWeights(), None,
+    run = rollout(GraphFilterPolicy.from_weights(policy.weights, policy.exchange), policy.config, world, 150, RewardWeights(), None,
                   shield=True)
     assert run.final_coverage >= least_coverage
     assert run.collision_rate == 0.0
