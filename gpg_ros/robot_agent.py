@@ -487,7 +487,7 @@ class RobotAgent(Node):
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
                                                 stamp=state.stamp_to_seconds(stamp), step=step)
         self.followed = (self.controller.followed(FOLLOW_MARGIN_M) if self.controller.delayed
-                         else self.controller.listening)
+                         and not self.controller.settling else self.controller.listening)  # settle rounds: as exact
         self._follow(self.followed)
         oldest = step - 1 if self.controller.delayed else step  # a delayed step takes the messages of the step before
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= oldest}
