@@ -74,6 +74,8 @@ class RobotController:
         self._inbox: dict[int, tuple] = {}  # delayed: robot -> (vector, SwapFields) of its message of the step before
         self._outbox: tuple | None = None  # delayed: this step's message
         self._swap_round: int | None = None  # delayed: the round of the open swap step this step hears (None: none)
+        self._swap_begun = -1  # delayed: the number (swap_clock) of the open swap step
+        self._outbox_round = 0  # delayed: the swap round this step's message carries
         self._list_start = 0 if settle_at is None else int(settle_at)  # delayed: the goal list's first control step
         self.approach_gain = approach_gain
         self.config = policy.config
