@@ -30,6 +30,7 @@ from gpg_core.graph import GraphShift
 from gpg_core.graph_filter import ACTIVATIONS, FilterWeights, shift
 
 EXCHANGES = ("exact", "delayed")  # a policy's `exchange`: K - 1 rounds per step, or one delayed message
+DELAYED_STEPS_PER_SWAP = 2  # control steps a swap step spans with the delayed exchange: one round per message
 
 
 def message_layout(taps_per_layer: list[int], widths: list[int]) -> list[tuple[int, int]]:
@@ -43,15 +44,10 @@ def message_layout(taps_per_layer: list[int], widths: list[int]) -> list[tuple[i
     return layout
 
 
-def weights_layout(weights: FilterWeights) -> list[tuple[int, int]]:
-    """`message_layout` of a network's weights."""
-    return message_layout([int(h.shape[0]) for h in weights.taps], [int(h.shape[1]) for h in weights.taps])
-
-
-def message_size(weights: FilterWeights) -> int:
-    """Numbers in one robot's message of a step: sum_l (K_l - 1) F_l."""
-    layout = weights_layout(weights)
-    return layout[-1][1] if layout else 0
+def message_size(network) -> int:
+    """Numbers in one robot's message of a step, sum_l (K_l - 1) F_l, of a network with `taps` (L arrays
+    [K_l, F_l, F_{l+1}]: FilterWeights, or the torch GraphFilterPolicy)."""
+    return sum((int(h.shape[0]) - 1) * int(h.shape[1]) for h in network.taps)
 
 
 def delayed_layers(taps: list, biases: list, sigma, concatenate, observation, heard):
@@ -89,9 +85,6 @@ class DelayedFilter:
     def __init__(self, weights: FilterWeights):
         self.weights = weights
         self.messages: np.ndarray | None = None  # [B, N, M] of the step before (None: the first step, zeros)
-
-    def reset(self) -> None:
-        self.messages = None
 
     def __call__(self, observation: np.ndarray, graph: GraphShift) -> np.ndarray:
         if self.messages is None or self.messages.shape[:2] != observation.shape[:2]:

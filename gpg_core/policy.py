@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gpg_core.delayed_filter import EXCHANGES, delayed_layers, message_layout
+from gpg_core.delayed_filter import EXCHANGES, delayed_layers, message_size
 from gpg_core.graph_filter import FilterWeights
 
 
@@ -100,15 +100,9 @@ class GraphFilterPolicy(nn.Module):
         """One step of the delayed network: [B, N, F] observation, x -> S_t x, and the messages [B, N, M] of
         the step before (None: the first step, zeros) -> (mean [B, N, 2], this step's messages [B, N, M])."""
         if previous is None:
-            previous = observation.new_zeros(observation.shape[:-1] + (self.message_size,))
+            previous = observation.new_zeros(observation.shape[:-1] + (message_size(self),))
         return delayed_layers(list(self.taps), list(self.biases), torch.tanh, lambda parts: torch.cat(parts, dim=-1),
                               observation, apply_shift(previous))
-
-    @property
-    def message_size(self) -> int:
-        """Numbers in a robot's message of the delayed network: sum_l (K_l - 1) F_l."""
-        layout = message_layout([int(t.shape[0]) for t in self.taps], [int(t.shape[1]) for t in self.taps])
-        return layout[-1][1]
 
     def distribution(self, observation: torch.Tensor, apply_shift: ShiftOperator) -> torch.distributions.Normal:
         return self.normal(self.mean(observation, apply_shift))

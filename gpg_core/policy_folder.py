@@ -22,7 +22,7 @@ from gpg_core.assignment.auction import AUCTION_ROUNDS
 from gpg_core.assignment.batched import NoAssignment, make_assignment
 from gpg_core.assignment.settle import SETTLE_LIMIT
 from gpg_core.assignment.swaps import SWAP_MIN_GAIN, SWAP_NEIGHBOURS
-from gpg_core.delayed_filter import EXCHANGES, DelayedFilter
+from gpg_core.delayed_filter import DELAYED_STEPS_PER_SWAP, EXCHANGES, DelayedFilter
 from gpg_core.graph_filter import FilterWeights, policy_mean
 from gpg_core.observation import ObservationSpec, observe
 from gpg_core.safety import SafetySpec, shield
@@ -121,7 +121,7 @@ class ControllerConfig:
     def make_assignment(self, batch: int, num_robots: int, exchange: str = "exact"):
         """The batched assignment strategy of this goal selection, every robot n holding goal n
         (gpg_core.assignment.batched); with a delayed filter's exchange a swap step spans two control steps."""
-        return make_assignment(self, batch, num_robots, steps_per_swap=2 if exchange == "delayed" else 1)
+        return make_assignment(self, batch, num_robots, steps_per_swap=DELAYED_STEPS_PER_SWAP if exchange == "delayed" else 1)
 
     def swap_graph(self, positions, rows=None) -> GraphShift:
         """The swap graph N_s of robots `rows` (default all): their swap_k nearest within the communication

@@ -43,11 +43,12 @@ import numpy as np
 from gpg_core.assignment.robot import NoRobotAssignment, RobotSwapAssignment, SwapFields
 from gpg_core.assignment.settle import settle_steps
 from gpg_core.braking import velocities_from_positions
-from gpg_core.delayed_filter import LocalDelayedPass, message_size
+from gpg_core.delayed_filter import DELAYED_STEPS_PER_SWAP, LocalDelayedPass, message_size
 from gpg_core.graph_filter import LocalFilterPass
 from gpg_core.policy_folder import Policy, PolicyError
 
-DELAYED_ROUNDS = 2  # the swap step's rounds with a delayed filter, one per control step (layer 0, hops 1 and 2)
+DELAYED_ROUNDS = DELAYED_STEPS_PER_SWAP  # the swap step's rounds with a delayed filter, one per control step (layer 0,
+# hops 1 and 2)
 
 
 class RobotController:
@@ -215,15 +216,21 @@ class RobotController:
         of it comes in finish_step, from the messages of the step before)."""
         if self.delayed:
             return
-        positions, velocities, goals, obstacles, shift = self._step_inputs
-        observation = self.config.observation_of(positions, velocities, goals, obstacles, rows=np.array([self.robot_id]),
-                                                 held=self.assignment.held_against(goals.shape[1]))
-        valid = shift.weight[0, 0] > 0
-        weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
-        self._pass = LocalFilterPass(self.policy.weights, observation[0, 0], weights)
-        self._observation = observation
-        self._state = (positions, velocities, obstacles)
+        positions, _, goals, _, _ = self._step_inputs
+        weights = self._observe()
+        self._pass = LocalFilterPass(self.policy.weights, self._observation[0, 0], weights)
         self.assignment.begin_step(self.step, positions, goals, self.neighbours)
+
+    def _observe(self) -> dict[int, float]:
+        """This step's observation from the goal held (kept, with the state the command needs); returns this
+        robot's row of S, {neighbour id: S_nj}."""
+        positions, velocities, goals, obstacles, shift = self._step_inputs
+        self._observation = self.config.observation_of(positions, velocities, goals, obstacles,
+                                                       rows=np.array([self.robot_id]),
+                                                       held=self.assignment.held_against(goals.shape[1]))
+        self._state = (positions, velocities, obstacles)
+        valid = shift.weight[0, 0] > 0
+        return {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
 
     def _sensed_velocities(self, positions: np.ndarray, stamp: float | None) -> np.ndarray:
         """[1, N, 2] velocities of the other robots from the last two poses, m/s (only the
@@ -291,7 +298,7 @@ class RobotController:
         """The step proper of a delayed filter: the open swap step hears the round the messages of the step before
         carry (and swaps after its last), then the observation from the goal held, the delayed filter from those
         messages, a new swap step when none is open, and this step's message."""
-        positions, velocities, goals, obstacles, shift = self._step_inputs
+        positions, _, goals, _, _ = self._step_inputs
         heard, self._inbox = self._inbox, {}
         if self._swap_round is not None:
             swaps = {j: fields for j, (_, fields) in heard.items() if fields is not None}
@@ -304,14 +311,9 @@ class RobotController:
             if self._swap_round == DELAYED_ROUNDS:
                 self.assignment.finish()
                 self._swap_round = None
-        observation = self.config.observation_of(positions, velocities, goals, obstacles, rows=np.array([self.robot_id]),
-                                                 held=self.assignment.held_against(goals.shape[1]))
-        valid = shift.weight[0, 0] > 0
-        weights = {int(j): float(w) for j, w in zip(shift.index[0, 0][valid], shift.weight[0, 0][valid])}
-        self._pass = LocalDelayedPass(self.policy.weights, observation[0, 0], weights,
-                                      {j: vector for j, (vector, _) in heard.items() if j in weights})
-        self._observation = observation
-        self._state = (positions, velocities, obstacles)
+        weights = self._observe()
+        self._pass = LocalDelayedPass(self.policy.weights, self._observation[0, 0], weights,
+                                      {j: vector for j, (vector, _) in heard.items()})
         if self._swap_round is None and (self.step - self._list_start) % DELAYED_ROUNDS == 0:
             self._swap_begun = self.swap_clock(self.step)
             self.assignment.begin_step(self._swap_begun, positions, goals, self.neighbours)
