@@ -13,6 +13,7 @@ from gpg_core.assignment.swaps import swap_candidates
 from gpg_core.capt import capt_assignment
 from gpg_core.dense_scenes import dense_scenario
 from gpg_core.evaluation import evaluate
+from gpg_core.formations import formation_scenario
 from gpg_core.policy_folder import Policy, load_policy
 
 SI = load_policy("policies/single_integrator")
@@ -142,3 +143,20 @@ def test_gpg_eval_hands_a_lone_robot_the_free_goal_beside_it():
     metrics = evaluate(SI, dense_scenario("uniform", 100, 51, goal_count=120), max_time=20.0).metrics
     assert metrics["final_coverage"] == 1.0 and metrics["collisions"] == 0
     assert metrics["time_ratio"] < 1.1
+
+
+def test_robots_facing_the_goals_from_outside_keep_the_settles_goals_after_the_quiet_window():
+    """A 20-robot ring at F2: no robot starts within the goal list's bounding box, so after the W quiet rounds
+    the whole component passes in the same round, robot by robot as batched, holding and keeping what the
+    settle left. One more goal behind the robots stretches the box over them: the same robots bid again."""
+    scene = formation_scenario("ring", 20, "F2")
+    held, kept, neighbours, quiet = settled(scene.starts, scene.goals)
+    after, kept_after, rounds = settle_auction(scene.starts, scene.goals, held, kept, neighbours,
+                                               CONFIG.comm_radius, quiet)
+    assert rounds == quiet + 1 and np.array_equal(after, held) and np.array_equal(kept_after, kept)
+    each, each_kept, stopped_at = robot_by_robot(scene.starts, scene.goals, held, kept, neighbours, quiet)
+    assert np.array_equal(each, held) and np.array_equal(each_kept, kept) and set(stopped_at.values()) == {rounds}
+    goals = np.concatenate([scene.goals, [scene.starts.min(axis=0) - 0.5]])  # the box now takes the robots in
+    held, kept, neighbours, quiet = settled(scene.starts, goals)
+    _, _, rounds = settle_auction(scene.starts, goals, held, kept, neighbours, CONFIG.comm_radius, quiet)
+    assert rounds > quiet + 1
