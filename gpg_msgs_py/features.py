@@ -129,11 +129,29 @@ def encode_cdr(message: FeatureMessage) -> bytes:
 def decode_cdr(data: bytes, vector_sizes, known_senders=None, current_step=None,
                max_steps_ahead: int = MAX_STEPS_AHEAD) -> FeatureMessage:
     """`decode` of a message received raw (a serialized Float64MultiArray)."""
+    return check_receiver(decode_cdr_once(data, vector_sizes), known_senders, current_step, max_steps_ahead)
+
+
+def decode_cdr_once(data: bytes, vector_sizes) -> FeatureMessage:
+    """`decode_cdr` without the receiver's own checks (`check_receiver`): what the agents of one process share
+    when one subscription hands a message to all of them (gpg_ros.feature_bus)."""
     try:
         values = cdr.float64_multi_array_from_cdr(data)
     except cdr.CdrError as error:
         raise FeatureRejected(f"feature message is not a Float64MultiArray: {error}") from None
-    return _validated(values, vector_sizes, known_senders, current_step, max_steps_ahead)
+    return _validated(values, vector_sizes)
+
+
+def check_receiver(message: FeatureMessage, known_senders=None, current_step=None,
+                   max_steps_ahead: int = MAX_STEPS_AHEAD) -> FeatureMessage:
+    """`message`, or FeatureRejected when its sender is not among `known_senders` or its step is more than
+    `max_steps_ahead` ahead of the receiver's `current_step` (None: no check)."""
+    if known_senders is not None and message.sender not in known_senders:
+        raise FeatureRejected(f"feature message from unknown sender robot_{message.sender}")
+    if current_step is not None and message.step > current_step + max_steps_ahead:
+        raise FeatureRejected(f"feature message from robot_{message.sender} is for step {message.step}, "
+                              f"{message.step - current_step} steps ahead of this robot's step {current_step}")
+    return message
 
 
 def decode(
@@ -151,15 +169,15 @@ def decode(
         current_step: the receiver's control step; messages from more than
             `max_steps_ahead` steps ahead are rejected (None: no check).
     """
-    return _validated(np.asarray(msg.data, dtype=np.float64), vector_sizes, known_senders, current_step,
-                      max_steps_ahead)
+    return check_receiver(_validated(np.asarray(msg.data, dtype=np.float64), vector_sizes), known_senders,
+                          current_step, max_steps_ahead)
 
 
 # least value of each header entry: the version and sender .. degree >= 0, goal, proposal, kept and news >= -1
 _HEADER_LEAST = np.array([0.0] * 6 + [-1.0] * (HEADER_SIZE - 6))
 
 
-def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_steps_ahead) -> FeatureMessage:
+def _validated(data: np.ndarray, vector_sizes) -> FeatureMessage:
     """The decoded message, or FeatureRejected with the reason. A message that passes a few whole-array checks
     (every value finite, the header and neighbour list integers within their bounds) is read at once; any other
     goes through the checks one by one (`_checked`), which name what is wrong. The receivers of a 100-robot run
@@ -173,14 +191,12 @@ def _validated(data: np.ndarray, vector_sizes, known_senders, current_step, max_
             listed = values[HEADER_SIZE:]
             vector = data[HEADER_SIZE + degree:]
             if (all(v == int(v) and v >= 0 for v in listed) and hop >= 1 and layer < len(vector_sizes)
-                    and (vector_sizes[layer] is None or vector.size == vector_sizes[layer])
-                    and (known_senders is None or sender in known_senders)
-                    and (current_step is None or step <= current_step + max_steps_ahead)):
+                    and (vector_sizes[layer] is None or vector.size == vector_sizes[layer])):
                 orphans = values[FIXED_SIZE:FIXED_SIZE + ORPHAN_WIDTH * NEWS_SLOTS]
                 taken = values[FIXED_SIZE + ORPHAN_WIDTH * NEWS_SLOTS:HEADER_SIZE]
                 return FeatureMessage(sender, step, layer, hop, tuple(int(j) for j in listed), vector, goal, proposal,
                                       _filled_slots(orphans, ORPHAN_WIDTH), _filled_slots(taken, TAKEN_WIDTH), kept)
-    return _checked(data, vector_sizes, known_senders, current_step, max_steps_ahead)
+    return _checked(data, vector_sizes)
 
 
 def _filled_slots(values: list, width: int) -> tuple:
@@ -188,7 +204,7 @@ def _filled_slots(values: list, width: int) -> tuple:
     return tuple(tuple(int(v) for v in values[i:i + width]) for i in range(0, len(values), width) if values[i] >= 0)
 
 
-def _checked(data: np.ndarray, vector_sizes, known_senders, current_step, max_steps_ahead) -> FeatureMessage:
+def _checked(data: np.ndarray, vector_sizes) -> FeatureMessage:
     """`_validated` check by check: the first that fails raises FeatureRejected naming the field."""
     if data.size < HEADER_SIZE:
         raise FeatureRejected(f"feature message of {data.size} values, shorter than its {HEADER_SIZE}-value header")
@@ -205,8 +221,6 @@ def _checked(data: np.ndarray, vector_sizes, known_senders, current_step, max_st
     if not (np.isfinite(news).all() and (news == np.round(news)).all() and (news >= -1).all()):
         raise FeatureRejected("feature message news of orphans holds a value that is no integer >= -1")
     sender, step, layer, hop, degree = int(sender), int(step), int(layer), int(hop), int(degree)
-    if known_senders is not None and sender not in known_senders:
-        raise FeatureRejected(f"feature message from unknown sender robot_{sender}")
     if layer >= len(vector_sizes):
         raise FeatureRejected(f"feature message from robot_{sender} is for layer {layer}, the policy has {len(vector_sizes)}")
     if data.size < HEADER_SIZE + degree:
@@ -221,9 +235,6 @@ def _checked(data: np.ndarray, vector_sizes, known_senders, current_step, max_st
         raise FeatureRejected(f"feature message from robot_{sender} has non-finite values")
     if hop < 1:
         raise FeatureRejected(f"feature message from robot_{sender} has hop {hop}, hops count from 1")
-    if current_step is not None and step > current_step + max_steps_ahead:
-        raise FeatureRejected(f"feature message from robot_{sender} is for step {step}, {step - current_step} steps "
-                              f"ahead of this robot's step {current_step}")
     split = ORPHAN_WIDTH * NEWS_SLOTS
     return FeatureMessage(sender, step, layer, hop, tuple(int(j) for j in listed), vector, int(goal), int(proposal),
                           _news(news[:split], ORPHAN_WIDTH), _news(news[split:], TAKEN_WIDTH), int(kept))

@@ -3,8 +3,9 @@
     python -m gpg_ros.agent_host --policy DIR --robots 0:50|3,8,9 [--lockstep] [--twist-stamped] [--param NAME=VALUE ...]
 
 Each node is a full RobotAgent in namespace robot_<i>, with its own
-subscriptions and publishers; nodes of one process share one DDS participant
-and one single-threaded executor. `--param` values are parsed as YAML
+subscriptions and publishers, but for the neighbours' feature topics: those the
+process subscribes to once and shares (gpg_ros.feature_bus). Nodes of one
+process share one DDS participant and one executor. `--param` values are parsed as YAML
 (`hop_deadline=0.2`, `world_from_odom=[0, 0, 0]`).
 """
 from __future__ import annotations
@@ -46,8 +47,9 @@ def main(argv=None) -> int:
     executor = runtime.make_executor()
     nodes = []
     try:
-        for robot in args.robots:
-            node = RobotAgent(namespace=f"robot_{robot}", parameter_overrides=overrides + [Parameter("robot_id", value=robot)])
+        for robot in args.robots:  # one feature bus for the process (gpg_ros.feature_bus), on the first node
+            node = RobotAgent(namespace=f"robot_{robot}", parameter_overrides=overrides + [Parameter("robot_id", value=robot)],
+                              feature_bus=nodes[0].feature_bus if nodes else None)
             nodes.append(node)
             executor.add_node(node)
     except (PolicyError, ValueError) as error:

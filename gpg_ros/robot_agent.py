@@ -100,7 +100,6 @@ from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray, String
 
@@ -115,13 +114,10 @@ from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array, diagnostic_status
 from gpg_ros.delay_line import DelayLine, SeededDrop
+from gpg_ros.feature_bus import FeatureBus, deliver
 from gpg_ros.pose_age import PoseAge
 
 DRIVE_MODELS = ("holonomic", "unicycle")
-# Feature subscriptions come and go with the neighbours and all use this node's own QoS, so they need no
-# QoS-event handlers (rclpy's default ones cost a wait-set entry each; other topics keep theirs, whose
-# incompatible-QoS warnings help when a real robot's odometry is published otherwise).
-NO_QOS_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 LOG_EVERY_S = 5.0  # one line per kind of bad input per this many seconds
 MAX_POSE_AGE_S = 0.5  # s: the safety margin grows with the poses' age up to this (v_max x 0.5 s)
 DIAGNOSTICS_PERIOD_S = 1.0  # s of the node clock between /diagnostics arrays
@@ -213,7 +209,9 @@ class RobotAgent(Node):
     """The node; see the module docstring."""
 
     def __init__(self, node_name: str = "robot_agent", namespace: str | None = None, parameter_overrides=None,
-                 context=None):
+                 context=None, feature_bus: FeatureBus | None = None):
+        """`feature_bus`: the feature subscriptions shared with the other agents of this process (gpg_ros.feature_bus;
+        None: a bus of its own)."""
         super().__init__(node_name, namespace=namespace, parameter_overrides=parameter_overrides or [],
                          context=context)
         for name, (default, description) in PARAMETERS.items():
@@ -258,7 +256,6 @@ class RobotAgent(Node):
         self.step_wall_started = 0.0
         self.inbox: dict[tuple[int, int, int], dict[int, wire.FeatureMessage]] = {}
         self.step_window = (0,) if p["lockstep"] else (0, 1)
-        self.subscriptions_by_neighbour: dict[int, object] = {}
         self.stats = {"hops_late": 0, "rejected": 0, "steps_cut": 0}
         self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0}
         self.estop = False
@@ -273,6 +270,7 @@ class RobotAgent(Node):
         feature_qos = topics.FEATURES_LOCKSTEP if p["lockstep"] else topics.FEATURES_REALTIME
         self.feature_qos = feature_qos
         self.feature_pub = self.create_publisher(Float64MultiArray, topics.FEATURES, feature_qos)
+        self.feature_bus = feature_bus if feature_bus is not None else FeatureBus(self, self.vector_sizes, feature_qos)
         self.cmd_type = TwistStamped if p["twist_stamped"] else Twist
         self.cmd_template = state.command_template(p["twist_stamped"], f"{topics.robot_namespace(robot_id)}/base_link")
         self.cmd_pub = self.create_publisher(self.cmd_type, p["cmd_vel_topic"], topics.STATE)
@@ -284,7 +282,7 @@ class RobotAgent(Node):
         self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
         self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
         self.create_subscription(Bool, topics.ESTOP, self._on_estop, topics.LATCHED)
-        self._receive_features = self._delayed(self._on_features)
+        self.receive_features = self._delayed(self._on_features)  # what the feature bus hands a message to
         if self.delay_line.active:
             self.create_timer(self.dt / 10, lambda: self.delay_line.release(self._now()))
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
@@ -488,24 +486,22 @@ class RobotAgent(Node):
                                                 stamp=state.stamp_to_seconds(stamp), step=step)
         self.followed = (self.controller.followed(FOLLOW_MARGIN_M) if self.controller.delayed
                          and not self.controller.settling else self.controller.listening)  # settle rounds: as exact
-        self._follow(self.followed)
+        replayed = self._follow(self.followed)
         oldest = step - 1 if self.controller.delayed else step  # a delayed step takes the messages of the step before
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= oldest}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
         self.heard_total = 0
         self.settle_rounds = 0  # settle rounds of the assignment in this step (its first of a goal list)
         self._start_round()
+        for item in replayed:  # as DDS would replay a new reader's history: after this callback
+            deliver(item, self)
 
-    def _follow(self, neighbours: list[int]) -> None:
-        """Subscribe to the feature topics of exactly these robots (RobotController.listening: the neighbours,
-        the robots that may list this one, an open swap's partner)."""
-        for j in [j for j in self.subscriptions_by_neighbour if j not in neighbours]:
-            self.destroy_subscription(self.subscriptions_by_neighbour.pop(j))
-        for j in neighbours:
-            if j not in self.subscriptions_by_neighbour:
-                self.subscriptions_by_neighbour[j] = self.create_subscription(
-                    Float64MultiArray, topics.features_topic(j), self._receive_features, self.feature_qos, raw=True,
-                    event_callbacks=NO_QOS_EVENTS)
+    def _follow(self, neighbours: list[int]) -> list:
+        """Receive the feature messages of exactly these robots (RobotController.listening: the neighbours,
+        the robots that may list this one, an open swap's partner; with a delayed filter also those that may
+        become neighbours), through the process's feature bus; returns the messages to replay
+        (FeatureBus.follow)."""
+        return self.feature_bus.follow(self, neighbours)
 
     def _send_round(self) -> None:
         """Publish this robot's message of the current round (feature_repeats copies)."""
@@ -567,17 +563,20 @@ class RobotAgent(Node):
             self.stats["hops_late"] += 1
             self.period["late_rounds"] += 1
 
-    def _on_features(self, data: bytes) -> None:
-        """A neighbour's feature message, decoded from its CDR bytes."""
+    def features_rejected(self, error: wire.FeatureRejected) -> None:
+        """A message from a robot this one follows could not be read (the feature bus decodes it once)."""
+        self.stats["rejected"] += 1
+        self._warn(f"features: {error}", f"rejected a feature message: {error}")
+
+    def _on_features(self, message: wire.FeatureMessage) -> None:
+        """A followed robot's feature message, decoded by the feature bus; this robot's own checks first."""
         if self.feature_drop():
             return
         try:
-            message = wire.decode_cdr(data, self.vector_sizes,
-                                  known_senders=range(len(self.poses[1])) if self.poses is not None else None,
-                                  current_step=self.step if self.step is not None else self.last_step)
+            wire.check_receiver(message, known_senders=range(len(self.poses[1])) if self.poses is not None else None,
+                                current_step=self.step if self.step is not None else self.last_step)
         except wire.FeatureRejected as error:
-            self.stats["rejected"] += 1
-            self._warn(f"features: {error}", f"rejected a feature message: {error}")
+            self.features_rejected(error)
             return
         self.controller.hear(message.sender, message.step, (message.layer, message.hop), message.goal,
                              message.proposal, message.orphans, message.taken)

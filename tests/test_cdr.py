@@ -75,7 +75,10 @@ def test_the_fast_decode_reads_what_the_field_by_field_checks_read_and_rejects_w
                                   orphans=((4, 30),), taken=((2, 35, 30, 250, 17),), kept=-1)
     good = wire._values(message)
     sizes, senders = [50, 50, 0, None], range(20)
-    fast, checked = wire._validated(good, sizes, senders, 40, 2), wire._checked(good, sizes, senders, 40, 2)
+    def read(decode, values):  # a decode, then the receiver's checks (sender known, at most 2 steps ahead of 40)
+        return wire.check_receiver(decode(values, sizes), senders, 40, 2)
+
+    fast, checked = read(wire._validated, good), read(wire._checked, good)
     fields = lambda m: (m.sender, m.step, m.layer, m.hop, m.swap_fields, m.vector.tolist())  # noqa: E731
     assert fields(fast) == fields(checked) == fields(message)
     corruptions = {"vector NaN": (-1, np.nan), "listed 2.5": (wire.HEADER_SIZE + 1, 2.5),
@@ -86,12 +89,12 @@ def test_the_fast_decode_reads_what_the_field_by_field_checks_read_and_rejects_w
         bad = good.copy()
         bad[index] = value
         with pytest.raises(wire.FeatureRejected) as checked:
-            wire._checked(bad, sizes, senders, 40, 2)
+            read(wire._checked, bad)
         with pytest.raises(wire.FeatureRejected) as fast:
-            wire._validated(bad, sizes, senders, 40, 2)
+            read(wire._validated, bad)
         assert str(fast.value) == str(checked.value), name
     with pytest.raises(wire.FeatureRejected, match="has 49 values, expected 50"):
-        wire._validated(good[:-1], sizes, senders, 40, 2)
+        read(wire._validated, good[:-1])
 
 
 def test_command_templates_render_what_rclpy_would_serialize():
