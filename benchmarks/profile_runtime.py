@@ -5,7 +5,7 @@
 
 Runs the ring formation at F2 in lockstep (real DDS, bag recorded, as
 benchmarks/ros_runtime.py does) and, while it runs, records each agent-host
-process and the simulator node with py-spy (sampling at --rate Hz, idle threads
+process, the simulator node and gpg-swarm itself (the bag recorder) with py-spy (sampling at --rate Hz, idle threads
 left out, so a sample is CPU work or a blocking call). Each sample is charged to
 the innermost frame in this project's code (gpg_core, gpg_ros, gpg_msgs_py,
 gpg_sim_node; "outside the project" when there is none: rclpy's executor, DDS,
@@ -111,15 +111,20 @@ def main() -> int:
                                   str(args.sim_time), "--no-plots", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True)
         spies, watched = [], set()
+
+        def record(pid: int, kind: str) -> None:
+            raw = out / f"{kind}_{pid}.txt"
+            spies.append((kind, raw, subprocess.Popen(
+                [str(spy), "record", "--pid", str(pid), "--rate", str(args.rate), "--format", "raw", "--nonblocking",
+                 "-o", str(raw)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)))
+
+        record(swarm.pid, "launcher")  # gpg-swarm itself: the bag recorder, the status listener
         deadline = time.monotonic() + 120
         while swarm.poll() is None and time.monotonic() < deadline:
             for pid, kind in run_processes(swarm.pid).items():
                 if pid not in watched:
                     watched.add(pid)
-                    raw = out / f"{kind}_{pid}.txt"
-                    spies.append((kind, raw, subprocess.Popen(
-                        [str(spy), "record", "--pid", str(pid), "--rate", str(args.rate), "--format", "raw",
-                         "--nonblocking", "-o", str(raw)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)))
+                    record(pid, kind)
             if len(watched) >= 2 and any(kind == "simulator" for kind, _, _ in spies):
                 break
             time.sleep(0.2)
@@ -132,7 +137,7 @@ def main() -> int:
         ratio = re.search(r"ratio ([0-9.]+)\)", log)
         print(f"lockstep ring at F2, N = {args.robots}, {args.sim_time:g} s simulated, policy {Path(args.policy).name}: "
               f"sim/wall {ratio.group(1) if ratio else '?'} (under py-spy at {args.rate} Hz)")
-        for kind in ("agents", "simulator"):
+        for kind in ("agents", "simulator", "launcher"):
             counts = collections.Counter()
             for spy_kind, raw, _ in spies:
                 if spy_kind == kind and raw.exists():
