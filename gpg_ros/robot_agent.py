@@ -41,12 +41,13 @@ heard the step before.
 Topics (relative names, placed by the namespace): subscribes `odom`
 (nav_msgs/Odometry), `/swarm/poses`, `/goals` (geometry_msgs/PoseArray),
 `/obstacles` (std_msgs/Float64MultiArray) and `/robot_<j>/gpg/features` of
-each current neighbour j; publishes `cmd_vel` (Twist, or TwistStamped with
+each robot j it follows (one reader per topic for all the agents of a process,
+gpg_ros.feature_bus); publishes `cmd_vel` (Twist, or TwistStamped with
 `twist_stamped:=true`), `gpg/features` and `gpg/diagnostics`
 (std_msgs/String, one JSON object per step: step, neighbours, goal (held in
 the swap assignment after the step, -1 without it), heard (vectors used), received (feature messages of the step that arrived from its neighbours),
-from_others (those that came from a robot that was a neighbour the step before,
-published before this robot switched subscriptions), rounds, settle_rounds (the
+from_others (those that came from a robot it no longer follows, which arrived
+before it changed the robots it follows), rounds, settle_rounds (the
 assignment's settle rounds in the step: 2 W at the first step of a goal list in
 lockstep, else 0),
 hops_late, latency_s, pose_age_s (how old the poses were when the command
