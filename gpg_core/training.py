@@ -348,10 +348,12 @@ class _StopRequest:
             signal.signal(sig, handler)
 
 
-def _save_checkpoint(path: Path, policy, optimizer, iteration: int, episodes: int, elapsed: float, noise: torch.Generator) -> None:
+def _save_checkpoint(path: Path, policy, optimizer, iteration: int, episodes: int, elapsed: float, noise: torch.Generator,
+                     exchange: str) -> None:
     temporary = path.with_suffix(".tmp")
     torch.save(
         {
+            "exchange": exchange,  # the parameters' shapes are the same in either exchange: resume checks this
             "policy": policy.state_dict(),
             "optimizer": optimizer.state_dict(),
             "iteration": iteration,
@@ -387,6 +389,10 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
     checkpoint_path, log_path = out / CHECKPOINT_FILE, out / LOG_FILE
     if config.resume and checkpoint_path.is_file():
         state = torch.load(checkpoint_path, weights_only=False)
+        trained_with = state.get("exchange", "exact")  # checkpoints from before the option were exact
+        if trained_with != config.exchange:
+            raise TrainingError(f"{checkpoint_path}: trained with --exchange {trained_with}, this run has --exchange "
+                                f"{config.exchange}; resume with the options it was started with")
         try:
             policy.load_state_dict(state["policy"])
             optimizer.load_state_dict(state["optimizer"])
@@ -445,10 +451,11 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
             log_file.flush()
             progress.update(row["wall_time_s"], f"it {iteration} reward {row['mean_reward']:.3f} eval cover {row['eval_coverage']}")
             if time.monotonic() - last_checkpoint >= config.checkpoint_every:
-                _save_checkpoint(checkpoint_path, policy, optimizer, iteration, episodes_done, row["wall_time_s"], noise)
+                _save_checkpoint(checkpoint_path, policy, optimizer, iteration, episodes_done, row["wall_time_s"], noise,
+                                 config.exchange)
                 last_checkpoint = time.monotonic()
         elapsed = elapsed_before + time.monotonic() - started
-        _save_checkpoint(checkpoint_path, policy, optimizer, iteration, episodes_done, elapsed, noise)
+        _save_checkpoint(checkpoint_path, policy, optimizer, iteration, episodes_done, elapsed, noise, config.exchange)
     progress.close()
     record = asdict(config)
     if config.exchange == "exact":

@@ -106,6 +106,9 @@ def test_resume_with_other_settings_is_a_clear_error(tmp_path, capsys):
     assert train_cli.main(base + ["--hidden", "7", "--resume"]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and error[0].startswith("gpg-train: error: ") and "does not match" in error[0]
+    assert train_cli.main(base + ["--exchange", "delayed", "--resume"]) == 2  # same shapes, other filter
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "trained with --exchange exact, this run has --exchange delayed" in error[0]
 
 
 def test_the_shield_protects_the_scenario_robot_radius(tmp_path, random_policy_folder):
