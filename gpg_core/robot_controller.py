@@ -41,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 from gpg_core.assignment.robot import NoRobotAssignment, RobotSwapAssignment, SwapFields
-from gpg_core.assignment.settle import settle_steps
+from gpg_core.assignment.settle import settle_steps, starts_among
 from gpg_core.braking import velocities_from_positions
 from gpg_core.delayed_filter import DELAYED_STEPS_PER_SWAP, LocalDelayedPass, message_size
 from gpg_core.graph_filter import LocalFilterPass
@@ -94,6 +94,7 @@ class RobotController:
         self._settle_at = settle_at
         self._settle_left = 0  # settle steps still to come in this step
         self._settle_round = 0  # 0 or 1: the round of the settle step under way
+        self._among = False  # while it settles: it heard of a robot starting among the goals (settle.taking_part)
         self._step_inputs = None  # (positions, velocities, goals, obstacles, graph) of this step, kept while it settles
         # (layer, hop) of every step's first exchange round, whose messages carry no swap proposal yet
         first_round = ((0, 1) if self.delayed else
@@ -125,11 +126,12 @@ class RobotController:
 
     @property
     def message_sizes(self) -> list[int | None]:
-        """Vector length of a message per layer: the filter's layers, then the settle rounds' (none), then the
-        auction rounds' (None: any, a table of the goals the sender tracks)."""
+        """Vector length of a message per layer: the filter's layers, then the settle rounds' (1: whether the sender
+        heard of a robot starting among the goals), then the auction rounds' (None: any, a table of the goals the
+        sender tracks)."""
         if self.delayed:  # every message of a step is layer 0's (the settle's and the auction's come after)
-            return [message_size(self.policy.weights)] * self.policy.weights.num_layers + [0, None]
-        return [int(h.shape[1]) for h in self.policy.weights.taps] + [0, None]
+            return [message_size(self.policy.weights)] * self.policy.weights.num_layers + [1, None]
+        return [int(h.shape[1]) for h in self.policy.weights.taps] + [1, None]
 
     @property
     def settling(self) -> bool:
@@ -205,6 +207,7 @@ class RobotController:
             self._settle_at = None  # settled now, or this robot came too late for it (it joined a run under way)
         if settle > 0:
             self._settle_left, self._settle_round, self._settle_steps = settle, 0, settle
+            self._among = bool(starts_among(positions[0, self.robot_id][None], goals[0])[0])
             self.assignment.held_against(goals.shape[1])  # robots n >= M hold none (spares), as in the batched form
             self.assignment.begin_step(self.step, positions, goals, self.neighbours, settle_left=settle)
         else:
@@ -335,12 +338,12 @@ class RobotController:
         return self._pass.current_round
 
     def outgoing(self) -> np.ndarray:
-        """The vector this robot sends for the current round (none in a settle round, its table in an auction
-        round; delayed: this step's message, made in finish_step)."""
+        """The vector this robot sends for the current round (in a settle round its one flag, settle.taking_part;
+        its table in an auction round; delayed: this step's message, made in finish_step)."""
         if self.assignment.auctioning:
             return self.assignment.auction.outgoing()
         if self.settling:
-            return np.zeros(0)
+            return np.array([1.0 if self._among else 0.0])
         if self.delayed:
             return self._outbox[0]
         return self._pass.outgoing()
@@ -360,7 +363,9 @@ class RobotController:
             goal, proposal, _, *news = fields[:5]  # the kept goal (fields[5]) matters within the step only
             self.hear(j, self.step, self.current_round, goal, proposal, *news)
         if self.settling:
-            self.assignment.absorb(swaps)
+            self.assignment.absorb(swaps)  # (the first round of a settle step finds its swap candidates)
+            self._among = self._among or any(received[j].size and received[j][0] > 0
+                                             for j in self.assignment.candidates if j in received)
             self._next_settle_round()
             return missed
         self._pass.absorb({j: v for j, v in received.items() if j in self._pass.neighbour_weights})
@@ -378,7 +383,7 @@ class RobotController:
         positions, _, goals, _, _ = self._step_inputs
         if self._settle_left > 0:
             self.assignment.begin_step(self.step, positions, goals, self.neighbours, settle_left=self._settle_left)
-        elif not self.assignment.start_auction(positions, goals, self._settle_steps):
+        elif not (self._among and self.assignment.start_auction(positions, goals, self._settle_steps)):
             self._begin_filter()
 
     def finish_step(self, safe: bool = True, in_flight: np.ndarray | None = None) -> np.ndarray:

@@ -145,18 +145,23 @@ def test_gpg_eval_hands_a_lone_robot_the_free_goal_beside_it():
     assert metrics["time_ratio"] < 1.1
 
 
-def test_robots_facing_the_goals_from_outside_keep_the_settles_goals_after_the_quiet_window():
-    """A 20-robot ring at F2: no robot starts within the goal list's bounding box, so after the W quiet rounds
-    the whole component passes in the same round, robot by robot as batched, holding and keeping what the
-    settle left. One more goal behind the robots stretches the box over them: the same robots bid again."""
+def test_robots_facing_the_goals_from_outside_take_no_part_in_the_auction():
+    """A 20-robot ring at F2: no robot starts within the goal list's bounding box, so after the settle no robot
+    takes part and gpg-eval's assignment keeps the settle's goals without a round; robot by robot, the settle's
+    messages leave every robot knowing the same. One more goal behind the robots stretches the box over them:
+    they all take part again and the auction runs."""
+    from gpg_core.assignment.settle import taking_part
+
     scene = formation_scenario("ring", 20, "F2")
     held, kept, neighbours, quiet = settled(scene.starts, scene.goals)
-    after, kept_after, rounds = settle_auction(scene.starts, scene.goals, held, kept, neighbours,
-                                               CONFIG.comm_radius, quiet)
-    assert rounds == quiet + 1 and np.array_equal(after, held) and np.array_equal(kept_after, kept)
-    each, each_kept, stopped_at = robot_by_robot(scene.starts, scene.goals, held, kept, neighbours, quiet)
-    assert np.array_equal(each, held) and np.array_equal(each_kept, kept) and set(stopped_at.values()) == {rounds}
-    goals = np.concatenate([scene.goals, [scene.starts.min(axis=0) - 0.5]])  # the box now takes the robots in
+    assert not taking_part(scene.starts, scene.goals, neighbours, quiet).any()
+    policy = dataclasses.replace(CONFIG, auction_rounds=AUCTION_ROUNDS)
+    assignment = SwapAssignment(policy, 1, 20)
+    assignment.settle(scene.starts[None], scene.goals[None])
+    assert assignment.auction_rounds[0] == 0 and np.array_equal(assignment.held[0], held)
+    goals = np.concatenate([scene.goals, [scene.starts.min(axis=0) - 0.5]])
     held, kept, neighbours, quiet = settled(scene.starts, goals)
-    _, _, rounds = settle_auction(scene.starts, goals, held, kept, neighbours, CONFIG.comm_radius, quiet)
-    assert rounds > quiet + 1
+    assert taking_part(scene.starts, goals, neighbours, quiet).all()
+    assignment = SwapAssignment(policy, 1, 20)
+    assignment.settle(scene.starts[None], goals[None])
+    assert assignment.auction_rounds[0] > quiet

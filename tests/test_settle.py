@@ -92,7 +92,10 @@ def test_a_robot_settles_only_at_the_step_its_goal_list_came_into_force():
                 sum(layer < robot.settle_layer for layer in layers))
 
     filter_rounds = policy.weights.exchange_rounds
-    robot = RobotController(policy, 0)  # in at the start: settles at step 0, then its auction
+    from gpg_core.assignment.settle import starts_among
+
+    among = int(np.flatnonzero(starts_among(scenario.starts, scenario.goals))[0])  # one that takes part in it
+    robot = RobotController(policy, among)  # in at the start: settles at step 0, then its auction
     settle_rounds, auction_rounds, rounds = rounds_of_step(robot, 0)
     assert (settle_rounds, rounds) == (2 * settle, filter_rounds) and auction_rounds > 0
     assert rounds_of_step(robot, 1) == (0, 0, filter_rounds)

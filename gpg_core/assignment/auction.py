@@ -25,18 +25,10 @@ message to and from its auction neighbours, the swap candidates C(n):
    (best - second best value) + epsilon and naming itself the owner; one with
    no known goal within reach reaches further.
 
-Robots facing the goals from outside do not bid. When no robot of a component
-starts within the goal list's bounding box (every robot knows the list and its
-own position; the flag spreads by OR in the W quiet rounds), the component
-keeps the settle's goals from its first bidding round on, as one that ran out
-of rounds does. Such robots face the goals from one side, where the settle's
-pairwise swaps already match the shapes: within 1.0003-1.004 x CAPT's summed
-squares on the 54 formations of scenarios/n100, n110x100, n100x120 and
-n100_obstacles, where the auction ran out of its 2000 rounds on every one (its
-prices must climb through the spread of squared distances across the goal list,
-about 300 m^2 on F2-ring-100 at 0.05 m^2 a raise; over ROS that was 5 minutes of
-rounds before the first step). The 20- and 50-robot formations, where it had
-stopped, lose 0.12 % and 0.17 % of summed squares.
+Robots facing the goals from outside take no part (gpg_core.assignment.settle:
+none of the robots they heard of in the settle starts within the goal list's
+bounding box); they keep the settle's goals and send nothing, and the robots
+that do take part do not hear them.
 
 Only goals held or kept in a robot's own component are bid for, so robots that
 cannot hear each other (an isolated start, clusters apart) never both take one
@@ -88,9 +80,6 @@ MAX_GOALS = 150  # the longest goal list auctioned: connected scenes of 100-120 
 # every robot, had not ended 2,000 rounds after 8 minutes
 
 
-HEADER = 2  # values of a RobotAuction message before its known goals: the latest change round, the among flag
-
-
 def runs_auction(auction_rounds: int, goal_count: int) -> bool:
     """True when a goal list of `goal_count` goals is auctioned after its settle."""
     return auction_rounds > 0 and goal_count <= MAX_GOALS
@@ -102,13 +91,12 @@ class AuctionTables:
     Over entries: robot (row 0..R-1), goal, cost |x - g|^2 (m^2), price (m^2), owner (swarm id, -1: none).
     Over robots: ids (swarm ids), known (bit g % 8 of byte g // 8: goal g of its scene is held or kept in the
     robot's component), d0 (m), reach (m), reach_limit (m), held (-1: none), bidder, settled (its goal after the
-    settle), last_change (the latest round of a change it knows of), stopped, among (a robot of its component
-    that it heard of starts within the goal list's bounding box), passed (it keeps the settle's goals: no robot
-    of its component starts among them). Over goals: goal_xy (m), every scene's goals one after the other."""
+    settle), last_change (the latest round of a change it knows of), stopped, passed (it takes no part and
+    keeps the settle's goals). Over goals: goal_xy (m), every scene's goals one after the other."""
 
     def __init__(self, ids: np.ndarray, robot: np.ndarray, goal: np.ndarray, cost: np.ndarray, d0: np.ndarray,
                  settled: np.ndarray, known: np.ndarray, goal_count: int, scene_goals: int,
-                 reach_limit: np.ndarray, goal_xy: np.ndarray, among: np.ndarray):
+                 reach_limit: np.ndarray, goal_xy: np.ndarray):
         self.ids = np.asarray(ids, dtype=np.int64)
         self.robot, self.goal, self.cost = robot.astype(np.int64), goal.astype(np.int64), cost
         self.key = self.robot * goal_count + self.goal  # sorted: entries ordered by robot, then goal
@@ -125,7 +113,6 @@ class AuctionTables:
         self.held = np.full(len(d0), -1, dtype=np.int64)
         self.last_change = np.zeros(len(d0), dtype=np.int64)
         self.stopped = np.zeros(len(d0), dtype=bool)
-        self.among = np.asarray(among, dtype=bool).copy()
         self.passed = np.zeros(len(d0), dtype=bool)
         self.scene_goals = scene_goals  # M of one scene: goal b M + g is goal g of scene b
 
@@ -136,9 +123,8 @@ class AuctionTables:
         `settled` [B, N] and keeping `kept` [B, N] (-1: none), swarm ids `ids` [B * N]. Robot n of scene b is
         table row b N + n and goal g of its list goal b M + g; each robot knows the goals it holds and keeps."""
         scenes, robots, goal_count = positions.shape[0], positions.shape[1], goals.shape[1]
-        parts, costs_all, limits, among = [], [], [], []
+        parts, costs_all, limits = [], [], []
         for b in range(scenes):
-            among.append(starts_among(positions[b], goals[b]))
             costs = ((positions[b][:, None, :] - goals[b][None, :, :]) ** 2).sum(-1)
             limit = reach_limits(costs, settled[b], kept[b])
             robot, goal = np.nonzero(np.sqrt(costs) <= (limit + comm_radius)[:, None])
@@ -153,7 +139,7 @@ class AuctionTables:
         for goal_of in (settled.ravel(), kept.ravel()):
             known[rows[goal_of >= 0], goal_of[goal_of >= 0]] = True
         return cls(ids, robot, goal, cost, d0, flat_settled, known, scenes * goal_count, goal_count,
-                   np.concatenate(limits), np.asarray(goals, dtype=np.float64).reshape(-1, 2), np.concatenate(among))
+                   np.concatenate(limits), np.asarray(goals, dtype=np.float64).reshape(-1, 2))
 
     def entries_of(self, goal: np.ndarray) -> np.ndarray:
         """[R] the entry of each robot's `goal` [R] in its table (-1: goal -1 or untracked)."""
@@ -170,15 +156,14 @@ class AuctionTables:
 
     def state(self) -> tuple:
         """What a round may change, but the change round and the stop."""
-        return (self.price.copy(), self.owner.copy(), self.known.copy(), self.held.copy(), self.reach.copy(),
-                self.among.copy())
+        return self.price.copy(), self.owner.copy(), self.known.copy(), self.held.copy(), self.reach.copy()
 
     def result(self, kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(held [R], table goal ids; kept [R], goal ids of the robot's own scene) after the last round. A robot
         that stopped holds its auction goal and keeps the free goal `custody_after` gives it (custody from before
         the auction would be stale: a free goal may have been taken by a robot whose bid never reached its
         keeper). One that ran out
-        of rounds, or passed, holds and keeps its settled goals, and so does its whole component: they stop
+        of rounds, or took no part, holds and keeps its settled goals, and so does its whole component: they stop
         together or not at all (module docstring)."""
         held = np.where(self.stopped & self.bidder, self.held, self.settled)
         return held, np.where(self.stopped, self.custody_after(), np.asarray(kept, dtype=np.int64))
@@ -212,13 +197,6 @@ class AuctionTables:
                 near = np.linalg.norm(self.goal_xy[self.goal[mine]] - self.goal_xy[held], axis=-1)
                 kept[row] = self.goal[mine[near.argmin()]] % self.scene_goals
         return kept
-
-
-def starts_among(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """[N] True where a robot at positions [N, 2] stands within the bounding box of goals [M, 2] (m), edges
-    included."""
-    low, high = goals.min(axis=0), goals.max(axis=0)
-    return ((positions >= low) & (positions <= high)).all(axis=1)
 
 
 def reach_limits(costs: np.ndarray, settled: np.ndarray, kept: np.ndarray) -> np.ndarray:
@@ -264,19 +242,15 @@ def scheduled(local, goal_count: int, robot_count: int) -> np.ndarray:
 
 def auction_round(tables: AuctionTables, round_: int, robot_count: int, quiet_rounds, source: np.ndarray,
                   heard_price: np.ndarray, heard_owner: np.ndarray, heard_known: np.ndarray,
-                  heard_change: np.ndarray, heard_among: np.ndarray) -> None:
+                  heard_change: np.ndarray) -> None:
     """Round `round_` (from 1) of the auction on `tables`, from what was heard: heard_price, heard_owner over the
     entries of the tables sent in the round before and `source` [E, H] the heard entries of the same goal for
     each entry of `tables` (-1: none); heard_known [R, bytes] the known goals its neighbours told of (OR);
-    `heard_change` [R] the latest change round they told of (0: none); `heard_among` [R] whether they heard of
-    a robot starting among the goals (OR). The first W = `quiet_rounds` rounds ([R] or one for all) only spread
-    the known goals and that flag; at the first bidding round a robot whose component starts outside the goals
-    passes (module docstring); the others merge, outbid, bid, and stop once the latest change they know of is
-    2 W rounds old, in the last phase."""
+    `heard_change` [R] the latest change round they told of (0: none). The first W = `quiet_rounds` rounds
+    ([R] or one for all) only spread the known goals; then merge, outbid, bid (module docstring), and the stop:
+    a robot stops once the latest change it knows of is 2 W rounds old, in the last phase."""
     quiet_rounds = np.broadcast_to(np.asarray(quiet_rounds), tables.held.shape)
     local = round_ - quiet_rounds  # the bidding round
-    tables.among = tables.among | heard_among
-    tables.passed |= (local >= 1) & ~tables.among
     epsilon, new_phase = epsilon_at(local, tables.scene_goals, robot_count)
     before = (tables.price, tables.owner.copy(), tables.known, tables.held.copy())
     forget = new_phase[tables.robot]  # entries of robots starting a phase: owners dropped, heard ones too
@@ -362,21 +336,25 @@ def candidate_lists(candidates: np.ndarray, valid: np.ndarray) -> list[np.ndarra
 
 def settle_auctions(positions: np.ndarray, goals: np.ndarray, settled: np.ndarray, kept: np.ndarray,
                     neighbours: list[list[np.ndarray]], comm_radius: float, quiet_rounds: np.ndarray,
-                    rounds: int = AUCTION_ROUNDS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    rounds: int = AUCTION_ROUNDS, taking_part: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The auctions of B scenes, every robot at once, as RobotAuction for each: (held [B, N], kept [B, N], per
     scene the round its last robot stopped in, or `rounds`). positions [B, N, 2], goals [B, M, 2] (m);
     settled, kept [B, N]: the goals after the settle; neighbours[b][n]: robot n's auction neighbours (swap
-    candidates) in scene b; quiet_rounds [B]: each scene's quiet window."""
+    candidates) in scene b; quiet_rounds [B]: each scene's quiet window; taking_part [B, N] (None: all): the
+    others keep their settled goals and are not heard."""
     scenes, num_robots, goal_count = positions.shape[0], positions.shape[1], goals.shape[1]
     tables = AuctionTables.of(np.arange(scenes * num_robots), positions, goals, settled, kept, comm_radius)
     heard_from = _padded([row + b * num_robots for b in range(scenes) for row in neighbours[b]])
+    if taking_part is not None:
+        tables.passed = ~np.asarray(taking_part, dtype=bool).ravel()
+        heard_from = np.where((heard_from >= 0) & tables.passed[np.maximum(heard_from, 0)], -1, heard_from)
     source = _batched_sources(tables, heard_from)
     quiet_rounds = np.repeat(np.asarray(quiet_rounds, dtype=np.int64), num_robots)
     stopped_in = np.full(scenes * num_robots, rounds)
     idle = False  # the last round changed no table: until a phase starts, every round would repeat it
     for round_ in range(1, rounds + 1):
         heard_change = np.where(heard_from >= 0, tables.last_change[np.maximum(heard_from, 0)], 0).max(axis=1)
-        heard_among = (np.where(heard_from >= 0, tables.among[np.maximum(heard_from, 0)], False)).any(axis=1)
         if idle and not scheduled(round_ - quiet_rounds, goal_count, num_robots).any():  # only news spreads
             _spread_news(tables, round_, tables.bidder & (tables.held < 0), heard_change, quiet_rounds, num_robots)
         else:
@@ -384,7 +362,7 @@ def settle_auctions(positions: np.ndarray, goals: np.ndarray, settled: np.ndarra
             heard_known = np.bitwise_or.reduce(np.where((heard_from >= 0)[..., None],
                                                         tables.known[np.maximum(heard_from, 0)], 0), axis=1)
             auction_round(tables, round_, num_robots, quiet_rounds, source, before[0], before[1],
-                          heard_known.astype(np.uint8), heard_change, heard_among)
+                          heard_known.astype(np.uint8), heard_change)
             idle = all(np.array_equal(x, y) for x, y in zip(before, tables.state()))
         ended = tables.stopped | tables.passed
         stopped_in = np.where(ended & (stopped_in == rounds), round_, stopped_in)
@@ -444,30 +422,26 @@ class RobotAuction:
 
     @property
     def done(self) -> bool:
-        """True once this robot stopped or passed, or ran out of rounds."""
-        return bool(self.tables.stopped[0] or self.tables.passed[0]) or self.round >= self.rounds
+        """True once this robot stopped, or ran out of rounds."""
+        return bool(self.tables.stopped[0]) or self.round >= self.rounds
 
     def outgoing(self) -> np.ndarray:
-        """What it sends, flattened: the latest change round it knows of; 1 when it heard of a robot of its
-        component starting among the goals, else 0; the known goals, one byte a value (bit g % 8 of value
-        g // 8); its table as rows (goal, price m^2, owner)."""
+        """What it sends, flattened: the latest change round it knows of; the known goals, one byte a value
+        (bit g % 8 of value g // 8); its table as rows (goal, price m^2, owner)."""
         t = self.tables
         rows = np.stack([t.goal.astype(np.float64), t.price, t.owner.astype(np.float64)], axis=1)
-        return np.concatenate([[float(t.last_change[0]), float(t.among[0])], t.known[0].astype(np.float64),
-                               rows.ravel()])
+        return np.concatenate([[float(t.last_change[0])], t.known[0].astype(np.float64), rows.ravel()])
 
     def hear(self, messages: list[np.ndarray]) -> None:
         """The next round from what its auction neighbours sent in it (`outgoing` vectors)."""
         width = self.tables.known.shape[1]
-        head = HEADER + width  # values before the table rows
         messages = [np.asarray(v, dtype=np.float64) for v in messages]
-        messages = [v for v in messages if v.size >= head and (v.size - head) % 3 == 0]
+        messages = [v for v in messages if v.size >= 1 + width and (v.size - 1 - width) % 3 == 0]
         heard_change = max([int(v[0]) for v in messages] + [0])
-        heard_among = any(v[1] > 0 for v in messages)
         heard_known = np.zeros((1, width), dtype=np.uint8)
         for v in messages:
-            heard_known |= v[HEADER:head].astype(np.uint8)
-        rows = [v[head:].reshape(-1, 3) for v in messages]
+            heard_known |= v[1:1 + width].astype(np.uint8)
+        rows = [v[1 + width:].reshape(-1, 3) for v in messages]
         heard = np.concatenate(rows) if rows else np.zeros((0, 3))
         source = np.full((len(self.tables.goal), max(len(rows), 1)), -1, dtype=np.int64)
         offset = 0
@@ -479,7 +453,7 @@ class RobotAuction:
             offset += len(row)
         self.round += 1
         auction_round(self.tables, self.round, self.robot_count, self.quiet_rounds, source, heard[:, 1],
-                      heard[:, 2].astype(np.int64), heard_known, np.array([heard_change]), np.array([heard_among]))
+                      heard[:, 2].astype(np.int64), heard_known, np.array([heard_change]))
 
     def result(self) -> tuple[int, int]:
         """(goal held, goal kept) after the last round."""

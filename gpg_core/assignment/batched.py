@@ -21,7 +21,7 @@ import numpy as np
 
 from gpg_core.assignment.auction import candidate_lists, runs_auction, settle_auctions
 from gpg_core.assignment.custody import initial_custody, pooled_swaps
-from gpg_core.assignment.settle import settle_steps
+from gpg_core.assignment.settle import settle_steps, taking_part
 from gpg_core.assignment.swaps import (apply_swaps, held_goals, initial_goals, mutual_partners, proposals,
                                        swap_candidates)
 from gpg_core.graph import GraphShift
@@ -83,14 +83,21 @@ class SwapAssignment:
 
     def _auction(self, positions: np.ndarray, goals: np.ndarray, swap_graph: GraphShift, limits: np.ndarray) -> None:
         """The auction after the settle in every scene that settled (gpg_core.assignment.auction), between swap
-        candidates, its quiet window the scene's settle steps W."""
+        candidates, its quiet window the scene's settle steps W, among the robots taking part
+        (gpg_core.assignment.settle.taking_part)."""
         candidates, valid = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
         held = self.held_against(goals.shape[1])
         scenes = np.flatnonzero(limits > 0)
-        neighbours = [candidate_lists(candidates[b], valid[b]) for b in scenes]
+        neighbours = {b: candidate_lists(candidates[b], valid[b]) for b in scenes}
+        taking = {b: taking_part(positions[b], goals[b], neighbours[b], limits[b]) for b in scenes}
+        scenes = np.array([b for b in scenes if taking[b].any()], dtype=np.int64)  # the others keep their goals
+        if not len(scenes):
+            return
         held_after, kept_after, rounds = settle_auctions(positions[scenes], goals[scenes], held[scenes],
-                                                         self.kept[scenes], neighbours, self.config.comm_radius,
-                                                         limits[scenes], self.config.auction_rounds)
+                                                         self.kept[scenes], [neighbours[b] for b in scenes],
+                                                         self.config.comm_radius, limits[scenes],
+                                                         self.config.auction_rounds,
+                                                         np.stack([taking[b] for b in scenes]))
         self.held[scenes], self.kept[scenes], self.auction_rounds[scenes] = held_after, kept_after, rounds
 
     def held_against(self, goal_count: int) -> np.ndarray:

@@ -366,6 +366,11 @@ class RobotSwapAssignment:
         """End of the step: the swap, if the two proposed each other."""
         self._finish_swap()
 
+    @property
+    def candidates(self) -> list[int]:
+        """The swap candidates C(n) of the swap step under way (known from its first round on)."""
+        return list(self._candidates)
+
     def start_auction(self, positions: np.ndarray, goals: np.ndarray, quiet_rounds: int) -> bool:
         """After the last settle step: open the auction (gpg_core.assignment.auction) on positions [1, N, 2] and
         goals [1, G, 2] (m) among the swap candidates of that step; False when it runs none (runs_auction)."""
