@@ -9,7 +9,8 @@ rollout of the same scenario file; from the bag's poses and the rollout's
 trajectory it prints the largest distance between the two positions of any
 robot (m) over all steps, the first step at which it passes 1e-4 m (the
 tolerance the tests hold at 10 robots), and both runs' coverage, time to cover
-and collisions, with the ROS run's simulated-to-wall ratio.
+and collisions (the ROS run's from its bag's poses), with the ROS run's
+simulated-to-wall ratio.
 """
 from __future__ import annotations
 
@@ -57,10 +58,10 @@ def compare(policy: Path, scenario: Path, max_time: float, workdir: Path) -> dic
     gap = np.linalg.norm(recorded.run.positions[:steps] - reference[:steps], axis=-1).max(axis=-1)  # [T] m
     beyond = np.flatnonzero(gap > TOLERANCE_M)
     evaluated = json.loads(next(out.glob("*/metrics.json")).read_text())
-    status = recorded.live_status
+    status = recorded.live_status  # the last status the bag has (on a loaded machine not always the final one)
     return {"policy": policy.name, "steps": steps, "max_gap_m": float(gap.max()),
             "first_step_beyond": int(beyond[0]) if len(beyond) else None,
-            "ros": status["metrics"], "eval": evaluated, "ratio": status["sim_time_s"] / status["wall_time_s"]}
+            "ros": recorded.run.metrics, "eval": evaluated, "ratio": status["sim_time_s"] / status["wall_time_s"]}
 
 
 def main() -> int:
@@ -82,7 +83,7 @@ def main() -> int:
             f = compare(policy, scenario, args.max_time, Path(tmp))
             ros, ev = f["ros"], f["eval"]
             print(f"| {f['policy']} | {f['steps']} | {f['max_gap_m']:.2e} | {f['first_step_beyond'] if f['first_step_beyond'] is not None else '-'}"
-                  f" | {ros['final_coverage']:.3f} / {ev['final_coverage']:.3f} | {ros['time_to_cover_all_s']} / {ev['time_to_cover_all_s']}"
+                  f" | {ros['final_coverage']:.3f} / {ev['final_coverage']:.3f} | {ros['time_to_cover_all_s']:.1f} / {ev['time_to_cover_all_s']:.1f}"
                   f" | {ros['collisions']} / {ev['collisions']} | {f['ratio']:.2f} |", flush=True)
     return 0
 
