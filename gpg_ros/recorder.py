@@ -82,6 +82,8 @@ class BagRecorder(Node):
         self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.counts: dict[str, int] = {}
+        self.last_write = time.monotonic()  # when the last message was written (monotonic s)
+        self.final_status = False  # the simulator's final /swarm/status is in the bag
         self.subscriptions_by_topic: dict[str, object] = {}
         self._open = True
         for topic, msg_class, qos in topic_list:
@@ -104,6 +106,9 @@ class BagRecorder(Node):
         if self._open:
             self.writer.write(connection, time.time_ns(), data)
             self.counts[topic] += 1
+            self.last_write = time.monotonic()
+            if topic == topics.STATUS and b'"done": true' in data:  # the simulator's final status (JSON in CDR)
+                self.final_status = True
 
     def close(self) -> None:
         """Finish the bag; later messages are dropped. Safe to call twice."""

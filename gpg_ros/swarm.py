@@ -227,12 +227,17 @@ def wait_until_recorded(executor, recorder: BagRecorder, agents: list[subprocess
         executor.spin_once(timeout_sec=0.05)
 
 
-def flush_recorder(executor, recorder: BagRecorder, listener: StatusListener, status: dict, timeout: float = 5.0) -> None:
+def flush_recorder(executor, recorder: BagRecorder, status: dict, timeout: float = 5.0,
+                   limit: float = 60.0) -> None:
     """Spin until the recorder has the final status and every step's poses (they travel on other
-    subscriptions than the listener's, so they may still be on their way)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and (recorder.counts[topics.STATUS] < listener.received
-                                      or recorder.counts[topics.SWARM_POSES] < status["step"] + 1):
+    subscriptions than the listener's, so they may still be on their way): at least `timeout` s, longer
+    while the recorder is still writing what it was behind with (a loaded machine: a 100-robot bag had lost
+    its final status after 5 s), at most `limit` s."""
+    start = time.monotonic()
+    while not (recorder.final_status and recorder.counts[topics.SWARM_POSES] >= status["step"] + 1):
+        now = time.monotonic()
+        if now - start >= limit or (now - start >= timeout and now - recorder.last_write > 1.0):
+            break
         executor.spin_once(timeout_sec=0.02)
 
 
@@ -387,7 +392,7 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
             player.play(listener.sim_time)
             status = listener.status
             if status and status.get("done"):
-                flush_recorder(executor, recorder, listener, status)
+                flush_recorder(executor, recorder, status)
                 break
             if simulator.poll() is not None:
                 print(f"gpg-swarm: error: the simulator exited with code {simulator.returncode}", file=sys.stderr)
