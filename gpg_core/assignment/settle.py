@@ -32,7 +32,7 @@ takes all W steps.
 The settle's messages also tell whether any robot heard of starts within the
 goal list's bounding box (every robot knows the list and its own position; the
 flag spreads by OR, one hop a round, over the swap candidates, 2 W rounds).
-Robots none of whose group does face the goals from one side: there the
+Robots that hear of no such robot face the goals from one side: there the
 settle's pairwise swaps already match the shapes, within 1.0003-1.004 x CAPT's
 summed squares on the 54 formations of scenarios/n100, n110x100, n100x120 and
 n100_obstacles, where the auction (gpg_core.assignment.auction) had run out
