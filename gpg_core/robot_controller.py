@@ -40,8 +40,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from gpg_core.assignment.auction import starts_among
 from gpg_core.assignment.robot import NoRobotAssignment, RobotSwapAssignment, SwapFields
-from gpg_core.assignment.settle import settle_steps, starts_among
+from gpg_core.assignment.settle import settle_steps
 from gpg_core.braking import velocities_from_positions
 from gpg_core.delayed_filter import DELAYED_STEPS_PER_SWAP, LocalDelayedPass, message_size
 from gpg_core.graph_filter import LocalFilterPass
@@ -94,7 +95,7 @@ class RobotController:
         self._settle_at = settle_at
         self._settle_left = 0  # settle steps still to come in this step
         self._settle_round = 0  # 0 or 1: the round of the settle step under way
-        self._among = False  # while it settles: it heard of a robot starting among the goals (settle.taking_part)
+        self._among = False  # while it settles: it heard of a robot starting among the goals (auction.taking_part)
         self._step_inputs = None  # (positions, velocities, goals, obstacles, graph) of this step, kept while it settles
         # (layer, hop) of every step's first exchange round, whose messages carry no swap proposal yet
         first_round = ((0, 1) if self.delayed else
@@ -338,7 +339,7 @@ class RobotController:
         return self._pass.current_round
 
     def outgoing(self) -> np.ndarray:
-        """The vector this robot sends for the current round (in a settle round its one flag, settle.taking_part;
+        """The vector this robot sends for the current round (in a settle round its one flag, auction.taking_part;
         its table in an auction round; delayed: this step's message, made in finish_step)."""
         if self.assignment.auctioning:
             return self.assignment.auction.outgoing()

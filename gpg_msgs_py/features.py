@@ -12,7 +12,7 @@ Layout of `data` (all float64; integers are exact below 2^53):
     data[2]  control step k
     data[3]  layer l (from 0); l = L, one past the filter's L layers: a settle round of the assignment
              (gpg_core.assignment.settle), a one-value vector (1: the sender heard of a robot starting among
-             the goals, settle.taking_part), hop h = 2 x its settle steps left (less 1 in the
+             the goals, auction.taking_part), hop h = 2 x its settle steps left (less 1 in the
              settle step's second round); l = L + 1: an auction round (gpg_core.assignment.auction), hop h
              its number from 1, the vector the sender's table of any length (RobotAuction.outgoing)
     data[4]  hop h (from 1)

@@ -125,7 +125,6 @@ class StatusListener(Node):
     def __init__(self):
         super().__init__("gpg_swarm_status")
         self.status: dict | None = None
-        self.received = 0
         self.sim_time = 0.0
         self.create_subscription(String, topics.STATUS, self._on_status, topics.LATCHED)
         self.create_subscription(Clock, topics.CLOCK, self._on_clock, topics.STATE)
@@ -137,7 +136,6 @@ class StatusListener(Node):
 
     def _on_status(self, msg: String) -> None:
         self.status = json.loads(msg.data)
-        self.received += 1
 
 
 @dataclass

@@ -150,7 +150,7 @@ def test_robots_facing_the_goals_from_outside_take_no_part_in_the_auction():
     takes part and gpg-eval's assignment keeps the settle's goals without a round; robot by robot, the settle's
     messages leave every robot knowing the same. One more goal behind the robots stretches the box over them:
     they all take part again and the auction runs."""
-    from gpg_core.assignment.settle import taking_part
+    from gpg_core.assignment.auction import taking_part
 
     scene = formation_scenario("ring", 20, "F2")
     held, kept, neighbours, quiet = settled(scene.starts, scene.goals)

@@ -92,7 +92,7 @@ def test_a_robot_settles_only_at_the_step_its_goal_list_came_into_force():
                 sum(layer < robot.settle_layer for layer in layers))
 
     filter_rounds = policy.weights.exchange_rounds
-    from gpg_core.assignment.settle import starts_among
+    from gpg_core.assignment.auction import starts_among
 
     among = int(np.flatnonzero(starts_among(scenario.starts, scenario.goals))[0])  # one that takes part in it
     robot = RobotController(policy, among)  # in at the start: settles at step 0, then its auction

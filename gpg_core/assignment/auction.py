@@ -25,9 +25,9 @@ message to and from its auction neighbours, the swap candidates C(n):
    (best - second best value) + epsilon and naming itself the owner; one with
    no known goal within reach reaches further.
 
-Robots facing the goals from outside take no part (gpg_core.assignment.settle:
-none of the robots they heard of in the settle starts within the goal list's
-bounding box); they keep the settle's goals and send nothing, and the robots
+Robots facing the goals from outside take no part (`taking_part`: none of the
+robots they heard of in the settle starts within the goal list's bounding box,
+gpg_core.assignment.settle); they keep the settle's goals and send nothing, and the robots
 that do take part do not hear them.
 
 Only goals held or kept in a robot's own component are bid for, so robots that
@@ -382,6 +382,28 @@ def settle_auction(positions: np.ndarray, goals: np.ndarray, settled: np.ndarray
     held, kept, stopped_in = settle_auctions(positions[None], goals[None], settled[None], kept[None], [neighbours],
                                              comm_radius, np.array([quiet_rounds]), rounds)
     return held[0], kept[0], int(stopped_in[0])
+
+
+def starts_among(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """[N] True where a robot at positions [N, 2] stands within the bounding box of goals [M, 2] (m), edges
+    included."""
+    low, high = goals.min(axis=0), goals.max(axis=0)
+    return ((np.asarray(positions) >= low) & (np.asarray(positions) <= high)).all(axis=1)
+
+
+def taking_part(positions: np.ndarray, goals: np.ndarray, neighbours: list[np.ndarray], settle_steps: int) -> np.ndarray:
+    """[N] which robots of one scene take part in the auction: those that heard, in the 2 W settle rounds (W =
+    `settle_steps`), of a robot starting among the goals (`starts_among`), over `neighbours` [N] (each robot's
+    swap candidates: whom it hears), as each robot's OR of its own flag and the flags heard (RobotController;
+    gpg_core.assignment.settle)."""
+    flag = starts_among(positions, goals)
+    heard = _padded(neighbours)
+    for _ in range(2 * int(settle_steps)):
+        spread = flag | np.where(heard >= 0, flag[np.maximum(heard, 0)], False).any(axis=1)
+        if np.array_equal(spread, flag):
+            break  # a fixed point: the later rounds would repeat it
+        flag = spread
+    return flag
 
 
 def _padded(neighbours: list[np.ndarray]) -> np.ndarray:

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from gpg_core.assignment.auction import candidate_lists, runs_auction, settle_auctions
+from gpg_core.assignment.auction import candidate_lists, runs_auction, settle_auctions, taking_part
 from gpg_core.assignment.custody import initial_custody, pooled_swaps
-from gpg_core.assignment.settle import settle_steps, taking_part
+from gpg_core.assignment.settle import settle_steps
 from gpg_core.assignment.swaps import (apply_swaps, held_goals, initial_goals, mutual_partners, proposals,
                                        swap_candidates)
 from gpg_core.graph import GraphShift
@@ -84,7 +84,7 @@ class SwapAssignment:
     def _auction(self, positions: np.ndarray, goals: np.ndarray, swap_graph: GraphShift, limits: np.ndarray) -> None:
         """The auction after the settle in every scene that settled (gpg_core.assignment.auction), between swap
         candidates, its quiet window the scene's settle steps W, among the robots taking part
-        (gpg_core.assignment.settle.taking_part)."""
+        (auction.taking_part)."""
         candidates, valid = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
         held = self.held_against(goals.shape[1])
         scenes = np.flatnonzero(limits > 0)

@@ -39,7 +39,7 @@ n100_obstacles, where the auction (gpg_core.assignment.auction) had run out
 of its 2000 rounds on every one: its prices must climb through the spread of
 squared distances across the goal list, about 300 m^2 on F2-ring-100 at
 0.05 m^2 a raise, which over ROS was 5 minutes of rounds before the first
-step. So they take no part in it (`taking_part`). The 20- and 50-robot
+step. So they take no part in it (auction.taking_part). The 20- and 50-robot
 formations, where it had stopped, lose 0.12 % and 0.17 % of summed squares.
 
 Robots in real time (robot_agent without lockstep) do not settle: they start
@@ -70,25 +70,3 @@ def settle_steps(goals: np.ndarray, comm_radius: float, limit: int) -> int:
     diagonal = float(np.linalg.norm(goals.max(axis=0) - goals.min(axis=0)))
     return int(min(limit, math.ceil(ROUNDS_PER_HOP * diagonal / comm_radius - 1e-9)))
 
-
-def starts_among(positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """[N] True where a robot at positions [N, 2] stands within the bounding box of goals [M, 2] (m), edges
-    included."""
-    low, high = goals.min(axis=0), goals.max(axis=0)
-    return ((np.asarray(positions) >= low) & (np.asarray(positions) <= high)).all(axis=1)
-
-
-def taking_part(positions: np.ndarray, goals: np.ndarray, neighbours: list[np.ndarray], settle_steps_: int) -> np.ndarray:
-    """[N] which robots of one scene take part in the auction: those that heard, in the 2 W settle rounds (W =
-    `settle_steps_`), of a robot starting among the goals (`starts_among`), over `neighbours` [N] (each robot's
-    swap candidates: whom it hears), as each robot's OR of its own flag and the flags heard (RobotController)."""
-    flag = starts_among(positions, goals)
-    heard = np.full((len(neighbours), max([len(row) for row in neighbours] + [1])), len(neighbours), dtype=np.int64)
-    for n, row in enumerate(neighbours):
-        heard[n, :len(row)] = row  # padded with N: a robot that is always False
-    for _ in range(2 * int(settle_steps_)):
-        spread = flag | np.append(flag, False)[heard].any(axis=1)
-        if np.array_equal(spread, flag):
-            break  # a fixed point: the later rounds would repeat it
-        flag = spread
-    return flag
