@@ -77,13 +77,23 @@ def tie_key(distance: np.ndarray) -> np.ndarray:
     return np.round(distance / TIE_M)
 
 
+def planar_distance(offset: np.ndarray) -> np.ndarray:
+    """|offset| over the last axis (length 2), m: sqrt(x^2 + y^2), bit for bit np.linalg.norm(offset, axis=-1)
+    (numpy sums the two squares in that order) at a fraction of its cost on the small arrays of one robot."""
+    x, y = offset[..., 0], offset[..., 1]
+    return np.sqrt(x * x + y * y)
+
+
 def _dense(query, reference, k, exclude):
-    distance = np.linalg.norm(query[:, :, None, :] - reference[:, None, :, :], axis=-1)  # B x Q x R
+    distance = planar_distance(query[:, :, None, :] - reference[:, None, :, :])  # B x Q x R
+    batch, num_query, num_ref = distance.shape
     if exclude is not None:
-        distance[:, np.arange(query.shape[1]), exclude] = np.inf
-    order = np.argsort(tie_key(distance), axis=-1, kind="stable")[..., :k]  # stable: ties broken by index
-    nearest = np.take_along_axis(distance, order, axis=-1)
-    return _pad(order, nearest, k)
+        distance[:, np.arange(num_query), exclude] = np.inf
+    flat = distance.reshape(batch * num_query, num_ref)  # one row per (b, q): a gather of plain fancy indexing
+    order = np.argsort(tie_key(flat), axis=-1, kind="stable")[:, :k]  # stable: ties broken by index
+    nearest = flat[np.arange(batch * num_query)[:, None], order]
+    shape = (batch, num_query, order.shape[-1])
+    return _pad(order.reshape(shape), nearest.reshape(shape), k)
 
 
 def _kdtree(query, reference, k, radius, exclude):
@@ -103,7 +113,7 @@ def _kdtree(query, reference, k, radius, exclude):
     # Recompute distances exactly as the dense path does, so both paths agree bit for bit.
     missing = indices >= num_ref
     indices = np.where(missing, 0, indices)
-    exact = np.linalg.norm(query[:, :, None, :] - gather_rows(reference, indices), axis=-1)
+    exact = planar_distance(query[:, :, None, :] - gather_rows(reference, indices))
     distances = np.where(missing, np.inf, exact)
     if exclude is not None:
         distances = np.where(indices == exclude[None, :, None], np.inf, distances)
