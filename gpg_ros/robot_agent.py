@@ -33,7 +33,10 @@ a step (beyond the settle's at the first step of a goal list): the step takes
 the neighbours' messages of the step before, computes its command at once and
 publishes its one message of the step before the command. In lockstep it
 first waits for those messages of every robot it needs (at most hop_deadline);
-in real time it uses whatever has come. Besides the robots the assignment
+in real time it uses whatever has come: of a robot whose message of the step
+before is missing (it skipped that step, or the message is late), its newest
+up to MAX_FEATURE_AGE_S old (the goal swap's rounds only take messages of the
+step before). Besides the robots the assignment
 listens to, it subscribes to every robot within FOLLOW_MARGIN_M of its k-th
 nearest neighbour's distance, so that a robot that becomes a neighbour was
 heard the step before.
@@ -127,6 +130,7 @@ SILENT_ERROR_S = 1.0  # s without poses (or goals) after which the agent reports
 EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command to be acknowledged
 STALE_STEP_AFTER = 0.75  # real time: steps of dt after a step is due at which it starts on the newest poses it has
 RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
+MAX_FEATURE_AGE_S = 0.5  # s: a delayed step in real time takes a robot's newest message up to this old
 COMMAND_LOG = 32  # commands remembered for the in-flight displacement (3 s at 10 Hz)
 FOLLOW_MARGIN_M = 1.0  # delayed filters: subscribed to every robot within the k-th nearest's distance + this (m),
 # so that a robot that becomes a neighbour has been heard the step before (the next step's k nearest are within
@@ -257,6 +261,8 @@ class RobotAgent(Node):
         self.step_wall_started = 0.0
         self.inbox: dict[tuple[int, int, int], dict[int, wire.FeatureMessage]] = {}
         self.step_window = (0,) if p["lockstep"] else (0, 1)
+        # delayed, real time: steps back a robot's newest message may come from (_previous_messages); lockstep: 1
+        self.oldest_delayed = 1 if p["lockstep"] else max(1, int(round(MAX_FEATURE_AGE_S / self.dt)))
         self.stats = {"hops_late": 0, "rejected": 0, "steps_cut": 0}
         self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0}
         self.estop = False
@@ -488,9 +494,9 @@ class RobotAgent(Node):
         self.followed = (self.controller.followed(FOLLOW_MARGIN_M) if self.controller.delayed
                          and not self.controller.settling else self.controller.listening)  # settle rounds: as exact
         replayed = self._follow(self.followed)
-        oldest = step - 1 if self.controller.delayed else step  # a delayed step takes the messages of the step before
+        oldest = step - self.oldest_delayed if self.controller.delayed else step  # a delayed step: those of the step before
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= oldest}
-        self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= step}
+        self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= oldest}
         self.heard_total = 0
         self.settle_rounds = 0  # settle rounds of the assignment in this step (its first of a goal list)
         self._start_round()
@@ -528,12 +534,20 @@ class RobotAgent(Node):
         self._finish_step()
 
     def _previous_messages(self) -> dict[int, wire.FeatureMessage]:
-        """Delayed: the messages of the step before that came (layer 0, either hop)."""
-        heard = {}
+        """Delayed: the messages of the step before that came (layer 0, either hop); in real time, of each robot
+        that sent none of that step, its newest of the `oldest_delayed` steps before (a robot that skipped a step
+        or whose message is late: whatever has come, rather than nothing)."""
+        heard, older = {}, {}
         for (step, layer, _), messages in self.inbox.items():
-            if step == self.step - 1 and layer == 0:
+            if layer != 0 or step >= self.step:
+                continue
+            if step == self.step - 1:
                 heard.update(messages)
-        return heard
+            else:
+                for sender, message in messages.items():
+                    if sender not in older or older[sender].step < step:
+                        older[sender] = message
+        return older | heard
 
     def _previous_step_heard(self) -> bool:
         """Delayed, lockstep: every robot the step waits for has its message of the step before here."""
@@ -582,7 +596,7 @@ class RobotAgent(Node):
         self.controller.hear(message.sender, message.step, (message.layer, message.hop), message.goal,
                              message.proposal, message.orphans, message.taken)
         current = self.step if self.step is not None else self.last_step + 1
-        if message.step < current - int(self.controller.delayed):  # (a delayed step takes the step before's)
+        if message.step < current - (self.oldest_delayed if self.controller.delayed else 0):  # (_previous_messages)
             return  # a late message: only its swap fields count (they may close an open swap)
         round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})
         if message.sender in round_inbox:
@@ -627,8 +641,9 @@ class RobotAgent(Node):
         in_flight = None if self.params["lockstep"] else commands_in_flight(self.sent_commands, self.odom_step,
                                                                              self._now(), self.dt)
         if self.controller.delayed:
-            previous = self._previous_messages()
-            self.controller.take_messages({j: (m.vector, m.swap_fields) for j, m in previous.items()})
+            previous = self._previous_messages()  # a goal swap's round is heard on messages of the step before only
+            self.controller.take_messages({j: (m.vector, m.swap_fields if m.step == self.step - 1 else None)
+                                           for j, m in previous.items()})
             wanted = set(self.controller.neighbours)
             self.heard_total = sum(1 for j in previous if j in wanted)
             self.period["rounds"] += 1

@@ -229,3 +229,24 @@ def test_lockstep_run_of_a_delayed_policy_sends_one_message_a_step_and_reproduce
         assert d["rounds"] == 1 and d["hops_late"] == 0, d
         if step >= 1:
             assert d["heard"] == len(d["neighbours"]), d
+
+
+def test_real_time_delayed_steps_take_each_neighbours_newest_message_when_the_step_befores_is_missing(tmp_path,
+                                                                                                      ros_domain):
+    """Agents that step only every third period (control_rate 3.3 Hz at dt 0.1 s: a busy computer) rarely
+    have a neighbour's message of the step just before theirs; a delayed step in real time then takes
+    that neighbour's newest, up to robot_agent.MAX_FEATURE_AGE_S old, so its filter still hears its
+    neighbours instead of running on its own terms alone."""
+    scenario = save_scenario(formation_scenario("grid", 6, "F3"), tmp_path / "grid6.json")
+    swarm = run(["gpg_ros.swarm", "--policy", str(ROOT / "policies" / "single_integrator_delayed"), "--scenario",
+                 str(scenario), "--bag", str(tmp_path / "bag"), "--max-time", "8", "--quiet", "--no-plots",
+                 "--agent-param", "control_rate=3.3"])
+    assert swarm.returncode == 0, swarm.stderr[-2000:]
+    steps = diagnostics_by_robot_step(tmp_path / "bag")
+    later = [d for (robot, step), d in steps.items() if step >= 20 and d["neighbours"]]
+    assert len(later) >= 6 * 10
+    gaps = [b - a for robot in range(6) for a, b in zip(*[sorted(s for r, s in steps if r == robot)[i:] for i in (0, 1)])]
+    assert np.median(gaps) >= 2  # the robots did skip steps
+    neighbours = sum(len(d["neighbours"]) for d in later)
+    assert sum(d["received"] for d in later) <= 0.7 * neighbours  # the step before's messages were often missing
+    assert sum(d["heard"] for d in later) >= 0.9 * neighbours  # and older ones stood in
