@@ -20,6 +20,12 @@ QoS:
   (4 for the shipped policy), and a process hosting many agents may fall a
   few steps behind; keep last 4 then dropped a step's messages before they
   were read, which made goal swaps one-sided on a loaded machine.
+- FEATURES_REALTIME_DELAYED: best effort, volatile, keep last 2, for a policy
+  with the delayed exchange: a robot sends one message a step (feature_repeats
+  copies, 2 in real time) and a step takes each neighbour's newest. A deeper
+  queue hands a process that falls behind its messages oldest first: 100
+  robots at rate 1 on 2 cores (two agent hosts) read them 3-6 s late, older
+  than any step takes (keep last 2: 0.1-0.5 s).
 - STATE: reliable, keep last 10 for odometry, poses and commands as published,
   and as the agents take poses and odometry in lockstep.
 - SENSOR: best effort, keep last 1: how the agents take poses and odometry in
@@ -53,6 +59,8 @@ FEATURES_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=8, reliabi
                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
 FEATURES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=16, reliability=ReliabilityPolicy.BEST_EFFORT,
                                durability=DurabilityPolicy.VOLATILE)
+FEATURES_REALTIME_DELAYED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
+                                       reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
 # Asynchronous runs: a robot acts on the newest poses and odometry, never on a queue of stale ones.

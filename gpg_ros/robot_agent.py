@@ -274,7 +274,8 @@ class RobotAgent(Node):
         self.sent_commands = collections.deque(maxlen=COMMAND_LOG)  # (node clock s, world velocity m/s)
         self._last_log: dict[str, float] = {}
 
-        feature_qos = topics.FEATURES_LOCKSTEP if p["lockstep"] else topics.FEATURES_REALTIME
+        feature_qos = (topics.FEATURES_LOCKSTEP if p["lockstep"] else topics.FEATURES_REALTIME_DELAYED
+                       if self.controller.delayed else topics.FEATURES_REALTIME)
         self.feature_qos = feature_qos
         self.feature_pub = self.create_publisher(Float64MultiArray, topics.FEATURES, feature_qos)
         self.feature_bus = feature_bus if feature_bus is not None else FeatureBus(self, self.vector_sizes, feature_qos)
