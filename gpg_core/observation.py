@@ -170,7 +170,8 @@ def _assigned_goal_features(spec, own, goals, held, disks):
     present = np.where(spare[..., None], np.concatenate([spare[..., None], candidates.valid[..., : spec.n_goals - 1]],
                                                         -1), present)
     targets = gather_rows(goals, index)
-    targets[..., 0, :] = np.where(spare[..., None], standby_points(own, goals), targets[..., 0, :])
+    if spare.any():  # (most steps of most robots hold a goal: the stand-by points are not worked out then)
+        targets[..., 0, :] = np.where(spare[..., None], standby_points(own, goals), targets[..., 0, :])
     rel = _around(spec, targets - own[:, :, None], disks)
     return _with_presence(saturate(rel, spec.feature_scale), present)
 
