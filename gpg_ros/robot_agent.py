@@ -590,7 +590,7 @@ class RobotAgent(Node):
             return
         try:
             wire.check_receiver(message, known_senders=range(len(self.poses[1])) if self.poses is not None else None,
-                                current_step=self.step if self.step is not None else self.last_step)
+                                current_step=self._newest_step())
         except wire.FeatureRejected as error:
             self.features_rejected(error)
             return
@@ -615,6 +615,16 @@ class RobotAgent(Node):
             if (message.layer, message.hop) == (layer, hop) and all(j in heard for j in self.controller.awaited):
                 self._absorb(heard)
                 self._start_round()
+
+    def _newest_step(self) -> int:
+        """The step a feature message may be at most MAX_STEPS_AHEAD ahead of: this robot's own (under way, or
+        the last); in real time at least the node clock's, floor(t / dt), since a robot behind on its poses
+        (a loaded agent host) hears neighbours on newer ones: 100 robots at rate 1 on 2 cores had those
+        messages rejected as from the future."""
+        own = self.step if self.step is not None else self.last_step
+        if self.params["lockstep"]:
+            return own
+        return max(own, int(math.floor(self._now() / self.dt + 1e-6)))
 
     def _check_deadline(self) -> None:
         if self.step is None:
