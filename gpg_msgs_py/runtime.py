@@ -11,7 +11,6 @@ out (a bag) is closed by its `close()` before that.
 """
 from __future__ import annotations
 
-import gc
 import os
 import signal
 import sys
@@ -76,24 +75,8 @@ def make_executor() -> Executor:
     return EventsExecutor()
 
 
-GC_GEN0_THRESHOLD = 50_000  # allocations between young-generation collections once running (Python's default: 700)
-
-
-def steady_garbage_collection() -> None:
-    """Once a process is set up: the objects made so far (modules, nodes, policy weights) move out of the
-    collector's reach for good (gc.freeze), and young-generation collections run every GC_GEN0_THRESHOLD
-    allocations instead of every 700. A control step makes thousands of short-lived numpy arrays and
-    dicts, none in reference cycles that matter; with Python's defaults the collector scanned the whole
-    heap of 50 agents over and over. On the 100-robot ring (gpg-eval per robot, delayed policy) a robot's
-    step took 12-18 % less CPU (three side-by-side pairs)."""
-    gc.freeze()
-    gc.set_threshold(GC_GEN0_THRESHOLD, *gc.get_threshold()[1:])
-
-
 def spin_until(executor: Executor, stop: StopFlag, nodes, period: float = 0.05) -> None:
-    """Spin until `stop` is set, then close and destroy `nodes` and shut rclpy down (garbage collection
-    tuned for the steady state first: steady_garbage_collection)."""
-    steady_garbage_collection()
+    """Spin until `stop` is set, then close and destroy `nodes` and shut rclpy down."""
     try:
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=period)

@@ -382,7 +382,6 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
     wait_until_recorded(executor, recorder, running, set(plan.joins))  # the bag has the agents' topics from step 0
     simulator = launch(0, simulator_command(args, plan))
     player = FaultPlayer(plan, lab, listener, processes, start)
-    runtime.steady_garbage_collection()  # the recorder's steady state
     started = time.monotonic()
     shown = 0.0
     try:
