@@ -7,14 +7,13 @@ passed between them: gpg_core.faults.PerRobotControl) on the ring formation at
 F2 and times each step's commands of all robots in CPU seconds (time.process_time,
 so other processes on this noisy machine count less than in wall time). A robot's
 step = a step's time / N. Printed: the median over the steps after the first (the
-first holds the settle rounds) of the fastest of --repeats runs, with Python's
-default garbage collection and with the runtime's (gpg_msgs_py.runtime.
-steady_garbage_collection), alternated in one run so that both see the same machine.
+first holds the settle rounds) of the fastest of --repeats runs, and each run's
+median. Differences under about 15 % are within this machine's noise from one
+process to the next: compare two versions by alternating runs of both.
 """
 from __future__ import annotations
 
 import argparse
-import gc
 import sys
 import time
 from pathlib import Path
@@ -28,7 +27,6 @@ import gpg_core.faults as faults  # noqa: E402
 from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.formations import formation_scenario  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
-from gpg_msgs_py.runtime import steady_garbage_collection  # noqa: E402
 
 
 def step_times(policy, scenario, sim_time: float) -> list[float]:
@@ -59,21 +57,15 @@ def main() -> None:
     args = parser.parse_args()
     policy = load_policy(args.policy)
     scenario = formation_scenario("ring", args.robots, "F2")
-    default_threshold = gc.get_threshold()
-    runs: dict[str, list[list[float]]] = {"default": [], "steady": []}
+    runs = []
     for repeat in range(args.repeats):
-        for mode in runs:
-            gc.unfreeze()
-            gc.set_threshold(*default_threshold)
-            if mode == "steady":
-                steady_garbage_collection()
-            runs[mode].append(step_times(policy, scenario, args.sim_time)[1:])
-            print(f"  run {repeat + 1}/{args.repeats}, {mode} garbage collection: done", file=sys.stderr, flush=True)
-    print(f"one robot's controller step, {args.robots}-robot ring at F2, policy {args.policy}, CPU ms "
-          f"(median over steps of the fastest of {args.repeats} runs):")
-    for mode, times in runs.items():
-        fastest = np.min(np.array(times), axis=0)
-        print(f"  {mode:8s} garbage collection: {1e3 * np.median(fastest) / args.robots:.3f} ms")
+        runs.append(step_times(policy, scenario, args.sim_time)[1:])
+        print(f"  run {repeat + 1}/{args.repeats}: {1e3 * np.median(runs[-1]) / args.robots:.3f} ms", file=sys.stderr,
+              flush=True)
+    fastest = np.min(np.array(runs), axis=0)
+    print(f"one robot's controller step, {args.robots}-robot ring at F2, policy {args.policy}: "
+          f"{1e3 * np.median(fastest) / args.robots:.3f} ms CPU (median over steps of the fastest of "
+          f"{args.repeats} runs; runs' medians {', '.join(f'{1e3 * np.median(r) / args.robots:.3f}' for r in runs)})")
 
 
 if __name__ == "__main__":
