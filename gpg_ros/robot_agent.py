@@ -590,7 +590,7 @@ class RobotAgent(Node):
             return
         try:
             wire.check_receiver(message, known_senders=range(len(self.poses[1])) if self.poses is not None else None,
-                                current_step=self._newest_step())
+                                current_step=self._newest_step(message.step))
         except wire.FeatureRejected as error:
             self.features_rejected(error)
             return
@@ -616,13 +616,13 @@ class RobotAgent(Node):
                 self._absorb(heard)
                 self._start_round()
 
-    def _newest_step(self) -> int:
-        """The step a feature message may be at most MAX_STEPS_AHEAD ahead of: this robot's own (under way, or
-        the last); in real time at least the node clock's, floor(t / dt), since a robot behind on its poses
-        (a loaded agent host) hears neighbours on newer ones: 100 robots at rate 1 on 2 cores had those
-        messages rejected as from the future."""
+    def _newest_step(self, step: int) -> int:
+        """The step a feature message of `step` may be at most MAX_STEPS_AHEAD ahead of: this robot's own (under
+        way, or the last); in real time at least the node clock's, floor(t / dt), since a robot behind on its
+        poses (a loaded agent host) hears neighbours on newer ones: 100 robots at rate 1 on 2 cores had those
+        messages rejected as from the future. (The clock is read only for a message past this robot's own.)"""
         own = self.step if self.step is not None else self.last_step
-        if self.params["lockstep"]:
+        if self.params["lockstep"] or step <= own + wire.MAX_STEPS_AHEAD:
             return own
         return max(own, int(math.floor(self._now() / self.dt + 1e-6)))
 

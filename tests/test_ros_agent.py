@@ -258,3 +258,54 @@ def test_an_agents_assignment_log_is_written_through_to_its_file_and_a_bad_folde
         for handler in log.handlers[len(handlers):]:
             handler.close()
         log.handlers[:], log.propagate, log.level = handlers, propagate, level
+
+
+def test_a_real_time_agent_behind_on_its_poses_accepts_neighbours_on_newer_ones_and_rejects_the_future(ros_domain):
+    """An agent whose poses are 0.6 s old (a loaded host) hears a neighbour whose messages carry the clock's
+    step, 6 steps past its own: those are taken, not rejected as from the future; a message a million steps
+    ahead of the clock still is, in one line."""
+    from gpg_core.policy_folder import load_policy
+    from gpg_core.robot_controller import RobotController
+
+    delayed = str(ROOT / "policies" / "single_integrator_delayed")
+    size = RobotController(load_policy(delayed), 1).message_sizes[0]
+    agent = start_agent("-r", "__ns:=/robot_0", "-p", f"policy:={delayed}")
+    test = RosPeer(ros_domain, "behind")
+    node = test.node
+    odom_pub = node.create_publisher(Odometry, "/robot_0/odom", topics.STATE)
+    poses_pub = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
+    goals_pub = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+    neighbour_pub = node.create_publisher(Float64MultiArray, topics.features_topic(1), topics.FEATURES_REALTIME)
+    positions = np.array([[0.0, 0.0], [0.6, 0.0]])
+    lag_ns = 600_000_000
+
+    def tick(step_offset=0):
+        now = node.get_clock().now()
+        stamp = rclpy.time.Time(nanoseconds=now.nanoseconds - lag_ns).to_msg()
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.pose.pose.orientation.w = 1.0
+        odom_pub.publish(odom)
+        poses_pub.publish(state.encode_points(positions, stamp))
+        clock_step = int(now.nanoseconds // 100_000_000)  # floor(t / dt), dt = 0.1 s
+        neighbour_pub.publish(wire.encode(wire.FeatureMessage(1, clock_step + step_offset, 0, 1, (0,), np.zeros(size))))
+        test.spin_for(0.1)
+
+    try:
+        test.wait_for_subscribers(odom_pub, poses_pub, goals_pub)
+        goals_pub.publish(state.encode_points(np.array([[3.0, 0.0], [0.6, 0.0]])))
+        end = time.monotonic() + 30
+        while not neighbour_pub.get_subscription_count() and time.monotonic() < end:
+            tick()  # (the agent follows robot 1 from its first step)
+        assert neighbour_pub.get_subscription_count(), "the agent never followed its neighbour"
+        for _ in range(20):
+            tick()
+        tick(step_offset=10**6)
+        for _ in range(5):
+            tick()
+    finally:
+        output = stop(agent)
+        test.close()
+    rejected = [line for line in output.splitlines() if "steps ahead" in line]
+    assert len(rejected) == 1 and "1000000 steps ahead" in rejected[0], output[-3000:]
+    assert "Traceback" not in output
