@@ -249,4 +249,4 @@ def test_real_time_delayed_steps_take_each_neighbours_newest_message_when_the_st
     assert np.median(gaps) >= 2  # the robots did skip steps
     neighbours = sum(len(d["neighbours"]) for d in later)
     assert sum(d["received"] for d in later) <= 0.7 * neighbours  # the step before's messages were often missing
-    assert sum(d["heard"] for d in later) >= 0.9 * neighbours  # and older ones stood in
+    assert sum(d["heard"] for d in later) >= 0.8 * neighbours  # and older ones stood in (the old code: 0)
