@@ -495,7 +495,7 @@ class RobotAgent(Node):
         self.followed = (self.controller.followed(FOLLOW_MARGIN_M) if self.controller.delayed
                          and not self.controller.settling else self.controller.listening)  # settle rounds: as exact
         replayed = self._follow(self.followed)
-        oldest = step - self.oldest_delayed if self.controller.delayed else step  # a delayed step: those of the step before
+        oldest = step - self.oldest_delayed if self.controller.delayed else step  # delayed: the step before (real time: older)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= oldest}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= oldest}
         self.heard_total = 0
