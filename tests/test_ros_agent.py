@@ -307,5 +307,6 @@ def test_a_real_time_agent_behind_on_its_poses_accepts_neighbours_on_newer_ones_
         output = stop(agent)
         test.close()
     rejected = [line for line in output.splitlines() if "steps ahead" in line]
-    assert len(rejected) == 1 and "1000000 steps ahead" in rejected[0], output[-3000:]
+    assert len(rejected) == 1, output[-3000:]
+    assert int(rejected[0].split(" steps ahead")[0].split()[-1]) > 10**5, rejected  # (the clock moves on meanwhile)
     assert "Traceback" not in output
