@@ -48,6 +48,27 @@ def pose_array_from_cdr(data: bytes) -> tuple[int, int, np.ndarray]:
     return sec, nanosec, values.reshape(count, POSE_DOUBLES)[:, :2].astype(np.float64)
 
 
+ODOMETRY_POSE_DOUBLES = 7 + 36  # pose.pose (position x y z, orientation x y z w), pose.covariance
+
+
+def odometry_from_cdr(data: bytes) -> tuple[int, int, tuple[float, ...]]:
+    """Serialized nav_msgs/Odometry -> (stamp sec, stamp nanosec, (position x, y in m, orientation quaternion
+    x, y, z, w, twist linear x, y in m/s, angular z in rad/s)), as the message has them. An agent reads its
+    odometry every step; building the Python message took 70 us of it."""
+    try:
+        if data[1] != 1:
+            raise CdrError("not little-endian CDR")
+        sec, nanosec, frame_length = struct.unpack_from("<iII", data, ENCAPSULATION)
+        offset = _align(ENCAPSULATION + 12 + frame_length, 4)
+        (child_length,) = struct.unpack_from("<I", data, offset)
+        offset = _align(offset + 4 + child_length, 8)
+        x, y, _, qx, qy, qz, qw = struct.unpack_from("<7d", data, offset)
+        vx, vy, _, _, _, wz = struct.unpack_from("<6d", data, offset + 8 * ODOMETRY_POSE_DOUBLES)
+    except (IndexError, struct.error) as error:
+        raise CdrError(f"malformed Odometry ({error})") from None
+    return sec, nanosec, (x, y, qx, qy, qz, qw, vx, vy, wz)
+
+
 class CdrTemplate:
     """A message serialized once, whose float64 / int32 / uint32 fields are patched in place.
 

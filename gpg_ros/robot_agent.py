@@ -285,7 +285,7 @@ class RobotAgent(Node):
         self.diag_pub = self.create_publisher(String, topics.DIAGNOSTICS, topics.STATE)
         self.ros_diag_pub = self.create_publisher(DiagnosticArray, topics.ROS_DIAGNOSTICS, topics.STATE)
         sensed = topics.STATE if p["lockstep"] else topics.SENSOR  # asynchronous: the newest, not a queue
-        self.create_subscription(Odometry, p["odom_topic"], self._delayed(self._on_odom), sensed)
+        self.create_subscription(Odometry, p["odom_topic"], self._delayed(self._on_odom), sensed, raw=True)
         self.create_subscription(PoseArray, p["poses_topic"], self._delayed(self._on_poses), sensed, raw=True)
         self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
         self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
@@ -377,23 +377,25 @@ class RobotAgent(Node):
         except state.StateRejected as error:
             self._warn("obstacles", f"ignoring the obstacle list: {error}")
 
-    def _on_odom(self, msg: Odometry) -> None:
-        pose, twist = msg.pose.pose, msg.twist.twist
-        raw = [pose.position.x, pose.position.y, pose.orientation.x, pose.orientation.y, pose.orientation.z,
-               pose.orientation.w, twist.linear.x, twist.linear.y, twist.angular.z]
+    def _on_odom(self, data: bytes) -> None:
+        """Own odometry, decoded from its CDR bytes (cdr.odometry_from_cdr)."""
+        try:
+            sec, nanosec, raw = cdr.odometry_from_cdr(data)
+        except cdr.CdrError as error:
+            self._warn("odom", f"ignoring odometry on {self.params['odom_topic']}: {error}")
+            return
         if not all(math.isfinite(v) for v in raw):
             self._warn("odom", f"ignoring odometry with non-finite values on {self.params['odom_topic']}: holding still")
             self.odom = None
             return
-        yaw_odom = state.quaternion_to_yaw(pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
-        yaw = self.odom_frame.heading(yaw_odom)
-        position = self.odom_frame.point([pose.position.x, pose.position.y])
-        body_velocity = [twist.linear.x, twist.linear.y]
+        x, y, qx, qy, qz, qw, vx, vy, wz = raw
+        yaw = self.odom_frame.heading(state.quaternion_to_yaw(qx, qy, qz, qw))
+        position = self.odom_frame.point([x, y])
+        body_velocity = [vx, vy]
         if self.params["drive_model"] == "unicycle":  # the robot is its look-ahead point
-            position, body_velocity = lookahead_point(position, yaw, body_velocity, twist.angular.z,
-                                                      self.params["lookahead"])
+            position, body_velocity = lookahead_point(position, yaw, body_velocity, wz, self.params["lookahead"])
         velocity = body_from_world(body_velocity, -yaw)  # body -> world
-        self.odom = (state.step_of(msg.header.stamp, self.dt), position, yaw, velocity)
+        self.odom = (state.step_of(Time(sec=sec, nanosec=nanosec), self.dt), position, yaw, velocity)
         if self.params["lockstep"]:
             self._try_begin_step()  # in real time the newest odometry is used when poses arrive
 

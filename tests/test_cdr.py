@@ -23,6 +23,26 @@ def test_pose_array_decodes_like_rclpy():
         cdr.pose_array_from_cdr(b"\x00\x01\x00\x00\x05")
 
 
+def test_odometry_decodes_like_rclpy():
+    rng = np.random.default_rng(1)
+    for frame, child in (("", ""), ("odom", "base_link"), ("a_longer_odom_frame", "robot_12/base_link_x")):
+        msg = Odometry()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 42, 999_999_999
+        msg.header.frame_id, msg.child_frame_id = frame, child
+        values = rng.normal(0, 3, 13)
+        pose, twist = msg.pose.pose, msg.twist.twist
+        (pose.position.x, pose.position.y, pose.position.z, pose.orientation.x, pose.orientation.y,
+         pose.orientation.z, pose.orientation.w, twist.linear.x, twist.linear.y, twist.linear.z, twist.angular.x,
+         twist.angular.y, twist.angular.z) = (float(v) for v in values)
+        msg.pose.covariance = rng.normal(0, 1, 36)
+        msg.twist.covariance = rng.normal(0, 1, 36)
+        sec, nanosec, decoded = cdr.odometry_from_cdr(serialize_message(msg))
+        assert (sec, nanosec) == (42, 999_999_999)
+        assert decoded == tuple(float(values[i]) for i in (0, 1, 3, 4, 5, 6, 7, 8, 12))
+    with pytest.raises(cdr.CdrError):
+        cdr.odometry_from_cdr(serialize_message(Odometry())[:60])
+
+
 def test_odometry_template_renders_what_rclpy_would_serialize():
     template = odometry_template(3)
     data = template.render(sec=7, nanosec=500_000_000, x=1.5, y=-2.25, vx=0.125, vy=-0.5)
