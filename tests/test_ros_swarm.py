@@ -245,7 +245,7 @@ def test_real_time_delayed_steps_take_each_neighbours_newest_message_when_the_st
     steps = diagnostics_by_robot_step(tmp_path / "bag")
     later = [d for (robot, step), d in steps.items() if step >= 20 and d["neighbours"]]
     assert len(later) >= 6 * 10
-    gaps = [b - a for robot in range(6) for a, b in zip(*[sorted(s for r, s in steps if r == robot)[i:] for i in (0, 1)])]
+    gaps = np.concatenate([np.diff(sorted(step for r, step in steps if r == robot)) for robot in range(6)])
     assert np.median(gaps) >= 2  # the robots did skip steps
     neighbours = sum(len(d["neighbours"]) for d in later)
     assert sum(d["received"] for d in later) <= 0.7 * neighbours  # the step before's messages were often missing
