@@ -31,13 +31,19 @@ def _align(offset: int, size: int) -> int:
     return offset + (-body % size)
 
 
+def _header(data: bytes) -> tuple[int, int, int]:
+    """A serialized message that begins with a std_msgs/Header -> (stamp sec, stamp nanosec, offset of the
+    next field, aligned to 4); CdrError unless little-endian (a short buffer raises IndexError / struct.error)."""
+    if data[1] != 1:
+        raise CdrError("not little-endian CDR")
+    sec, nanosec, frame_length = struct.unpack_from("<iII", data, ENCAPSULATION)
+    return sec, nanosec, _align(ENCAPSULATION + 12 + frame_length, 4)
+
+
 def pose_array_from_cdr(data: bytes) -> tuple[int, int, np.ndarray]:
     """Serialized geometry_msgs/PoseArray -> (stamp sec, stamp nanosec, [N, 2] x y in m)."""
     try:
-        if data[1] != 1:
-            raise CdrError("not little-endian CDR")
-        sec, nanosec, frame_length = struct.unpack_from("<iII", data, ENCAPSULATION)
-        offset = _align(ENCAPSULATION + 12 + frame_length, 4)
+        sec, nanosec, offset = _header(data)
         (count,) = struct.unpack_from("<I", data, offset)
         if count == 0:
             return sec, nanosec, np.zeros((0, 2))
@@ -56,10 +62,7 @@ def odometry_from_cdr(data: bytes) -> tuple[int, int, tuple[float, ...]]:
     x, y, z, w, twist linear x, y in m/s, angular z in rad/s)), as the message has them. An agent reads its
     odometry every step; building the Python message took 70 us of it."""
     try:
-        if data[1] != 1:
-            raise CdrError("not little-endian CDR")
-        sec, nanosec, frame_length = struct.unpack_from("<iII", data, ENCAPSULATION)
-        offset = _align(ENCAPSULATION + 12 + frame_length, 4)
+        sec, nanosec, offset = _header(data)
         (child_length,) = struct.unpack_from("<I", data, offset)
         offset = _align(offset + 4 + child_length, 8)
         x, y, _, qx, qy, qz, qw = struct.unpack_from("<7d", data, offset)
