@@ -297,12 +297,17 @@ class RobotAgent(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if p["hop_deadline"] < 0:
             p["hop_deadline"] = 0.5 if p["lockstep"] else self.dt / 4
-        self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline)  # a round waits 1-1.5 deadlines
+        # Timers run only while they have something to do: 100 agents' periodic checks cost 0.27 cores idle
+        # a round's deadline: checked every half deadline while a step waits (a round waits 1-1.5 deadlines)
+        self.deadline_timer = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline,
+                                                autostart=False)
         rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
         self.min_period = 0.0 if p["lockstep"] else 0.9 / rate  # real time: at most control_rate steps per s
         self.create_timer(1.0, self._try_begin_step)  # only warns while nothing has arrived
+        self.stale_timer = None  # real time: a one-shot at the next step's stale moment (_arm_stale_step)
         if not p["lockstep"]:
-            self.create_timer(self.dt / 4, self._step_on_time)
+            self.stale_timer = self.create_timer(self.dt, self._step_on_time, autostart=False)
+            self._arm_stale_step()
         self.get_logger().info(f"robot_{robot_id}: policy {policy_path}, {self.controller.rounds} exchange rounds "
                                f"per step, {'lockstep' if p['lockstep'] else 'real time'}")
 
@@ -436,16 +441,27 @@ class RobotAgent(Node):
         self._finish_step(publish=False)
 
     # ----- the step -----
+    def _arm_stale_step(self) -> None:
+        """Real time: wake `_step_on_time` once, at (k + STALE_STEP_AFTER) dt on the node clock for the next step
+        k past the last begun that is not yet stale (a one-shot: the timer's period set to the wait, then reset)."""
+        now = self._now()
+        due = max(self.last_step + 1, math.ceil(now / self.dt - STALE_STEP_AFTER - 1e-6))
+        wait = (due + STALE_STEP_AFTER) * self.dt - now
+        self.stale_timer.timer_period_ns = max(1, round(wait * 1e9))
+        self.stale_timer.reset()
+
     def _step_on_time(self) -> None:
         """Real time: a step whose poses were lost (best effort) starts anyway, STALE_STEP_AFTER dt after it
         was due, on the newest poses this robot has; their age widens the safety margin (pose_age), and
         the step number k = floor(t / dt) of the node clock is the one the neighbours that got the poses use."""
-        if self.step is not None or self.poses is None:
-            return
+        self.stale_timer.cancel()
         now = self._now()
         due = int(math.floor(now / self.dt + 1e-6))
-        if due > self.last_step and due > self.poses[0] and now - due * self.dt >= STALE_STEP_AFTER * self.dt - 1e-9:
+        if (self.step is None and self.poses is not None and due > self.last_step and due > self.poses[0]
+                and now - due * self.dt >= STALE_STEP_AFTER * self.dt - 1e-9):
             self._try_begin_step(due)
+        if self.stale_timer.is_canceled():  # (a step begun here has armed it already)
+            self._arm_stale_step()
 
     def _try_begin_step(self, step_on_time: int | None = None) -> None:
         if self.step is not None:
@@ -502,6 +518,8 @@ class RobotAgent(Node):
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= oldest}
         self.heard_total = 0
         self.settle_rounds = 0  # settle rounds of the assignment in this step (its first of a goal list)
+        if self.stale_timer is not None:
+            self._arm_stale_step()
         self._start_round()
         for item in replayed:  # as DDS would replay a new reader's history: after this callback
             deliver(item, self)
@@ -528,11 +546,13 @@ class RobotAgent(Node):
             self._send_round()
             heard = self._heard(*self.controller.current_round)
             if not all(j in heard for j in self.controller.awaited):
+                self.deadline_timer.reset()
                 return  # wait for messages or the deadline
             self._absorb(heard)
         if self.controller.delayed and self.params["lockstep"]:
             self.round_started = self._now()  # the deadline of the wait for the step before's messages
             if not self._previous_step_heard():
+                self.deadline_timer.reset()
                 return
         self._finish_step()
 
@@ -629,7 +649,10 @@ class RobotAgent(Node):
         return max(own, int(math.floor(self._now() / self.dt + 1e-6)))
 
     def _check_deadline(self) -> None:
+        """While a step waits (the timer runs only then): end a round, or the wait for the step before's
+        messages, that has waited `hop_deadline`, with what was heard."""
         if self.step is None:
+            self.deadline_timer.cancel()
             return
         if self.controller.delayed and not self.controller.exchanging:  # lockstep: waiting for the step before's
             if self._now() - self.round_started >= self.params["hop_deadline"] - 1e-9:  # messages
@@ -681,6 +704,7 @@ class RobotAgent(Node):
             "steps_cut": self.stats["steps_cut"], "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
         self.last_step = self.step
         self.step = None
+        self.deadline_timer.cancel()
         self._try_begin_step()
 
     def _publish_command(self, velocity: np.ndarray, stamp: Time) -> None:

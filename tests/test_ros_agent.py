@@ -310,3 +310,54 @@ def test_a_real_time_agent_behind_on_its_poses_accepts_neighbours_on_newer_ones_
     assert len(rejected) == 1, output[-3000:]
     assert int(rejected[0].split(" steps ahead")[0].split()[-1]) > 10**5, rejected  # (the clock moves on meanwhile)
     assert "Traceback" not in output
+
+
+def test_a_real_time_agent_whose_poses_stop_keeps_stepping_on_time_on_the_newest_it_has(ros_domain):
+    """Real time, wall clock: poses every 0.1 s, then none for 0.6 s (lost on the way). The agent still takes
+    each step due meanwhile, STALE_STEP_AFTER dt after it was due, on the newest poses it has: one step record
+    each, their pose age growing by dt a step (the wake-up is a one-shot timer re-armed every step)."""
+    import json
+
+    from std_msgs.msg import String
+
+    agent = start_agent("-r", "__ns:=/robot_0", "-p", f"policy:={SI}")
+    test = RosPeer(ros_domain, "lossy_poses")
+    node = test.node
+    odom_pub = node.create_publisher(Odometry, "/robot_0/odom", topics.STATE)
+    poses_pub = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
+    goals_pub = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+    records = []
+    node.create_subscription(String, f"/robot_0/{topics.DIAGNOSTICS}", lambda m: records.append(json.loads(m.data)),
+                             topics.STATE)
+
+    def poses(count):
+        for _ in range(count):
+            stamp = stamp_now(node)
+            odom = Odometry()
+            odom.header.stamp = stamp
+            odom.pose.pose.orientation.w = 1.0
+            odom_pub.publish(odom)
+            poses_pub.publish(state.encode_points(np.array([[0.0, 0.0], [2.0, 2.0]]), stamp))
+            test.spin_for(0.1)
+
+    try:
+        test.wait_for_subscribers(odom_pub, poses_pub, goals_pub)
+        goals_pub.publish(state.encode_points(np.array([[3.0, 0.0], [2.0, 2.0]])))
+        end = time.monotonic() + 30
+        while not records and time.monotonic() < end:
+            poses(1)
+        assert records, "the agent took no step"
+        poses(10)
+        last_with_poses = records[-1]["step"]
+        test.spin_for(0.6)  # no poses
+        gap = [r for r in records if r["step"] > last_with_poses]
+        poses(3)
+    finally:
+        output = stop(agent)
+        test.close()
+    steps = [r["step"] for r in gap]
+    assert steps == list(range(last_with_poses + 1, last_with_poses + 1 + len(steps))), steps
+    assert len(steps) >= 4, (steps, output[-2000:])  # 5-6 due in 0.6 s (a loaded machine may run one late)
+    ages = [r["pose_age_s"] for r in gap]
+    assert ages[0] >= 0.1 and all(b - a > 0.05 for a, b in zip(ages, ages[1:])), ages
+    assert "Traceback" not in output
