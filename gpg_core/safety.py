@@ -38,6 +38,7 @@ back into an acceleration.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,7 +157,12 @@ def project_velocity(desired, normals, bounds, valid, v_max: float, iterations: 
 
 def _dykstra(v, normals, bounds, disks, iterations: int):
     """Dykstra's alternating projections of v [B, Q, 2] onto the half-planes
-    normals . v >= bounds and the disks |v - centre| <= radius; the disks hold exactly on return."""
+    normals . v >= bounds and the disks |v - centre| <= radius; the disks hold exactly on return.
+
+    One robot (B = Q = 1, what each robot_agent computes) goes through `_dykstra_one_robot`: the
+    same operations on Python floats, bit for bit, about 15 x faster than numpy on 2-vectors."""
+    if v.shape[:2] == (1, 1):
+        return _dykstra_one_robot(v, normals, bounds, disks, iterations)
     count = normals.shape[2]
     corrections = np.zeros(normals.shape[:3] + (2,))
     disk_corrections = [np.zeros_like(v) for _ in disks]
@@ -175,6 +181,36 @@ def _dykstra(v, normals, bounds, disks, iterations: int):
     for centre, radius in disks:
         v = centre + clip_norm(v - centre, radius)
     return v
+
+
+def _dykstra_one_robot(v, normals, bounds, disks, iterations: int):
+    """`_dykstra` for one robot, in Python floats and in `_dykstra`'s order of operations (so bit for bit
+    its result): a half-plane step y = v + p_c, v = y - min(n_c . y - b_c, 0) n_c, p_c = y - v; a disk step
+    v = centre + clip_norm(y - centre, radius); `iterations` passes, then every disk once more."""
+    planes = [(nx, ny, bound, [0.0, 0.0]) for (nx, ny), bound in zip(normals[0, 0].tolist(), bounds[0, 0].tolist())]
+    circles = [(*np.broadcast_to(centre, v.shape)[0, 0].tolist(), float(radius), [0.0, 0.0]) for centre, radius in disks]
+    vx, vy = v[0, 0].tolist()
+    for _ in range(iterations):
+        for nx, ny, bound, correction in planes:
+            yx, yy = vx + correction[0], vy + correction[1]
+            slack = nx * yx + ny * yy - bound
+            step = slack if slack < 0.0 else 0.0
+            vx, vy = yx - step * nx, yy - step * ny
+            correction[0], correction[1] = yx - vx, yy - vy
+        for cx, cy, radius, correction in circles:
+            yx, yy = vx + correction[0], vy + correction[1]
+            vx, vy = _clip_to_disk(yx, yy, cx, cy, radius)
+            correction[0], correction[1] = yx - vx, yy - vy
+    for cx, cy, radius, _ in circles:
+        vx, vy = _clip_to_disk(vx, vy, cx, cy, radius)
+    return np.array([[[vx, vy]]])
+
+
+def _clip_to_disk(x: float, y: float, cx: float, cy: float, radius: float) -> tuple[float, float]:
+    """centre + clip_norm(point - centre, radius) on floats (clip_norm's operations: sqrt, max, divide)."""
+    dx, dy = x - cx, y - cy
+    scale = radius / max(math.sqrt(dx * dx + dy * dy), radius)
+    return cx + dx * scale, cy + dy * scale
 
 
 def shield(

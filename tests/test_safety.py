@@ -160,3 +160,27 @@ def test_stopping_distance_is_the_sum_of_braking_steps():
             p, v = integrate(dynamics, p, v, -clip_norm(v / dynamics.dt, dynamics.a_max))
         travelled = p[0, 0, 0]
         assert abs(travelled - stopping_distance(speed, dynamics.a_max, dynamics.dt)) < 1e-12
+
+
+def test_one_robots_shield_equals_the_batched_shield_bit_for_bit():
+    """Each robot_agent shields its own command alone (rows = [i]: B = Q = 1, the float path of the projections);
+    gpg-eval shields all robots at once (numpy over [B, N]). Both give the same bits, for both robot models,
+    with obstacles, on adversarial commands in tight blocks (so many constraints are active)."""
+    rng = np.random.default_rng(3)
+    single = Dynamics(kind="single_integrator", dt=0.1, v_max=1.0)
+    point_mass = Dynamics(kind="double_integrator", dt=0.1, v_max=1.0, a_max=2.0)
+    spec = SafetySpec(robot_radius=0.1)
+    checked = 0
+    for trial in range(12):
+        dynamics = single if trial % 2 else point_mass
+        positions = random_block(rng, low_spacing=0.2)
+        robots = positions.shape[1]
+        obstacles = np.array([[[*positions[0].mean(0) + rng.uniform(-0.5, 0.5, 2), 0.15]]]) if trial % 3 else None
+        velocities = rng.uniform(-0.3, 0.3, positions.shape) if dynamics is point_mass else None
+        command = adversarial_commands(rng, positions, dynamics.v_max)
+        batched = shield(spec, dynamics, positions, command, obstacles, velocities)
+        for i in range(robots):
+            alone = shield(spec, dynamics, positions, command[:, [i]], obstacles, velocities, rows=np.array([i]))
+            assert np.array_equal(alone[0, 0], batched[0, i]), (trial, i, alone[0, 0], batched[0, i])
+            checked += 1
+    assert checked > 100
