@@ -34,6 +34,8 @@ same code.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from gpg_core.assignment.custody import (CUSTODY_MOVE_WEIGHT, NO_CUSTODY, custody_move_gain, custody_pair_gain,
@@ -217,13 +219,22 @@ def _with_custody(gain, view, xy, goals, holds, goal_xy, kept, min_gain):
     return np.where(pooled, np.where(custody_move, rank, swap), gain), custody_move
 
 
+@functools.lru_cache(maxsize=None)
+def _upper_pairs(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """np.triu_indices(size, 1), read-only, once per view size (it cost a robot 0.1 ms a step)."""
+    upper = np.triu_indices(size, 1)
+    for index in upper:
+        index.setflags(write=False)
+    return upper
+
+
 def _greedy_partner(view: np.ndarray, gain: np.ndarray, edge: np.ndarray) -> np.ndarray:
     """[B, Q] the partner of each view's first robot in the greedy matching of `edge` [B, Q, V, V] (symmetric)
     by `gain` (ties: lower ids), -1 for none. Greedy = repeatedly matching the locally dominant edges (the
     first in the order at both ends) of the robots still free; each pass matches at least the first edge
     left, so V / 2 passes suffice."""
     size = view.shape[-1]
-    upper_a, upper_b = np.triu_indices(size, 1)
+    upper_a, upper_b = _upper_pairs(size)
     low = np.minimum(view[..., upper_a], view[..., upper_b])
     high = np.maximum(view[..., upper_a], view[..., upper_b])
     pair_gain_up = np.where(edge[..., upper_a, upper_b], gain[..., upper_a, upper_b], -np.inf)
