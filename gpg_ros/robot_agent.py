@@ -313,8 +313,11 @@ class RobotAgent(Node):
 
     # ----- time, parameters -----
     def _now(self) -> float:
-        """The node clock, s: simulated time under use_sim_time. All control timing uses it."""
-        return self.get_clock().now().nanoseconds * 1e-9
+        """The node clock, s: simulated time under use_sim_time. All control timing uses it. (Read from the
+        clock's handle, as Clock.now() does, without building a Time: a tenth of the cost, read ~10 times a step.)"""
+        clock = self.get_clock().handle
+        with clock:
+            return clock.get_now().nanoseconds * 1e-9
 
     def _speed_limit(self, max_speed: float) -> float:
         """m/s: `max_speed` when set (> 0) and below the policy's v_max, else v_max."""

@@ -156,7 +156,7 @@ def simulator_command(args, plan: FaultPlan) -> list[str]:
                "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}", "-p", f"max_time:={args.max_time}",
                "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2", "-p", f"rate:={args.rate}",
                "-p", f"command_timeout:={LOCKSTEP_COMMAND_TIMEOUT_S}"]
-    if not plan.hosts:
+    if not plan.loss:
         command += ["-p", "sensor_repeats:=1"]  # as the agents' feature_repeats (agent_parameters)
     if plan.joins:  # a string of ids ("3,7"; an empty value cannot be passed as a ROS argument)
         command += ["-p", f"late_robots:={','.join(str(r) for r in sorted(plan.joins))},"]
@@ -168,7 +168,7 @@ def agent_parameters(args, plan: FaultPlan) -> dict:
     deadline = args.hop_deadline if args.hop_deadline is not None else (
         lockstep_hop_deadline(load_policy(args.policy).weights.exchange_rounds) if args.lockstep else -1.0)
     params = {"hop_deadline": deadline, "use_sim_time": not args.lockstep}
-    if not plan.hosts:  # copies guard against lossy links; one machine's loopback has none to lose
+    if not plan.loss:  # copies guard against lossy links: --loss; loopback and the laboratory's veth lose none
         params["feature_repeats"] = 1
     params.update(dict(args.agent_param))
     if plan.delay:
