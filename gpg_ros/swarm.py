@@ -23,9 +23,9 @@ Asynchronous runs (no --lockstep) and the network laboratory:
   the hosts' kernels' doing;
 - `--kill`, `--join`, `--estop`, `--delay`: gpg_ros.fault_plan; a killed or
   joining robot's agent runs in a process of its own.
-In the laboratory agents send every feature message twice and the simulator
-its odometry and poses three times (best-effort links lose each copy on its
-own); on one machine, with no link to lose them, once.
+With `--loss` agents send every feature message twice and the simulator its
+odometry and poses three times (best-effort links lose each copy on its own);
+otherwise, with no link that loses them, once (the copies' CPU ages the poses).
 Fault times are simulated seconds, played against /clock. The summary names
 dead and cut-off agents and tells them apart from an overloaded machine
 (gpg_ros.fault_report).
