@@ -150,16 +150,17 @@ class ControllerConfig:
         return approach_share(self.observation, self.dock_radius, observation, in_flight) > 0
 
     def command(self, action, positions, velocities, obstacles, rows=None, safe: bool = True,
-                robot_radius: float | None = None, approaching=None) -> np.ndarray:
+                robot_radius: float | None = None, approaching=None, hold_s: float = 0.0) -> np.ndarray:
         """Policy action (units of the control limit) -> command, through the safety filter if `safe`.
 
         The filter protects `robot_radius` (m; default the radius the policy was trained for):
-        pass the real robots' radius when it differs.
+        pass the real robots' radius when it differs. `hold_s`: s the command stays in force
+        (SafetySpec.hold_s; 0: a step).
         """
         command = command_from_action(self.dynamics, action)
         if not safe:
             return command
-        spec = SafetySpec(robot_radius=self.robot_radius if robot_radius is None else robot_radius)
+        spec = SafetySpec(robot_radius=self.robot_radius if robot_radius is None else robot_radius, hold_s=hold_s)
         may_detour = None
         if approaching is not None:  # on the final approach, no detour, unless beside a disk (module of docking)
             near = self.dock_radius + self.observation.detour_clearance

@@ -83,6 +83,7 @@ class RobotController:
         self.config = policy.config
         self.robot_id = int(robot_id)
         self.robot_radius = self.config.robot_radius if robot_radius is None else float(robot_radius)
+        self.command_hold_s = 0.0  # s the command stays in force (real time: set by the agent; 0: a step)
         self.neighbours: list[int] = []
         self._pass: LocalFilterPass | None = None
         self._state = None
@@ -398,7 +399,7 @@ class RobotController:
                                             self.approach_gain, in_flight)
         positions, velocities, obstacles = self._state
         command = self.config.command(action, positions, velocities, obstacles, rows=np.array([self.robot_id]),
-                                      safe=safe, robot_radius=self.robot_radius,
+                                      safe=safe, robot_radius=self.robot_radius, hold_s=self.command_hold_s,
                                       approaching=self.config.approaching(self._observation, in_flight))
         if not self.delayed:  # a delayed swap step finishes when its last round is heard (_delayed_step)
             self.assignment.finish()

@@ -62,6 +62,9 @@ class SafetySpec:
             fit: disks of radius r packed within 2r + 2 v_max dt).
         iterations: Dykstra passes.
         detour_angle: clockwise turn of the deadlock-breaking detour, rad (0: off).
+        hold_s: s the command stays in force (real time: until the robot's next command lands; a loaded agent
+            steps every second or third period), 0: one step dt. The bounds then let alpha of a gap close over
+            max(dt, hold_s), not per step, and robots within that reach count.
     """
 
     robot_radius: float = 0.1
@@ -69,6 +72,11 @@ class SafetySpec:
     max_neighbors: int = 24
     iterations: int = 8
     detour_angle: float = 0.7
+    hold_s: float = 0.0
+
+    def horizon(self, dynamics: Dynamics) -> float:
+        """s over which a command acts: max(dt, hold_s)."""
+        return max(dynamics.dt, self.hold_s)
 
 
 def braking_speed(gap, a_max: float, dt: float, robots: int):
@@ -88,7 +96,7 @@ def _disk_constraints(spec: SafetySpec, dynamics: Dynamics, own, centres, cleara
     [B, Q, C]) away from `centres` [B, Q, C, 2].
 
     `sharing` robots share the responsibility (2 for a robot pair, 1 for an obstacle):
-    b = -alpha h / (sharing dt), tightened for the point mass to the braking speed.
+    b = -alpha h / (sharing T), T = max(dt, hold_s), tightened for the point mass to the braking speed.
     """
     offset = own[:, :, None] - centres  # B x Q x C x 2
     distance = np.linalg.norm(offset, axis=-1)
@@ -96,7 +104,7 @@ def _disk_constraints(spec: SafetySpec, dynamics: Dynamics, own, centres, cleara
     for clearance in clearances:  # subtracted one by one: the same rounding wherever it is used
         gap = gap - clearance
     gap = gap - MARGIN
-    bound = -spec.alpha * gap / (sharing * dynamics.dt)
+    bound = -spec.alpha * gap / (sharing * spec.horizon(dynamics))
     if point_mass:  # every robot involved must still be able to brake in time
         bound = np.maximum(bound, -braking_speed(gap, BRAKING_SHARE * dynamics.a_max, dynamics.dt, robots=sharing))
     return offset / np.maximum(distance, 1e-12)[..., None], bound
@@ -107,7 +115,7 @@ def _constraints(spec: SafetySpec, dynamics: Dynamics, positions, rows, obstacle
     r = spec.robot_radius
     point_mass = velocities is not None
     own = positions[:, rows]
-    travel = dynamics.v_max * dynamics.dt  # farthest a robot moves in one step ...
+    travel = dynamics.v_max * spec.horizon(dynamics)  # farthest a robot moves under one command ...
     if point_mass:  # ... or, for the point mass, before it can stop
         travel += dynamics.v_max ** 2 / (2 * BRAKING_SHARE * dynamics.a_max)
     near = nearest_within(own, positions, spec.max_neighbors, 2 * r + 2 * travel + MARGIN, exclude=rows)

@@ -18,9 +18,11 @@ newest odometry (at most `control_rate` per second), a neighbour's vector of
 the next step stands in for one of this step, and the safety filter keeps
 an extra `safety_margin` because a command acts on poses up to a step old:
 by default v_max dt / 2 (a full v_max dt would guarantee it, but robots then
-too fat to pass between two robots standing on goals 1 m apart) plus v_max
-times the age of the poses when the command leaves (gpg_ros.pose_age, at most
-MAX_POSE_AGE_S), which grows when agents fall behind or the network is slow.
+too fat to pass between two robots standing on goals 1 m apart) plus half of
+v_max times the age of the poses when the command leaves (gpg_ros.pose_age;
+the neighbours' possible motion since) and of the displacement its own
+commands in flight still make (`stale_margin`), at most v_max MAX_POSE_AGE_S;
+it grows when agents fall behind or the network is slow.
 Its final approach aims from where the commands it has already sent will
 still take it (gpg_core.docking.commands_in_flight), not from its odometry,
 which is older than the step its command will act in.
@@ -131,6 +133,8 @@ EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command t
 STALE_STEP_AFTER = 0.75  # real time: steps of dt after a step is due at which it starts on the newest poses it has
 RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
 MAX_FEATURE_AGE_S = 0.5  # s: a delayed step in real time takes a robot's newest message up to this old
+HOLD_WINDOW = 5  # real time: own steps whose longest interval is how long a command is taken to stay in force
+MAX_HOLD_S = 0.5  # s: at most (a robot base's cmd_vel watchdog stops it by then; the simulator's after 0.25 s)
 COMMAND_LOG = 32  # commands remembered for the in-flight displacement (3 s at 10 Hz)
 FOLLOW_MARGIN_M = 1.0  # delayed filters: subscribed to every robot within the k-th nearest's distance + this (m),
 # so that a robot that becomes a neighbour has been heard the step before (the next step's k nearest are within
@@ -176,6 +180,21 @@ PARAMETERS = {
     "feature_repeats": (0, "times each feature message is published (best-effort links lose each copy "
                            "independently); 0: 1 in lockstep, 2 in real time"),
 }
+
+
+def stale_margin(v_max: float, age: float, in_flight: np.ndarray) -> float:
+    """m added to the robot's radius in the safety filter for a command on poses `age` s old (real time).
+
+    The filter keeps this robot 2 (r + margin) from each neighbour's position in the poses. Since the poses
+    were taken the neighbour may have moved v_max age, and this robot as far as the commands it has sent
+    still take it, |in_flight| (from its odometry to the step its new command first acts,
+    gpg_core.docking.commands_in_flight: a bound its own commands set, where v_max (age + the odometry's lag
+    behind the poses) was assumed before): the pair's distance
+    may be v_max age + |in_flight| short, half of it this robot's share. A robot crawling between
+    neighbours on their goals, |in_flight| ~ 0, is then v_max age / 2 wider rather than v_max age: at poses
+    0.1 s old that is what lets it pass between two robots standing 1 m apart. At most v_max MAX_POSE_AGE_S."""
+    own = math.sqrt(float(in_flight[0]) ** 2 + float(in_flight[1]) ** 2)
+    return min(0.5 * (v_max * age + own), v_max * MAX_POSE_AGE_S)
 
 
 def _configured_policy(policy: Policy, sense_radius: float, comm_radius: float, neighbours: int) -> Policy:
@@ -256,8 +275,8 @@ class RobotAgent(Node):
         self.step: int | None = None  # the step being computed
         self.last_step = -1
         self.round_started = 0.0
-        self.own_lag = 0.0
         self.step_started = -math.inf  # node clock, s
+        self.step_intervals = collections.deque(maxlen=HOLD_WINDOW)  # s between this robot's last steps
         self.step_wall_started = 0.0
         self.inbox: dict[tuple[int, int, int], dict[int, wire.FeatureMessage]] = {}
         self.step_window = (0,) if p["lockstep"] else (0, 1)
@@ -503,13 +522,15 @@ class RobotAgent(Node):
             return
         points = points.copy()
         points[self.robot_id] = position
-        self.step_started = self._now()
+        now = self._now()
+        if self.step_started > -math.inf:
+            self.step_intervals.append(now - self.step_started)
+        self.step_started = now
         self.step_wall_started = time.perf_counter()  # measured (latency_s), never acted on
         self.step = step
         self.stamp = stamp
         self.yaw = yaw
         self.velocity = velocity
-        self.own_lag = max(0, self.poses[0] - odom_step) * self.dt  # s: own odometry older than the poses
         self.odom_step = odom_step
         neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
                                                 stamp=state.stamp_to_seconds(stamp), step=step)
@@ -674,11 +695,12 @@ class RobotAgent(Node):
         """End the step: the command (published unless the simulator has moved past the step), the
         swap's outcome, the step's diagnostics."""
         age = self.pose_age.age(state.stamp_to_seconds(self.stamp), self._now())
-        if self.adaptive_margin:  # the others may have moved v_max per second of age since the poses, and this
-            # robot since its odometry when that is older than the poses (lost or late)
-            self.controller.robot_radius = self.protected_radius + self.v_max * min(age + self.own_lag, MAX_POSE_AGE_S)
         in_flight = None if self.params["lockstep"] else commands_in_flight(self.sent_commands, self.odom_step,
                                                                              self._now(), self.dt)
+        if self.adaptive_margin:
+            self.controller.robot_radius = self.protected_radius + stale_margin(self.v_max, age, in_flight)
+        if not self.params["lockstep"] and self.step_intervals:  # the command stays until the next one lands
+            self.controller.command_hold_s = min(max(self.step_intervals), MAX_HOLD_S)
         if self.controller.delayed:
             previous = self._previous_messages()  # a goal swap's round is heard on messages of the step before only
             self.controller.take_messages({j: (m.vector, m.swap_fields if m.step == self.step - 1 else None)
