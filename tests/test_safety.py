@@ -184,3 +184,23 @@ def test_one_robots_shield_equals_the_batched_shield_bit_for_bit():
             assert np.array_equal(alone[0, 0], batched[0, i]), (trial, i, alone[0, 0], batched[0, i])
             checked += 1
     assert checked > 100
+
+
+def test_a_command_held_for_several_steps_keeps_pairs_apart_when_the_filter_knows_how_long():
+    """A loaded real-time agent steps every second or third period, so its command stays in force that long.
+    Commands shielded for one step and held 3 steps let adversarial pairs touch; with hold_s = 3 dt the same
+    commands, held 3 steps, keep every pair 2 radii apart."""
+    rng = np.random.default_rng(5)
+    dynamics = Dynamics(kind="single_integrator", dt=0.1, v_max=1.0)
+    closest = {0.0: np.inf, 0.3: np.inf}
+    for _trial in range(30):
+        start = random_block(rng, low_spacing=0.3)
+        command = adversarial_commands(rng, start, dynamics.v_max)
+        for hold in closest:
+            safe = shield(SafetySpec(robot_radius=0.1, hold_s=hold), dynamics, start, command)
+            positions = start
+            for _ in range(3):
+                positions, _ = integrate(dynamics, positions, None, safe)
+            closest[hold] = min(closest[hold], min_separation(positions[0]))
+    assert closest[0.3] >= 0.2 - 1e-9, closest
+    assert closest[0.0] < 0.2, closest  # (what the filter must know the hold for)
