@@ -316,8 +316,8 @@ class RobotAgent(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if p["hop_deadline"] < 0:
             p["hop_deadline"] = 0.5 if p["lockstep"] else self.dt / 4
-        # Timers run only while they have something to do: 100 agents' periodic checks cost 0.27 cores idle
-        # a round's deadline: checked every half deadline while a step waits (a round waits 1-1.5 deadlines)
+        # Timers run only while they have something to do (periodic checks took 50 idle real-time agents 0.27
+        # cores). A round's deadline: checked every half deadline while a step waits (it waits 1-1.5 deadlines)
         self.deadline_timer = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline,
                                                 autostart=False)
         rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
