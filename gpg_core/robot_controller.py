@@ -50,6 +50,7 @@ from gpg_core.policy_folder import Policy, PolicyError
 
 DELAYED_ROUNDS = DELAYED_STEPS_PER_SWAP  # the swap step's rounds with a delayed filter, one per control step (layer 0,
 # hops 1 and 2)
+SKIPPING_SWAP_PERIOD = 2 * DELAYED_ROUNDS  # steps: a robot that skips steps begins swap steps past multiples of this
 
 
 class RobotController:
@@ -67,17 +68,28 @@ class RobotController:
         settle_at: the control step at which the goal list came into force, whose step settles the assignment
             first (0: the run's first step; None: no settling, as robots in real time and robots that join
             a run under way; see reset_assignment).
+        skips_steps: the robot may skip control steps (real time: an agent host that falls behind steps on the
+            newest poses, all its robots on the same ones). A delayed swap step then begins at the robot's first
+            step past each multiple of SKIPPING_SWAP_PERIOD (from the goal list's first step), so robots that step
+            on the same steps begin together whatever their history, and its message's hop is 1 + the control
+            steps since its swap step began (1 + the round without skips), so a receiver knows which swap step
+            and round a message is of (`swap_begun_at`).
     """
 
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
-                 approach_gain: float = 1.0, await_listeners: bool = True, settle_at: int | None = 0):
+                 approach_gain: float = 1.0, await_listeners: bool = True, settle_at: int | None = 0,
+                 skips_steps: bool = False):
         self.policy = policy
         self.delayed = policy.exchange == "delayed"
         self._inbox: dict[int, tuple] = {}  # delayed: robot -> (vector, SwapFields) of its message of the step before
         self._outbox: tuple | None = None  # delayed: this step's message
         self._swap_round: int | None = None  # delayed: the round of the open swap step this step hears (None: none)
         self._swap_begun = -1  # delayed: the number (swap_clock) of the open swap step
+        self._swap_begun_step = -1  # delayed: the control step it began at
+        self.skips_steps = bool(skips_steps)
+        self._previous_step: int | None = None  # the control step before this one (skips_steps)
         self._outbox_round = 0  # delayed: the swap round this step's message carries
+        self._outbox_hop = 1  # delayed: its hop (current_round)
         self._list_start = 0 if settle_at is None else int(settle_at)  # delayed: the goal list's first control step
         self.approach_gain = approach_gain
         self.config = policy.config
@@ -174,8 +186,9 @@ class RobotController:
         (late ones too; RobotSwapAssignment.hear). An auction round's fields are not the swaps'."""
         if round_[0] == self.auction_layer:
             return
-        if self.delayed and round_[0] != self.settle_layer:  # hop h of control step k: round h - 1 of the swap
-            step, round_ = self.swap_clock(int(step) - (int(round_[1]) - 1)), (0, int(round_[1]))  # step begun k - h + 1
+        if self.delayed and round_[0] != self.settle_layer:  # hop h of control step k: a swap step begun k - h + 1,
+            # its first round for h = 1, else its second
+            step, round_ = self.swap_clock(self.swap_begun_at(step, round_[1])), (0, min(int(round_[1]), DELAYED_ROUNDS))
         self.assignment.hear(sender, step, round_, goal, proposal, orphans, taken)
 
     def begin_step(self, positions: np.ndarray, velocity: np.ndarray, goals: np.ndarray,
@@ -193,6 +206,7 @@ class RobotController:
                 poses (zero until two have been seen).
             step: the step number k all robots acting on these poses share (default: the last + 1).
         """
+        self._previous_step = self.step
         self.step = self.step + 1 if step is None else int(step)
         positions = np.asarray(positions, dtype=np.float64)[None]
         velocities = self._sensed_velocities(positions, stamp)
@@ -319,12 +333,30 @@ class RobotController:
         weights = self._observe()
         self._pass = LocalDelayedPass(self.policy.weights, self._observation[0, 0], weights,
                                       {j: vector for j, (vector, _) in heard.items()})
-        if self._swap_round is None and (self.step - self._list_start) % DELAYED_ROUNDS == 0:
+        if self._swap_round is None and self._swap_may_begin():
             self._swap_begun = self.swap_clock(self.step)
+            self._swap_begun_step = self.step
             self.assignment.begin_step(self._swap_begun, positions, goals, self.neighbours)
             self._swap_round = 0
         self._outbox = (self._pass.message, self.assignment.outgoing())
         self._outbox_round = self._swap_round if self._swap_round is not None else 0
+        self._outbox_hop = 1 + (self.step - self._swap_begun_step if self.skips_steps and self._swap_round is not None
+                                else self._outbox_round)
+
+    def _swap_may_begin(self) -> bool:
+        """Delayed, no swap step open: whether one begins at this control step. Every DELAYED_ROUNDS-th step from the
+        goal list's first (lockstep and gpg-eval); with skips_steps, the first step past each multiple of
+        SKIPPING_SWAP_PERIOD, a rule of the steps taken alone, so robots stepping on the same steps agree."""
+        offset = self.step - self._list_start
+        if not self.skips_steps:
+            return offset % DELAYED_ROUNDS == 0
+        before = -1 if self._previous_step is None else self._previous_step - self._list_start
+        return offset // SKIPPING_SWAP_PERIOD > before // SKIPPING_SWAP_PERIOD
+
+    @staticmethod
+    def swap_begun_at(step: int, hop: int) -> int:
+        """Delayed: the control step at which the swap step of a message of `step` and `hop` began."""
+        return int(step) - (int(hop) - 1)
 
     @property
     def current_round(self) -> tuple[int, int]:
@@ -335,8 +367,8 @@ class RobotController:
             return self.auction_layer, self.assignment.auction.round + 1
         if self.settling:
             return self.settle_layer, 2 * self._settle_left - self._settle_round
-        if self.delayed:  # this step's message: layer 0, hop 1 + the round of the swap step its fields carry
-            return 0, 1 + self._outbox_round
+        if self.delayed:  # this step's message: layer 0, hop 1 + the control steps since its swap step began
+            return 0, self._outbox_hop
         return self._pass.current_round
 
     def outgoing(self) -> np.ndarray:

@@ -261,7 +261,8 @@ class RobotAgent(Node):
         # lockstep: the run's first step (0) settles the assignment (gpg_core.assignment.settle); in real time the
         # robots start at different moments and none would hear the others' settle rounds
         self.controller = RobotController(policy, robot_id, self.protected_radius, approach_gain=approach_gain,
-                                          await_listeners=p["lockstep"], settle_at=0 if p["lockstep"] else None)
+                                          await_listeners=p["lockstep"], settle_at=0 if p["lockstep"] else None,
+                                          skips_steps=not p["lockstep"])
         if p["assignment_log"]:
             log_assignment_to(p["assignment_log"], robot_id)
         self.pose_age = PoseAge()
@@ -279,6 +280,7 @@ class RobotAgent(Node):
         self.step_intervals = collections.deque(maxlen=HOLD_WINDOW)  # s between this robot's last steps
         self.step_wall_started = 0.0
         self.inbox: dict[tuple[int, int, int], dict[int, wire.FeatureMessage]] = {}
+        self.last_sent: tuple[int, int, int] | None = None  # (step, layer, hop) of this robot's last feature message
         self.step_window = (0,) if p["lockstep"] else (0, 1)
         # delayed, real time: steps back a robot's newest message may come from (_previous_messages); lockstep: 1
         self.oldest_delayed = 1 if p["lockstep"] else max(1, int(round(MAX_FEATURE_AGE_S / self.dt)))
@@ -558,6 +560,7 @@ class RobotAgent(Node):
     def _send_round(self) -> None:
         """Publish this robot's message of the current round (feature_repeats copies)."""
         layer, hop = self.controller.current_round
+        self.last_sent = (self.step, layer, hop)
         goal, proposal, listed, orphans, taken, kept = self.controller.outgoing_swap()
         data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, tuple(listed),
                                                    self.controller.outgoing(), goal, proposal, orphans, taken, kept))
@@ -595,6 +598,17 @@ class RobotAgent(Node):
                     if sender not in older or older[sender].step < step:
                         older[sender] = message
         return older | heard
+
+    def _swap_round_messages(self, previous: dict[int, wire.FeatureMessage]) -> dict[int, wire.FeatureMessage]:
+        """Delayed: the messages whose swap fields this step's swap round hears. Lockstep: of the step before. Real
+        time: of the step of this robot's own last message and of the same swap step and round (the same hop):
+        an agent host that falls behind steps all its robots on the newest poses, so they skip the same steps
+        and the step just before theirs was mostly never sent; a swap is agreed only within one swap step."""
+        if self.params["lockstep"]:
+            return {j: m for j, m in previous.items() if m.step == self.step - 1}
+        if self.last_sent is None:
+            return {}
+        return dict(self.inbox.get(self.last_sent, {}))
 
     def _previous_step_heard(self) -> bool:
         """Delayed, lockstep: every robot the step waits for has its message of the step before here."""
@@ -702,8 +716,9 @@ class RobotAgent(Node):
         if not self.params["lockstep"] and self.step_intervals:  # the command stays until the next one lands
             self.controller.command_hold_s = min(max(self.step_intervals), MAX_HOLD_S)
         if self.controller.delayed:
-            previous = self._previous_messages()  # a goal swap's round is heard on messages of the step before only
-            self.controller.take_messages({j: (m.vector, m.swap_fields if m.step == self.step - 1 else None)
+            previous = self._previous_messages()
+            swaps = self._swap_round_messages(previous)
+            self.controller.take_messages({j: (m.vector, swaps[j].swap_fields if j in swaps else None)
                                            for j, m in previous.items()})
             wanted = set(self.controller.neighbours)
             self.heard_total = sum(1 for j in previous if j in wanted)

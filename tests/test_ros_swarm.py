@@ -250,3 +250,29 @@ def test_real_time_delayed_steps_take_each_neighbours_newest_message_when_the_st
     neighbours = sum(len(d["neighbours"]) for d in later)
     assert sum(d["received"] for d in later) <= 0.7 * neighbours  # the step before's messages were often missing
     assert sum(d["heard"] for d in later) >= 0.8 * neighbours  # and older ones stood in (the old code: 0)
+
+
+def test_real_time_delayed_agents_that_skip_the_same_steps_still_swap_goals(tmp_path, ros_domain):
+    """Six robots in a row whose goals (robot n holds goal n at the start) lie in the reverse order, agents at
+    control_rate 3.3 Hz (a loaded host: they step every third period, the robots of one process on the same
+    steps). A swap's rounds take the partners' messages of each robot's own last step and of the same swap
+    step; taking only the step just before's, such agents never swapped (0 goal changes)."""
+    from gpg_core.scenario import Scenario
+
+    starts = [[float(x), 0.0] for x in range(6)]
+    goals = [[5.0 - x, 3.0] for x in range(6)]
+    scenario = save_scenario(Scenario("reversed-6", starts=starts, goals=goals), tmp_path / "reversed6.json")
+    swarm = run(["gpg_ros.swarm", "--policy", str(ROOT / "policies" / "single_integrator_delayed"), "--scenario",
+                 str(scenario), "--bag", str(tmp_path / "bag"), "--max-time", "8", "--quiet", "--no-plots",
+                 "--agent-param", "control_rate=3.3"])
+    assert swarm.returncode == 0, swarm.stderr[-2000:]
+    steps = diagnostics_by_robot_step(tmp_path / "bag")
+    gaps = np.concatenate([np.diff(sorted(step for r, step in steps if r == robot)) for robot in range(6)])
+    assert np.median(gaps) >= 2  # the robots did skip steps
+    goal_changes = 0
+    for robot in range(6):
+        held = [steps[key]["goal"] for key in sorted(key for key in steps if key[0] == robot)]
+        goal_changes += sum(1 for a, b in zip(held, held[1:]) if a != b)
+    assert goal_changes >= 2, goal_changes  # at least one swap (two robots change goals)
+    final = {robot: steps[max(key for key in steps if key[0] == robot)]["goal"] for robot in range(6)}
+    assert sorted(final.values()) == list(range(6)), final  # and every goal has one holder
