@@ -147,6 +147,17 @@ def _processes_on_domain(domain: int) -> list[int]:
     return found
 
 
+def _command_lines(pids: list[int]) -> list[str]:
+    """What each of `pids` runs (for a failing assertion's message)."""
+    lines = []
+    for pid in pids:
+        try:
+            lines.append(Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()[:200])
+        except OSError:
+            lines.append(f"{pid}: gone")
+    return lines
+
+
 def test_a_launcher_killed_outright_leaves_no_agent_or_simulator_behind(tmp_path, ros_domain):
     """SIGKILL (or a timeout that signals only gpg-swarm) gives the launcher no chance to stop its children:
     they go with it, rather than live on in the run's DDS domain and meet the next run there."""
@@ -161,7 +172,8 @@ def test_a_launcher_killed_outright_leaves_no_agent_or_simulator_behind(tmp_path
         end = time.monotonic() + 60
         while time.monotonic() < end and len(_processes_on_domain(ros_domain)) < 3:  # launcher, agents, simulator
             time.sleep(0.2)
-        assert len(_processes_on_domain(ros_domain)) >= 3
+        found = _processes_on_domain(ros_domain)
+        assert len(found) >= 3, (_command_lines(found), launcher.poll())  # (seen once: 2 after 60 s, which unknown)
     finally:
         launcher.kill()
         launcher.wait()
