@@ -196,7 +196,7 @@ def _dykstra_one_robot(v, normals, bounds, disks, iterations: int):
     its result): a half-plane step y = v + p_c, v = y - min(n_c . y - b_c, 0) n_c, p_c = y - v; a disk step
     v = centre + clip_norm(y - centre, radius); `iterations` passes, then every disk once more."""
     planes = [(nx, ny, bound, [0.0, 0.0]) for (nx, ny), bound in zip(normals[0, 0].tolist(), bounds[0, 0].tolist())]
-    circles = [(*np.broadcast_to(centre, v.shape)[0, 0].tolist(), float(radius), [0.0, 0.0]) for centre, radius in disks]
+    circles = [(*centre[0, 0].tolist(), float(radius), [0.0, 0.0]) for centre, radius in disks]  # centres [1, 1, 2]
     vx, vy = v[0, 0].tolist()
     for _ in range(iterations):
         for nx, ny, bound, correction in planes:

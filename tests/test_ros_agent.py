@@ -69,6 +69,22 @@ def stamp_now(node):
     return node.get_clock().now().to_msg()
 
 
+def robot_0_inputs(node):
+    """Publishers of what robot_0's agent reads: its odometry, the swarm poses, the goal list."""
+    return (node.create_publisher(Odometry, "/robot_0/odom", topics.STATE),
+            node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE),
+            node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED))
+
+
+def publish_sensed(odom_pub, poses_pub, positions: np.ndarray, stamp) -> None:
+    """robot_0's odometry (at its frame's origin, at rest) and the swarm poses `positions` [N, 2], both at `stamp`."""
+    odom = Odometry()
+    odom.header.stamp = stamp
+    odom.pose.pose.orientation.w = 1.0
+    odom_pub.publish(odom)
+    poses_pub.publish(state.encode_points(positions, stamp))
+
+
 def test_unicycle_robot_with_remapped_odometry_and_stamped_commands_reaches_its_goal(ros_domain):
     """A differential-drive robot node (not the simulator): odometry in its own frame on a remapped topic."""
     odom_frame = Frame2D(1.0, -0.5, 0.3)  # the odometry frame's pose in the world
@@ -120,9 +136,7 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
     node = test.node
     commands = []
     node.create_subscription(Twist, "/robot_0/cmd_vel", lambda m: commands.append(m), topics.STATE)
-    odom_pub = node.create_publisher(Odometry, "/robot_0/odom", topics.STATE)
-    poses_pub = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
-    goals_pub = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+    odom_pub, poses_pub, goals_pub = robot_0_inputs(node)
     neighbour_pub = node.create_publisher(Float64MultiArray, topics.features_topic(1), topics.FEATURES_REALTIME)
     positions = np.array([[0.0, 0.0], [0.6, 0.0]])
 
@@ -272,21 +286,14 @@ def test_a_real_time_agent_behind_on_its_poses_accepts_neighbours_on_newer_ones_
     agent = start_agent("-r", "__ns:=/robot_0", "-p", f"policy:={delayed}")
     test = RosPeer(ros_domain, "behind")
     node = test.node
-    odom_pub = node.create_publisher(Odometry, "/robot_0/odom", topics.STATE)
-    poses_pub = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
-    goals_pub = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+    odom_pub, poses_pub, goals_pub = robot_0_inputs(node)
     neighbour_pub = node.create_publisher(Float64MultiArray, topics.features_topic(1), topics.FEATURES_REALTIME)
     positions = np.array([[0.0, 0.0], [0.6, 0.0]])
     lag_ns = 600_000_000
 
     def tick(step_offset=0):
         now = node.get_clock().now()
-        stamp = rclpy.time.Time(nanoseconds=now.nanoseconds - lag_ns).to_msg()
-        odom = Odometry()
-        odom.header.stamp = stamp
-        odom.pose.pose.orientation.w = 1.0
-        odom_pub.publish(odom)
-        poses_pub.publish(state.encode_points(positions, stamp))
+        publish_sensed(odom_pub, poses_pub, positions, rclpy.time.Time(nanoseconds=now.nanoseconds - lag_ns).to_msg())
         clock_step = int(now.nanoseconds // 100_000_000)  # floor(t / dt), dt = 0.1 s
         neighbour_pub.publish(wire.encode(wire.FeatureMessage(1, clock_step + step_offset, 0, 1, (0,), np.zeros(size))))
         test.spin_for(0.1)
@@ -323,21 +330,14 @@ def test_a_real_time_agent_whose_poses_stop_keeps_stepping_on_time_on_the_newest
     agent = start_agent("-r", "__ns:=/robot_0", "-p", f"policy:={SI}")
     test = RosPeer(ros_domain, "lossy_poses")
     node = test.node
-    odom_pub = node.create_publisher(Odometry, "/robot_0/odom", topics.STATE)
-    poses_pub = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
-    goals_pub = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+    odom_pub, poses_pub, goals_pub = robot_0_inputs(node)
     records = []
     node.create_subscription(String, f"/robot_0/{topics.DIAGNOSTICS}", lambda m: records.append(json.loads(m.data)),
                              topics.STATE)
 
     def poses(count):
         for _ in range(count):
-            stamp = stamp_now(node)
-            odom = Odometry()
-            odom.header.stamp = stamp
-            odom.pose.pose.orientation.w = 1.0
-            odom_pub.publish(odom)
-            poses_pub.publish(state.encode_points(np.array([[0.0, 0.0], [2.0, 2.0]]), stamp))
+            publish_sensed(odom_pub, poses_pub, np.array([[0.0, 0.0], [2.0, 2.0]]), stamp_now(node))
             test.spin_for(0.1)
 
     try:
