@@ -1,0 +1,127 @@
+"""Where a lockstep gpg-swarm run's CPU goes, by process and thread, per step: DDS's own threads included.
+
+    .venv/bin/python benchmarks/cpu_by_thread.py [--robots 100] [--sim-time 20] [--policy DIR]
+
+Runs the ring formation at F2 in lockstep (real DDS, bag recorded, as
+benchmarks/ros_runtime.py does) and reads the CPU time of every thread of the
+agent hosts, the simulator and gpg-swarm itself (the bag recorder) from
+/proc/<pid>/task/<tid>/stat once a second. py-spy (benchmarks/profile_runtime.py)
+sees only the Python threads; Fast DDS receives on threads of its own
+(`dds.shm.*` for shared memory, `dds.udp.*`, `dds.ev.*` for its timed events),
+whose CPU is counted here. The window is the run's steady part: from the first
+third of its steps to the last (the first steps hold the settle rounds), the
+steps counted from the bag's /swarm/poses (written at arrival, wall time).
+
+Printed per process kind and thread name (digits dropped): cores used, CPU ms per
+control step, and us per robot-step (that / N). On 2 cores a simulated-to-wall
+ratio of 1.0 at dt = 0.1 s leaves 2 x 100 ms of CPU per step in all: 2000 us per
+robot-step at N = 100.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import random
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.profile_runtime import run_processes  # noqa: E402
+from gpg_core.formations import formation_scenario  # noqa: E402
+from gpg_core.scenario import save_scenario  # noqa: E402
+
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc's time unit, per s
+
+
+def thread_times(processes: dict[int, str]) -> dict[tuple[str, int, int, str], float]:
+    """{(kind, pid, tid, thread name): CPU s so far (user + system)} of every thread of `processes` {pid: kind}."""
+    times = {}
+    for pid, kind in processes.items():
+        try:
+            tids = os.listdir(f"/proc/{pid}/task")
+        except OSError:
+            continue
+        for tid in tids:
+            try:
+                stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+            except OSError:
+                continue
+            name = stat[stat.index("(") + 1:stat.rindex(")")]
+            fields = stat[stat.rindex(")") + 2:].split()
+            times[(kind, pid, int(tid), name)] = (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+    return times
+
+
+def pose_arrivals(bag: Path) -> list[float]:
+    """Wall s at which the recorder wrote each /swarm/poses message (one per step in lockstep)."""
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        connections = [c for c in reader.connections if c.topic == "/swarm/poses"]
+        return [stamp / 1e9 for _, stamp, _ in reader.messages(connections=connections)]
+
+
+def nearest(snapshots: list[tuple[float, dict]], moment: float) -> tuple[float, dict]:
+    return min(snapshots, key=lambda snapshot: abs(snapshot[0] - moment))
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--robots", type=int, default=100)
+    p.add_argument("--sim-time", type=float, default=20.0, help="simulated seconds (default 20: 200 steps)")
+    p.add_argument("--policy", default=str(ROOT / "policies" / "single_integrator_delayed"))
+    args = p.parse_args()
+    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    with tempfile.TemporaryDirectory() as tmp:
+        scenario = save_scenario(formation_scenario("ring", args.robots, "F2"), Path(tmp) / "ring.json")
+        bag = Path(tmp) / "bag"
+        swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", args.policy, "--scenario",
+                                  str(scenario), "--bag", str(bag), "--lockstep", "--max-time", str(args.sim_time),
+                                  "--no-plots", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT, text=True)
+        snapshots: list[tuple[float, dict]] = []
+        while swarm.poll() is None:
+            processes = {swarm.pid: "launcher"} | run_processes(swarm.pid)
+            snapshots.append((time.time(), thread_times(processes)))
+            time.sleep(1.0)
+        log = swarm.stdout.read()
+        if swarm.returncode != 0 or not bag.exists():
+            print(log[-2000:], file=sys.stderr)
+            return 1
+        arrivals = pose_arrivals(bag)
+    if len(arrivals) < 30:
+        print(f"only {len(arrivals)} steps recorded: run longer (--sim-time)", file=sys.stderr)
+        return 1
+    start, end = nearest(snapshots, arrivals[len(arrivals) // 3]), nearest(snapshots, arrivals[-1])
+    steps = sum(1 for t in arrivals if start[0] <= t < end[0])
+    seconds = end[0] - start[0]
+    used: collections.Counter = collections.Counter()
+    for key, cpu in end[1].items():
+        if key in start[1]:
+            kind, _, _, name = key
+            used[(kind, re.sub(r"[\d.]+$", "", name) or name)] += cpu - start[1][key]
+    ratio = re.search(r"ratio ([0-9.]+)\)", log)
+    print(f"lockstep ring at F2, N = {args.robots}, policy {Path(args.policy).name}: sim/wall "
+          f"{ratio.group(1) if ratio else '?'} over the run; window {seconds:.0f} s of wall time, {steps} steps "
+          f"({steps / seconds:.1f} steps/s)")
+    print("| process | thread | cores | CPU ms / step | us / robot-step |\n|---|---|---|---|---|")
+    for (kind, name), cpu in sorted(used.items(), key=lambda item: -item[1]):
+        if cpu / seconds >= 0.005:
+            print(f"| {kind} | {name} | {cpu / seconds:.2f} | {1e3 * cpu / steps:.1f} | "
+                  f"{1e6 * cpu / steps / args.robots:.0f} |")
+    total = sum(used.values())
+    print(f"| **all** | | **{total / seconds:.2f}** | **{1e3 * total / steps:.1f}** | "
+          f"**{1e6 * total / steps / args.robots:.0f}** |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
