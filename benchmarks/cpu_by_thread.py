@@ -24,7 +24,6 @@ import collections
 import os
 import random
 import re
-import subprocess
 import sys
 import tempfile
 import time
@@ -33,9 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.profile_runtime import run_processes  # noqa: E402
-from gpg_core.formations import formation_scenario  # noqa: E402
-from gpg_core.scenario import save_scenario  # noqa: E402
+from benchmarks.profile_runtime import run_processes, run_ratio, start_lockstep_ring  # noqa: E402
 
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc's time unit, per s
 
@@ -69,6 +66,7 @@ def pose_arrivals(bag: Path) -> list[float]:
 
 
 def nearest(snapshots: list[tuple[float, dict]], moment: float) -> tuple[float, dict]:
+    """The (wall s, thread_times) snapshot taken closest to `moment`."""
     return min(snapshots, key=lambda snapshot: abs(snapshot[0] - moment))
 
 
@@ -81,12 +79,7 @@ def main() -> int:
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     with tempfile.TemporaryDirectory() as tmp:
-        scenario = save_scenario(formation_scenario("ring", args.robots, "F2"), Path(tmp) / "ring.json")
-        bag = Path(tmp) / "bag"
-        swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", args.policy, "--scenario",
-                                  str(scenario), "--bag", str(bag), "--lockstep", "--max-time", str(args.sim_time),
-                                  "--no-plots", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
-                                 stderr=subprocess.STDOUT, text=True)
+        swarm, bag = start_lockstep_ring(args.robots, args.sim_time, args.policy, Path(tmp))
         snapshots: list[tuple[float, dict]] = []
         while swarm.poll() is None:
             processes = {swarm.pid: "launcher"} | run_processes(swarm.pid)
@@ -108,9 +101,8 @@ def main() -> int:
         if key in start[1]:
             kind, _, _, name = key
             used[(kind, re.sub(r"[\d.]+$", "", name) or name)] += cpu - start[1][key]
-    ratio = re.search(r"ratio ([0-9.]+)\)", log)
     print(f"lockstep ring at F2, N = {args.robots}, policy {Path(args.policy).name}: sim/wall "
-          f"{ratio.group(1) if ratio else '?'} over the run; window {seconds:.0f} s of wall time, {steps} steps "
+          f"{run_ratio(log)} over the run; window {seconds:.0f} s of wall time, {steps} steps "
           f"({steps / seconds:.1f} steps/s)")
     print("| process | thread | cores | CPU ms / step | us / robot-step |\n|---|---|---|---|---|")
     for (kind, name), cpu in sorted(used.items(), key=lambda item: -item[1]):

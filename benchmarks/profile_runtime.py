@@ -88,6 +88,23 @@ def run_processes(parent: int) -> dict[int, str]:
     return found
 
 
+def start_lockstep_ring(robots: int, sim_time: float, policy: str, folder: Path) -> tuple[subprocess.Popen, Path]:
+    """gpg-swarm started on the ring at F2 of `robots` in lockstep for `sim_time` simulated s (no plots, quiet;
+    stdout and stderr piped together): the process and its bag folder, both in `folder`."""
+    scenario = save_scenario(formation_scenario("ring", robots, "F2"), folder / "ring.json")
+    bag = folder / "bag"
+    swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", policy, "--scenario", str(scenario),
+                              "--bag", str(bag), "--lockstep", "--max-time", str(sim_time), "--no-plots", "--quiet"],
+                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return swarm, bag
+
+
+def run_ratio(log: str) -> str:
+    """The simulated-to-wall ratio gpg-swarm printed in `log` ('?' when it printed none)."""
+    ratio = re.search(r"ratio ([0-9.]+)\)", log)
+    return ratio.group(1) if ratio else "?"
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--robots", type=int, default=100)
@@ -105,11 +122,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out or tmp)
         out.mkdir(parents=True, exist_ok=True)
-        scenario = save_scenario(formation_scenario("ring", args.robots, "F2"), Path(tmp) / "ring.json")
-        swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", args.policy, "--scenario",
-                                  str(scenario), "--bag", str(Path(tmp) / "bag"), "--lockstep", "--max-time",
-                                  str(args.sim_time), "--no-plots", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
-                                 stderr=subprocess.STDOUT, text=True)
+        swarm, _ = start_lockstep_ring(args.robots, args.sim_time, args.policy, Path(tmp))
         spies, watched = [], set()
 
         def record(pid: int, kind: str) -> None:
@@ -134,9 +147,8 @@ def main() -> int:
                 spy_process.wait(timeout=30)  # py-spy writes its file when the process it records exits
             except subprocess.TimeoutExpired:
                 spy_process.terminate()
-        ratio = re.search(r"ratio ([0-9.]+)\)", log)
         print(f"lockstep ring at F2, N = {args.robots}, {args.sim_time:g} s simulated, policy {Path(args.policy).name}: "
-              f"sim/wall {ratio.group(1) if ratio else '?'} (under py-spy at {args.rate} Hz)")
+              f"sim/wall {run_ratio(log)} (under py-spy at {args.rate} Hz)")
         for kind in ("agents", "simulator", "launcher"):
             counts = collections.Counter()
             for spy_kind, raw, _ in spies:
