@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from gpg_core.dense_scenes import DENSE_KINDS, dense_scenario  # noqa: E402
 from gpg_core.evaluation import evaluate  # noqa: E402
-from gpg_core.policy_folder import load_policy  # noqa: E402
+from gpg_core.policy_folder import PolicyError, load_policy  # noqa: E402
 
 POLICIES = f"{ROOT / 'policies' / 'single_integrator'},{ROOT / 'policies' / 'single_integrator_delayed'}"
 
@@ -64,8 +64,10 @@ def main() -> int:
     if len(folders) != 2:
         p.error(f"--policies {args.policies}: expected two folders A,B")
     for folder in folders:
-        if not (Path(folder) / "policy.json").is_file():
-            p.error(f"--policies: {folder} is not a policy folder (no policy.json)")
+        try:
+            load_policy(folder)  # a bad folder fails here, in one sentence, not in a worker
+        except PolicyError as error:
+            p.error(f"--policies: {error}")
     if args.seeds < 1 or args.robots < 2 or args.jobs < 1 or not args.max_time > 0:
         p.error("--seeds and --jobs must be >= 1, --robots >= 2, --max-time > 0")
     seeds = range(args.seed, args.seed + args.seeds)
@@ -83,7 +85,7 @@ def main() -> int:
     print("|---|---|---|---|")
     for seed in seeds:
         a, b = (results[folder, seed] for folder in folders)
-        cells = [f"{cover_time(m):.1f} ({m['time_ratio']:.2f})" if m["final_coverage"] >= 1.0
+        cells = [f"{cover_time(m):.1f} ({m['time_ratio']:.2f})" if math.isfinite(cover_time(m))
                  else f"not covered ({m['final_coverage']:.3f})" for m in (a, b)]
         covered = math.isfinite(cover_time(a)) and math.isfinite(cover_time(b))
         ratio = f"{cover_time(b) / cover_time(a):.2f}" if covered else "-"
@@ -94,7 +96,7 @@ def main() -> int:
         times = [cover_time(m) for m in runs]
         medians.append(statistics.median(times))
         median = f"{medians[-1]:.2f} s" if math.isfinite(medians[-1]) else "- (half or more not covered)"
-        print(f"{name}: median {median}, {sum(m['final_coverage'] < 1.0 for m in runs)} scenes not covered, "
+        print(f"{name}: median {median}, {sum(not math.isfinite(t) for t in times)} scenes not covered, "
               f"{sum(m['collisions'] for m in runs)} collisions, sum of the covered {sum(filter(math.isfinite, times)):.1f} s")
     if all(map(math.isfinite, medians)):
         print(f"median B / median A: {medians[1] / medians[0]:.3f}")
