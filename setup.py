@@ -23,7 +23,7 @@ setup(
     extras_require={
         # Offline training, evaluation and plots.
         "train": ["torch==2.13.0", "matplotlib>=3.8,<4"],
-        "test": ["pytest>=8,<10", "pytest-xdist>=3.5,<4",
+        "test": ["pytest>=8,<10", "pytest-xdist>=3.5,<4", "hypothesis==6.151.0",
                  # colcon from PyPI: the tests build a workspace with this package
                  "colcon-core==0.21.3", "colcon-ros==0.5.0", "colcon-python-setup-py==0.2.9"],
         # Profiling the runtime (benchmarks/profile_runtime.py): a sampling profiler, no code changes.

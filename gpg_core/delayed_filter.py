@@ -30,7 +30,6 @@ from gpg_core.graph import GraphShift
 from gpg_core.graph_filter import ACTIVATIONS, FilterWeights, shift
 
 EXCHANGES = ("exact", "delayed")  # a policy's `exchange`: K - 1 rounds per step, or one delayed message
-DELAYED_STEPS_PER_SWAP = 2  # control steps a swap step spans with the delayed exchange: one round per message
 
 
 def message_layout(taps_per_layer: list[int], widths: list[int]) -> list[tuple[int, int]]:

@@ -157,25 +157,20 @@ class BatchedControl:
     def __init__(self, policy: Policy, robot_radius: float, num_robots: int):
         self.policy, self.robot_radius, self.num_robots = policy, robot_radius, num_robots
         self.act = policy.actor()
-        self.assignment = policy.config.make_assignment(1, num_robots, getattr(policy, "exchange", "exact"))
+        self.assignment = policy.config.make_assignment(1, num_robots)
 
     def new_goals(self, step: int) -> None:
-        """A new goal list from control step `step`: a new assignment (robot n holds goal n), settled at its
-        first step (ControllerConfig.control_step)."""
+        """A new goal list from control step `step`: a new epoch of the assignment."""
         self.assignment.restart()
 
     def goals_held(self, goal_count: int) -> np.ndarray | None:
-        """[N] the goal each robot holds (-1: none), None without an assignment."""
-        held = self.assignment.held_against(goal_count)
+        """[N] the goal each robot held at the last step (-1: none), None without an assignment."""
+        held = self.assignment.last_held
         return None if held is None else held[0]
 
-    def settle_report(self) -> dict:
-        """The settle of the last goal list: swap steps until no pair swapped, auction rounds until its last
-        robot stopped (the auction_rounds of the policy: it did not stop)."""
-        assignment = self.assignment
-        if not hasattr(assignment, "settled_after"):
-            return {}
-        return {"settle_steps": int(assignment.settled_after[0]), "auction_rounds": int(assignment.auction_rounds[0])}
+    def report(self) -> dict:
+        """What the assignment protocol did (gpg_core.assignment.batched.Assignment.report)."""
+        return self.assignment.report()
 
     def commands(self, positions, velocities, goals, obstacles, step: int, dt: float, shield: bool) -> np.ndarray:
         """[N, 2] commands for positions, velocities [N, 2], goals [M, 2], obstacles [K, 3]."""
@@ -218,8 +213,7 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
             break
     run = monitor.run(dynamics.v_max, shield)
     run.goals_held = control.goals_held(len(goals))
-    if isinstance(control, BatchedControl):
-        run.metrics.update(control.settle_report())
+    run.metrics.update(control.report())
     if faults.any:
         run.metrics.update(loss=faults.loss, copies=faults.copies, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
                            joined={str(r): t for r, t in sorted(faults.joins.items())}, messages_lost=control.messages_lost)

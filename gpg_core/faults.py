@@ -1,20 +1,18 @@
-"""Faults for gpg-eval: robots that die and feature messages that are lost, played on per-robot controllers.
+"""Faults for gpg-eval: robots that die and messages that are lost, played on per-robot controllers.
 
 `gpg-eval --kill I:T --join I:T --loss P --seed S` runs every robot's own RobotController
-(the code robot_agent runs) and passes each round's messages between them as a
-lockstep ROS run would, but drops each message from a sender to a receiver
-independently with probability P (seeded), and from T s of simulated time on
-robot I neither acts nor sends: it stands where it is, an obstacle the others
-sense. A joining robot (--join I:T) stands at its start, silent, until T and
-then starts its controller as a robot that has just been switched on: holding
-goal I (every robot starts with the goal of its own index, the convention all
-of them know), the first goal its neighbours hear of it. Robots that listened
-to it in silence take it for gone and free that goal meanwhile
-(gpg_core.assignment.loss), so a spare covers for it; whichever of the two is nearer
-keeps the goal once they hear each other. Without faults this equals the batched rollout (tests check it), so the
-faults are the only difference: the same effect on the filter (a missing vector
-reweights the receiver's row of S) and on the assignment (a missing goal or
-proposal, an open swap closed later, a contested goal settled) as over DDS.
+(the code robot_agent runs) and passes each round's feature vectors between them as a
+lockstep ROS run would, and runs the assignment protocol with the same faults as masks
+on its inbox (gpg_core.assignment.batched, the code robot_agent runs for one robot):
+each message from a sender to a receiver, feature or assignment, is lost independently
+with probability P (seeded; K copies sent, lost when all are), and from T s of simulated
+time on robot I neither acts nor sends: it stands where it is, an obstacle the others
+sense, until its links mark it gone and the others plan without it. A joining robot
+(--join I:T) stands at its start, silent, until T, then starts as a robot just switched
+on: it joins the goal list, and the others plan with it once its entry reaches them.
+Without faults this equals the batched rollout (tests check it), so the faults are the
+only difference: a missing vector reweights the receiver's row of S, a missing
+assignment message delays the flood, as over DDS.
 """
 from __future__ import annotations
 
@@ -22,7 +20,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gpg_core.assignment.swaps import held_goals
 from gpg_core.robot_controller import RobotController
 
 
@@ -79,52 +76,60 @@ def parse_kill(text: str, flag: str = "--kill") -> tuple[int, float]:
 
 
 class PerRobotControl:
-    """The robots of one scenario, each on its own RobotController, messages passed with the faults: every
-    round's within the step, or, for a delayed filter, each robot's one message of a step taken at the next
-    (RobotController.take_messages), each lost independently with the same probability."""
+    """The robots of one scenario, each on its own RobotController, feature vectors passed with the faults:
+    every round's within the step, or, for a delayed filter, each robot's one message of a step taken at the
+    next (RobotController.take_messages); the assignment protocol on the same faults."""
 
     def __init__(self, policy, robot_radius: float, num_robots: int, faults: EvalFaults):
         self.robots = [RobotController(policy, n, robot_radius) for n in range(num_robots)]
+        self.assignment = policy.config.make_assignment(1, num_robots)
         self.faults = faults
         self.random = np.random.default_rng(faults.seed)
         self.messages_lost = 0
-        self._last_sent: dict[int, tuple] = {}  # delayed filters: every live robot's message of the last step
+        self._last_sent: dict[int, np.ndarray] = {}  # delayed filters: every live robot's message of the last step
         self._last_sent_step = -1
 
     def new_goals(self, step: int) -> None:
-        """A new goal list in force from control step `step` (it settles there, gpg_core.assignment.settle)."""
-        for robot in self.robots:
-            robot.reset_assignment(settle_at=step)
+        """A new goal list in force from control step `step`."""
+        self.assignment.restart()
 
     def goals_held(self, goal_count: int) -> np.ndarray | None:
         """[N] the goal each robot holds (-1: none), None without an assignment."""
-        if self.robots[0].assignment.held is None:
-            return None
-        return held_goals(np.array([robot.goal for robot in self.robots]), goal_count)
+        held = self.assignment.last_held
+        return None if held is None else held[0]
+
+    def report(self) -> dict:
+        return self.assignment.report()
 
     def commands(self, positions: np.ndarray, velocities: np.ndarray, goals: np.ndarray, obstacles: np.ndarray,
                  step: int, dt: float, shield: bool) -> np.ndarray:
         """[N, 2] commands of one control step; positions, velocities [N, 2]; the stopped robots' zero."""
         dead = self.faults.dead(step * dt)
         alive = [n for n in range(len(self.robots)) if n not in dead]
+        held = self.assignment.held(positions[None], goals[None])
         for n in alive:
-            self.robots[n].begin_step(positions, velocities[n], goals, obstacles, stamp=step * dt, step=step)
+            self.robots[n].begin_step(positions, velocities[n], goals, obstacles, -1 if held is None else held[0, n],
+                                      stamp=step * dt, step=step)
         while any(self.robots[n].exchanging for n in alive):
             exchanging = [n for n in alive if self.robots[n].exchanging]
-            sent = {n: (self.robots[n].outgoing(), self.robots[n].outgoing_swap()) for n in exchanging}
+            sent = {n: self.robots[n].outgoing() for n in exchanging}
             for n in exchanging:
-                heard = {j: sent[j] for j in self.robots[n].listening if j in sent and self._delivered()}
-                self.robots[n].absorb({j: v for j, (v, _) in heard.items()}, {j: s for j, (_, s) in heard.items()})
+                heard = {j: sent[j] for j in self.robots[n].neighbours if j in sent and self._delivered()}
+                self.robots[n].absorb(heard)
         if self.robots and self.robots[0].delayed:  # one message a step: each robot takes those of the step before
             last = self._last_sent if self._last_sent_step == step - 1 else {}
             for n in alive:
-                self.robots[n].take_messages({j: last[j] for j in self.robots[n].wanted if j in last and self._delivered()})
+                self.robots[n].take_messages({j: last[j] for j in self.robots[n].neighbours
+                                              if j in last and self._delivered()})
         commands = np.zeros_like(positions)
         for n in alive:
             commands[n] = self.robots[n].finish_step(safe=shield)
         if self.robots and self.robots[0].delayed:
-            self._last_sent = {n: (self.robots[n].outgoing(), self.robots[n].outgoing_swap()) for n in alive}
+            self._last_sent = {n: self.robots[n].outgoing() for n in alive}
             self._last_sent_step = step
+        active = np.ones((1, len(self.robots)), dtype=bool)
+        active[0, sorted(dead)] = False
+        self.assignment.rounds(positions[None], goals[None], self._deliver, active)
         return commands
 
     def _delivered(self) -> bool:
@@ -133,3 +138,14 @@ class PerRobotControl:
         lost = bool((self.random.random(self.faults.copies) < self.faults.loss).all())
         self.messages_lost += int(lost)
         return not lost
+
+    def _deliver(self, follows: np.ndarray) -> np.ndarray:
+        """The assignment messages of a round that arrive: each followed sender's independently lost."""
+        if self.faults.loss <= 0:
+            return follows
+        b, q, n = np.nonzero(follows)
+        lost = (self.random.random((len(b), self.faults.copies)) < self.faults.loss).all(-1)
+        self.messages_lost += int(lost.sum())
+        delivered = follows.copy()
+        delivered[b[lost], q[lost], n[lost]] = False
+        return delivered

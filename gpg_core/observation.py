@@ -13,7 +13,7 @@ keeps the input distribution the same whether goals are 2 m away (training) or
 Each entry carries a presence flag (1 = seen, 0 = padding).
 
 Goal selection `assigned` (the default, gpg_core.assignment) shows first the goal
-robot n holds in the decentralised swap assignment, then its nearest other goals:
+robot n holds in the decentralised assignment, then its nearest other goals:
 the observation is built from what the assignment chose. Goal selection `nearest`
 is the paper's plain rule. (A third, `unclaimed`, a greedy matching of each robot
 and the robots it senses to its nearest goals, was retired: no shipped policy and
@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from gpg_core.detour import bend_around_obstacles
-from gpg_core.assignment.swaps import held_goals, standby_points
+from gpg_core.assignment.spares import held_goals, standby_points
 from gpg_core.neighbors import gather_rows, nearest_within
 
 GOAL_SELECTIONS = ("assigned", "nearest")
@@ -47,9 +47,8 @@ class ObservationSpec:
         n_obstacles: nearest sensed obstacles observed (paper's n-tilde).
         sense_radius: robots and obstacle surfaces farther than this are not sensed.
         feature_scale: saturation distance s of relative vectors.
-        hold_radius: a goal is taken while another robot stands this close to it (a robot
-            yielding a goal held twice takes none such, swaps.replacement_goal).
-        goal_selection: "assigned" (default: own goal of the swap assignment first,
+        hold_radius: a goal counts as held while a robot stands this close to it.
+        goal_selection: "assigned" (default: own goal of the assignment first,
             gpg_core.assignment) or "nearest" (paper).
         detour_clearance: when > 0, goal vectors blocked by sensed obstacle disks
             are bent around them (gpg_core.detour), disks inflated by this much
@@ -147,14 +146,9 @@ def _goal_features(spec, own, goals, held, disks):
 
 
 def _assigned_goal_features(spec, own, goals, held, disks):
-    """Own goal of the swap assignment first, then the nearest other goals.
-
-    A robot with no goal of its own (a spare: more robots than goals) sees its stand-by point first
-    (gpg_core.assignment.swaps.standby_points: where it is, or STANDBY_DISTANCE short of its nearest goal), then the
-    nearest goals. A spare in a holder's way is nearer to that goal and takes it over
-    (swaps.proposals). Standing by 0.5 m off the nearest goal instead, spares kept holders 0.4 m
-    short of their goals (uniform 110 robots / 100 goals: 0.97 covered in 60 s; standing still: 1.000 at
-    1.71 x CAPT).
+    """Own goal of the assignment first, then the nearest other goals. A robot with no goal of its own (a
+    spare: more robots than goals) sees its stand-by point first (gpg_core.assignment.spares), then the nearest
+    goals.
     """
     if held is None:
         raise ValueError("goal selection 'assigned' needs the goals held (gpg_core.assignment)")

@@ -18,11 +18,9 @@ import numpy as np
 from gpg_core.docking import approach_share, disks_within, dock
 from gpg_core.dynamics import Dynamics, command_from_action
 from gpg_core.graph import GraphShift, graph_shift
-from gpg_core.assignment.auction import AUCTION_ROUNDS
 from gpg_core.assignment.batched import NoAssignment, make_assignment
-from gpg_core.assignment.settle import SETTLE_LIMIT
-from gpg_core.assignment.swaps import SWAP_MIN_GAIN, SWAP_NEIGHBOURS
-from gpg_core.delayed_filter import DELAYED_STEPS_PER_SWAP, EXCHANGES, DelayedFilter
+from gpg_core.assignment.protocol import ProtocolSpec
+from gpg_core.delayed_filter import EXCHANGES, DelayedFilter
 from gpg_core.graph_filter import FilterWeights, policy_mean
 from gpg_core.observation import ObservationSpec, observe
 from gpg_core.safety import SafetySpec, shield
@@ -47,12 +45,8 @@ class ControllerConfig:
         robot_radius: robot radius the policy and its safety filter assume, m.
         dock_radius: within this distance of its target a robot takes the final
             approach of gpg_core.docking instead of the policy's action, m (0: off).
-        swap_k: neighbours per robot in the swap graph of the assignment (gpg_core.assignment.swaps).
-        swap_min_gain: least drop of the summed squared distance a swap must bring, m^2.
-        settle_rounds: the most settle steps of the assignment at the start of a goal list
-            (gpg_core.assignment.settle; 0: none, as in policies trained before it).
-        auction_rounds: the most rounds of the auction after the settle (gpg_core.assignment.auction; 0:
-            none, as in policies trained before it).
+        assignment: the assignment protocol's constants (gpg_core.assignment.protocol.ProtocolSpec: its round
+            time, links, message slots, timeouts).
     """
 
     dynamics: Dynamics = field(default_factory=Dynamics)
@@ -61,10 +55,7 @@ class ControllerConfig:
     comm_radius: float = 3.0
     robot_radius: float = 0.1
     dock_radius: float = 0.0
-    swap_k: int = SWAP_NEIGHBOURS
-    swap_min_gain: float = SWAP_MIN_GAIN
-    settle_rounds: int = SETTLE_LIMIT
-    auction_rounds: int = AUCTION_ROUNDS
+    assignment: ProtocolSpec = field(default_factory=ProtocolSpec)
 
     def to_dict(self) -> dict:
         return {
@@ -77,10 +68,7 @@ class ControllerConfig:
             "comm_radius": self.comm_radius,
             "robot_radius": self.robot_radius,
             "dock_radius": self.dock_radius,
-            "swap_k": self.swap_k,
-            "swap_min_gain": self.swap_min_gain,
-            "settle_rounds": self.settle_rounds,
-            "auction_rounds": self.auction_rounds,
+            "assignment": self.assignment.to_dict(),
         }
 
     @classmethod
@@ -92,41 +80,30 @@ class ControllerConfig:
             comm_radius=float(data["comm_radius"]),
             robot_radius=float(data.get("robot_radius", 0.1)),
             dock_radius=float(data.get("dock_radius", 0.0)),
-            swap_k=int(data.get("swap_k", SWAP_NEIGHBOURS)),
-            swap_min_gain=float(data.get("swap_min_gain", SWAP_MIN_GAIN)),
-            settle_rounds=int(data.get("settle_rounds", 0)),
-            auction_rounds=int(data.get("auction_rounds", 0)),
+            assignment=ProtocolSpec.from_dict(data.get("assignment", {})),
         )
 
     def control_step(self, act, positions, velocities, goals, obstacles, assignment=None, safe: bool = True,
                      robot_radius: float | None = None) -> "ControlStep":
-        """One control step of every robot at once, the pipeline training and gpg-eval share: observe (with
-        the goal each robot holds in `assignment`, the strategy of `make_assignment`), assign (its step),
-        filter (`act(observation, shift) -> [B, N, 2]` actions in units of the control limit: the graph
-        filter, its noisy sample in training, or a hand-written controller), final approach, safety filter; the
-        first step of a goal list settles the assignment before it observes (gpg_core.assignment.settle).
-        Arrays [B, N, ...]; RobotController runs the same stages for one robot, the filter spread over its
-        exchange rounds."""
+        """One control step of every robot at once, the pipeline training and gpg-eval share: the goal each
+        robot holds in `assignment` (the strategy of `make_assignment`), observe, filter (`act(observation,
+        shift) -> [B, N, 2]` actions in units of the control limit: the graph filter, its noisy sample in
+        training, or a hand-written controller), final approach, safety filter; then the assignment's rounds
+        until the next step (gpg_core.assignment.batched). Arrays [B, N, ...]; RobotController runs the same
+        stages for one robot, the filter spread over its exchange rounds."""
         assignment = assignment if assignment is not None else NoAssignment()
-        assignment.settle(positions, goals)  # the first step of a goal list only
-        held = assignment.held_against(goals.shape[1])
+        held = assignment.held(positions, goals)
         observation, shift = self.observe(positions, velocities, goals, obstacles, held=held)
-        assignment.step(positions, goals, shift)
         action = act(observation, shift)
         approached = self.final_approach(observation, action)
         command = self.command(approached, positions, velocities, obstacles, safe=safe, robot_radius=robot_radius,
                                approaching=self.approaching(observation))
+        assignment.rounds(positions, goals)
         return ControlStep(observation, shift, action, approached, command)
 
-    def make_assignment(self, batch: int, num_robots: int, exchange: str = "exact"):
-        """The batched assignment strategy of this goal selection, every robot n holding goal n
-        (gpg_core.assignment.batched); with a delayed filter's exchange a swap step spans two control steps."""
-        return make_assignment(self, batch, num_robots, steps_per_swap=DELAYED_STEPS_PER_SWAP if exchange == "delayed" else 1)
-
-    def swap_graph(self, positions, rows=None) -> GraphShift:
-        """The swap graph N_s of robots `rows` (default all): their swap_k nearest within the communication
-        radius (gpg_core.assignment)."""
-        return graph_shift(positions, self.swap_k, self.comm_radius, rows)
+    def make_assignment(self, batch: int, num_robots: int):
+        """The batched assignment of this goal selection (gpg_core.assignment.batched)."""
+        return make_assignment(self, batch, num_robots)
 
     def observe(self, positions, velocities, goals, obstacles, rows=None, held=None) -> tuple[np.ndarray, GraphShift]:
         """Observation [B, Q, F] and graph rows of robots `rows` (default all); `held` [B, Q]: the goal each
@@ -247,6 +224,7 @@ def load_policy(folder: str | Path) -> Policy:
     try:
         description = json.loads(config_path.read_text())
         config = ControllerConfig.from_dict(description)
+        config.assignment.rounds_per_step(config.dynamics.dt)
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
         raise PolicyError(f"{config_path}: malformed ({error})") from None
     weights_path = folder / description.get("weights", WEIGHTS_FILE)

@@ -132,7 +132,7 @@ class TrainConfig:
     """Apply the safety filter inside the training rollouts, as at evaluation (the policy then
     learns goal seeking and coordination, the filter keeps robots apart)."""
     goal_selection: str = "assigned"
-    """assigned (default: the swap assignment every shipped policy runs, gpg_core.assignment) or nearest
+    """assigned (default: the assignment protocol every shipped policy runs, gpg_core.assignment) or nearest
     (paper) candidate goals."""
     dock_radius: float = 0.25
     """Final approach radius, m (gpg_core.docking; 0: none); trained with as it is deployed with. 0.15 m let
@@ -196,7 +196,7 @@ def rollout(policy: GraphFilterPolicy, controller: ControllerConfig, world: Worl
     observations, indices, shift_weights, actions, rewards, collided = [], [], [], [], [], []
     obstacles = world.obstacles.numpy()
     goals = world.goals.numpy()
-    assignment = controller.make_assignment(world.batch, world.num_robots, policy.exchange)
+    assignment = controller.make_assignment(world.batch, world.num_robots)
     messages = None  # the delayed filter's messages of the step before (None: the first step)
     with torch.no_grad():
         std = policy.log_std.exp()
@@ -460,8 +460,7 @@ def train(config: TrainConfig, progress: Progress | None = None) -> Policy:
     record = asdict(config)
     if config.exchange == "exact":
         del record["exchange"]  # absent means exact, as in policy.json's filter (folders trained before it stay as made)
-    record.update({"swap_k": controller.swap_k, "swap_min_gain": controller.swap_min_gain,  # the assignment's
-                   "settle_rounds": controller.settle_rounds, "auction_rounds": controller.auction_rounds})
+    record["assignment"] = controller.assignment.to_dict()  # the protocol the rollouts ran
     record.update({"iterations": iteration, "episodes_seen": episodes_done, "wall_time_s": round(elapsed, 1),
                    "interrupted": stop.requested, "code_version": version})
     trained = Policy(controller, policy.to_weights(), record, config.exchange)

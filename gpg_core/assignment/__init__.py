@@ -1,17 +1,12 @@
 """Goal assignment: which goal each robot heads for, decided from what it senses and hears.
 
-Strategies, each owning its state:
-- `batched.SwapAssignment`: every robot of B scenes at once (gpg-eval, training);
-- `robot.RobotSwapAssignment`: one robot from its messages (RobotController,
-  robot_agent), the same step spread over its exchange rounds, with the fields
-  it adds to every feature message (`robot.SwapFields`);
-- `NoAssignment` / `NoRobotAssignment`: the paper's nearest goals, no state.
-
-`swaps` holds the math both forms share (candidates, proposals, the swap of a
-mutual pair, spares' stand-by points, contested goals); `custody` the free
-goals of a list longer than the swarm, kept by robots and traded in pairs'
-pools; `settle` the swap steps before anyone moves; `auction` the auction that
-follows them; `loss` the robots presumed gone and the goals they leave;
-`groups` the robots that start out of each other's earshot; `notes` what
-gpg-eval and gpg-swarm tell the user of a scene.
+One protocol (`protocol`): every robot floods a table of where the robots stood when
+they joined the goal list, and plans CAPT's assignment from it once it stands quiet
+(`plan`); until its first plan it heads for its goal in the CAPT of the robots it
+senses. `links` says whom a robot listens to; `batched.Assignment` runs the rounds of
+every robot of B scenes at once, with every round's time counted (gpg-eval,
+training), and `robot.RobotAssignment` one robot's (robot_agent), the same function
+on a slice; `spares` where robots without a goal stand; `groups` the robots that
+start out of each other's earshot and the decentralised bound; `notes` what gpg-eval
+and gpg-swarm tell the user of a scene.
 """

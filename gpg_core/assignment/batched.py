@@ -1,159 +1,123 @@
-"""The swap assignment of every robot of B scenes at once: the strategy gpg-eval and training step.
+"""The assignment of every robot of B scenes at once, with every round's time counted (gpg-eval, training).
 
-Each step, from every robot's goal: the swap candidates C(n) on the swap graph
-N_s (its `swap_k` nearest within the communication radius), every robot's
-proposal, and the swaps of mutual pairs (gpg_core.assignment.swaps). The new
-goals apply from the next step, as they do for each robot of a ROS run, which
-hears its candidates' proposals only at the end of the step. RobotSwapAssignment
-(gpg_core.assignment.robot) is the same step for one robot from its messages.
-At the first step of a goal list the swap steps run on the unmoved positions
-first until they settle (gpg_core.assignment.settle), then the robots holding
-goals trade them in an auction (gpg_core.assignment.auction).
-
-With a delayed filter (one message per robot per control step, gpg_core.delayed_filter)
-the swap step's two rounds ride on two consecutive messages: a swap step begun at
-control step t takes its proposals from the positions of t, and its swaps apply
-from step t + 2, when the next begins (`steps_per_swap` 2).
+A control step k of dt sees the goals the robots hold then (`held`: the plan's,
+or the provisional goal before a robot's first plan), acts, and then the
+protocol runs its rounds at times k dt + r round_time_s, r = 0 .. R - 1
+(R = dt / round_time_s), on the poses of step k, before step k + 1 sees the
+result. So a goal list that comes into force at step k is acted on with
+provisional goals at that step, and each round costs simulated time, as it
+costs wall time in real time. A message of round r is heard at round r + 1 by
+the robots that follow its sender (its links and the robots its links name);
+`delivery` may lose some and `active` stop robots (gpg_core.faults).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from gpg_core.assignment.auction import candidate_lists, runs_auction, settle_auctions, taking_part
-from gpg_core.assignment.custody import initial_custody, pooled_swaps
-from gpg_core.assignment.settle import settle_steps
-from gpg_core.assignment.swaps import (apply_swaps, held_goals, initial_goals, mutual_partners, proposals,
-                                       swap_candidates)
-from gpg_core.graph import GraphShift
+from gpg_core.assignment.plan import PlanCache, plan_quiet_rows, provisional_goals
+from gpg_core.assignment.protocol import Messages, ProtocolState, goal_list_id, protocol_round
+from gpg_core.assignment.links import links_of
+from gpg_core.assignment.spares import held_goals
 
 
-class SwapAssignment:
-    """held [B, N]: the goal each robot holds (-1: none, a spare; ids past the goal list's end mean none too);
-    kept [B, N]: the free goal each robot keeps in custody (-1: none; gpg_core.assignment.custody).
+class Assignment:
+    """The protocol's state for robots [B, N] and the plan cache they share.
 
     Args:
-        config: the policy's ControllerConfig (swap graph k, communication radius, least gain).
+        config: the policy's ControllerConfig (its `assignment` ProtocolSpec, dt, radii).
         batch, num_robots: B scenes of N robots.
-        steps_per_swap: control steps a swap step spans: 1 (its two rounds within the step) or 2 (one round a
-            step: a delayed filter's one message per step).
     """
 
-    def __init__(self, config, batch: int, num_robots: int, steps_per_swap: int = 1):
-        if steps_per_swap not in (1, 2):
-            raise ValueError(f"steps_per_swap {steps_per_swap}, expected 1 or 2")
-        self.config, self.batch, self.num_robots, self.steps_per_swap = config, batch, num_robots, steps_per_swap
-        self.restart()
+    def __init__(self, config, batch: int, num_robots: int):
+        self.config, self.spec = config, config.assignment
+        self.batch, self.num_robots = batch, num_robots
+        self.rounds_per_step = self.spec.rounds_per_step(config.dynamics.dt)
+        ids = np.broadcast_to(np.arange(num_robots), (batch, num_robots))
+        self.state = ProtocolState.empty(ids, num_robots)
+        self.outbox = Messages.none(batch, num_robots, self.spec)
+        self.cache = PlanCache()
+        self.round_index = 0  # rounds run so far; round r happens at r round_time_s
+        self.steps = 0
+        self._epochs: np.ndarray | None = None  # the goal list id each scene's robots are in
+        self.last_held: np.ndarray | None = None  # [B, N] what `held` gave last
+        self._targets: np.ndarray | None = None  # [B, N, 2] the positions of those goals (nan: none), m
 
     def restart(self) -> None:
-        """A new goal list: robot n holds goal n, and the next step settles first."""
-        self.held = np.broadcast_to(initial_goals(np.arange(self.num_robots)), (self.batch, self.num_robots)).copy()
-        self.kept = None  # set against the goal list's length at the first step (held_against)
-        self.settling = True
-        self.settled_after = np.zeros(self.batch, dtype=np.int64)  # per scene: settle steps until no pair swapped
-        self.auction_rounds = np.zeros(self.batch, dtype=np.int64)  # per scene: auction rounds until all stopped
-        self._steps = 0  # control steps of this goal list so far
-        self._pending: tuple[np.ndarray, np.ndarray] | None = None  # (held, kept) a swap step spanning two
-        # control steps leaves, from the step after its second
+        """A new goal list from the next step on: every robot joins it at its next round."""
+        self._epochs = None
 
-    def settle(self, positions: np.ndarray, goals: np.ndarray) -> None:
-        """At the first step of a goal list (else nothing): up to W swap steps (gpg_core.assignment.settle, W per
-        scene from its goal list) on positions [B, N, 2] before anyone moves, until a step swaps no pair and
-        hands on no custody; then the auction (gpg_core.assignment.auction.runs_auction)."""
-        if not self.settling:
-            return
-        self.settling = False
-        config = self.config
-        limits = np.array([settle_steps(goals[b], config.comm_radius, config.settle_rounds)
-                           for b in range(self.batch)])
-        if not limits.any():
-            return
-        swap_graph = config.swap_graph(positions)  # the positions stay: one swap graph for every settle step
-        for settle_step in range(int(limits.max())):
-            before, kept_before = self.held_against(goals.shape[1]).copy(), self.kept.copy()
-            self._swap_step(positions, goals, swap_graph)
-            settling = (settle_step < limits)[:, None]
-            self.held = np.where(settling, self.held, before)
-            self.kept = np.where(settling, self.kept, kept_before)
-            changed = (self.held != before).any(axis=1) | (self.kept != kept_before).any(axis=1)
-            self.settled_after[changed] = settle_step + 1
-            if not changed.any():
-                break
-        if runs_auction(config.auction_rounds, goals.shape[1]):
-            self._auction(positions, goals, swap_graph, limits)
+    def held(self, positions: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """[B, N] the goal each robot holds at this step (-1: none): its plan's, else its provisional goal.
+        positions [B, N, 2], goals [B, M, 2], m."""
+        self._join(goals)
+        state = self.state
+        provisional = provisional_goals(positions, goals, state.ids, self.config.observation.sense_radius,
+                                        ~state.planned)
+        self.last_held = held_goals(np.where(state.planned, state.plan_goal, provisional), goals.shape[1])
+        self._targets = np.where((self.last_held >= 0)[..., None],
+                                 np.take_along_axis(goals, np.maximum(self.last_held, 0)[..., None], 1), np.nan)
+        return self.last_held
 
-    def _auction(self, positions: np.ndarray, goals: np.ndarray, swap_graph: GraphShift, limits: np.ndarray) -> None:
-        """The auction after the settle in every scene that settled (gpg_core.assignment.auction), between swap
-        candidates, its quiet window the scene's settle steps W, among the robots taking part
-        (auction.taking_part)."""
-        candidates, valid = swap_candidates(positions, swap_graph.index, swap_graph.weight > 0)
-        held = self.held_against(goals.shape[1])
-        scenes = np.flatnonzero(limits > 0)
-        neighbours = {b: candidate_lists(candidates[b], valid[b]) for b in scenes}
-        taking = {b: taking_part(positions[b], goals[b], neighbours[b], limits[b]) for b in scenes}
-        scenes = np.array([b for b in scenes if taking[b].any()], dtype=np.int64)  # the others keep their goals
-        if not len(scenes):
-            return
-        held_after, kept_after, rounds = settle_auctions(positions[scenes], goals[scenes], held[scenes],
-                                                         self.kept[scenes], [neighbours[b] for b in scenes],
-                                                         self.config.comm_radius, limits[scenes],
-                                                         self.config.auction_rounds,
-                                                         np.stack([taking[b] for b in scenes]))
-        self.held[scenes], self.kept[scenes], self.auction_rounds[scenes] = held_after, kept_after, rounds
+    def _join(self, goals: np.ndarray) -> None:
+        if self._epochs is None:
+            self._epochs = np.array([goal_list_id(g) for g in goals], dtype=np.int64)
+            self.state.begin_epoch(self._epochs)
 
-    def held_against(self, goal_count: int) -> np.ndarray:
-        """[B, N] the goals held against a list of `goal_count` goals (robot n >= M: none), what the
-        observation shows first."""
-        self.held = held_goals(self.held, goal_count)
-        if self.kept is None:
-            self.kept = np.broadcast_to(initial_custody(self.num_robots, goal_count), self.held.shape).copy()
-        return self.held
+    def follows(self, positions: np.ndarray) -> np.ndarray:
+        """[B, N, N] whether robot q receives robot n's messages now: n among q's links, or q among those n's
+        last message named."""
+        links = links_of(positions, self.state.ids, self.spec.links, self.config.comm_radius, self._targets)
+        follows = np.zeros((self.batch, self.num_robots, self.num_robots), dtype=bool)
+        b, q, s = np.nonzero(links >= 0)
+        follows[b, q, links[b, q, s]] = True
+        b, n, s = np.nonzero(self.outbox.listed >= 0)
+        follows[b, self.outbox.listed[b, n, s], n] = True
+        return follows
 
-    def step(self, positions: np.ndarray, goals: np.ndarray, shift: GraphShift) -> None:
-        """One swap step from positions [B, N, 2] and goals [B, G, 2] (m). `shift` is the filter's graph of
-        this step (the swap graph too when swap_k is graph_k)."""
-        config = self.config
-        first_of_two, self._steps = self._steps % self.steps_per_swap == 0, self._steps + 1
-        if not first_of_two:  # the second step of a swap step: its swaps, heard now, apply from the next
-            self.held, self.kept = self._pending
-            return
-        before = self.held_against(goals.shape[1]).copy(), self.kept.copy()
-        self._swap_step(positions, goals, shift if config.swap_k == config.graph_k else config.swap_graph(positions))
-        if self.steps_per_swap == 2:
-            self._pending, (self.held, self.kept) = (self.held, self.kept), before
+    def rounds(self, positions: np.ndarray, goals: np.ndarray, delivery=None, active: np.ndarray | None = None) -> None:
+        """The rounds of this control step (see module docstring) on positions [B, N, 2] and goals [B, M, 2] (m).
+        delivery(follows [B, N, N]) -> delivered [B, N, N] drops messages (default: none lost); active [B, N]:
+        the robots that take part (default all)."""
+        self._join(goals)
+        for _ in range(self.rounds_per_step):
+            now = self.round_index * self.spec.round_time_s
+            follows = self.follows(positions)
+            delivered = follows if delivery is None else delivery(follows)
+            self.outbox = protocol_round(self.spec, self.state, self.outbox, delivered, positions, now,
+                                         self.config.comm_radius, active, self._targets)
+            plan_quiet_rows(self.spec, self.state, goals, self.cache, active)
+            self.round_index += 1
+        self.steps += 1
 
-    def _swap_step(self, positions: np.ndarray, goals: np.ndarray, swap_graph: GraphShift) -> None:
-        held = self.held_against(goals.shape[1])
-        listed, listed_valid = swap_graph.index, swap_graph.weight > 0
-        candidates = swap_candidates(positions, listed, listed_valid)
-        min_gain = self.config.swap_min_gain
-        proposal = proposals(positions, goals, held, *candidates, listed, listed_valid, min_gain=min_gain,
-                             kept=self.kept)
-        self.held = apply_swaps(held, proposal)
-        if (self.kept >= 0).any():
-            self.held, self.kept = pooled_swaps(positions, goals, held, self.kept, *mutual_partners(proposal),
-                                                self.held, min_gain)
+    def report(self) -> dict:
+        """What the protocol did: rounds run, plans solved, rows planned, whether they all hold one table."""
+        state = self.state
+        return {"assignment_rounds": int(self.round_index), "plans_solved": int(self.cache.solved),
+                "robots_planned": int(state.planned.sum()),
+                "tables": int(len(np.unique(np.stack([np.repeat(np.arange(self.batch), self.num_robots),
+                                                      state.digest.ravel()], -1), axis=0)))}
 
 
 class NoAssignment:
     """Goal selection without an assignment (the paper's nearest goals)."""
 
-    held = None
+    last_held = None
 
     def restart(self) -> None:
         pass
 
-    def settle(self, positions: np.ndarray, goals: np.ndarray) -> None:
-        pass
-
-    def held_against(self, goal_count: int) -> None:
+    def held(self, positions: np.ndarray, goals: np.ndarray) -> None:
         return None
 
-    def step(self, positions: np.ndarray, goals: np.ndarray, shift: GraphShift) -> None:
+    def rounds(self, positions: np.ndarray, goals: np.ndarray, delivery=None, active=None) -> None:
         pass
 
+    def report(self) -> dict:
+        return {}
 
-def make_assignment(config, batch: int, num_robots: int, steps_per_swap: int = 1) -> SwapAssignment | NoAssignment:
-    """The batched assignment strategy of a policy's goal selection (steps_per_swap: see SwapAssignment)."""
+
+def make_assignment(config, batch: int, num_robots: int) -> Assignment | NoAssignment:
+    """The batched assignment of a policy's goal selection."""
     if config.observation.goal_selection == "assigned":
-        return SwapAssignment(config, batch, num_robots, steps_per_swap)
+        return Assignment(config, batch, num_robots)
     return NoAssignment()

@@ -1,61 +1,54 @@
-"""Groups of robots out of each other's earshot at the start of a goal list.
+"""Groups of robots out of each other's earshot at the start, and what the best decentralised plan does there.
 
-The settle and the auction (gpg_core.assignment.settle, .auction) trade goals
-over messages alone, between swap candidates: each robot's `swap_k` nearest
-within the communication radius, and the robots that list it. Robots in
-separate components of that graph at the start cannot trade until they come
-within range of each other while driving. Each group settles the goals its own
-robots hold (robot n: goal n of the list, a random share of it when the list is
-in random order), and drives towards them until its robots meet another
-group's and swap. Measured with the shipped single-integrator policy
-(`gpg-eval`):
+Robots hear each other over the protocol's links (gpg_core.assignment.links: each
+robot's `links` nearest within the communication radius, symmetric), relayed.
+Robots in separate components of that graph at the start cannot learn of each
+other until they come within range while driving: each group plans the goals
+best for itself (CAPT of its robots over the whole goal list), and two groups may
+pick one goal.
 
-- clusters-1000-s0, 4 groups of 250: 1.59 x CAPT. Seven of the eight robots
-  that arrived last first changed goals 17-19 s into the run, against a CAPT
-  makespan of 31.6 s;
-- 100 robots / 120 goals, clusters seeds 50-52, 4 groups of 25: 1.55-1.91 x;
-- 100 robots / 120 goals, gaussian seed 50, groups of 95, 3, 1 and 1: 1.68 x
-  (seeds 51 and 52, groups of 97, 2 and 1 and of 99 and 1: 0.99 and 0.98 x). One robot of
-  the group of 3 held a goal 10 m away and traded it for one 3 m away only
-  when it met a robot of the large group 2.3 s into the run.
-
-Bidding for goals no robot of the group is known to hold (the group's nearest,
-whoever holds them elsewhere) was tried: 1.10 / 1.93 / 1.01 x on those
-clusters scenes but 4.6 x on gaussian seed 50, where a goal held twice
-wandered from holder to holder for 14 s, and with as many goals as robots
-(clusters-100 seeds 0 and 1) 0.93 and 0.91 covered after 60 s: two groups that
-both took a goal leave another goal that no robot knows to be free.
-
-`gpg-eval` and `gpg-swarm` say when a scene starts in such groups (`separated_groups_note`, through
-gpg_core.assignment.notes).
+`decentralised_bound` is the time such a swarm needs at best: every group drives
+its own CAPT plan in straight lines at v_max; whenever robots of two groups come
+within the communication radius the groups merge and drive the CAPT plan of their
+robots from where they stand; it ends when every goal is covered (or, with more
+goals than robots, every robot holds one). With one group it is CAPT's makespan.
+The acceptance of scenes that start in several groups is measured against it.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from gpg_core.assignment.links import links_of
+from gpg_core.capt import capt_assignment
+from gpg_core.metrics import coverage
+
+
+def group_labels(positions: np.ndarray, links: int, comm_radius: float) -> np.ndarray:
+    """[N] the group of each robot at positions [N, 2] (m): the components of the link graph."""
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    count = len(positions)
+    if count == 0:
+        return np.zeros(0, dtype=np.int64)
+    near = links_of(positions[None], np.arange(count)[None], links, comm_radius)[0]
+    rows, slots = np.nonzero(near >= 0)
+    adjacency = coo_matrix((np.ones(len(rows)), (rows, near[rows, slots])), shape=(count, count))
+    return connected_components(adjacency, directed=True, connection="weak")[1]
+
 
 def start_groups(config, starts: np.ndarray) -> list[int]:
-    """The sizes of the groups (largest first) of robots at `starts` [N, 2] (m) that can reach each other over
-    messages: the components of the swap graph of ControllerConfig `config` (an edge wherever one robot has
-    the other among its swap_k nearest within the communication radius)."""
-    starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
-    count = len(starts)
-    if count == 0:
-        return []
-    graph = config.swap_graph(starts[None])
-    index, listed = graph.index[0], graph.weight[0] > 0
-    rows = np.broadcast_to(np.arange(count)[:, None], index.shape)[listed]
-    adjacency = coo_matrix((np.ones(len(rows)), (rows, index[listed])), shape=(count, count))
-    _, labels = connected_components(adjacency, directed=True, connection="weak")
-    return sorted(np.bincount(labels).tolist(), reverse=True)
+    """The sizes of the groups (largest first) of robots at `starts` [N, 2] (m) under ControllerConfig `config`'s
+    assignment links."""
+    labels = group_labels(starts, config.assignment.links, config.comm_radius)
+    return sorted(np.bincount(labels).tolist(), reverse=True) if len(labels) else []
 
 
 def separated_groups_note(config, starts: np.ndarray) -> str | None:
-    """One line for the user when a policy with the swap assignment (ControllerConfig `config`) starts robots at
-    `starts` [N, 2] (m) in more than one group out of communication range of each other (`start_groups`),
-    else None."""
+    """One line for the user when a policy with the assignment (ControllerConfig `config`) starts robots at
+    `starts` [N, 2] (m) in more than one group out of communication range of each other, else None."""
     if config.observation.goal_selection != "assigned":
         return None
     sizes = start_groups(config, starts)
@@ -63,5 +56,51 @@ def separated_groups_note(config, starts: np.ndarray) -> str | None:
         return None
     shown = ", ".join(str(size) for size in sizes[:8]) + (", ..." if len(sizes) > 8 else "")
     return (f"the robots start in {len(sizes)} groups out of communication range of each other ({shown} robots): "
-            f"each group trades only the goals its own robots hold until its robots meet another group's, so "
-            f"expect times well above CAPT's")
+            f"each plans its own goals until its robots meet another group's; compare with the decentralised "
+            f"bound (gpg_core.assignment.groups.decentralised_bound)")
+
+
+def decentralised_bound(starts: np.ndarray, goals: np.ndarray, links: int, comm_radius: float, v_max: float,
+                        goal_radius: float, dt: float = 0.1, max_time: float = 600.0) -> float:
+    """s: the time the best decentralised plan takes to cover goals [M, 2] from starts [N, 2] (m), robots at
+    v_max (m/s) that hear each other over `links` within `comm_radius` (see module docstring), in steps of dt
+    (s). inf if not done by max_time."""
+    starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
+    goals = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
+    positions = starts.copy()
+    group = group_labels(starts, links, comm_radius)
+    target = _group_plans(positions, goals, group)
+    for step in range(int(math.ceil(max_time / dt)) + 1):
+        if coverage(positions, goals, goal_radius) >= 1.0:
+            return step * dt
+        offset = np.where(target[:, None] >= 0, goals[np.maximum(target, 0)] - positions, 0.0)
+        distance = np.linalg.norm(offset, axis=-1, keepdims=True)
+        positions = positions + offset * np.minimum(1.0, v_max * dt / np.maximum(distance, 1e-12))
+        heard = group_labels(positions, links, comm_radius)
+        merged = _merge(group, heard)
+        old_groups = np.array([len(np.unique(group[merged == label])) for label in merged])
+        if (old_groups > 1).any():
+            changed = old_groups > 1
+            group = merged
+            replanned = _group_plans(positions, goals, group)
+            target = np.where(changed, replanned, target)
+    return math.inf
+
+
+def _group_plans(positions: np.ndarray, goals: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """[N] each robot's goal in its group's own CAPT plan from `positions` (-1: none)."""
+    target = np.full(len(positions), -1, dtype=np.int64)
+    for label in np.unique(group):
+        members = np.flatnonzero(group == label)
+        target[members] = capt_assignment(positions[members], goals)
+    return target
+
+
+def _merge(group: np.ndarray, heard: np.ndarray) -> np.ndarray:
+    """Groups joined wherever robots of two of them are in one component of `heard`: labels [N]."""
+    count = len(group)
+    rows = np.concatenate([np.arange(count), np.arange(count)])
+    cols = np.concatenate([count + group, count + np.max(group) + 1 + heard])
+    size = count + np.max(group) + np.max(heard) + 2
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(size, size))
+    return connected_components(graph, directed=False)[1][:count]

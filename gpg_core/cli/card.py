@@ -50,8 +50,8 @@ def deployment_section(config, record: dict) -> list[str]:
         detour = 0.0  # gpg-train applies the detour only when it trains with obstacles
     rows = [
         ("goal selection", record.get("goal_selection"), config.observation.goal_selection),
-        ("swap graph k, margin m^2", _pair(record.get("swap_k"), record.get("swap_min_gain")),
-         _pair(config.swap_k, config.swap_min_gain) if config.observation.goal_selection == "assigned" else "-"),
+        ("assignment round s, links, slots", _protocol(record.get("assignment")),
+         _protocol(config.assignment.to_dict()) if config.observation.goal_selection == "assigned" else "-"),
         ("final approach radius m", record.get("dock_radius"), config.dock_radius),
         ("obstacle detour clearance m", detour, config.observation.detour_clearance),
         ("safety filter", record.get("shield"), "on (gpg-eval, robot_agent)"),
@@ -61,8 +61,9 @@ def deployment_section(config, record: dict) -> list[str]:
     return lines
 
 
-def _pair(a, b) -> str | None:
-    return None if a is None or b is None else f"{a}, {b}"
+def _protocol(spec: dict | None) -> str | None:
+    """The assignment protocol's round time, links and slots of a policy.json `assignment` (None: not recorded)."""
+    return None if not spec else f"{spec.get('round_time_s')}, {spec.get('links')}, {spec.get('slots')}"
 
 
 def comparison_section(folder: Path, entries: list[str]) -> list[str]:

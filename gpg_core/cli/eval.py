@@ -6,6 +6,7 @@
     gpg-eval --policy policies/single_integrator --controller straight --scenario scenarios/dense_n100/*.json --out runs/hand
 
 Faults (--kill, --join, --loss) run every robot's own RobotController, messages passed between them (gpg_core.faults).
+Every round of the assignment protocol costs --round-time of simulated time (gpg_core.assignment.batched).
 
 Writes OUT/<name>/{trajectory.npz, metrics.json, trajectory.png} per scenario and
 OUT/{summary.md, summary.json, coverage.png, time_to_goals.png}.
@@ -13,6 +14,7 @@ OUT/{summary.md, summary.json, coverage.png, time_to_goals.png}.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -22,7 +24,7 @@ from gpg_core.assignment.notes import scene_notes
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import evaluate, summarize, summary_table, write_run
 from gpg_core.faults import EvalFaults, FaultError, parse_kill
-from gpg_core.policy_folder import load_policy
+from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.progress import Progress
 from gpg_core.scenario import load_scenario
 from gpg_core.straight_controller import CONTROLLERS, StraightController
@@ -40,6 +42,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--hold-time", type=float, default=2.0, metavar="S", help="stop once all goals stayed covered this long")
     p.add_argument("--no-shield", action="store_true", help="run the raw policy, without the safety filter")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--round-time", type=float, default=None, metavar="S",
+                   help="simulated s each round of the assignment protocol costs (default: the policy's "
+                        "assignment.round_time_s; it must divide the control step)")
     faults = p.add_argument_group("faults (simulated s)")
     faults.add_argument("--kill", action="append", default=[], metavar="I:T",
                         help="robot I stops acting and sending at T s and stays where it is (repeatable)")
@@ -54,6 +59,16 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def with_round_time(policy, round_time: float):
+    """`policy` whose assignment rounds cost `round_time` s each (PolicyError when it does not divide dt)."""
+    try:
+        spec = dataclasses.replace(policy.config.assignment, round_time_s=float(round_time))
+        spec.rounds_per_step(policy.config.dynamics.dt)
+    except ValueError as error:
+        raise PolicyError(f"--round-time {round_time:g}: {error}") from None
+    return dataclasses.replace(policy, config=dataclasses.replace(policy.config, assignment=spec))
+
+
 @reports_user_errors("gpg-eval", FaultError)
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
@@ -63,6 +78,8 @@ def main(argv=None) -> int:
         parser().error("--controller straight runs every robot at once and has no messages: --kill, --join and "
                        "--loss need the policy's exchange rounds")
     policy = load_policy(args.policy)
+    if args.round_time is not None:
+        policy = with_round_time(policy, args.round_time)
     if args.controller == "straight":
         policy = StraightController(policy)
     scenarios = [load_scenario(path) for path in args.scenario]  # all validated before any run starts

@@ -50,7 +50,7 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name))
     p.add_argument("--shield", action="store_true", help="train through the safety filter, as evaluation runs")
     p.add_argument("--goal-selection", choices=GOAL_SELECTIONS, default=defaults.goal_selection,
-                   help="assigned (default: the swap assignment, gpg_core.assignment) or nearest (paper)")
+                   help="assigned (default: the assignment protocol, gpg_core.assignment) or nearest (paper)")
     p.add_argument("--threads", type=int, default=0, metavar="T",
                    help="torch threads (default: torch's, one per core). Two trainings side by side on 2 cores want "
                         "1 each: with torch's 2 each, two 900 s trainings here made 97 and 70 iterations, "

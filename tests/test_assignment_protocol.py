@@ -1,0 +1,210 @@
+"""The assignment protocol (gpg_core.assignment): the merge rule, the flood, the plan, faults, and one robot as
+a slice of the batched form. Property tests draw scenes with hypothesis."""
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from gpg_core.assignment.batched import Assignment
+from gpg_core.assignment.groups import decentralised_bound, group_labels
+from gpg_core.assignment.plan import plan_quiet_rows
+from gpg_core.assignment.protocol import (Messages, ProtocolSpec, entry_hash, goal_list_id, message_values,
+                                          protocol_round)
+from gpg_core.assignment.robot import RobotAssignment, inbox_of, message_of
+from gpg_core.capt import capt_assignment, capt_plan
+from gpg_core.policy_folder import ControllerConfig
+
+CONFIG = ControllerConfig()
+SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def points(count: int, side: float, spacing: float, rng: np.random.Generator) -> np.ndarray:
+    """`count` points in a square of `side` (m, grown until they fit loosely), >= `spacing` apart (dart
+    throwing)."""
+    side = max(side, 1.5 * spacing * np.sqrt(count))
+    kept = []
+    while len(kept) < count:
+        point = rng.uniform(-side / 2, side / 2, 2)
+        if all(np.linalg.norm(point - other) >= spacing for other in kept):
+            kept.append(point)
+    return np.array(kept)
+
+
+def scene(robots: int, goals: int, side: float, seed: int):
+    rng = np.random.default_rng(seed)
+    return points(robots, side, 0.5, rng), points(goals, side, 1.0, rng)
+
+
+def settle(assignment: Assignment, starts: np.ndarray, goals: np.ndarray, steps: int = 40, delivery=None,
+           active=None) -> np.ndarray:
+    """Control steps of a standing swarm: returns the goals held after them."""
+    for _ in range(steps):
+        assignment.held(starts[None], goals[None])
+        assignment.rounds(starts[None], goals[None], delivery, active)
+    return assignment.held(starts[None], goals[None])[0]
+
+
+def test_an_entry_with_the_later_stamp_wins_and_a_gone_mark_beats_its_entry():
+    config = ControllerConfig()
+    spec = config.assignment
+    inbox = Messages.none(1, 2, spec)
+    state = Assignment(config, 1, 2).state
+    state.begin_epoch(np.array([7]))
+    positions = np.array([[[0.0, 0.0], [1.0, 0.0]]])
+    protocol_round(spec, state, inbox, np.zeros((1, 2, 2), dtype=bool), positions, 0.0, 3.0)
+    before = state.digest.copy()
+    inbox.sent[0, 1], inbox.epoch[0, 1], inbox.listed[0, 1, 0] = True, 7, 0
+    inbox.slot_id[0, 1, 0], inbox.slot_stamp[0, 1, 0], inbox.slot_xy[0, 1, 0] = 0, 0.0, (0.0, 0.0)
+    inbox.slot_gone[0, 1, 0] = True  # robot 1 says robot 0's entry of stamp 0 is gone
+    delivered = np.zeros((1, 2, 2), dtype=bool)
+    delivered[0, 0, 1] = True
+    protocol_round(spec, state, inbox, delivered, positions, 0.02, 3.0)
+    assert not state.gone[0, 0, 0] and state.stamp[0, 0, 0] > 0.0  # robot 0 heard itself gone: a new entry
+    assert state.digest[0, 0] != before[0, 0]
+
+
+def test_a_digest_names_a_table_whatever_the_order_it_was_learnt_in():
+    rng = np.random.default_rng(0)
+    ids, stamps, gone, xy = np.arange(20), rng.uniform(0, 5, 20), rng.random(20) < 0.3, rng.normal(size=(20, 2))
+    order = rng.permutation(20)
+    forward = np.bitwise_xor.reduce(entry_hash(ids, stamps, gone, xy))
+    shuffled = np.bitwise_xor.reduce(entry_hash(ids[order], stamps[order], gone[order], xy[order]))
+    assert forward == shuffled
+    assert goal_list_id(xy) == goal_list_id(xy.copy()) != goal_list_id(xy[order])
+
+
+def test_a_message_is_bounded_whatever_the_swarm():
+    spec = ProtocolSpec()
+    sizes = set()
+    for robots in (3, 40, 300):
+        starts, goals = scene(robots, robots, np.sqrt(robots) * 1.6, 1)
+        assignment = Assignment(CONFIG, 1, robots)
+        assignment.held(starts[None], goals[None])
+        assignment.rounds(starts[None], goals[None])
+        filled = (assignment.outbox.slot_id >= 0).sum(-1)
+        assert filled.max() <= spec.slots
+        sizes.add(assignment.outbox.slot_id.shape[-1] * 5 + assignment.outbox.listed.shape[-1])
+    assert len(sizes) == 1 and sizes.pop() < message_values(spec)
+
+
+@SETTINGS
+@given(robots=st.integers(2, 18), extra_goals=st.integers(-3, 3), side=st.floats(2.0, 12.0), seed=st.integers(0, 10_000))
+def test_at_quiescence_every_group_holds_capt_of_its_own_robots(robots, extra_goals, side, seed):
+    goal_count = max(1, robots + extra_goals)
+    starts, goals = scene(robots, goal_count, side, seed)
+    held = settle(Assignment(CONFIG, 1, robots), starts, goals)
+    groups = group_labels(starts, CONFIG.assignment.links, CONFIG.comm_radius)
+    for label in np.unique(groups):
+        members = np.flatnonzero(groups == label)
+        np.testing.assert_array_equal(held[members], capt_assignment(starts[members], goals))
+    if len(np.unique(groups)) == 1:  # one group: one holder per goal, every goal held while robots suffice
+        taken = held[held >= 0]
+        assert len(np.unique(taken)) == len(taken) == min(robots, goal_count)
+
+
+@SETTINGS
+@given(robots=st.integers(4, 16), seed=st.integers(0, 10_000))
+def test_the_flood_converges_with_30_percent_of_the_messages_lost(robots, seed):
+    starts, goals = scene(robots, robots, 3.0, seed)  # one group: all within a 3 m square
+    rng = np.random.default_rng(seed)
+
+    def lossy(follows):
+        return follows & (rng.random(follows.shape) >= 0.3)
+
+    held = settle(Assignment(CONFIG, 1, robots), starts, goals, steps=60, delivery=lossy)
+    np.testing.assert_array_equal(held, capt_assignment(starts, goals))
+
+
+@SETTINGS
+@given(robots=st.integers(4, 14), spares=st.integers(1, 3), seed=st.integers(0, 10_000))
+def test_a_dead_robots_goal_is_taken_by_a_live_one(robots, spares, seed):
+    goal_count = robots - spares
+    starts, goals = scene(robots, goal_count, 3.0, seed)
+    assignment = Assignment(CONFIG, 1, robots)
+    held = settle(assignment, starts, goals)
+    dead = int(np.flatnonzero(held >= 0)[0])
+    active = np.ones((1, robots), dtype=bool)
+    active[0, dead] = False
+    held = settle(assignment, starts, goals, steps=30, active=active)
+    live = np.flatnonzero(active[0])
+    assert set(held[live][held[live] >= 0]) == set(range(goal_count))  # every goal held by a live robot, once
+    assert len(held[live][held[live] >= 0]) == goal_count
+
+
+def test_one_robot_fed_its_messages_computes_its_row_of_the_batched_rounds():
+    starts, goals = scene(12, 10, 4.0, 3)
+    batched = Assignment(CONFIG, 1, 12)
+    robots = [RobotAssignment(CONFIG, n, 12) for n in range(12)]
+    for robot in robots:
+        robot.new_goals(goals)
+    outbox = {}
+    rng = np.random.default_rng(1)
+    positions = starts.copy()
+    for step in range(12):
+        positions = positions + rng.normal(scale=0.02, size=positions.shape)  # the robots move a little
+        held = batched.held(positions[None], goals[None])[0]
+        assert [robot.goal(positions) for robot in robots] == held.tolist()
+        targets = batched._targets
+        follows_rounds = []
+        for round_ in range(batched.rounds_per_step):
+            follows_rounds.append(batched.follows(positions[None]))
+            now = batched.round_index * CONFIG.assignment.round_time_s
+            sent = {}
+            for n, robot in enumerate(robots):
+                heard = {j: m for j, m in outbox.items() if follows_rounds[-1][0, n, j]}
+                sent[n] = robot.round(now, positions, heard)
+            batched.outbox = protocol_round(CONFIG.assignment, batched.state, batched.outbox, follows_rounds[-1],
+                                            positions[None], now, CONFIG.comm_radius, None, targets)
+            plan_quiet_rows(CONFIG.assignment, batched.state, goals[None], batched.cache)
+            batched.round_index += 1
+            for n, robot in enumerate(robots):
+                assert message_of(batched.outbox, 0, n) == sent[n]
+                assert robot.state.digest[0, 0] == batched.state.digest[0, n]
+            outbox = {n: m for n, m in sent.items() if m is not None}
+
+
+def test_a_message_survives_the_round_trip_through_the_inbox():
+    starts, goals = scene(6, 6, 2.0, 5)
+    assignment = Assignment(CONFIG, 1, 6)
+    assignment.held(starts[None], goals[None])
+    assignment.rounds(starts[None], goals[None])
+    sent = {n: message_of(assignment.outbox, 0, n) for n in range(6)}
+    inbox, delivered = inbox_of({n: m for n, m in sent.items() if m is not None}, 6, CONFIG.assignment)
+    for n, message in sent.items():
+        if message is not None:
+            assert message_of(inbox, 0, n) == message and delivered[0, 0, n]
+
+
+def test_spares_and_free_goals_are_capts():
+    for robots, goal_count in ((10, 7), (7, 10)):
+        starts, goals = scene(robots, goal_count, 3.0, 11)
+        held = settle(Assignment(CONFIG, 1, robots), starts, goals)
+        np.testing.assert_array_equal(held, capt_assignment(starts, goals))
+        assert (held < 0).sum() == max(0, robots - goal_count)
+
+
+def test_a_new_goal_list_is_a_new_epoch():
+    starts, goals = scene(8, 8, 3.0, 2)
+    assignment = Assignment(CONFIG, 1, 8)
+    settle(assignment, starts, goals)
+    other = goals[::-1] + 0.5
+    assignment.restart()
+    assert not assignment.held(starts[None], other[None]).size == 0
+    assert not assignment.state.planned.any()
+    held = settle(assignment, starts, other)
+    np.testing.assert_array_equal(held, capt_assignment(starts, other))
+
+
+def test_rounds_cost_time_a_round_time_that_does_not_divide_the_step_is_refused():
+    assert ProtocolSpec(round_time_s=0.02).rounds_per_step(0.1) == 5
+    with pytest.raises(ValueError, match="does not divide"):
+        ProtocolSpec(round_time_s=0.03).rounds_per_step(0.1)
+    with pytest.raises(ValueError, match="unknown key 'slot'"):
+        ProtocolSpec.from_dict({"slot": 3})
+
+
+def test_the_decentralised_bound_of_one_group_is_capts_makespan():
+    starts, goals = scene(10, 10, 3.0, 4)
+    makespan = capt_plan(starts, goals, 1.0, 0.1).makespan
+    bound = decentralised_bound(starts, goals, 8, 3.0, 1.0, 0.1, dt=0.01)
+    assert makespan - 0.1 - 0.01 <= bound <= makespan + 0.01  # arriving within the goal radius (0.1 m) counts
