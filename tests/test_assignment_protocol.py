@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 from gpg_core.assignment.batched import Assignment
 from gpg_core.assignment.groups import decentralised_bound, group_labels
 from gpg_core.assignment.plan import plan_quiet_rows
-from gpg_core.assignment.protocol import (Messages, ProtocolSpec, entry_hash, goal_list_id, message_values,
-                                          protocol_round)
+from gpg_core.assignment.protocol import (Entries, Messages, ProtocolSpec, entry_hash, goal_list_id,
+                                          message_values, protocol_round)
 from gpg_core.assignment.robot import RobotAssignment, inbox_of, message_of
 from gpg_core.capt import capt_assignment, capt_plan
 from gpg_core.policy_folder import ControllerConfig
@@ -44,23 +44,25 @@ def settle(assignment: Assignment, starts: np.ndarray, goals: np.ndarray, steps:
     return assignment.held(starts[None], goals[None])[0]
 
 
-def test_an_entry_with_the_later_stamp_wins_and_a_gone_mark_beats_its_entry():
-    config = ControllerConfig()
-    spec = config.assignment
+def test_an_entry_with_the_later_stamp_wins_and_a_robot_marked_gone_makes_its_entry_anew():
+    spec = CONFIG.assignment
     inbox = Messages.none(1, 2, spec)
-    state = Assignment(config, 1, 2).state
+    state = Assignment(CONFIG, 1, 2).state
     state.begin_epoch(np.array([7]))
     positions = np.array([[[0.0, 0.0], [1.0, 0.0]]])
     protocol_round(spec, state, inbox, np.zeros((1, 2, 2), dtype=bool), positions, 0.0, 3.0)
     before = state.digest.copy()
     inbox.sent[0, 1], inbox.epoch[0, 1], inbox.listed[0, 1, 0] = True, 7, 0
-    inbox.slot_id[0, 1, 0], inbox.slot_stamp[0, 1, 0], inbox.slot_xy[0, 1, 0] = 0, 0.0, (0.0, 0.0)
-    inbox.slot_gone[0, 1, 0] = True  # robot 1 says robot 0's entry of stamp 0 is gone
+    inbox.slot_id[0, 1, 0] = 0
+    inbox.slots[0, 1, 0] = Entries(np.array(0.0), np.array(True), np.zeros(2), np.array(0), np.array(-1))
     delivered = np.zeros((1, 2, 2), dtype=bool)
-    delivered[0, 0, 1] = True
+    delivered[0, 0, 1] = True  # robot 1 says robot 0's entry of stamp 0 is gone
     protocol_round(spec, state, inbox, delivered, positions, 0.02, 3.0)
-    assert not state.gone[0, 0, 0] and state.stamp[0, 0, 0] > 0.0  # robot 0 heard itself gone: a new entry
+    assert not state.table.gone[0, 0, 0] and state.table.stamp[0, 0, 0] > 0.0
     assert state.digest[0, 0] != before[0, 0]
+    newer = Entries(np.array([1.0]), np.array([False]), np.zeros((1, 2)), np.array([0]), np.array([-1]))
+    older = Entries(np.array([0.5]), np.array([True]), np.ones((1, 2)), np.array([9]), np.array([3]))
+    assert newer.beats(older).all() and not older.beats(newer).any()
 
 
 def test_a_digest_names_a_table_whatever_the_order_it_was_learnt_in():
@@ -83,23 +85,28 @@ def test_a_message_is_bounded_whatever_the_swarm():
         assignment.rounds(starts[None], goals[None])
         filled = (assignment.outbox.slot_id >= 0).sum(-1)
         assert filled.max() <= spec.slots
-        sizes.add(assignment.outbox.slot_id.shape[-1] * 5 + assignment.outbox.listed.shape[-1])
+        sizes.add(assignment.outbox.slot_id.shape[-1] * 7 + assignment.outbox.listed.shape[-1])
     assert len(sizes) == 1 and sizes.pop() < message_values(spec)
 
 
 @SETTINGS
 @given(robots=st.integers(2, 18), extra_goals=st.integers(-3, 3), side=st.floats(2.0, 12.0), seed=st.integers(0, 10_000))
-def test_at_quiescence_every_group_holds_capt_of_its_own_robots(robots, extra_goals, side, seed):
+def test_at_quiescence_every_group_holds_capt_of_its_own_robots_over_their_goals(robots, extra_goals, side, seed):
     goal_count = max(1, robots + extra_goals)
     starts, goals = scene(robots, goal_count, side, seed)
     held = settle(Assignment(CONFIG, 1, robots), starts, goals)
     groups = group_labels(starts, CONFIG.assignment.links, CONFIG.comm_radius)
     for label in np.unique(groups):
         members = np.flatnonzero(groups == label)
-        np.testing.assert_array_equal(held[members], capt_assignment(starts[members], goals))
-    if len(np.unique(groups)) == 1:  # one group: one holder per goal, every goal held while robots suffice
-        taken = held[held >= 0]
-        assert len(np.unique(taken)) == len(taken) == min(robots, goal_count)
+        theirs = np.array([g for g in range(goal_count) if g >= robots or g in members], dtype=np.int64)  # robot n
+        # starts with goal n
+        plan = capt_assignment(starts[members], goals[theirs]) if len(theirs) else np.full(len(members), -1)
+        np.testing.assert_array_equal(held[members], [theirs[a] if a >= 0 else -1 for a in plan])
+    taken = held[held >= 0]
+    if len(np.unique(groups)) == 1 or goal_count <= robots:  # no goal held twice; every goal held while robots suffice
+        assert len(np.unique(taken)) == len(taken)
+    if len(np.unique(groups)) == 1:
+        assert len(taken) == min(robots, goal_count)
 
 
 @SETTINGS
@@ -154,7 +161,8 @@ def test_one_robot_fed_its_messages_computes_its_row_of_the_batched_rounds():
                 heard = {j: m for j, m in outbox.items() if follows_rounds[-1][0, n, j]}
                 sent[n] = robot.round(now, positions, heard)
             batched.outbox = protocol_round(CONFIG.assignment, batched.state, batched.outbox, follows_rounds[-1],
-                                            positions[None], now, CONFIG.comm_radius, None, targets)
+                                            positions[None], now, CONFIG.comm_radius, None, targets, goals[None],
+                                            CONFIG.dynamics.v_max)
             plan_quiet_rows(CONFIG.assignment, batched.state, goals[None], batched.cache)
             batched.round_index += 1
             for n, robot in enumerate(robots):

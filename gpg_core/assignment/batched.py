@@ -84,7 +84,8 @@ class Assignment:
             follows = self.follows(positions)
             delivered = follows if delivery is None else delivery(follows)
             self.outbox = protocol_round(self.spec, self.state, self.outbox, delivered, positions, now,
-                                         self.config.comm_radius, active, self._targets)
+                                         self.config.comm_radius, active, self._targets, goals,
+                                         self.config.dynamics.v_max)
             plan_quiet_rows(self.spec, self.state, goals, self.cache, active)
             self.round_index += 1
         self.steps += 1

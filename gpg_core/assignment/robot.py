@@ -15,7 +15,7 @@ import numpy as np
 
 from gpg_core.assignment.links import links_of, possible_listeners
 from gpg_core.assignment.plan import PlanCache, plan_quiet_rows, provisional_goals
-from gpg_core.assignment.protocol import Messages, ProtocolState, goal_list_id, protocol_round
+from gpg_core.assignment.protocol import Entries, Messages, ProtocolState, goal_list_id, protocol_round
 from gpg_core.assignment.spares import held_goals
 
 FOLLOW_MARGIN_M = 1.0  # m beyond the communication radius within which robots that may soon be links are followed
@@ -24,11 +24,12 @@ FOLLOW_MARGIN_M = 1.0  # m beyond the communication radius within which robots t
 @dataclass(frozen=True)
 class AssignmentMessage:
     """One robot's message of a round (gpg_msgs_py.assignment carries it): sender id, the id of its goal list,
-    its round, its table's digest and count of entries, its links, and entries (robot id, stamp s, gone,
-    x m, y m)."""
+    its generation, its round, its table's digest and count of entries, its links, and entries (robot id,
+    stamp s, gone, x m, y m, generation, claim)."""
 
     sender: int
     epoch: int
+    generation: int
     round: int
     digest: int
     known: int
@@ -40,30 +41,37 @@ def message_of(outbox: Messages, b: int = 0, q: int = 0) -> AssignmentMessage | 
     """Row (b, q) of a round's messages as an AssignmentMessage (None where it sent nothing)."""
     if not outbox.sent[b, q]:
         return None
-    filled = outbox.slot_id[b, q] >= 0
-    entries = tuple((int(e), float(t), bool(g), float(xy[0]), float(xy[1])) for e, t, g, xy in
-                    zip(outbox.slot_id[b, q][filled], outbox.slot_stamp[b, q][filled], outbox.slot_gone[b, q][filled],
-                        outbox.slot_xy[b, q][filled]))
+    filled = np.flatnonzero(outbox.slot_id[b, q] >= 0)
+    slots = outbox.slots[b, q, filled]
+    entries = tuple((int(e), float(t), bool(g), float(xy[0]), float(xy[1]), int(gen), int(c)) for e, t, g, xy, gen, c in
+                    zip(outbox.slot_id[b, q, filled], slots.stamp, slots.gone, slots.xy, slots.generation, slots.claim))
     listed = tuple(int(j) for j in outbox.listed[b, q] if j >= 0)
-    return AssignmentMessage(int(outbox.sender[b, q]), int(outbox.epoch[b, q]), int(outbox.round[b, q]),
-                             int(outbox.digest[b, q]), int(outbox.known[b, q]), listed, entries)
+    return AssignmentMessage(int(outbox.sender[b, q]), int(outbox.epoch[b, q]), int(outbox.generation[b, q]),
+                             int(outbox.round[b, q]), int(outbox.digest[b, q]), int(outbox.known[b, q]), listed, entries)
 
 
 def inbox_of(messages: dict, num_ids: int, spec) -> tuple[Messages, np.ndarray]:
     """(inbox [1, N], delivered [1, 1, N]) of a robot's received messages {sender id: AssignmentMessage}."""
     inbox = Messages.none(1, num_ids, spec)
     delivered = np.zeros((1, 1, num_ids), dtype=bool)
+    width = inbox.listed.shape[-1]
     for sender, message in messages.items():
         n = int(sender)
         if not 0 <= n < num_ids:
             continue
         inbox.sender[0, n], inbox.sent[0, n], inbox.epoch[0, n] = n, True, message.epoch
-        inbox.round[0, n], inbox.digest[0, n], inbox.known[0, n] = message.round, message.digest, message.known
-        listed = list(message.listed)[:spec.links]
+        inbox.generation[0, n], inbox.round[0, n] = message.generation, message.round
+        inbox.digest[0, n], inbox.known[0, n] = message.digest, message.known
+        listed = list(message.listed)[:width]
         inbox.listed[0, n, :len(listed)] = listed
-        for slot, (e, stamp, gone, x, y) in enumerate(message.entries[:spec.slots]):
-            inbox.slot_id[0, n, slot], inbox.slot_stamp[0, n, slot] = e, stamp
-            inbox.slot_gone[0, n, slot], inbox.slot_xy[0, n, slot] = gone, (x, y)
+        entries = message.entries[:spec.slots]
+        if entries:
+            ids, stamps, gone, xs, ys, generations, claims = (np.array(column) for column in zip(*entries))
+            count = len(ids)
+            inbox.slot_id[0, n, :count] = ids
+            inbox.slots[0, n, :count] = Entries(stamps.astype(np.float64), gone.astype(bool),
+                                                np.stack([xs, ys], -1).astype(np.float64),
+                                                generations.astype(np.int64), claims.astype(np.int64))
         delivered[0, 0, n] = True
     return inbox, delivered
 
@@ -99,7 +107,9 @@ class RobotAssignment:
         target = (self.goals[self.last_goal] if self.goals is not None and 0 <= self.last_goal < len(self.goals)
                   else np.full(2, np.nan))
         outbox = protocol_round(self.spec, self.state, inbox, delivered, np.asarray(positions, dtype=np.float64)[None],
-                                now, self.config.comm_radius, targets=target[None, None])
+                                now, self.config.comm_radius, targets=target[None, None],
+                                goals=None if self.goals is None else self.goals[None],
+                                v_max=self.config.dynamics.v_max)
         if self.goals is not None:
             plan_quiet_rows(self.spec, self.state, self.goals[None], self.cache)
         return message_of(outbox)
