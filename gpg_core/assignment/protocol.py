@@ -11,10 +11,9 @@ goal list in force (the *epoch*), when it hears itself marked gone, when it
 starts or takes up a new generation (where it stands then), and when the goal
 it holds changes (where its last entry put it). Any robot marks an entry gone
 (same stamp, g = 1) when the robot is one of its `links` nearest within the
-communication radius and has sent nothing for `silent_after_s`, and when the
-robot, of another generation, claims a goal this robot sees empty long after
-the claimant should have reached it (`_overdue_claims`): a claim made out of
-reach never holds a goal for good.
+communication radius for `silent_after_s` in all since it last sent anything,
+and when the robot claims a goal this robot sees empty long after the claimant
+should have reached it (`_overdue_claims`): a claim never holds a goal for good.
 
 Generations. A robot that has planned and then learns of a robot its table did
 not hold (a group it meets, a robot switched on) or of one gone starts a new
@@ -233,7 +232,8 @@ class ProtocolState:
     its rounds so far. table: Entries [B, Q, N]; fresh: changed, not yet sent; changed_at: the round it last
     changed; digest: of the known entries. heard_at (s, -inf: never): the last message of each robot, any
     epoch; heard_token, heard_round: the sync_token of the last one used and this row's round then.
-    listed_since (s, nan: not linked now): since when each robot has been one of its links. cursor: the next
+    unheard (s): how long each robot has been one of its links since it last heard it; last_now (s, nan: none):
+    the time of its last round. cursor: the next
     entry of the rotation. quiet: rounds in a row it stood quiet. plan_key (NO_DIGEST: none), plan_goal (-1:
     none, a spare), planned: the last plan of this epoch (gpg_core.assignment.plan)."""
 
@@ -248,7 +248,8 @@ class ProtocolState:
     heard_at: np.ndarray
     heard_token: np.ndarray
     heard_round: np.ndarray
-    listed_since: np.ndarray
+    unheard: np.ndarray
+    last_now: np.ndarray
     cursor: np.ndarray
     quiet: np.ndarray
     plan_key: np.ndarray
@@ -265,7 +266,7 @@ class ProtocolState:
                    fresh=np.zeros(table, dtype=bool), changed_at=np.zeros(table, dtype=np.int64),
                    digest=np.zeros(rows, dtype=np.int64), heard_at=np.full(table, -np.inf),
                    heard_token=np.full(table, NO_DIGEST, dtype=np.int64),
-                   heard_round=np.full(table, -(1 << 40), dtype=np.int64), listed_since=np.full(table, np.nan),
+                   heard_round=np.full(table, -(1 << 40), dtype=np.int64), unheard=np.zeros(table), last_now=np.full(rows, np.nan),
                    cursor=np.zeros(rows, dtype=np.int64), quiet=np.zeros(rows, dtype=np.int64),
                    plan_key=np.full(rows, NO_DIGEST, dtype=np.int64), plan_goal=np.full(rows, -1, dtype=np.int64),
                    planned=np.zeros(rows, dtype=bool))
@@ -365,11 +366,11 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
     np.maximum.at(heard_generation, (b, q), inbox.generation[b, n])
     _merge(state, inbox, b, q, n, round_now, changed)
 
-    # the silent: linked robots with a live entry unheard for silent_after_s since they were linked or heard
-    since = state.listed_since
-    state.listed_since = np.where(linked, np.where(np.isnan(since), now, since), np.nan)
-    silent = (linked & in_epoch[..., None] & state.table.alive
-              & (now - np.fmax(state.listed_since, state.heard_at) >= spec.silent_after_s - 1e-9))
+    # the silent: robots with a live entry that have been links for silent_after_s in all since last heard
+    elapsed = np.where(np.isnan(state.last_now), 0.0, now - state.last_now)[..., None]
+    state.unheard = np.where(state.heard_at >= now, 0.0, state.unheard + np.where(linked, elapsed, 0.0))
+    state.last_now = np.where(active, now, state.last_now)
+    silent = linked & in_epoch[..., None] & state.table.alive & (state.unheard >= spec.silent_after_s - 1e-9)
     if silent.any():
         b, q, e = np.nonzero(silent)
         marked = state.table[b, q, e]
@@ -403,15 +404,16 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
 
 
 def _overdue_claims(state: ProtocolState, positions, goals, now: float, seeing: float, v_max: float) -> np.ndarray:
-    """[B, Q, N] the live entries of other generations whose claim the row can see unkept when it should have
-    been kept long ago: the claimed goal within `seeing` (m) of the row, no robot within OCCUPIED_M of it, and
-    now past the entry's stamp + its distance to the goal / v_max + CLAIM_SLACK_S. Such a claimant is stuck,
-    gone where no link could see it go, or holds another goal since; marked gone, its goal is planned again (and
-    a live claimant, hearing itself gone, makes its entry anew)."""
+    """[B, Q, N] the live entries whose claim the row can see unkept when it should have been kept long ago: the
+    claimed goal within `seeing` (m) of the row, no robot within OCCUPIED_M of it, and now past the entry's stamp
+    + its distance to the goal / v_max + CLAIM_SLACK_S. Such a claimant is stuck, gone where no link could see it
+    go, or holds another goal since; marked gone, its goal is planned again (and a live claimant, hearing itself
+    gone, makes its entry anew)."""
     table = state.table
     batch, rows, _ = table.stamp.shape
     goal_count = goals.shape[1]
-    suspect = table.alive & (table.generation != state.generation[..., None]) & (table.claim >= 0) & (table.claim < goal_count)
+    suspect = table.alive & (table.claim >= 0) & (table.claim < goal_count)
+    suspect[np.arange(batch)[:, None], np.arange(rows)[None], state.ids] = False  # (its own claim: it knows)
     b, q, e = np.nonzero(suspect)
     overdue = np.zeros(table.stamp.shape, dtype=bool)
     if not len(b):
@@ -457,6 +459,12 @@ def _merge(state: ProtocolState, inbox: Messages, b, q, n, round_now, changed) -
     e = inbox.slot_id[b, n, s]
     valid = e >= 0
     b, q, n, s, e = b[valid], q[valid], n[valid], s[valid], e[valid]
+    stamp, held_stamp = inbox.slots.stamp[b, n, s], state.table.stamp[b, q, e]
+    could_win = stamp > held_stamp  # the stamp is the first key: an older entry never wins, one the same only if
+    same = np.flatnonzero(stamp == held_stamp)  # it differs (most relayed entries are copies of the held one)
+    if len(same):
+        could_win[same] = inbox.slots[b[same], n[same], s[same]].beats(state.table[b[same], q[same], e[same]])
+    b, q, n, s, e = b[could_win], q[could_win], n[could_win], s[could_win], e[could_win]
     if not len(b):
         return
     heard = inbox.slots[b, n, s]
