@@ -24,7 +24,8 @@ A policy with the delayed exchange (gpg_core.delayed_filter) has no rounds in a
 step: `begin_step`, then `take_messages` with the neighbours' messages of the
 step before, then `finish_step`, which runs the delayed filter from them and
 makes this step's one message (`outgoing()`). A policy without neighbour terms
-(the fully connected VPG baseline, or the hand-written controller) has neither.
+(the fully connected VPG baseline) has no rounds, and a hand-written controller
+(gpg_core.straight_controller) no filter: its action is computed at once.
 """
 from __future__ import annotations
 
@@ -50,7 +51,8 @@ class RobotController:
     def __init__(self, policy: Policy, robot_id: int, robot_radius: float | None = None,
                  approach_gain: float = 1.0):
         self.policy = policy
-        self.delayed = policy.exchange == "delayed"
+        self.filtered = getattr(policy, "weights", None) is not None  # False: a hand-written controller, no filter
+        self.delayed = self.filtered and policy.exchange == "delayed"
         self.config = policy.config
         self.robot_id = int(robot_id)
         self.robot_radius = self.config.robot_radius if robot_radius is None else float(robot_radius)
@@ -68,12 +70,15 @@ class RobotController:
 
     @property
     def rounds(self) -> int:
-        """Exchange rounds per control step: sum over layers of taps - 1, or one message (delayed)."""
-        return self.policy.messages_per_step
+        """Exchange rounds per control step: sum over layers of taps - 1, or one message (delayed), none without a
+        filter."""
+        return self.policy.messages_per_step if self.filtered else 0
 
     @property
     def message_sizes(self) -> list[int]:
         """Vector length of a message per layer (a delayed message: every layer's hop values, as layer 0's)."""
+        if not self.filtered:
+            return []
         if self.delayed:
             return [message_size(self.policy.weights)] * self.policy.weights.num_layers
         return [int(h.shape[1]) for h in self.policy.weights.taps]
@@ -109,7 +114,9 @@ class RobotController:
         self._observation = self.config.observation_of(positions, velocities, goals, obstacles,
                                                        rows=np.array([self.robot_id]), held=held_row)
         self._step_inputs = (positions, velocities, obstacles, row)
-        if not self.delayed:
+        if not self.filtered:
+            self._pass = _Computed(self.policy.act(self._observation, None)[0, 0])
+        elif not self.delayed:
             self._pass = LocalFilterPass(self.policy.weights, self._observation[0, 0], row)
         return list(self.neighbours)
 
@@ -186,3 +193,15 @@ class RobotController:
         if not self.delayed:
             self._pass = None
         return command[0, 0]
+
+
+class _Computed:
+    """A step's action computed at once (a controller without a filter): a pass with no rounds."""
+
+    done = True
+
+    def __init__(self, mean: np.ndarray):
+        self._mean = mean
+
+    def mean_action(self) -> np.ndarray:
+        return self._mean

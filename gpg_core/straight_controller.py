@@ -1,7 +1,7 @@
 """A hand-written controller: what the learned filter is measured against (no learning, no exchange).
 
 Each robot drives straight at the target its observation shows first (the goal
-it holds in the swap assignment, a spare's stand-by point, or the detour
+it holds in the assignment, a spare's stand-by point, or the detour
 waypoint around a sensed obstacle), with the same assignment, final approach
 and safety filter as the policy it borrows them from. Its action, in units of
 the control limit like a policy's, from the target offset r (exact within the
@@ -11,9 +11,9 @@ saturation distance s of the observation, its direction beyond):
     point mass:         v* = min(v_max, sqrt(2 a_max |r|)) r / |r|,   a = (v* - v) / (a_max dt)
 
 The point mass brakes on the square-root profile that stops it at the target
-from any speed within a_max. Nothing here uses the graph: the swaps still ride
-on the policy's message rounds, so on the ROS runtime it would need its own
-exchange rounds (it runs in gpg-eval only).
+from any speed within a_max. Nothing here uses the graph; the assignment runs on
+its own messages, so the controller runs over ROS too (robot_agent's
+`controller:=straight`).
 """
 from __future__ import annotations
 

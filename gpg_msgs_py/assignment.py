@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpg_core.assignment.links import GOAL_LINKS
-from gpg_core.assignment.protocol import DIGEST_MASK, ENTRY_VALUES, ProtocolSpec
+from gpg_core.assignment.protocol import DIGEST_MASK, ENTRY_VALUES, GENERATION_BASE, ProtocolSpec
 from gpg_core.assignment.robot import AssignmentMessage
 from gpg_msgs_py import cdr
 
@@ -41,6 +41,7 @@ FORMAT_VERSION = 1
 HEADER_SIZE = 10
 ENTRIES_LABEL = "entries"
 SILENT = 1  # flags bit 0
+MAX_ROBOTS = GENERATION_BASE  # robot ids below this (a generation id holds its starter's)
 
 
 class AssignmentRejected(ValueError):

@@ -26,6 +26,10 @@ QoS:
   queue hands a process that falls behind its messages oldest first: 100
   robots at rate 1 on 2 cores (two agent hosts) read them 3-6 s late, older
   than any step takes (keep last 2: 0.1-0.5 s).
+- ASSIGNMENT_LOCKSTEP: reliable, transient local, keep last 16: a lockstep step has
+  dt / round_time_s (5) rounds, each awaited; three steps' worth for a late match.
+- ASSIGNMENT_REALTIME: best effort, volatile, keep last 8: a round takes every message
+  that came since the round before (entries are news), so a queue of a few rounds.
 - STATE: reliable, keep last 10 for odometry, poses and commands as published,
   and as the agents take poses and odometry in lockstep.
 - SENSOR: best effort, keep last 1: how the agents take poses and odometry in
@@ -49,6 +53,7 @@ SCENARIO = "/swarm/scenario"  # std_msgs/String JSON: the scenario file, latched
 ODOM = "odom"
 CMD_VEL = "cmd_vel"
 FEATURES = "gpg/features"
+ASSIGNMENT = "gpg/assignment"  # the assignment protocol's messages (gpg_msgs_py.assignment)
 DIAGNOSTICS = "gpg/diagnostics"  # std_msgs/String JSON per step, for analysis
 ROS_DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray: OK / WARN / ERROR per robot (rqt_robot_monitor)
 ESTOP = "/swarm/estop"  # std_msgs/Bool, latched: true = every robot commands zero
@@ -61,6 +66,10 @@ FEATURES_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=16, reliab
                                durability=DurabilityPolicy.VOLATILE)
 FEATURES_REALTIME_DELAYED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
                                        reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+ASSIGNMENT_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=16, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+ASSIGNMENT_REALTIME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=8, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                 durability=DurabilityPolicy.VOLATILE)
 STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE)
 # Asynchronous runs: a robot acts on the newest poses and odometry, never on a queue of stale ones.
@@ -93,3 +102,8 @@ def robot_topic(robot_id: int, relative: str) -> str:
 def features_topic(robot_id: int) -> str:
     """The topic robot `robot_id` publishes its feature vectors on."""
     return robot_topic(robot_id, FEATURES)
+
+
+def assignment_topic(robot_id: int) -> str:
+    """The topic robot `robot_id` publishes its assignment messages on."""
+    return robot_topic(robot_id, ASSIGNMENT)

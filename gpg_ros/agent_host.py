@@ -3,8 +3,8 @@
     python -m gpg_ros.agent_host --policy DIR --robots 0:50|3,8,9 [--lockstep] [--twist-stamped] [--param NAME=VALUE ...]
 
 Each node is a full RobotAgent in namespace robot_<i>, with its own
-subscriptions and publishers, but for the neighbours' feature topics: those the
-process subscribes to once and shares (gpg_ros.feature_bus), and /clock under
+subscriptions and publishers, but for the neighbours' feature and assignment topics: those the
+process subscribes to once and shares (gpg_ros.topic_bus), and /clock under
 `--param use_sim_time=true`: the process subscribes once and every node's clock follows
 it (`share_sim_clock`; the nodes' own use_sim_time parameter then reads false). Nodes of
 one process share one DDS participant and one executor. `--param` values are parsed as
@@ -66,9 +66,10 @@ def main(argv=None) -> int:
     executor = runtime.make_executor()
     nodes = []
     try:
-        for robot in args.robots:  # one feature bus for the process (gpg_ros.feature_bus), on the first node
-            node = RobotAgent(namespace=f"robot_{robot}", parameter_overrides=overrides + [Parameter("robot_id", value=robot)],
-                              feature_bus=nodes[0].feature_bus if nodes else None)
+        for robot in args.robots:  # one feature and one assignment bus for the process (gpg_ros.topic_bus), on the
+            node = RobotAgent(namespace=f"robot_{robot}",  # first node
+                              parameter_overrides=overrides + [Parameter("robot_id", value=robot)],
+                              buses=(nodes[0].feature_bus, nodes[0].assignment_bus) if nodes else None)
             nodes.append(node)
             executor.add_node(node)
     except (PolicyError, ValueError) as error:

@@ -65,6 +65,8 @@ def run_topics(num_robots: int, twist_stamped: bool, lockstep: bool) -> list[tup
             (topics.robot_topic(i, topics.ODOM), Odometry, topics.STATE),
             (topics.robot_topic(i, topics.CMD_VEL), cmd_type, topics.STATE),
             (topics.features_topic(i), Float64MultiArray, topics.FEATURES_LOCKSTEP if lockstep else topics.FEATURES_REALTIME),
+            (topics.assignment_topic(i), Float64MultiArray,
+             topics.ASSIGNMENT_LOCKSTEP if lockstep else topics.ASSIGNMENT_REALTIME),
             (topics.robot_topic(i, topics.DIAGNOSTICS), String, topics.STATE),
         ]
     return shared + per_robot

@@ -31,32 +31,39 @@ after a round began is left out of that round (its row of S is reweighted
 over those heard) and counted in the diagnostics; the node never blocks.
 
 A policy with the delayed exchange (gpg_core.delayed_filter) has no rounds in
-a step (beyond the settle's at the first step of a goal list): the step takes
-the neighbours' messages of the step before, computes its command at once and
-publishes its one message of the step before the command. In lockstep it
-first waits for those messages of every robot it needs (at most hop_deadline);
-in real time it uses whatever has come: of a robot whose message of the step
-before is missing (it skipped that step, or the message is late), its newest
-up to MAX_FEATURE_AGE_S old (the goal swap's rounds only take messages of the
-step before). Besides the robots the assignment
-listens to, it subscribes to every robot within FOLLOW_MARGIN_M of its k-th
-nearest neighbour's distance, so that a robot that becomes a neighbour was
-heard the step before.
+a step: the step takes the neighbours' messages of the step before, computes
+its command at once and publishes its one message of the step before the
+command. In lockstep it first waits for those messages of every neighbour (at
+most hop_deadline); in real time it uses whatever has come: of a robot whose
+message of the step before is missing (it skipped that step, or the message is
+late), its newest up to MAX_FEATURE_AGE_S old. It subscribes to every robot
+within FOLLOW_MARGIN_M of its k-th nearest neighbour's distance, so that a
+robot that becomes a neighbour was heard the step before. A policy without
+neighbour terms (the fully connected VPG baseline) and the hand-written
+controller (`controller:=straight`, gpg_core.straight_controller) exchange no
+vectors at all.
+
+The assignment (gpg_core.assignment) runs beside the filter on messages of its
+own (`gpg/assignment`, gpg_msgs_py.assignment), scheduled by
+gpg_core.assignment.schedule: in real time a round every round_time_s of the
+node clock, in lockstep the step's dt / round_time_s rounds after its command,
+each awaiting the robots it follows (at most hop_deadline). Each control step
+takes the goal the assignment holds then.
 
 Topics (relative names, placed by the namespace): subscribes `odom`
 (nav_msgs/Odometry), `/swarm/poses`, `/goals` (geometry_msgs/PoseArray),
-`/obstacles` (std_msgs/Float64MultiArray) and `/robot_<j>/gpg/features` of
-each robot j it follows (one reader per topic for all the agents of a process,
-gpg_ros.feature_bus); publishes `cmd_vel` (Twist, or TwistStamped with
-`twist_stamped:=true`), `gpg/features` and `gpg/diagnostics`
-(std_msgs/String, one JSON object per step: step, neighbours, goal (held in
-the swap assignment after the step, -1 without it), heard (vectors used), received (feature messages of the step that arrived from its neighbours),
-from_others (those that came from a robot it no longer follows, which arrived
-before it changed the robots it follows), rounds, settle_rounds (the
-assignment's settle rounds in the step: 2 W at the first step of a goal list in
-lockstep, else 0),
-hops_late, latency_s, pose_age_s (how old the poses were when the command
-left), rejected).
+`/obstacles` (std_msgs/Float64MultiArray), and `/robot_<j>/gpg/features` and
+`/robot_<j>/gpg/assignment` of each robot j it follows (one reader per topic
+for all the agents of a process, gpg_ros.topic_bus); publishes `cmd_vel`
+(Twist, or TwistStamped with `twist_stamped:=true`), `gpg/features`,
+`gpg/assignment` and `gpg/diagnostics` (std_msgs/String, one JSON object per
+step: step, neighbours, goal (held in the assignment at the step, -1 without
+it), planned (the goal is the assignment's plan, not yet its provisional one),
+generation, known (robots in its table), assignment_rounds, heard (vectors
+used), received (feature messages of the step that arrived from its
+neighbours), from_others (those that came from a robot it no longer follows),
+rounds, hops_late, latency_s, pose_age_s (how old the poses were when the
+command left), rejected).
 
 Time: every control timing (rate limit, hop deadlines, pose ages, receive
 delays) is on the node clock, which is simulated time under `use_sim_time`
@@ -71,8 +78,8 @@ step under way is abandoned; the point mass brakes). On exit (SIGINT, SIGTERM)
 the node commands zero before it goes. `receive_delay` +- `receive_jitter`
 (s of the node clock) holds every poses, odometry and feature message before it
 is used (gpg_ros.delay_line: the latency the kernels here cannot add);
-`drop_features` loses each feature message with that probability, seeded by
-`drop_seed` (unit tests). `max_speed` and `shield` can be set while the node
+`drop_features` loses each feature and assignment message with that
+probability, seeded by `drop_seed` (unit tests). `max_speed` and `shield` can be set while the node
 runs (`ros2 param set`); every other parameter is read-only.
 
 `/diagnostics` (diagnostic_msgs/DiagnosticArray, once per second of the node
@@ -81,8 +88,9 @@ LATE_WARNING of the period's rounds short of a neighbour; poses older than two
 steps) or ERROR (no poses or no goals for a second), with the period's steps,
 neighbours heard, rounds late, pose age, goal and e-stop as values.
 
-A new goal list (a different `/goals` message) restarts the assignment: robot
-n holds goal n again, as gpg-eval does at a scenario's goal change.
+A new goal list (a different `/goals` message) starts a new epoch of the
+assignment, as gpg-eval does at a scenario's goal change (in lockstep at the step
+of its stamp).
 
 Bad input never stops the node: NaN odometry, malformed poses, an empty goal
 list or a rejected feature message are logged in one line (each kind once per
@@ -93,11 +101,9 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
-import logging
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -109,18 +115,21 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray, String
 
-from gpg_core.assignment import robot as assignment_robot
+from gpg_core.assignment.robot import RobotAssignment
+from gpg_core.assignment.schedule import AssignmentSchedule
 from gpg_core.docking import commands_in_flight
 from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_from_planar
 from gpg_core.dynamics import clip_norm, velocity_from_command
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
 from gpg_core.robot_controller import RobotController
+from gpg_core.straight_controller import CONTROLLERS, StraightController
+from gpg_msgs_py import assignment as assignment_wire
 from gpg_msgs_py import cdr, runtime
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array, diagnostic_status
 from gpg_ros.delay_line import DelayLine, SeededDrop
-from gpg_ros.feature_bus import FeatureBus, deliver
+from gpg_ros.topic_bus import TopicBus, assignment_bus, feature_bus
 from gpg_ros.pose_age import PoseAge
 
 DRIVE_MODELS = ("holonomic", "unicycle")
@@ -144,6 +153,8 @@ PARAMETERS = {
     # name: (default, description)
     "robot_id": (-1, "index of this robot in /swarm/poses; -1: from the namespace robot_<i>"),
     "policy": ("", "policy folder (policy.json + weights.npz)"),
+    "controller": ("policy", "policy: the trained filter; straight: the hand-written controller (straight at the "
+                             "held goal) with the policy's assignment, final approach and safety filter"),
     "lockstep": (False, "start a step when poses and odometry of the same stamp have arrived (simulation)"),
     "control_rate": (0.0, "Hz of the real-time control loop; 0: 1 / the policy's dt"),
     "odom_topic": (topics.ODOM, "own odometry, nav_msgs/Odometry"),
@@ -170,13 +181,12 @@ PARAMETERS = {
     "shield": (True, "apply the decentralised safety filter"),
     "receive_delay": (0.0, "s (node clock) every poses, odometry and feature message is held before it is used"),
     "receive_jitter": (0.0, "s: half-width of the uniform jitter on receive_delay (at most receive_delay)"),
-    "drop_features": (0.0, "probability with which each received feature message is lost (seeded, for tests)"),
+    "drop_features": (0.0, "probability with which each received feature and assignment message is lost (seeded, "
+                           "for tests)"),
     "drop_seed": (0, "seed of drop_features and of the delay jitter"),
     "approach_gain": (-1.0, "share of the gap to the goal the final approach closes per step; -1: 1 in lockstep "
                             "(as gpg-eval), 0.5 in real time, where the robot's own odometry can be a step old "
                             "and the full step overshoots and circles the goal (gpg_core.docking)"),
-    "assignment_log": ("", "folder: every change of the goal this robot holds, with its cause, is appended to "
-                           "robot_<i>.log there (gpg_core.assignment.robot.LOG); empty: none"),
     "feature_repeats": (0, "times each feature message is published (best-effort links lose each copy "
                            "independently); 0: 1 in lockstep, 2 in real time"),
 }
@@ -210,32 +220,13 @@ def _configured_policy(policy: Policy, sense_radius: float, comm_radius: float, 
     return dataclasses.replace(policy, config=config)  # the weights, the training record and the exchange kept
 
 
-def log_assignment_to(folder: str, robot_id: int) -> Path:
-    """Append robot `robot_id`'s lines of the assignment log (gpg_core.assignment.robot.LOG, every goal change and
-    its cause) to FOLDER/robot_<robot_id>.log, written through at each line so that a killed agent's log is
-    complete."""
-    path = Path(folder) / f"robot_{robot_id}.log"
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handler = logging.FileHandler(path)
-    except OSError as error:
-        raise ValueError(f"assignment_log {folder}: cannot write {path}: {error.strerror}") from None
-    handler.setFormatter(logging.Formatter("%(message)s"))
-    handler.addFilter(lambda record: getattr(record, "robot", None) == robot_id)  # one process may run many robots
-    assignment_log = logging.getLogger(assignment_robot.__name__)
-    assignment_log.addHandler(handler)
-    assignment_log.setLevel(logging.DEBUG)
-    assignment_log.propagate = False
-    return path
-
-
 class RobotAgent(Node):
     """The node; see the module docstring."""
 
     def __init__(self, node_name: str = "robot_agent", namespace: str | None = None, parameter_overrides=None,
-                 context=None, feature_bus: FeatureBus | None = None):
-        """`feature_bus`: the feature subscriptions shared with the other agents of this process (gpg_ros.feature_bus;
-        None: a bus of its own)."""
+                 context=None, buses: tuple[TopicBus, TopicBus] | None = None):
+        """`buses`: the (feature, assignment) subscriptions shared with the other agents of this process
+        (gpg_ros.topic_bus; None: buses of its own)."""
         super().__init__(node_name, namespace=namespace, parameter_overrides=parameter_overrides or [],
                          context=context)
         for name, (default, description) in PARAMETERS.items():
@@ -249,6 +240,8 @@ class RobotAgent(Node):
         robot_id = p["robot_id"] if p["robot_id"] >= 0 else topics.robot_id_from_name(self.get_namespace())
         if p["drive_model"] not in DRIVE_MODELS:
             raise ValueError(f"drive_model {p['drive_model']!r}, expected one of {DRIVE_MODELS}")
+        if p["controller"] not in CONTROLLERS:
+            raise ValueError(f"controller {p['controller']!r}, expected one of {CONTROLLERS}")
         self.params = p
         self.robot_id = robot_id
         self.dt = policy.config.dynamics.dt
@@ -258,13 +251,12 @@ class RobotAgent(Node):
         margin = p["safety_margin"] if p["safety_margin"] >= 0 else (0.0 if p["lockstep"] else 0.5 * self.v_max * self.dt)
         self.protected_radius = (p["robot_radius"] or policy.config.robot_radius) + margin
         approach_gain = p["approach_gain"] if p["approach_gain"] > 0 else (1.0 if p["lockstep"] else 0.5)
-        # lockstep: the run's first step (0) settles the assignment (gpg_core.assignment.settle); in real time the
-        # robots start at different moments and none would hear the others' settle rounds
-        self.controller = RobotController(policy, robot_id, self.protected_radius, approach_gain=approach_gain,
-                                          await_listeners=p["lockstep"], settle_at=0 if p["lockstep"] else None,
-                                          skips_steps=not p["lockstep"])
-        if p["assignment_log"]:
-            log_assignment_to(p["assignment_log"], robot_id)
+        acting = StraightController(policy) if p["controller"] == "straight" else policy
+        self.controller = RobotController(acting, robot_id, self.protected_radius, approach_gain=approach_gain)
+        self.config = policy.config
+        self.assigned = policy.config.observation.goal_selection == "assigned"
+        self.schedule: AssignmentSchedule | None = None  # made at the first poses, when the swarm's size is known
+        self.pending_goals: tuple[int | None, np.ndarray] | None = None  # (step it comes in force, goals)
         self.pose_age = PoseAge()
         self.vector_sizes = self.controller.message_sizes
         self.odom_frame = Frame2D(*[float(v) for v in p["world_from_odom"]])
@@ -299,7 +291,11 @@ class RobotAgent(Node):
                        if self.controller.delayed else topics.FEATURES_REALTIME)
         self.feature_qos = feature_qos
         self.feature_pub = self.create_publisher(Float64MultiArray, topics.FEATURES, feature_qos)
-        self.feature_bus = feature_bus if feature_bus is not None else FeatureBus(self, self.vector_sizes, feature_qos)
+        assignment_qos = topics.ASSIGNMENT_LOCKSTEP if p["lockstep"] else topics.ASSIGNMENT_REALTIME
+        self.assignment_pub = self.create_publisher(Float64MultiArray, topics.ASSIGNMENT, assignment_qos)
+        self.feature_bus, self.assignment_bus = buses if buses is not None else (
+            feature_bus(self, self.vector_sizes, feature_qos), assignment_bus(self, policy.config.assignment, None,
+                                                                              assignment_qos))
         self.cmd_type = TwistStamped if p["twist_stamped"] else Twist
         self.cmd_template = state.command_template(p["twist_stamped"], f"{topics.robot_namespace(robot_id)}/base_link")
         self.cmd_pub = self.create_publisher(self.cmd_type, p["cmd_vel_topic"], topics.STATE)
@@ -311,7 +307,8 @@ class RobotAgent(Node):
         self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
         self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
         self.create_subscription(Bool, topics.ESTOP, self._on_estop, topics.LATCHED)
-        self.receive_features = self._delayed(self._on_features)  # what the feature bus hands a message to
+        self.receive_features = self._delayed(self._on_features)  # what the buses hand a message to
+        self.receive_assignment = self._delayed(self._on_assignment)
         if self.delay_line.active:
             self.create_timer(self.dt / 10, lambda: self.delay_line.release(self._now()))
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
@@ -322,6 +319,10 @@ class RobotAgent(Node):
         # cores). A round's deadline: checked every half deadline while a step waits (it waits 1-1.5 deadlines)
         self.deadline_timer = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline,
                                                 autostart=False)
+        self.round_timer = None  # real time: the assignment's rounds, every round_time_s once the swarm is known
+        self._pumping = False
+        self.round_deadline = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_round_deadline,
+                                                autostart=False)  # lockstep: the wait of an assignment round
         rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
         self.min_period = 0.0 if p["lockstep"] else 0.9 / rate  # real time: at most control_rate steps per s
         self.create_timer(1.0, self._try_begin_step)  # only warns while nothing has arrived
@@ -381,13 +382,34 @@ class RobotAgent(Node):
         except state.StateRejected as error:
             self._warn("goals", f"ignoring the goal list: {error}")
             return
-        if self.goals is not None and (goals.shape != self.goals.shape or not np.array_equal(goals, self.goals)):
-            # lockstep: the list settles at the step of its stamp, the step it came into force in
-            self.controller.reset_assignment(state.step_of(msg.header.stamp, self.dt) if self.params["lockstep"] else None)
-            self.get_logger().info(f"new goal list of {len(goals)} goals: the assignment starts again")
-        self.goals = goals
+        latest = self.pending_goals[1] if self.pending_goals is not None else self.goals
+        if latest is not None and goals.shape == latest.shape and np.array_equal(goals, latest):
+            return  # the list in force (or coming) again
+        if self.goals is not None:
+            self.get_logger().info(f"new goal list of {len(goals)} goals: a new epoch of the assignment")
+        in_force = state.step_of(msg.header.stamp, self.dt)  # lockstep: from the step of its stamp, as in gpg-eval
+        if self.params["lockstep"] and self.goals is not None and (self.step is None or self.step < in_force):
+            self.pending_goals = (in_force, goals)
+        else:
+            self._take_goals(goals)
         if self.params["lockstep"]:
             self._try_begin_step()  # a step may have waited for the goals
+
+    def _take_goals(self, goals: np.ndarray) -> None:
+        """The goal list in force from now on: a new epoch of the assignment."""
+        self.goals, self.pending_goals = goals, None
+        if self.schedule is not None:
+            self.schedule.assignment.new_goals(goals)
+
+    def _start_assignment(self, num_robots: int) -> None:
+        """At the first poses (the swarm's size known): this robot's share of the assignment, its rounds."""
+        assignment = RobotAssignment(self.config, self.robot_id, num_robots)
+        self.schedule = AssignmentSchedule(assignment, self.params["lockstep"], self.dt, self.params["hop_deadline"])
+        self.num_robots = num_robots
+        if self.goals is not None:
+            assignment.new_goals(self.goals)
+        if not self.params["lockstep"]:
+            self.round_timer = self.create_timer(self.config.assignment.round_time_s, self._assignment_tick)
 
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: zero now (a step under way is abandoned) and every control period while it holds."""
@@ -445,6 +467,8 @@ class RobotAgent(Node):
         self.last_poses_at = self._now()
         self.pose_age.arrived(state.stamp_to_seconds(stamp), self.last_poses_at)
         self.poses = (state.step_of(stamp, self.dt), points, stamp)
+        if self.assigned and self.schedule is None:
+            self._start_assignment(len(points))
         if self.params["lockstep"] and self.step is not None and self.poses[0] > self.step:
             self._cut_step()
         self._try_begin_step()
@@ -488,8 +512,8 @@ class RobotAgent(Node):
             self._arm_stale_step()
 
     def _try_begin_step(self, step_on_time: int | None = None) -> None:
-        if self.step is not None:
-            return
+        if self.step is not None or (self.schedule is not None and self.schedule.lockstep and self.schedule.pending):
+            return  # a step under way, or (lockstep) the assignment rounds after the last
         if self.poses is None:
             if not self.params["lockstep"]:
                 self._warn("poses", f"waiting for swarm poses on {self.params['poses_topic']}")
@@ -501,6 +525,8 @@ class RobotAgent(Node):
         if self.estop:
             self._publish_command(np.zeros(2), stamp)
             self.last_step, self.step_started = step, self._now()
+            if self.schedule is not None and self.schedule.lockstep:  # the others' rounds await this robot's
+                self._start_rounds(step, points)
             return
         if self.odom is None:
             return
@@ -522,8 +548,11 @@ class RobotAgent(Node):
             self._publish_command(np.zeros(2), stamp)
             self.last_step = step
             return
+        if self.pending_goals is not None and step >= self.pending_goals[0]:
+            self._take_goals(self.pending_goals[1])
         points = points.copy()
         points[self.robot_id] = position
+        self.points = points
         now = self._now()
         if self.step_started > -math.inf:
             self.step_intervals.append(now - self.step_started)
@@ -534,36 +563,26 @@ class RobotAgent(Node):
         self.yaw = yaw
         self.velocity = velocity
         self.odom_step = odom_step
-        neighbours = self.controller.begin_step(points, velocity, self.goals, self.obstacles,
-                                                stamp=state.stamp_to_seconds(stamp), step=step)
+        held = self.schedule.assignment.goal(points) if self.schedule is not None else -1
+        self.controller.begin_step(points, velocity, self.goals, self.obstacles, held,
+                                   stamp=state.stamp_to_seconds(stamp), step=step)
         self.followed = (self.controller.followed(FOLLOW_MARGIN_M) if self.controller.delayed
-                         and not self.controller.settling else self.controller.listening)  # settle rounds: as exact
-        replayed = self._follow(self.followed)
+                         else list(self.controller.neighbours))
+        replayed = self.feature_bus.follow(self, self.followed)
         oldest = step - self.oldest_delayed if self.controller.delayed else step  # delayed: the step before (real time: older)
         self.inbox = {key: value for key, value in self.inbox.items() if key[0] >= oldest}
         self.arrivals_by_step = {k: v for k, v in self.arrivals_by_step.items() if k >= oldest}
         self.heard_total = 0
-        self.settle_rounds = 0  # settle rounds of the assignment in this step (its first of a goal list)
         if self.stale_timer is not None:
             self._arm_stale_step()
         self._start_round()
         for item in replayed:  # as DDS would replay a new reader's history: after this callback
-            deliver(item, self)
-
-    def _follow(self, neighbours: list[int]) -> list:
-        """Receive the feature messages of exactly these robots (RobotController.listening: the neighbours,
-        the robots that may list this one, an open swap's partner; with a delayed filter also those that may
-        become neighbours), through the process's feature bus; returns the messages to replay
-        (FeatureBus.follow)."""
-        return self.feature_bus.follow(self, neighbours)
+            self.feature_bus.deliver(item, self)
 
     def _send_round(self) -> None:
         """Publish this robot's message of the current round (feature_repeats copies)."""
         layer, hop = self.controller.current_round
-        self.last_sent = (self.step, layer, hop)
-        goal, proposal, listed, orphans, taken, kept = self.controller.outgoing_swap()
-        data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, tuple(listed),
-                                                   self.controller.outgoing(), goal, proposal, orphans, taken, kept))
+        data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, self.controller.outgoing()))
         for _ in range(self.feature_repeats):
             self.feature_pub.publish(data)
         self.round_started = self._now()
@@ -572,7 +591,7 @@ class RobotAgent(Node):
         while self.controller.exchanging:
             self._send_round()
             heard = self._heard(*self.controller.current_round)
-            if not all(j in heard for j in self.controller.awaited):
+            if not all(j in heard for j in self.controller.neighbours):
                 self.deadline_timer.reset()
                 return  # wait for messages or the deadline
             self._absorb(heard)
@@ -599,21 +618,10 @@ class RobotAgent(Node):
                         older[sender] = message
         return older | heard
 
-    def _swap_round_messages(self, previous: dict[int, wire.FeatureMessage]) -> dict[int, wire.FeatureMessage]:
-        """Delayed: the messages whose swap fields this step's swap round hears. Lockstep: of the step before. Real
-        time: of the step of this robot's own last message and of the same swap step and round (the same hop):
-        an agent host that falls behind steps all its robots on the newest poses, so they skip the same steps
-        and the step just before theirs was mostly never sent; a swap is agreed only within one swap step."""
-        if self.params["lockstep"]:
-            return {j: m for j, m in previous.items() if m.step == self.step - 1}
-        if self.last_sent is None:
-            return {}
-        return dict(self.inbox.get(self.last_sent, {}))
-
     def _previous_step_heard(self) -> bool:
-        """Delayed, lockstep: every robot the step waits for has its message of the step before here."""
+        """Delayed, lockstep: every neighbour has its message of the step before here (none at the first step)."""
         heard = self._previous_messages()
-        return all(j in heard for j in self.controller.delayed_awaited)
+        return self.step <= 0 or all(j in heard for j in self.controller.neighbours)
 
     def _heard(self, layer: int, hop: int) -> dict[int, wire.FeatureMessage]:
         """Neighbours' messages of this round: of this step; in real time, where missing, of the next
@@ -625,13 +633,8 @@ class RobotAgent(Node):
         return heard
 
     def _absorb(self, heard: dict[int, wire.FeatureMessage]) -> None:
-        settling = self.controller.settling
-        # A next step's vector may stand in for this step's (real time), but a goal swap is agreed only
-        # on messages of the same step: a proposal of another step could make the swap one-sided.
-        missed = self.controller.absorb({j: m.vector for j, m in heard.items()},
-                                        {j: m.swap_fields for j, m in heard.items() if m.step == self.step})
-        self.heard_total += len(self.controller.neighbours) - len(missed)
-        self.settle_rounds += int(settling)
+        missed = self.controller.absorb({j: m.vector for j, m in heard.items()})  # (real time: a next step's
+        self.heard_total += len(self.controller.neighbours) - len(missed)  # vector may stand in for this step's)
         self.period["rounds"] += 1
         self.period["heard"] += len(self.controller.neighbours) - len(missed)
         self.period["expected"] += len(self.controller.neighbours)
@@ -654,11 +657,9 @@ class RobotAgent(Node):
         except wire.FeatureRejected as error:
             self.features_rejected(error)
             return
-        self.controller.hear(message.sender, message.step, (message.layer, message.hop), message.goal,
-                             message.proposal, message.orphans, message.taken)
         current = self.step if self.step is not None else self.last_step + 1
         if message.step < current - (self.oldest_delayed if self.controller.delayed else 0):  # (_previous_messages)
-            return  # a late message: only its swap fields count (they may close an open swap)
+            return  # too late to use
         round_inbox = self.inbox.setdefault((message.step, message.layer, message.hop), {})
         if message.sender in round_inbox:
             return  # a repeat (feature_repeats) of a message already here
@@ -672,7 +673,7 @@ class RobotAgent(Node):
         if self.step is not None and message.step - self.step in self.step_window and self.controller.exchanging:
             layer, hop = self.controller.current_round
             heard = self._heard(layer, hop)
-            if (message.layer, message.hop) == (layer, hop) and all(j in heard for j in self.controller.awaited):
+            if (message.layer, message.hop) == (layer, hop) and all(j in heard for j in self.controller.neighbours):
                 self._absorb(heard)
                 self._start_round()
 
@@ -706,8 +707,8 @@ class RobotAgent(Node):
             self._start_round()
 
     def _finish_step(self, publish: bool = True) -> None:
-        """End the step: the command (published unless the simulator has moved past the step), the
-        swap's outcome, the step's diagnostics."""
+        """End the step: the command (published unless the simulator has moved past the step), the step's
+        diagnostics; in lockstep then the assignment's rounds of the step."""
         age = self.pose_age.age(state.stamp_to_seconds(self.stamp), self._now())
         in_flight = None if self.params["lockstep"] else commands_in_flight(self.sent_commands, self.odom_step,
                                                                              self._now(), self.dt)
@@ -717,9 +718,7 @@ class RobotAgent(Node):
             self.controller.command_hold_s = min(max(self.step_intervals), MAX_HOLD_S)
         if self.controller.delayed:
             previous = self._previous_messages()
-            swaps = self._swap_round_messages(previous)
-            self.controller.take_messages({j: (m.vector, swaps[j].swap_fields if j in swaps else None)
-                                           for j, m in previous.items()})
+            self.controller.take_messages({j: m.vector for j, m in previous.items()})
             wanted = set(self.controller.neighbours)
             self.heard_total = sum(1 for j in previous if j in wanted)
             self.period["rounds"] += 1
@@ -739,13 +738,106 @@ class RobotAgent(Node):
             "listening": self.followed,
             "heard": self.heard_total, "received": sum(arrivals.get(j, 0) for j in self.controller.neighbours),
             "from_others": sum(n for j, n in arrivals.items() if j not in self.followed),
-            "goal": self.controller.goal, "rounds": self.controller.rounds, "settle_rounds": self.settle_rounds,
+            "goal": self.controller.goal, "rounds": self.controller.rounds, **self._assignment_state(),
             "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
             "steps_cut": self.stats["steps_cut"], "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
         self.last_step = self.step
         self.step = None
         self.deadline_timer.cancel()
+        if self.schedule is not None and self.schedule.lockstep:
+            self._start_rounds(self.last_step, self.points)
         self._try_begin_step()
+
+    # ----- the assignment -----
+    def _assignment_state(self) -> dict:
+        """The assignment's fields of a step's diagnostics."""
+        if self.schedule is None:
+            return {"planned": False, "generation": 0, "known": 0, "assignment_rounds": 0}
+        state = self.schedule.assignment.state
+        return {"planned": bool(state.planned[0, 0]), "generation": int(state.generation[0, 0]),
+                "known": int(state.table.known[0, 0].sum()), "assignment_rounds": self.schedule.rounds_run}
+
+    def _assignment_tick(self) -> None:
+        """Real time: the assignment's round of this period, on the newest poses (own position from odometry)."""
+        if self.schedule is None or self.poses is None or self.estop:
+            return
+        now = self._now()
+        if not self.schedule.due(now):
+            return
+        points = self.poses[1].copy()
+        if self.odom is not None and self.robot_id < len(points):
+            points[self.robot_id] = self.odom[1]
+        self._publish_assignment(self.schedule.run(now, points), self.schedule.rounds_run - 1)
+        self._follow_assignment()
+
+    def _start_rounds(self, step: int, points: np.ndarray) -> None:
+        """Lockstep: the assignment rounds of control step `step`, after its command."""
+        self.schedule.start_step(step, points, self._now())
+        self._follow_assignment()
+        self._pump_rounds()
+
+    def _pump_rounds(self) -> None:
+        """Lockstep: run the step's assignment rounds while their messages are here; arm the deadline otherwise.
+        (Not re-entered: a message replayed to a new subscription lands in the schedule, and the loop goes on.)"""
+        if self._pumping:
+            return
+        self._pumping = True
+        try:
+            schedule = self.schedule
+            while schedule.pending:
+                if not schedule.ready(self._now()):
+                    self.round_deadline.reset()
+                    return
+                round_, message = schedule.run_next(self._now())
+                self._publish_assignment(message, round_)
+                self._follow_assignment()
+            self.round_deadline.cancel()
+        finally:
+            self._pumping = False
+        self._try_begin_step()
+
+    def _check_round_deadline(self) -> None:
+        if self.schedule is not None and self.schedule.pending:
+            self._pump_rounds()
+        else:
+            self.round_deadline.cancel()
+
+    def _publish_assignment(self, message, round_: int) -> None:
+        """Publish this robot's assignment message of a round (lockstep: a silent marker when it has none)."""
+        if message is not None:
+            data = assignment_wire.encode_cdr(message)
+        elif self.params["lockstep"]:
+            data = assignment_wire.encode_silent_cdr(self.robot_id, round_)
+        else:
+            return
+        for _ in range(self.feature_repeats):
+            self.assignment_pub.publish(data)
+
+    def _follow_assignment(self) -> None:
+        """Receive the assignment messages of exactly the robots the schedule follows."""
+        for item in self.assignment_bus.follow(self, self.schedule.following):
+            self.assignment_bus.deliver(item, self)
+
+    def assignment_rejected(self, error: assignment_wire.AssignmentRejected) -> None:
+        """A followed robot's assignment message could not be read (the bus decodes it once)."""
+        self.stats["rejected"] += 1
+        self._warn(f"assignment: {error}", f"rejected an assignment message: {error}")
+
+    def _on_assignment(self, received: assignment_wire.Received) -> None:
+        """A followed robot's assignment message (or lockstep silent marker), decoded by the bus."""
+        if self.schedule is None or self.feature_drop():
+            return
+        message = received.message
+        outside = received.sender >= self.num_robots or (message is not None and (
+            any(e[0] >= self.num_robots for e in message.entries) or any(j >= self.num_robots for j in message.listed)))
+        if outside:
+            self.assignment_rejected(assignment_wire.AssignmentRejected(
+                f"assignment message from robot_{received.sender} names a robot outside the swarm's "
+                f"{self.num_robots}"))
+            return
+        self.schedule.hear(received.sender, received.round, message)
+        if self.schedule.lockstep and self.schedule.pending and self.step is None:
+            self._pump_rounds()
 
     def _publish_command(self, velocity: np.ndarray, stamp: Time) -> None:
         """Planar world velocity (m/s) -> cmd_vel in the robot's drive model (bytes patched into a

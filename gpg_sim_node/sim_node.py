@@ -21,8 +21,8 @@ the step; the acceleration applied is (v_cmd - v) / dt, clipped to a_max).
 Modes:
 - lockstep: step k + 1 is computed once every robot's command for step k has
   arrived (TwistStamped: stamp = t; Twist: the first command after the state
-  of step k was published), or after `command_timeout` s (`settle_timeout`
-  at the first step of a goal list, which the robots settle first), when missing robots
+  of step k was published), or after `command_timeout` s (`first_step_timeout`
+  at the run's first step, while agents may still be starting), when missing robots
   hold still (single integrator) or brake (point mass) and are counted;
 - real time, scaled (`rate` R, Gazebo's real-time factor): a steady timer
   steps the world every dt / R s of wall time, so R simulated seconds pass per
@@ -83,9 +83,8 @@ PARAMETERS = {
     "policy": ("", "policy folder whose policy.json gives the dynamics (kind, dt, limits)"),
     "lockstep": (True, "advance only once every robot's command of the step has arrived"),
     "command_timeout": (5.0, "s a lockstep step waits for missing commands"),
-    "settle_timeout": (60.0, "s the first lockstep step of a goal list waits for missing commands: the robots settle "
-                             "their assignment first (gpg_core.assignment.settle), 2 W rounds; 20 robots on a busy "
-                             "machine took 0.9 s for 18 of them, a 30-robot goal change over 5 s"),
+    "first_step_timeout": (60.0, "s the run's first lockstep step waits for missing commands (agents still starting "
+                                 "up on a busy machine)"),
     "command_max_age": (0.25, "real time: simulated s after which a robot's last command expires and it holds "
                               "still or brakes (a cmd_vel watchdog); 0: commands never expire"),
     "rate": (1.0, "real time: simulated s per wall s (real-time factor)"),
@@ -158,7 +157,6 @@ class SimNode(Node):
         self.step = 0
         self.tick = 0  # real time: /clock ticks since the step's state was published
         self.goal_list = 0
-        self.list_started_step = 0  # the step the goal list in force came in (lockstep: its robots settle first)
         self.commands: dict[int, np.ndarray] = {}
         self.latest: dict[int, tuple[np.ndarray, float]] = {}  # robot -> (velocity, simulated s received)
         self.timeouts = 0
@@ -221,7 +219,7 @@ class SimNode(Node):
         stamp = state.seconds_to_stamp(t)
         goal_list = self.scenario.goal_list_index(t)
         if goal_list != self.goal_list:  # a new goal list comes into force with this step
-            self.goal_list, self.list_started_step = goal_list, self.step
+            self.goal_list = goal_list
             self.goals_pub.publish(state.encode_points(self.scenario.goal_lists()[goal_list][1], stamp))
             self.get_logger().info(f"t = {t:.1f} s: goal list {goal_list} published")
         self.clock_pub.publish(Clock(clock=stamp))
@@ -374,7 +372,7 @@ class SimNode(Node):
     def _check_timeout(self) -> None:
         if self.done or self.wall_start is None:
             return
-        timeout = self.params["settle_timeout" if self.step == self.list_started_step else "command_timeout"]
+        timeout = self.params["first_step_timeout" if self.step == 0 else "command_timeout"]
         if time.monotonic() - self.published_at >= timeout:
             missing = self.scenario.num_robots - len(self.commands)
             self.timeouts += 1

@@ -51,20 +51,26 @@ def message_of(outbox: Messages, b: int = 0, q: int = 0) -> AssignmentMessage | 
 
 
 def inbox_of(messages: dict, num_ids: int, spec) -> tuple[Messages, np.ndarray]:
-    """(inbox [1, N], delivered [1, 1, N]) of a robot's received messages {sender id: AssignmentMessage}."""
+    """(inbox [1, N], delivered [1, 1, N]) of a robot's received messages {sender id: AssignmentMessage, or a list
+    of them, oldest first}: a sender's newest gives its header, and its row carries the entries of all of them
+    (a round merges every message that came since the round before)."""
+    lists = {int(j): (list(m) if isinstance(m, (list, tuple)) else [m]) for j, m in messages.items()}
+    lists = {j: m for j, m in lists.items() if m and 0 <= j < num_ids}
+    width = max([spec.slots] + [sum(len(x.entries[:spec.slots]) for x in m) for m in lists.values()])
     inbox = Messages.none(1, num_ids, spec)
+    if width > spec.slots:
+        inbox.slot_id = np.full((1, num_ids, width), -1, dtype=np.int64)
+        inbox.slots = Entries.unknown((1, num_ids, width))
     delivered = np.zeros((1, 1, num_ids), dtype=bool)
-    width = inbox.listed.shape[-1]
-    for sender, message in messages.items():
-        n = int(sender)
-        if not 0 <= n < num_ids:
-            continue
+    links = inbox.listed.shape[-1]
+    for n, received in lists.items():
+        message = max(received, key=lambda m: m.round)
         inbox.sender[0, n], inbox.sent[0, n], inbox.epoch[0, n] = n, True, message.epoch
         inbox.generation[0, n], inbox.round[0, n] = message.generation, message.round
         inbox.digest[0, n], inbox.known[0, n] = message.digest, message.known
-        listed = list(message.listed)[:width]
+        listed = list(message.listed)[:links]
         inbox.listed[0, n, :len(listed)] = listed
-        entries = message.entries[:spec.slots]
+        entries = [entry for m in received if m.epoch == message.epoch for entry in m.entries[:spec.slots]]
         if entries:
             ids, stamps, gone, xs, ys, generations, claims = (np.array(column) for column in zip(*entries))
             count = len(ids)
@@ -102,17 +108,22 @@ class RobotAssignment:
 
     def round(self, now: float, positions: np.ndarray, heard: dict) -> AssignmentMessage | None:
         """One round at time `now` (s) on the swarm positions [N, 2] (m) this robot senses, with the messages
-        heard since the last round {sender: AssignmentMessage}; returns this robot's message (None: silent)."""
+        heard since the last round {sender: AssignmentMessage or a list of them}; returns this robot's message
+        (None: silent)."""
         inbox, delivered = inbox_of(heard, self.num_robots, self.spec)
-        target = (self.goals[self.last_goal] if self.goals is not None and 0 <= self.last_goal < len(self.goals)
-                  else np.full(2, np.nan))
         outbox = protocol_round(self.spec, self.state, inbox, delivered, np.asarray(positions, dtype=np.float64)[None],
-                                now, self.config.comm_radius, targets=target[None, None],
+                                now, self.config.comm_radius, targets=self._target()[None, None],
                                 goals=None if self.goals is None else self.goals[None],
                                 v_max=self.config.dynamics.v_max)
         if self.goals is not None:
             plan_quiet_rows(self.spec, self.state, self.goals[None], self.cache)
         return message_of(outbox)
+
+    def _target(self) -> np.ndarray:
+        """[2] where the goal it holds is (m; nan: none)."""
+        if self.goals is not None and 0 <= self.last_goal < len(self.goals):
+            return self.goals[self.last_goal]
+        return np.full(2, np.nan)
 
     def goal(self, positions: np.ndarray) -> int:
         """The goal this robot holds now (-1: none): its plan's, else its provisional goal from positions
@@ -129,10 +140,10 @@ class RobotAssignment:
 
     def following(self, positions: np.ndarray) -> list[int]:
         """The robots whose messages to receive: those that are or may soon be links either way (within the
-        communication radius + FOLLOW_MARGIN_M of positions [N, 2], m)."""
+        communication radius + FOLLOW_MARGIN_M of positions [N, 2], m), the robots at its goal among them."""
         positions = np.asarray(positions, dtype=np.float64)
         reach = self.config.comm_radius + FOLLOW_MARGIN_M
-        links = links_of(positions[None], self.state.ids, self.spec.links, reach)[0, 0]
+        links = links_of(positions[None], self.state.ids, self.spec.links, reach, self._target()[None, None])[0, 0]
         listeners = possible_listeners(self.robot_id, positions, self.spec.links, reach,
                                        max(reach, self.config.observation.sense_radius))
         return sorted(set(int(j) for j in links if j >= 0) | set(listeners))

@@ -1,4 +1,5 @@
-"""The feature topics the agents of one process follow: one subscription per topic, shared.
+"""The robot topics the agents of one process follow (feature vectors, assignment messages): one subscription
+per topic, shared.
 
 An agent host (gpg_ros.agent_host) runs dozens of robot_agent nodes in one
 process. When each of them subscribed to the feature topic of every robot it
@@ -10,13 +11,14 @@ robots over two processes, publishing, creating subscriptions and decoding were
 30 % of the agents' CPU (benchmarks/profile_runtime.py).
 
 Here a process subscribes once to each topic any of its agents follows,
-decodes each message once (gpg_msgs_py.features.decode_cdr_once) and hands it
-to the agents that follow its sender, in the order they began following. What
-stays each agent's own: its checks of the sender and the step
-(features.check_receiver), its emulated loss and receive delay, its inbox. A
-topic no agent follows any longer keeps its reader for LINGER_S, so that a
-robot that leaves a neighbourhood and comes back within that time is not
-matched anew by DDS; messages on it meanwhile are kept, not decoded.
+decodes each message once (gpg_msgs_py.features.decode_cdr_once,
+gpg_msgs_py.assignment.decode_cdr) and hands it to the agents that follow its
+sender, in the order they began following. What stays each agent's own: its
+checks of the sender and the step (features.check_receiver), its emulated loss
+and receive delay, its inbox. A topic no agent follows any longer keeps its
+reader for LINGER_S, so that a robot that leaves a neighbourhood and comes back
+within that time is not matched anew by DDS; messages on it meanwhile are kept,
+not decoded. One bus serves one kind of topic (`feature_bus`, `assignment_bus`).
 
 With a transient-local QoS (lockstep) DDS replays a writer's last `depth`
 messages to each new reader, and a robot that has just begun to follow a
@@ -36,28 +38,33 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from gpg_msgs_py import assignment as assignment_wire
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import topics
 
-LINGER_S = 2.0  # s a feature topic no agent follows stays subscribed (wall time)
+LINGER_S = 2.0  # s a topic no agent follows stays subscribed (wall time)
 # Feature subscriptions come and go with the neighbours and all use the agents' own QoS, so they need no QoS-event
 # handlers (rclpy's default ones cost a wait-set entry each; other topics keep theirs, whose incompatible-QoS
 # warnings help when a real robot's odometry is published otherwise).
 NO_QOS_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
-class FeatureBus:
-    """The shared feature subscriptions of one process, created on `node`.
+class TopicBus:
+    """The shared subscriptions of one process to one kind of robot topic, created on `node`.
 
     Args:
         node: the node that owns the subscriptions (the agent host's first agent, or the lone agent).
-        vector_sizes: the feature vector size per layer of the policy every agent of the process runs.
-        qos: the feature topics' QoS (lockstep or real time).
+        topic_of: robot id -> its topic.
+        decode: CDR bytes -> the decoded message; raises `rejection` for a message that cannot be read.
+        rejection: the exception type `decode` raises.
+        qos: the topics' QoS (lockstep or real time).
+        receive, reject: the names of the agent's methods a message and a rejection go to.
     """
 
-    def __init__(self, node: Node, vector_sizes, qos):
-        self.node, self.vector_sizes, self.qos = node, list(vector_sizes), qos
-        self._followers: dict[int, list] = {}  # sender -> agents following it (receive(message), rejected(error))
+    def __init__(self, node: Node, topic_of, decode, rejection: type[Exception], qos, receive: str, reject: str):
+        self.node, self.topic_of, self.decode, self.rejection, self.qos = node, topic_of, decode, rejection, qos
+        self.receive, self.reject = receive, reject
+        self._followers: dict[int, list] = {}  # sender -> agents following it
         self._subscriptions: dict[int, object] = {}
         self._idle_since: dict[int, float] = {}  # sender -> wall s since no agent follows it
         self._followed_by: dict[int, set[int]] = {}  # id(agent) -> senders it follows
@@ -66,10 +73,9 @@ class FeatureBus:
             lambda: collections.deque(maxlen=qos.depth if replays else 0))  # sender -> [CDR bytes, decoded or None]
 
     def follow(self, agent, senders) -> list:
-        """`agent` follows exactly `senders` (robot ids) from now on. An agent has `receive_features(message)`
-        and `features_rejected(error)`. Returns what the agent is to be replayed of the senders it begins to
-        follow (decoded messages or FeatureRejected, oldest first), for it to `deliver` once its own call is
-        done: handed here, they would reach it in the middle of setting up its step."""
+        """`agent` follows exactly `senders` (robot ids) from now on. Returns what the agent is to be replayed of
+        the senders it begins to follow (decoded messages or rejections, oldest first), for it to `deliver` once
+        its own call is done: handed here, they would reach it in the middle of setting up its step."""
         replayed = []
         now = time.monotonic()
         wanted = set(int(j) for j in senders)
@@ -85,7 +91,7 @@ class FeatureBus:
             self._idle_since.pop(j, None)
             if j not in self._subscriptions:
                 self._subscriptions[j] = self.node.create_subscription(
-                    Float64MultiArray, topics.features_topic(j), lambda data, j=j: self._on_message(j, data),
+                    Float64MultiArray, self.topic_of(j), lambda data, j=j: self._on_message(j, data),
                     self.qos, raw=True, event_callbacks=NO_QOS_EVENTS)
             replayed += [self._decoded(entry) for entry in self._history.get(j, ())]  # what a reader of its
             # own would have been replayed
@@ -108,21 +114,35 @@ class FeatureBus:
         if followers:  # else lingering: no one follows it now
             item = self._decoded(entry)
             for agent in list(followers):
-                deliver(item, agent)
+                self.deliver(item, agent)
 
     def _decoded(self, entry: list):
         """The message of `entry` [CDR bytes, decoded or None], decoded once (or the FeatureRejected)."""
         if entry[1] is None:
             try:
-                entry[1] = wire.decode_cdr_once(entry[0], self.vector_sizes)
-            except wire.FeatureRejected as error:
+                entry[1] = self.decode(entry[0])
+            except self.rejection as error:
                 entry[1] = error
         return entry[1]
 
+    def deliver(self, item, agent) -> None:
+        """Hand a decoded message, or the rejection of one that could not be read, to `agent`."""
+        if isinstance(item, self.rejection):
+            getattr(agent, self.reject)(item)
+        else:
+            getattr(agent, self.receive)(item)
 
-def deliver(item, agent) -> None:
-    """Hand a decoded message, or the FeatureRejected of one that could not be read, to `agent`."""
-    if isinstance(item, wire.FeatureRejected):
-        agent.features_rejected(item)
-    else:
-        agent.receive_features(item)
+
+def feature_bus(node: Node, vector_sizes, qos) -> TopicBus:
+    """The bus of the feature topics, decoded for a policy's vector sizes per layer."""
+    sizes = list(vector_sizes)
+    return TopicBus(node, topics.features_topic, lambda data: wire.decode_cdr_once(data, sizes), wire.FeatureRejected,
+                    qos, "receive_features", "features_rejected")
+
+
+def assignment_bus(node: Node, spec, num_robots: int | None, qos) -> TopicBus:
+    """The bus of the assignment topics, checked against the protocol `spec` and a swarm of `num_robots` (None: any
+    size; each agent then checks the ids against its own swarm)."""
+    bound = assignment_wire.MAX_ROBOTS if num_robots is None else num_robots
+    return TopicBus(node, topics.assignment_topic, lambda data: assignment_wire.decode_cdr(data, spec, bound),
+                    assignment_wire.AssignmentRejected, qos, "receive_assignment", "assignment_rejected")
