@@ -18,8 +18,9 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
     python_requires=">=3.10",
-    # What a robot needs to run a policy: numpy maths only (no torch on robots).
-    install_requires=["numpy>=1.26,<3", "scipy>=1.11,<2", "PyYAML>=6,<7"],
+    # What a robot needs to run a policy: numpy maths only (no torch on robots); the assignment protocol's rounds
+    # are compiled with numba (gpg_core.assignment.kernel).
+    install_requires=["numpy>=1.26,<3", "scipy>=1.11,<2", "PyYAML>=6,<7", "numba==0.68.1"],
     extras_require={
         # Offline training, evaluation and plots.
         "train": ["torch==2.13.0", "matplotlib>=3.8,<4"],

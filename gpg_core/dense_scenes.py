@@ -14,6 +14,8 @@ Kinds (`DENSE_KINDS`):
   midpoints.
 - circle: starts evenly on the field's inscribed circle, goals uniform inside it.
 - two_lines: starts on a vertical line, goals on a parallel line L / 2 away.
+- halves: starts uniform over a square of side L left of the middle, goals their mirror images right of it
+  (x -> -x), so every robot crosses the middle.
 """
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ import numpy as np
 from gpg_core.formations import GOAL_SPACING, START_SPACING
 from gpg_core.scenario import Scenario
 
-DENSE_KINDS = ("uniform", "gaussian", "clusters", "circle", "two_lines")
+DENSE_KINDS = ("uniform", "gaussian", "clusters", "circle", "two_lines", "halves")
 FIELD_CELL = 1.6  # m of field side per sqrt(robot): goals 1 m apart fill about 40 % of it
 CLUSTERS = 4
 
@@ -100,6 +102,12 @@ def dense_scenario(kind: str, count: int, seed: int = 0, robot_radius: float = 0
         angle = 2 * math.pi * np.arange(count) / count
         starts = radius * np.stack([np.cos(angle), np.sin(angle)], -1)
         goals = spaced_points(goal_count, _disk(radius - GOAL_SPACING / 2), GOAL_SPACING, rng)
+    elif kind == "halves":
+        left = lambda r, n: np.stack([r.uniform(-side - GOAL_SPACING / 2, -GOAL_SPACING / 2, n),
+                                      r.uniform(-side / 2, side / 2, n)], -1)
+        starts = spaced_points(count, left, GOAL_SPACING, rng)
+        goals = (starts * np.array([-1.0, 1.0]) if goal_count == count else
+                 spaced_points(goal_count, left, GOAL_SPACING, rng) * np.array([-1.0, 1.0]))
     else:  # two_lines
         length = max(larger * GOAL_SPACING, side)
         starts = np.stack([np.full(count, -side / 4), np.linspace(-length / 2, length / 2, count)], -1)

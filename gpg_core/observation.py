@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from gpg_core.detour import bend_around_obstacles
-from gpg_core.assignment.spares import held_goals, standby_points
+from gpg_core.assignment.spares import HOLD, held_goals, standby_points
 from gpg_core.neighbors import gather_rows, nearest_within
 
 GOAL_SELECTIONS = ("assigned", "nearest")
@@ -165,7 +165,9 @@ def _assigned_goal_features(spec, own, goals, held, disks):
                                                         -1), present)
     targets = gather_rows(goals, index)
     if spare.any():  # (most steps of most robots hold a goal: the stand-by points are not worked out then)
-        targets[..., 0, :] = np.where(spare[..., None], standby_points(own, goals), targets[..., 0, :])
+        holding = (np.asarray(held) == HOLD)[..., None]  # waiting for its first plan: where it stands
+        targets[..., 0, :] = np.where(spare[..., None], np.where(holding, own, standby_points(own, goals)),
+                                      targets[..., 0, :])
     rel = _around(spec, targets - own[:, :, None], disks)
     return _with_presence(saturate(rel, spec.feature_scale), present)
 

@@ -72,7 +72,8 @@ def encode_silent_cdr(sender: int, round_: int, epoch: int = 0) -> bytes:
 def _values(message: AssignmentMessage, flags: int) -> np.ndarray:
     header = [FORMAT_VERSION, message.sender, message.epoch, message.generation, message.round, message.digest,
               message.known, len(message.listed), len(message.entries), flags]
-    entries = np.asarray(message.entries, dtype=np.float64).reshape(-1, ENTRY_VALUES)
+    entries = np.asarray(message.entries, dtype=np.float64).reshape(-1, ENTRY_VALUES)  # (id, stamp, gone, x, y,
+    # generation, claim) rows
     return np.concatenate([np.asarray(header, dtype=np.float64), np.asarray(message.listed, dtype=np.float64),
                            entries.ravel()])
 
@@ -122,6 +123,6 @@ def decode_values(values: np.ndarray, spec: ProtocolSpec, num_robots: int) -> Re
     if not np.isin(table[:, 2], (0.0, 1.0)).all() or (table[:, 5] < 0).any() or (table[:, 6] < -1).any():
         raise AssignmentRejected(f"assignment message from robot_{sender} has a gone flag other than 0 / 1, or a "
                                  f"negative generation or claim")
-    rows = tuple((int(e), float(t), bool(g), float(x), float(y), int(gen), int(c)) for e, t, g, x, y, gen, c in table)
-    message = AssignmentMessage(sender, epoch, generation, round_, digest, known, tuple(int(j) for j in links), rows)
+    message = AssignmentMessage(sender, epoch, generation, round_, digest, known, tuple(int(j) for j in links),
+                                np.ascontiguousarray(table))
     return Received(sender, round_, message)

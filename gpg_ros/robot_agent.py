@@ -754,15 +754,15 @@ class RobotAgent(Node):
         if self.schedule is None:
             return {"planned": False, "generation": 0, "known": 0, "assignment_rounds": 0}
         state = self.schedule.assignment.state
-        return {"planned": bool(state.planned[0, 0]), "generation": int(state.generation[0, 0]),
+        return {"planned": bool(state.planned[0, 0]), "idle": self.schedule.assignment.idle,
+                "generation": int(state.generation[0, 0]), "digest": int(state.digest[0, 0]),
                 "known": int(state.table.known[0, 0].sum()), "assignment_rounds": self.schedule.rounds_run}
 
     def _assignment_tick(self) -> None:
-        """Real time: the assignment's round of this period, on the newest poses (own position from odometry)."""
-        if self.schedule is None or self.poses is None or self.estop:
-            return
+        """Real time: the assignment's round of this period, on the newest poses (own position from odometry), but
+        when the schedule lets an idle robot skip it (AssignmentSchedule.skips)."""
         now = self._now()
-        if not self.schedule.due(now):
+        if self.poses is None or self.estop or self.schedule.skips(now):
             return
         points = self.poses[1].copy()
         if self.odom is not None and self.robot_id < len(points):
@@ -829,15 +829,19 @@ class RobotAgent(Node):
             return
         message = received.message
         outside = received.sender >= self.num_robots or (message is not None and (
-            any(e[0] >= self.num_robots for e in message.entries) or any(j >= self.num_robots for j in message.listed)))
+            (len(message.entries) and message.entries[:, 0].max() >= self.num_robots)
+            or any(j >= self.num_robots for j in message.listed)))
         if outside:
             self.assignment_rejected(assignment_wire.AssignmentRejected(
                 f"assignment message from robot_{received.sender} names a robot outside the swarm's "
                 f"{self.num_robots}"))
             return
         self.schedule.hear(received.sender, received.round, message)
-        if self.schedule.lockstep and self.schedule.pending and self.step is None:
-            self._pump_rounds()
+        if self.schedule.lockstep:
+            if self.schedule.pending and self.step is None:
+                self._pump_rounds()
+        else:
+            self.schedule.note_news(message)  # news: the next round runs, not only the next keep-alive
 
     def _publish_command(self, velocity: np.ndarray, stamp: Time) -> None:
         """Planar world velocity (m/s) -> cmd_vel in the robot's drive model (bytes patched into a

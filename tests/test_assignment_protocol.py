@@ -152,9 +152,10 @@ def test_one_robot_fed_its_messages_computes_its_row_of_the_batched_rounds():
         held = batched.held(positions[None], goals[None])[0]
         assert [robot.goal(positions) for robot in robots] == held.tolist()
         targets = batched._targets
+        links = batched.links(positions[None])
         follows_rounds = []
         for round_ in range(batched.rounds_per_step):
-            follows_rounds.append(batched.follows(positions[None]))
+            follows_rounds.append(batched.follows(positions[None], links))
             now = batched.round_index * CONFIG.assignment.round_time_s
             sent = {}
             for n, robot in enumerate(robots):
@@ -162,12 +163,13 @@ def test_one_robot_fed_its_messages_computes_its_row_of_the_batched_rounds():
                 sent[n] = robot.round(now, positions, heard)
             batched.outbox = protocol_round(CONFIG.assignment, batched.state, batched.outbox, follows_rounds[-1],
                                             positions[None], now, CONFIG.comm_radius, None, targets, goals[None],
-                                            CONFIG.dynamics.v_max)
+                                            CONFIG.dynamics.v_max, links)
             plan_quiet_rows(CONFIG.assignment, batched.state, goals[None], batched.cache)
             batched.round_index += 1
             for n, robot in enumerate(robots):
                 assert message_of(batched.outbox, 0, n) == sent[n]
-                assert robot.state.digest[0, 0] == batched.state.digest[0, n]
+                for name in ("digest", "quiet", "round", "generation", "plan_goal"):
+                    assert getattr(robot.state, name)[0, 0] == getattr(batched.state, name)[0, n], name
             outbox = {n: m for n, m in sent.items() if m is not None}
 
 

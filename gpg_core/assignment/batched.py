@@ -17,7 +17,9 @@ import numpy as np
 from gpg_core.assignment.plan import PlanCache, plan_quiet_rows, provisional_goals
 from gpg_core.assignment.protocol import Messages, ProtocolState, goal_list_id, protocol_round
 from gpg_core.assignment.links import links_of
-from gpg_core.assignment.spares import held_goals
+from gpg_core.assignment.spares import HOLD, held_goals
+import os
+WAIT = bool(os.environ.get('GPG_WAIT'))
 
 
 class Assignment:
@@ -51,7 +53,10 @@ class Assignment:
         positions [B, N, 2], goals [B, M, 2], m."""
         self._join(goals)
         state = self.state
-        provisional = provisional_goals(positions, goals, state.ids, self.config.observation.sense_radius,
+        if WAIT:
+            provisional = np.full(state.ids.shape, HOLD)
+        else:
+            provisional = provisional_goals(positions, goals, state.ids, self.config.observation.sense_radius,
                                         ~state.planned)
         self.last_held = held_goals(np.where(state.planned, state.plan_goal, provisional), goals.shape[1])
         self._targets = np.where((self.last_held >= 0)[..., None],
@@ -63,10 +68,14 @@ class Assignment:
             self._epochs = np.array([goal_list_id(g) for g in goals], dtype=np.int64)
             self.state.begin_epoch(self._epochs)
 
-    def follows(self, positions: np.ndarray) -> np.ndarray:
+    def links(self, positions: np.ndarray) -> np.ndarray:
+        """[B, N, k + GOAL_LINKS] every robot's links at positions [B, N, 2] (m), with the goals held as targets."""
+        return links_of(positions, self.state.ids, self.spec.links, self.config.comm_radius, self._targets)
+
+    def follows(self, positions: np.ndarray, links: np.ndarray | None = None) -> np.ndarray:
         """[B, N, N] whether robot q receives robot n's messages now: n among q's links, or q among those n's
         last message named."""
-        links = links_of(positions, self.state.ids, self.spec.links, self.config.comm_radius, self._targets)
+        links = self.links(positions) if links is None else links
         follows = np.zeros((self.batch, self.num_robots, self.num_robots), dtype=bool)
         b, q, s = np.nonzero(links >= 0)
         follows[b, q, links[b, q, s]] = True
@@ -79,13 +88,14 @@ class Assignment:
         delivery(follows [B, N, N]) -> delivered [B, N, N] drops messages (default: none lost); active [B, N]:
         the robots that take part (default all)."""
         self._join(goals)
+        links = self.links(positions)  # the positions and the goals held stay for the step's rounds
         for _ in range(self.rounds_per_step):
             now = self.round_index * self.spec.round_time_s
-            follows = self.follows(positions)
+            follows = self.follows(positions, links)
             delivered = follows if delivery is None else delivery(follows)
             self.outbox = protocol_round(self.spec, self.state, self.outbox, delivered, positions, now,
                                          self.config.comm_radius, active, self._targets, goals,
-                                         self.config.dynamics.v_max)
+                                         self.config.dynamics.v_max, links)
             plan_quiet_rows(self.spec, self.state, goals, self.cache, active)
             self.round_index += 1
         self.steps += 1

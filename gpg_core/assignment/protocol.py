@@ -12,12 +12,13 @@ starts or takes up a new generation (where it stands then), and when the goal
 it holds changes (where its last entry put it). Any robot marks an entry gone
 (same stamp, g = 1) when the robot is one of its `links` nearest within the
 communication radius for `silent_after_s` in all since it last sent anything,
-and when the robot claims a goal this robot sees empty long after the claimant
-should have reached it (`_overdue_claims`): a claim never holds a goal for good.
+and when the robot, of another generation, claims a goal this robot sees empty
+long after the claimant should have reached it (kernel._overdue): a claim
+made out of reach never holds a goal for good.
 
 Generations. A robot that has planned and then learns of a robot its table did
-not hold (a group it meets, a robot switched on) or of one gone starts a new
-generation, (count + 1, its id) over the greatest it knows (`generation_id`);
+not hold (a group it meets, a robot switched on) or of one gone, when it has
+moved more than MOVED_M from its entry, starts a new generation, (count + 1, its id) over the greatest it knows (`generation_id`);
 every message carries the sender's, and a robot that hears a greater one takes
 it up. At each generation a robot makes its entry anew where it stands: the
 robots that hear of it (a connected group) plan from where they are, and the
@@ -29,7 +30,7 @@ when either names the other: links are symmetric), its generation and table
 digest, and `slots` entries: those that changed at it since it last sent them,
 oldest change first, then, while a robot it heard in the last
 `keepalive_every` rounds reports another digest or generation, the rest of its
-table in turn. So every entry reaches every robot of a connected group (a
+table in turn in its keep-alive rounds. So every entry reaches every robot of a connected group (a
 flood, about D + N / slots rounds for N robots over D hops), and the rotation
 repairs what was lost. A robot with nothing to tell sends a message of no
 entries every `keepalive_every` rounds.
@@ -51,17 +52,20 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from gpg_core.assignment import kernel
 from gpg_core.assignment.links import GOAL_LINKS, links_of
 
 DIGEST_BITS = 52  # digests and epoch ids travel as float64 integers: exact below 2^53
 DIGEST_MASK = (1 << DIGEST_BITS) - 1
 NO_DIGEST = -1
 GENERATION_BASE = 1 << 20  # generation id = count * GENERATION_BASE + the id of the robot that started it
-ROTATION_KEY = 1 << 50  # slot keys: fresh entries below, the rotation above, nothing at NOTHING
-NOTHING = np.iinfo(np.int64).max
 ENTRY_VALUES = 7  # values per entry on the wire: id, stamp, gone, x, y, generation, claim
+MOVED_M = 0.25  # m from its entry beyond which a robot that learns of new or gone robots starts a generation
+SILENCE_FACTOR = 2.0  # a link is taken for gone after this many times the longest silence seen to end
+STALL_COUNTED = 2.0  # checks' periods of a stall of its own that a robot counts as its links' silence
 OCCUPIED_M = 0.2  # m: a robot this near a goal stands on it (a claim made elsewhere yields to it)
-CLAIM_SLACK_S = 2.0  # s past the time a claimant should have reached its goal before an unkept claim is overdue
+CLAIM_TRAVEL_FACTOR = 2.0  # a claimant of another generation may take this many times its straight run at v_max
+CLAIM_SLACK_S = 3.0  # s more than that before its claim, seen unkept, is overdue
 
 
 @dataclass(frozen=True)
@@ -75,14 +79,15 @@ class ProtocolSpec:
         slots: table entries one message carries.
         quiet_rounds: rounds a table must stand quiet before its robot plans.
         keepalive_every: a robot with nothing to tell sends every this many rounds.
-        silent_after_s: a linked robot unheard this long is marked gone.
+        silent_after_s: a linked robot unheard this long is marked gone, or (kernel.round_rows) for SILENCE_FACTOR x the
+            longest silence the robot has seen end, when that is longer.
     """
 
     round_time_s: float = 0.02
     links: int = 8
     slots: int = 32
     quiet_rounds: int = 3
-    keepalive_every: int = 3
+    keepalive_every: int = 5
     silent_after_s: float = 0.6
 
     def __post_init__(self) -> None:
@@ -186,25 +191,19 @@ class Entries:
         return entry_hash(ids, self.stamp, self.gone, self.xy, self.generation, self.claim)
 
 
-def _mix(z: np.ndarray) -> np.ndarray:
-    """splitmix64's finaliser on uint64 arrays (wrapping arithmetic)."""
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return z ^ (z >> np.uint64(31))
-
-
 def entry_hash(ids, stamp, gone, xy, generation=0, claim=-1) -> np.ndarray:
-    """int64 hash (DIGEST_BITS bits) of entries: robot id, stamp (s), gone, xy (m), generation, claim,
-    elementwise (broadcast)."""
-    ids, stamp, gone, generation, claim = np.broadcast_arrays(ids, stamp, gone, generation, claim)
-    with np.errstate(over="ignore"):
-        z = _mix(np.asarray(ids, dtype=np.int64).astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
-                 + np.asarray(gone, dtype=np.uint64))
-        for part in (stamp, xy[..., 0], xy[..., 1]):
-            z = _mix(z ^ np.array(part, dtype=np.float64).view(np.uint64))
-        for part in (generation, claim):
-            z = _mix(z ^ np.asarray(part, dtype=np.int64).astype(np.uint64))
-    return (z & np.uint64(DIGEST_MASK)).astype(np.int64)
+    """int64 hash (DIGEST_BITS bits) of entries: robot id, stamp (s), gone, xy [..., 2] (m), generation, claim,
+    elementwise (broadcast); the compiled kernel's hash (kernel.entry_hash_one), so a table's digest, the XOR
+    of its known entries' hashes, names the table whatever the order it was learnt in."""
+    xy = np.asarray(xy, dtype=np.float64)
+    ids, stamp, gone, x, y, generation, claim = np.broadcast_arrays(ids, stamp, gone, xy[..., 0], xy[..., 1],
+                                                                    generation, claim)
+    shape = ids.shape
+    flat = [np.ascontiguousarray(a).ravel() for a in (ids, stamp, gone, x, y, generation, claim)]
+    hashes = kernel.entry_hashes(flat[0].astype(np.int64), flat[1].astype(np.float64), flat[2].astype(bool),
+                                 flat[3].astype(np.float64), flat[4].astype(np.float64), flat[5].astype(np.int64),
+                                 flat[6].astype(np.int64))
+    return hashes.reshape(shape)
 
 
 def goal_list_id(goals: np.ndarray) -> int:
@@ -217,11 +216,14 @@ def goal_list_id(goals: np.ndarray) -> int:
     return int(entry_hash(len(goals), float(folded), False, np.zeros(2)))
 
 
-def sync_token(digest, generation) -> np.ndarray:
-    """What two robots compare to know they hold one table: its digest with its generation."""
-    generation = np.asarray(generation, dtype=np.int64)
-    salt = entry_hash(-1, generation.astype(np.float64), False, np.zeros(generation.shape + (2,)))
-    return np.asarray(digest, dtype=np.int64) ^ np.where(generation > 0, salt, 0)
+def sync_token(digest, generation):
+    """What two robots compare to know they hold one table: its digest with a hash of its generation XORed in
+    (kernel.sync_token), elementwise."""
+    digest, generation = np.broadcast_arrays(np.asarray(digest, dtype=np.int64), np.asarray(generation, dtype=np.int64))
+    if digest.ndim == 0:
+        return int(kernel.sync_token(int(digest), int(generation)))
+    return np.array([kernel.sync_token(d, g) for d, g in zip(digest.ravel(), generation.ravel())],
+                    dtype=np.int64).reshape(digest.shape)
 
 
 @dataclass
@@ -229,11 +231,11 @@ class ProtocolState:
     """Rows [B, Q] of robots and their tables [B, Q, N] (N robot ids). See the module docstring.
 
     ids: each row's robot id; epoch: its goal list's id (-1: none yet); generation: its generation id; round:
-    its rounds so far. table: Entries [B, Q, N]; fresh: changed, not yet sent; changed_at: the round it last
+    the number of its last round (round_of). table: Entries [B, Q, N]; fresh: changed, not yet sent; changed_at: the round it last
     changed; digest: of the known entries. heard_at (s, -inf: never): the last message of each robot, any
     epoch; heard_token, heard_round: the sync_token of the last one used and this row's round then.
-    unheard (s): how long each robot has been one of its links since it last heard it; last_now (s, nan: none):
-    the time of its last round. cursor: the next
+    unheard (s): how long each robot has been one of its links since it last heard it, as of last_check (s, nan:
+    none), the time of the row's last check of the silent; longest_silence (s): the longest unheard that ended. cursor: the next
     entry of the rotation. quiet: rounds in a row it stood quiet. plan_key (NO_DIGEST: none), plan_goal (-1:
     none, a spare), planned: the last plan of this epoch (gpg_core.assignment.plan)."""
 
@@ -249,7 +251,8 @@ class ProtocolState:
     heard_token: np.ndarray
     heard_round: np.ndarray
     unheard: np.ndarray
-    last_now: np.ndarray
+    last_check: np.ndarray
+    longest_silence: np.ndarray
     cursor: np.ndarray
     quiet: np.ndarray
     plan_key: np.ndarray
@@ -262,11 +265,12 @@ class ProtocolState:
         ids = np.asarray(ids, dtype=np.int64)
         rows, table = ids.shape, ids.shape + (num_ids,)
         return cls(ids=ids.copy(), epoch=np.full(rows, -1, dtype=np.int64), generation=np.zeros(rows, dtype=np.int64),
-                   round=np.zeros(rows, dtype=np.int64), table=Entries.unknown(table),
+                   round=np.full(rows, -1, dtype=np.int64), table=Entries.unknown(table),
                    fresh=np.zeros(table, dtype=bool), changed_at=np.zeros(table, dtype=np.int64),
                    digest=np.zeros(rows, dtype=np.int64), heard_at=np.full(table, -np.inf),
                    heard_token=np.full(table, NO_DIGEST, dtype=np.int64),
-                   heard_round=np.full(table, -(1 << 40), dtype=np.int64), unheard=np.zeros(table), last_now=np.full(rows, np.nan),
+                   heard_round=np.full(table, -(1 << 40), dtype=np.int64), unheard=np.zeros(table), last_check=np.full(rows, np.nan),
+                   longest_silence=np.zeros(rows),
                    cursor=np.zeros(rows, dtype=np.int64), quiet=np.zeros(rows, dtype=np.int64),
                    plan_key=np.full(rows, NO_DIGEST, dtype=np.int64), plan_goal=np.full(rows, -1, dtype=np.int64),
                    planned=np.zeros(rows, dtype=bool))
@@ -327,9 +331,11 @@ class Messages:
 
 def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, delivered: np.ndarray,
                    positions: np.ndarray, now: float, comm_radius: float, active: np.ndarray | None = None,
-                   targets: np.ndarray | None = None, goals: np.ndarray | None = None, v_max: float = 1.0) -> Messages:
-    """One round of rows `state` [B, Q] at time `now` (s): hear, merge, mark the silent gone, renew, send.
-    Updates `state` in place and returns the rows' messages.
+                   targets: np.ndarray | None = None, goals: np.ndarray | None = None, v_max: float = 1.0,
+                   links: np.ndarray | None = None) -> Messages:
+    """One round of rows `state` [B, Q] at time `now` (s): hear, merge, (every keepalive_every rounds) mark the
+    silent and the overdue gone, take up or start a generation, renew, send (the compiled rows of
+    gpg_core.assignment.kernel). Updates `state` in place and returns the rows' messages.
 
     Args:
         inbox: the messages the rows may hear, one per sender id [B, N] (a sender's row n is robot n).
@@ -339,189 +345,43 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
             nothing (a stopped robot, one not yet switched on).
         targets: [B, Q, 2] the goal each row holds, m (nan: none; gpg_core.assignment.links).
         goals: [B, M, 2] the goal list, m, and v_max (m/s): to see claims that should have been kept by now
-            (`_overdue_claims`; None: not looked at).
+            (kernel._overdue; None: not looked at).
+        links: [B, Q, k + GOAL_LINKS] the rows' links_of(positions, ..., targets), when the caller has them.
     """
     batch, rows = state.ids.shape
-    num_ids = state.table.stamp.shape[2]
-    active = np.ones((batch, rows), dtype=bool) if active is None else np.asarray(active, dtype=bool)
-    in_epoch = active & (state.epoch >= 0)
-    round_now = state.round.copy()
-    links = links_of(positions, state.ids, spec.links, comm_radius, targets)  # B x Q x (k + GOAL_LINKS)
-    linked = np.zeros((batch, rows, num_ids), dtype=bool)
-    b, q, slot = np.nonzero(links >= 0)
-    linked[b, q, links[b, q, slot]] = True
-    linked &= active[..., None]
-    changed = np.zeros((batch, rows), dtype=bool)
-    known_before, alive_before = state.table.known, state.table.alive
-
-    # hear: any message proves its sender alive; those of this epoch over a link are used
-    b, q, n = np.nonzero(delivered & inbox.sent[:, None, :] & active[..., None])
-    state.heard_at[b, q, n] = now
-    names_me = (inbox.listed[b, n] == state.ids[b, q][:, None]).any(-1)
-    use = (inbox.epoch[b, n] == state.epoch[b, q]) & (linked[b, q, n] | names_me) & (state.epoch[b, q] >= 0)
-    b, q, n = b[use], q[use], n[use]
-    state.heard_token[b, q, n] = sync_token(inbox.digest[b, n], inbox.generation[b, n])
-    state.heard_round[b, q, n] = round_now[b, q]
-    heard_generation = np.full((batch, rows), -1, dtype=np.int64)
-    np.maximum.at(heard_generation, (b, q), inbox.generation[b, n])
-    _merge(state, inbox, b, q, n, round_now, changed)
-
-    # the silent: robots with a live entry that have been links for silent_after_s in all since last heard
-    elapsed = np.where(np.isnan(state.last_now), 0.0, now - state.last_now)[..., None]
-    state.unheard = np.where(state.heard_at >= now, 0.0, state.unheard + np.where(linked, elapsed, 0.0))
-    state.last_now = np.where(active, now, state.last_now)
-    silent = linked & in_epoch[..., None] & state.table.alive & (state.unheard >= spec.silent_after_s - 1e-9)
-    if silent.any():
-        b, q, e = np.nonzero(silent)
-        marked = state.table[b, q, e]
-        marked.gone = np.ones(len(b), dtype=bool)
-        _write(state, b, q, e, marked, round_now, changed)
-
-    if goals is not None:
-        overdue = _overdue_claims(state, positions, goals, now, comm_radius, v_max) & in_epoch[..., None]
-        if overdue.any():
-            b, q, e = np.nonzero(overdue)
-            marked = state.table[b, q, e]
-            marked.gone = np.ones(len(b), dtype=bool)
-            _write(state, b, q, e, marked, round_now, changed)
-
-    # a new generation where a robot that has planned learns of robots it did not know, of one gone, or of one back
-    members_changed = ((state.table.known & ~known_before) | (alive_before != state.table.alive)).any(-1)
-    generation = np.maximum(state.generation, heard_generation)
-    starts = in_epoch & state.planned & members_changed
-    generation = np.where(starts, generation_id(generation // GENERATION_BASE + 1, state.ids), generation)
-    advanced = in_epoch & (generation > state.generation)
-    state.generation = np.where(in_epoch, generation, state.generation)
-    _renew_own(state, positions, now, in_epoch, advanced, round_now, changed)
-
-    token = sync_token(state.digest, state.generation)
-    recent = state.heard_round >= (round_now - spec.keepalive_every)[..., None]
-    out_of_sync = (recent & (state.heard_token != token[..., None])).any(-1) & in_epoch
-    state.quiet = np.where(active, np.where(changed | out_of_sync, 0, state.quiet + 1), state.quiet)
-    outbox = _send(spec, state, links, out_of_sync, in_epoch, round_now)
-    state.round = np.where(active, round_now + 1, state.round)
-    return outbox
-
-
-def _overdue_claims(state: ProtocolState, positions, goals, now: float, seeing: float, v_max: float) -> np.ndarray:
-    """[B, Q, N] the live entries whose claim the row can see unkept when it should have been kept long ago: the
-    claimed goal within `seeing` (m) of the row, no robot within OCCUPIED_M of it, and now past the entry's stamp
-    + its distance to the goal / v_max + CLAIM_SLACK_S. Such a claimant is stuck, gone where no link could see it
-    go, or holds another goal since; marked gone, its goal is planned again (and a live claimant, hearing itself
-    gone, makes its entry anew)."""
-    table = state.table
-    batch, rows, _ = table.stamp.shape
-    goal_count = goals.shape[1]
-    suspect = table.alive & (table.claim >= 0) & (table.claim < goal_count)
-    suspect[np.arange(batch)[:, None], np.arange(rows)[None], state.ids] = False  # (its own claim: it knows)
-    b, q, e = np.nonzero(suspect)
-    overdue = np.zeros(table.stamp.shape, dtype=bool)
-    if not len(b):
-        return overdue
-    goal_xy = goals[b, table.claim[b, q, e]]
-    own_xy = positions[b, state.ids[b, q]]
-    due = table.stamp[b, q, e] + np.linalg.norm(table.xy[b, q, e] - goal_xy, axis=-1) / v_max + CLAIM_SLACK_S
-    seen = (np.linalg.norm(own_xy - goal_xy, axis=-1) <= seeing) & (now >= due)
-    if seen.any():
-        b, q, e, goal_xy = b[seen], q[seen], e[seen], goal_xy[seen]
-        nearest = np.linalg.norm(positions[b][:, :, :] - goal_xy[:, None], axis=-1).min(axis=1)
-        empty = nearest > OCCUPIED_M
-        overdue[b[empty], q[empty], e[empty]] = True
-    return overdue
-
-
-def _renew_own(state: ProtocolState, positions, now: float, in_epoch, advanced, round_now, changed) -> None:
-    """Each row's own entry: made where it stands at its first round of an epoch, when it hears itself gone
-    and at a new generation; re-stamped where it was when the goal it holds differs from the entry's claim."""
-    own = state.ids
-    b, q = np.nonzero(in_epoch)
-    entry = state.table[b, q, own[b, q]]
-    claim = state.claim[b, q]
-    moved = ~np.isfinite(entry.stamp) | entry.gone | advanced[b, q]
-    restamp = moved | (entry.claim != claim)
-    b, q, entry, moved, claim = b[restamp], q[restamp], entry[restamp], moved[restamp], claim[restamp]
-    if not len(b):
-        return
-    e = own[b, q]
-    stamp = np.where(np.isfinite(entry.stamp), np.maximum(now, np.nextafter(entry.stamp, np.inf)), now)
-    xy = np.where(moved[:, None], positions[b, e], entry.xy)
-    _write(state, b, q, e, Entries(stamp, np.zeros(len(b), dtype=bool), xy, state.generation[b, q], claim),
-           round_now, changed)
-
-
-def _merge(state: ProtocolState, inbox: Messages, b, q, n, round_now, changed) -> None:
-    """Merge the entries of sender n's message into row (b, q)'s table, for every used (b, q, n)."""
-    if not len(b):
-        return
-    slots = inbox.slot_id.shape[2]
-    b, q, n = (np.repeat(a, slots) for a in (b, q, n))
-    s = np.tile(np.arange(slots), len(b) // slots)
-    e = inbox.slot_id[b, n, s]
-    valid = e >= 0
-    b, q, n, s, e = b[valid], q[valid], n[valid], s[valid], e[valid]
-    stamp, held_stamp = inbox.slots.stamp[b, n, s], state.table.stamp[b, q, e]
-    could_win = stamp > held_stamp  # the stamp is the first key: an older entry never wins, one the same only if
-    same = np.flatnonzero(stamp == held_stamp)  # it differs (most relayed entries are copies of the held one)
-    if len(same):
-        could_win[same] = inbox.slots[b[same], n[same], s[same]].beats(state.table[b[same], q[same], e[same]])
-    b, q, n, s, e = b[could_win], q[could_win], n[could_win], s[could_win], e[could_win]
-    if not len(b):
-        return
-    heard = inbox.slots[b, n, s]
-    rows, num_ids = state.ids.shape[1], state.table.stamp.shape[2]
-    key = (b * rows + q) * num_ids + e
-    order = np.lexsort((heard.claim, heard.generation, heard.xy[:, 1], heard.xy[:, 0], heard.gone, heard.stamp, key))
-    key = key[order]
-    pick = order[np.r_[key[1:] != key[:-1], True]]  # per (row, entry), the winner is the last
-    b, q, e, heard = b[pick], q[pick], e[pick], heard[pick]
-    wins = heard.beats(state.table[b, q, e])
-    _write(state, b[wins], q[wins], e[wins], heard[wins], round_now, changed)
-
-
-def _write(state: ProtocolState, b, q, e, entries: Entries, round_now, changed) -> None:
-    """Write entries at (b, q, e) and keep the digests: XOR out each old entry's hash (if known), XOR in the new."""
-    if not len(b):
-        return
-    old = state.table[b, q, e]
-    delta = np.where(old.known, old.hashes(e), 0) ^ entries.hashes(e)
-    np.bitwise_xor.at(state.digest, (b, q), delta)
-    state.table[b, q, e] = entries
-    state.fresh[b, q, e] = True
-    state.changed_at[b, q, e] = round_now[b, q]
-    changed[b, q] = True
-
-
-def _send(spec: ProtocolSpec, state: ProtocolState, links, out_of_sync, in_epoch, round_now) -> Messages:
-    """The rows' messages: fresh entries oldest change first, then (out of sync) the rotation from the cursor."""
-    batch, rows, num_ids = state.table.stamp.shape
-    entry = np.arange(num_ids)
-    known = state.table.known
-    fresh = state.fresh & known
-    sends = in_epoch & (fresh.any(-1) | out_of_sync | (round_now % spec.keepalive_every == 0))
-    rotating = known & ~fresh & (out_of_sync & sends)[..., None]
-    key = np.where(fresh & sends[..., None], state.changed_at * num_ids + entry,
-                   np.where(rotating, ROTATION_KEY + (entry - state.cursor[..., None]) % num_ids, NOTHING))
-    count = min(spec.slots, num_ids)
-    pick = (np.argpartition(key, count - 1, axis=-1)[..., :count] if count < num_ids
-            else np.broadcast_to(entry, key.shape).copy())
-    pick = np.take_along_axis(pick, np.argsort(np.take_along_axis(key, pick, -1), axis=-1, kind="stable"), -1)
-    picked_key = np.take_along_axis(key, pick, -1)
-    valid = picked_key < NOTHING
+    active = np.ones((batch, rows), dtype=bool) if active is None else np.ascontiguousarray(active, dtype=bool)
+    if links is None:
+        links = links_of(positions, state.ids, spec.links, comm_radius, targets)  # B x Q x (k + GOAL_LINKS)
+    round_now = round_of(spec, now)
     outbox = Messages.none(batch, rows, spec)
-    width = pick.shape[-1]
-    outbox.sender, outbox.sent, outbox.epoch = state.ids.copy(), sends, state.epoch.copy()
-    outbox.generation, outbox.round, outbox.digest = state.generation.copy(), round_now.copy(), state.digest.copy()
-    outbox.known = known.sum(-1)
-    outbox.listed = links.copy()
-    b, q = np.meshgrid(np.arange(batch), np.arange(rows), indexing="ij")
-    chosen = state.table[b[..., None], q[..., None], pick]
-    outbox.slot_id[..., :width] = np.where(valid, pick, -1)
-    outbox.slots[:, :, :width] = chosen.where(valid, Entries.unknown(valid.shape))
-    b, q, s = np.nonzero(valid)
-    state.fresh[b, q, pick[b, q, s]] = False
-    rotated = valid & (picked_key >= ROTATION_KEY)
-    if rotated.any():  # slots are in key order, so the rotation's last sent is its last slot
-        last_slot = width - 1 - np.argmax(rotated[..., ::-1], axis=-1)
-        last = np.take_along_axis(pick, last_slot[..., None], -1)[..., 0]
-        state.cursor = np.where(rotated.any(-1), (last + 1) % num_ids, state.cursor)
+    table = state.table
+    check_claims = goals is not None and goals.shape[1] > 0
+    goal_xy = np.ascontiguousarray(goals if check_claims else np.zeros((batch, 1, 2)), dtype=np.float64)
+    kernel.round_rows(
+        float(now), np.int64(round_now), np.int64(spec.keepalive_every), float(spec.silent_after_s),
+        float(spec.keepalive_every * spec.round_time_s), STALL_COUNTED, SILENCE_FACTOR, MOVED_M,
+        np.int64(GENERATION_BASE), OCCUPIED_M, CLAIM_TRAVEL_FACTOR, CLAIM_SLACK_S, float(v_max), float(comm_radius),
+        check_claims,
+        state.ids, state.epoch, state.generation, table.stamp, table.gone, table.xy, table.generation, table.claim,
+        state.fresh, state.changed_at, state.digest, state.heard_at, state.heard_token, state.heard_round,
+        state.unheard, state.last_check, state.longest_silence, state.cursor, state.quiet, state.round,
+        state.planned, state.plan_goal, active, np.ascontiguousarray(links, dtype=np.int64),
+        np.ascontiguousarray(positions, dtype=np.float64), goal_xy,
+        inbox.sent, inbox.epoch, inbox.generation, inbox.digest, inbox.listed, inbox.slot_id, inbox.slots.stamp,
+        inbox.slots.gone, inbox.slots.xy, inbox.slots.generation, inbox.slots.claim,
+        np.ascontiguousarray(delivered, dtype=bool),
+        outbox.sent, outbox.slot_id, outbox.slots.stamp, outbox.slots.gone, outbox.slots.xy,
+        outbox.slots.generation, outbox.slots.claim)
+    outbox.sender, outbox.epoch, outbox.generation = state.ids.copy(), state.epoch.copy(), state.generation.copy()
+    outbox.round[:] = round_now
+    outbox.digest = state.digest.copy()
+    outbox.known = table.known.sum(-1)
+    outbox.listed = np.ascontiguousarray(links, dtype=np.int64).copy()
     return outbox
+
+
+def round_of(spec: ProtocolSpec, now: float) -> int:
+    """The number of the round at time `now` (s): rounds are at whole multiples of round_time_s of the clock, so
+    the keep-alive rounds (multiples of keepalive_every) come at the same times wherever a robot's rounds run,
+    and a robot that runs only some of them (idle, gpg_core.assignment.schedule) counts them alike."""
+    return int(np.floor(now / spec.round_time_s + 1e-6))

@@ -15,17 +15,17 @@ import numpy as np
 
 from gpg_core.assignment.links import links_of, possible_listeners
 from gpg_core.assignment.plan import PlanCache, plan_quiet_rows, provisional_goals
-from gpg_core.assignment.protocol import Entries, Messages, ProtocolState, goal_list_id, protocol_round
+from gpg_core.assignment.protocol import ENTRY_VALUES, Entries, Messages, ProtocolState, goal_list_id, protocol_round
 from gpg_core.assignment.spares import held_goals
 
 FOLLOW_MARGIN_M = 1.0  # m beyond the communication radius within which robots that may soon be links are followed
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class AssignmentMessage:
     """One robot's message of a round (gpg_msgs_py.assignment carries it): sender id, the id of its goal list,
-    its generation, its round, its table's digest and count of entries, its links, and entries (robot id,
-    stamp s, gone, x m, y m, generation, claim)."""
+    its generation, its round, its table's digest and count of entries, its links, and entries [E, 7] (float64
+    rows: robot id, stamp s, gone 0 / 1, x m, y m, generation, claim)."""
 
     sender: int
     epoch: int
@@ -34,7 +34,14 @@ class AssignmentMessage:
     digest: int
     known: int
     listed: tuple
-    entries: tuple
+    entries: np.ndarray
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, AssignmentMessage):
+            return NotImplemented
+        return ((self.sender, self.epoch, self.generation, self.round, self.digest, self.known, self.listed)
+                == (other.sender, other.epoch, other.generation, other.round, other.digest, other.known, other.listed)
+                and np.array_equal(self.entries, other.entries))
 
 
 def message_of(outbox: Messages, b: int = 0, q: int = 0) -> AssignmentMessage | None:
@@ -42,9 +49,10 @@ def message_of(outbox: Messages, b: int = 0, q: int = 0) -> AssignmentMessage | 
     if not outbox.sent[b, q]:
         return None
     filled = np.flatnonzero(outbox.slot_id[b, q] >= 0)
-    slots = outbox.slots[b, q, filled]
-    entries = tuple((int(e), float(t), bool(g), float(xy[0]), float(xy[1]), int(gen), int(c)) for e, t, g, xy, gen, c in
-                    zip(outbox.slot_id[b, q, filled], slots.stamp, slots.gone, slots.xy, slots.generation, slots.claim))
+    slots = outbox.slots
+    entries = np.column_stack([outbox.slot_id[b, q, filled], slots.stamp[b, q, filled], slots.gone[b, q, filled],
+                               slots.xy[b, q, filled], slots.generation[b, q, filled], slots.claim[b, q, filled]]
+                              ).astype(np.float64).reshape(-1, ENTRY_VALUES)
     listed = tuple(int(j) for j in outbox.listed[b, q] if j >= 0)
     return AssignmentMessage(int(outbox.sender[b, q]), int(outbox.epoch[b, q]), int(outbox.generation[b, q]),
                              int(outbox.round[b, q]), int(outbox.digest[b, q]), int(outbox.known[b, q]), listed, entries)
@@ -53,31 +61,38 @@ def message_of(outbox: Messages, b: int = 0, q: int = 0) -> AssignmentMessage | 
 def inbox_of(messages: dict, num_ids: int, spec) -> tuple[Messages, np.ndarray]:
     """(inbox [1, N], delivered [1, 1, N]) of a robot's received messages {sender id: AssignmentMessage, or a list
     of them, oldest first}: a sender's newest gives its header, and its row carries the entries of all of them
-    (a round merges every message that came since the round before)."""
-    lists = {int(j): (list(m) if isinstance(m, (list, tuple)) else [m]) for j, m in messages.items()}
-    lists = {j: m for j, m in lists.items() if m and 0 <= j < num_ids}
-    width = max([spec.slots] + [sum(len(x.entries[:spec.slots]) for x in m) for m in lists.values()])
+    of that goal list (a round merges every message that came since the round before)."""
+    lists = {}
+    for sender, received in messages.items():
+        received = list(received) if isinstance(received, (list, tuple)) else [received]
+        if received and 0 <= int(sender) < num_ids:
+            lists[int(sender)] = received
+    carried = {}
+    for n, received in lists.items():
+        newest = max(received, key=lambda m: m.round)
+        parts = [m.entries[:spec.slots] for m in received if m.epoch == newest.epoch and len(m.entries)]
+        carried[n] = (newest, parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else None)
+    width = max([spec.slots] + [len(e) for _, e in carried.values() if e is not None])
     inbox = Messages.none(1, num_ids, spec)
     if width > spec.slots:
         inbox.slot_id = np.full((1, num_ids, width), -1, dtype=np.int64)
         inbox.slots = Entries.unknown((1, num_ids, width))
     delivered = np.zeros((1, 1, num_ids), dtype=bool)
     links = inbox.listed.shape[-1]
-    for n, received in lists.items():
-        message = max(received, key=lambda m: m.round)
-        inbox.sender[0, n], inbox.sent[0, n], inbox.epoch[0, n] = n, True, message.epoch
+    for n, (message, entries) in carried.items():
+        inbox.sent[0, n], inbox.sender[0, n], inbox.epoch[0, n] = True, n, message.epoch
         inbox.generation[0, n], inbox.round[0, n] = message.generation, message.round
         inbox.digest[0, n], inbox.known[0, n] = message.digest, message.known
-        listed = list(message.listed)[:links]
+        listed = message.listed[:links]
         inbox.listed[0, n, :len(listed)] = listed
-        entries = [entry for m in received if m.epoch == message.epoch for entry in m.entries[:spec.slots]]
-        if entries:
-            ids, stamps, gone, xs, ys, generations, claims = (np.array(column) for column in zip(*entries))
-            count = len(ids)
-            inbox.slot_id[0, n, :count] = ids
-            inbox.slots[0, n, :count] = Entries(stamps.astype(np.float64), gone.astype(bool),
-                                                np.stack([xs, ys], -1).astype(np.float64),
-                                                generations.astype(np.int64), claims.astype(np.int64))
+        if entries is not None:
+            count = len(entries)
+            inbox.slot_id[0, n, :count] = entries[:, 0]
+            inbox.slots.stamp[0, n, :count] = entries[:, 1]
+            inbox.slots.gone[0, n, :count] = entries[:, 2] > 0
+            inbox.slots.xy[0, n, :count] = entries[:, 3:5]
+            inbox.slots.generation[0, n, :count] = entries[:, 5]
+            inbox.slots.claim[0, n, :count] = entries[:, 6]
         delivered[0, 0, n] = True
     return inbox, delivered
 
@@ -92,6 +107,8 @@ class RobotAssignment:
         self.cache = PlanCache(limit=4)
         self.goals: np.ndarray | None = None
         self.last_goal = -1  # what `goal` gave last: its position links the robots standing there (links_of)
+        self._links_key, self._links_cache = None, None
+        self._following_key, self._following = None, []
 
     @property
     def epoch(self) -> int:
@@ -100,6 +117,13 @@ class RobotAssignment:
     @property
     def planned(self) -> bool:
         return bool(self.state.planned[0, 0])
+
+    @property
+    def idle(self) -> bool:
+        """Planned and quiet for quiet_rounds, nothing to send: its rounds between keep-alives change nothing but
+        what was heard (gpg_core.assignment.schedule runs only the keep-alive ones, and those news wake)."""
+        state = self.state
+        return bool(state.planned[0, 0] and state.quiet[0, 0] > self.spec.quiet_rounds and not state.fresh[0, 0].any())
 
     def new_goals(self, goals: np.ndarray) -> None:
         """Join goal list `goals` [M, 2] (m): a new epoch, the table and plan start empty."""
@@ -110,14 +134,24 @@ class RobotAssignment:
         """One round at time `now` (s) on the swarm positions [N, 2] (m) this robot senses, with the messages
         heard since the last round {sender: AssignmentMessage or a list of them}; returns this robot's message
         (None: silent)."""
+        positions = np.asarray(positions, dtype=np.float64)
         inbox, delivered = inbox_of(heard, self.num_robots, self.spec)
-        outbox = protocol_round(self.spec, self.state, inbox, delivered, np.asarray(positions, dtype=np.float64)[None],
-                                now, self.config.comm_radius, targets=self._target()[None, None],
-                                goals=None if self.goals is None else self.goals[None],
-                                v_max=self.config.dynamics.v_max)
+        outbox = protocol_round(self.spec, self.state, inbox, delivered, positions[None], now, self.config.comm_radius,
+                                targets=self._target()[None, None], goals=None if self.goals is None else self.goals[None],
+                                v_max=self.config.dynamics.v_max, links=self._links(positions))
         if self.goals is not None:
             plan_quiet_rows(self.spec, self.state, self.goals[None], self.cache)
         return message_of(outbox)
+
+    def _links(self, positions: np.ndarray) -> np.ndarray:
+        """[1, 1, k + GOAL_LINKS] its links at positions [N, 2] (m), made again only when they or its goal change
+        (a control step's poses stay for several rounds)."""
+        key = (positions.tobytes(), self.last_goal)
+        if self._links_key != key:
+            self._links_key = key
+            self._links_cache = links_of(positions[None], self.state.ids, self.spec.links, self.config.comm_radius,
+                                         self._target()[None, None])
+        return self._links_cache
 
     def _target(self) -> np.ndarray:
         """[2] where the goal it holds is (m; nan: none)."""
@@ -142,8 +176,12 @@ class RobotAssignment:
         """The robots whose messages to receive: those that are or may soon be links either way (within the
         communication radius + FOLLOW_MARGIN_M of positions [N, 2], m), the robots at its goal among them."""
         positions = np.asarray(positions, dtype=np.float64)
-        reach = self.config.comm_radius + FOLLOW_MARGIN_M
-        links = links_of(positions[None], self.state.ids, self.spec.links, reach, self._target()[None, None])[0, 0]
-        listeners = possible_listeners(self.robot_id, positions, self.spec.links, reach,
-                                       max(reach, self.config.observation.sense_radius))
-        return sorted(set(int(j) for j in links if j >= 0) | set(listeners))
+        key = (positions.tobytes(), self.last_goal)
+        if self._following_key != key:
+            reach = self.config.comm_radius + FOLLOW_MARGIN_M
+            links = links_of(positions[None], self.state.ids, self.spec.links, reach, self._target()[None, None])[0, 0]
+            listeners = possible_listeners(self.robot_id, positions, self.spec.links, reach,
+                                           max(reach, self.config.observation.sense_radius))
+            self._following_key = key
+            self._following = sorted(set(int(j) for j in links if j >= 0) | set(listeners))
+        return list(self._following)

@@ -3,9 +3,13 @@
 robot_agent drives it with its clock (simulated time under use_sim_time) and the
 messages it receives; nothing here knows about ROS.
 
-- Real time: a round every `round_time_s` of the clock (`due`), hearing every
-  message that came since the round before (a round merges them all: entries are
-  news), on the newest positions.
+- Real time: a round every `round_time_s` of the clock, hearing every message
+  that came since the round before (a round merges them all: entries are news),
+  on the newest positions. An idle robot (RobotAssignment.idle: planned, quiet,
+  nothing to send) skips all but the keep-alive rounds, whose number is a
+  multiple of keepalive_every (`skips`): the rounds between would change nothing
+  but what was heard, so the protocol is the same as gpg-eval's, which runs them
+  all; a message with news (`note_news`) wakes it for the next round.
 - Lockstep: the R = dt / round_time_s rounds of control step k run after its
   command, round r = R k + i at time r round_time_s on the positions of step k,
   as gpg-eval runs them (gpg_core.assignment.batched). Round r hears the
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gpg_core.assignment.protocol import round_of, sync_token
 from gpg_core.assignment.robot import AssignmentMessage, RobotAssignment
 
 
@@ -39,8 +44,8 @@ class AssignmentSchedule:
         self.rounds_short = 0  # lockstep rounds that ran at their deadline without every followed robot's message
         self._inbox: dict[int, list[AssignmentMessage]] = {}  # real time: sender -> messages since the last round
         self._by_round: dict[int, dict[int, AssignmentMessage | None]] = {}  # lockstep: round -> sender -> message
-        self._last_round_at = -np.inf
         self._queue: list[int] = []  # lockstep: the rounds of this step still to run
+        self._woken = False  # real time: news came since the last round
         self._positions: np.ndarray | None = None
         self._waiting_since: float | None = None
 
@@ -53,14 +58,26 @@ class AssignmentSchedule:
             self._inbox.setdefault(int(sender), []).append(message)
 
     # ----- real time -----
-    def due(self, now: float) -> bool:
-        """Real time: a round is due at `now` (s)."""
-        return now - self._last_round_at >= self.round_time * (1.0 - 1e-6)
+    def note_news(self, message: AssignmentMessage | None) -> None:
+        """Real time: a message with news for this robot (entries, another table or generation, another goal list)
+        wakes it: its next round runs, keep-alive or not."""
+        state = self.assignment.state
+        if message is None or self._woken:
+            return
+        self._woken = len(message.entries) > 0 or message.epoch != int(state.epoch[0, 0]) or int(
+            sync_token(message.digest, message.generation)) != int(sync_token(state.digest[0, 0], state.generation[0, 0]))
+
+    def skips(self, now: float) -> bool:
+        """Real time: whether the round at `now` (s) is one an idle robot skips: not a keep-alive round (its
+        number a multiple of keepalive_every) and nothing woke it."""
+        if self._woken or not self.assignment.idle:
+            return False
+        return round_of(self.assignment.spec, now) % self.assignment.spec.keepalive_every != 0
 
     def run(self, now: float, positions: np.ndarray) -> AssignmentMessage | None:
         """Real time: the round at `now` (s) on positions [N, 2] (m); returns the message to send (None: none)."""
         heard, self._inbox = self._inbox, {}
-        self._last_round_at = now
+        self._woken = False
         message = self.assignment.round(now, positions, heard)
         self.following = self.assignment.following(positions)
         self.rounds_run += 1

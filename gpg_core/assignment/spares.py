@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 NO_GOAL = -1  # a robot that holds no goal
+HOLD = -2  # a robot that holds no goal yet and stays where it is (waiting for its first plan)
 STANDBY_DISTANCE = 1.2  # m from its nearest goal within which a spare stands by
 SPARE_CLEARANCE = 0.4  # m: the least distance from a goal at which a spare stands (two robot diameters). A spare
 # that started 0.11 m from a goal and stood there kept its holder at 0.09-0.11 m, on and off the goal
@@ -22,7 +23,7 @@ SPARE_CLEARANCE = 0.4  # m: the least distance from a goal at which a spare stan
 def held_goals(assigned: np.ndarray, goal_count: int) -> np.ndarray:
     """Goal ids as held against a list of `goal_count` goals: ids past its end mean no goal (NO_GOAL)."""
     assigned = np.asarray(assigned, dtype=np.int64)
-    return np.where((assigned >= 0) & (assigned < goal_count), assigned, NO_GOAL)
+    return np.where((assigned >= 0) & (assigned < goal_count), assigned, np.where(assigned == HOLD, HOLD, NO_GOAL))
 
 
 def standby_points(own_xy: np.ndarray, goals: np.ndarray) -> np.ndarray:
