@@ -4,7 +4,8 @@
 
 Each node is a full RobotAgent in namespace robot_<i>, with its own
 subscriptions and publishers, but for the neighbours' feature and assignment topics: those the
-process subscribes to once and shares (gpg_ros.topic_bus), and /clock under
+process subscribes to once and shares (gpg_ros.topic_bus), one timer for every node's assignment
+rounds (RobotAgent.assignment_tick), and /clock under
 `--param use_sim_time=true`: the process subscribes once and every node's clock follows
 it (`share_sim_clock`; the nodes' own use_sim_time parameter then reads false). Nodes of
 one process share one DDS participant and one executor. `--param` values are parsed as
@@ -69,7 +70,8 @@ def main(argv=None) -> int:
         for robot in args.robots:  # one feature and one assignment bus for the process (gpg_ros.topic_bus), on the
             node = RobotAgent(namespace=f"robot_{robot}",  # first node
                               parameter_overrides=overrides + [Parameter("robot_id", value=robot)],
-                              buses=(nodes[0].feature_bus, nodes[0].assignment_bus) if nodes else None)
+                              buses=(nodes[0].feature_bus, nodes[0].assignment_bus) if nodes else None,
+                              own_round_timer=False)
             nodes.append(node)
             executor.add_node(node)
     except (PolicyError, ValueError) as error:
@@ -77,6 +79,8 @@ def main(argv=None) -> int:
         rclpy.try_shutdown()
         return 2
     clock = share_sim_clock(nodes) if sim_time else None  # noqa: F841 (kept alive while the nodes spin)
+    if not args.lockstep:  # one timer ticks every agent's assignment rounds (50 timers cost the executor more)
+        nodes[0].create_timer(nodes[0].config.assignment.round_time_s, lambda: [node.assignment_tick() for node in nodes])
     runtime.spin_until(executor, stop, nodes)
     return 0
 

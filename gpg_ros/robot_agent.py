@@ -224,9 +224,10 @@ class RobotAgent(Node):
     """The node; see the module docstring."""
 
     def __init__(self, node_name: str = "robot_agent", namespace: str | None = None, parameter_overrides=None,
-                 context=None, buses: tuple[TopicBus, TopicBus] | None = None):
+                 context=None, buses: tuple[TopicBus, TopicBus] | None = None, own_round_timer: bool = True):
         """`buses`: the (feature, assignment) subscriptions shared with the other agents of this process
-        (gpg_ros.topic_bus; None: buses of its own)."""
+        (gpg_ros.topic_bus; None: buses of its own). `own_round_timer`: False where the agent host ticks the
+        assignment rounds of all its agents from one timer (`assignment_tick`)."""
         super().__init__(node_name, namespace=namespace, parameter_overrides=parameter_overrides or [],
                          context=context)
         for name, (default, description) in PARAMETERS.items():
@@ -320,6 +321,7 @@ class RobotAgent(Node):
         self.deadline_timer = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline,
                                                 autostart=False)
         self.round_timer = None  # real time: the assignment's rounds, every round_time_s once the swarm is known
+        self.own_round_timer = own_round_timer
         self._pumping = False
         self.round_deadline = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_round_deadline,
                                                 autostart=False)  # lockstep: the wait of an assignment round
@@ -408,8 +410,8 @@ class RobotAgent(Node):
         self.num_robots = num_robots
         if self.goals is not None:
             assignment.new_goals(self.goals)
-        if not self.params["lockstep"]:
-            self.round_timer = self.create_timer(self.config.assignment.round_time_s, self._assignment_tick)
+        if not self.params["lockstep"] and self.own_round_timer:
+            self.round_timer = self.create_timer(self.config.assignment.round_time_s, self.assignment_tick)
 
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: zero now (a step under way is abandoned) and every control period while it holds."""
@@ -492,10 +494,10 @@ class RobotAgent(Node):
     def _arm_stale_step(self) -> None:
         """Real time: wake `_step_on_time` once, at (k + STALE_STEP_AFTER) dt on the node clock for the next step
         k past the last begun that is not yet stale (a one-shot: the timer's period set to the wait, then reset)."""
-        now = self._now()
-        due = max(self.last_step + 1, math.ceil(now / self.dt - STALE_STEP_AFTER - 1e-6))
-        wait = (due + STALE_STEP_AFTER) * self.dt - now
-        self.stale_timer.timer_period_ns = max(1, round(wait * 1e9))
+        now = self._now()  # the next stale moment strictly after now: a wait of ~0 under sim time (whose clock
+        due = max(self.last_step + 1, math.floor(now / self.dt - STALE_STEP_AFTER + 1e-6) + 1)  # stands still
+        wait = (due + STALE_STEP_AFTER) * self.dt - now  # between ticks) fired the timer again and again
+        self.stale_timer.timer_period_ns = max(round(1e-3 * 1e9), round(wait * 1e9))
         self.stale_timer.reset()
 
     def _step_on_time(self) -> None:
@@ -758,11 +760,11 @@ class RobotAgent(Node):
                 "generation": int(state.generation[0, 0]), "digest": int(state.digest[0, 0]),
                 "known": int(state.table.known[0, 0].sum()), "assignment_rounds": self.schedule.rounds_run}
 
-    def _assignment_tick(self) -> None:
+    def assignment_tick(self) -> None:
         """Real time: the assignment's round of this period, on the newest poses (own position from odometry), but
         when the schedule lets an idle robot skip it (AssignmentSchedule.skips)."""
         now = self._now()
-        if self.poses is None or self.estop or self.schedule.skips(now):
+        if self.schedule is None or self.schedule.lockstep or self.poses is None or self.estop or self.schedule.skips(now):
             return
         points = self.poses[1].copy()
         if self.odom is not None and self.robot_id < len(points):

@@ -212,6 +212,13 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                     if heard_round[b, q, e] >= round_now - keepalive and heard_token[b, q, e] != token:
                         out_of_sync = True
                         break
+                # a link never heard, while the robot is new to the goal list (it may be starting up, or its
+                # messages not yet matched): not quiet, for up to silent_after_s
+                if now - stamp[b, q, own] < silent_after:
+                    for e in range(num_ids):
+                        if linked[e] and heard_at[b, q, e] == -np.inf:
+                            out_of_sync = True
+                            break
             quiet[b, q] = 0 if (changed or out_of_sync) else quiet[b, q] + 1
             state_round[b, q] = round_now
 

@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from gpg_core.assignment.protocol import round_of, sync_token
+from gpg_core.assignment.kernel import sync_token
+from gpg_core.assignment.protocol import round_of
 from gpg_core.assignment.robot import AssignmentMessage, RobotAssignment
 
 
@@ -64,8 +65,9 @@ class AssignmentSchedule:
         state = self.assignment.state
         if message is None or self._woken:
             return
-        self._woken = len(message.entries) > 0 or message.epoch != int(state.epoch[0, 0]) or int(
-            sync_token(message.digest, message.generation)) != int(sync_token(state.digest[0, 0], state.generation[0, 0]))
+        self._woken = (len(message.entries) > 0 or message.epoch != state.epoch[0, 0]
+                       or sync_token(message.digest, message.generation) != sync_token(state.digest[0, 0],
+                                                                                         state.generation[0, 0]))
 
     def skips(self, now: float) -> bool:
         """Real time: whether the round at `now` (s) is one an idle robot skips: not a keep-alive round (its
