@@ -53,7 +53,7 @@ def main(argv=None) -> int:
     try:
         while not stop and time.monotonic() < end:
             if args.role == "send" and time.monotonic() >= next_send:
-                publisher.publish(wire.encode_cdr(wire.FeatureMessage(args.robot, step, 0, 1, (args.robot + 1,),
+                publisher.publish(wire.encode_cdr(wire.FeatureMessage(args.robot, step, 0, 1,
                                                                       np.full(VECTOR_SIZE, 0.5))))
                 step += 1
                 next_send += 1.0 / args.hz

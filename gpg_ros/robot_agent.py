@@ -115,7 +115,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray, String
 
-from gpg_core.assignment.robot import RobotAssignment
+from gpg_core.assignment.robot import RobotAssignment, warm_up
 from gpg_core.assignment.schedule import AssignmentSchedule
 from gpg_core.docking import commands_in_flight
 from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_from_planar
@@ -332,6 +332,8 @@ class RobotAgent(Node):
         if not p["lockstep"]:
             self.stale_timer = self.create_timer(self.dt, self._step_on_time, autostart=False)
             self._arm_stale_step()
+        if self.assigned:
+            warm_up(self.config)  # the compiled round loaded now, not in the first steps
         self.get_logger().info(f"robot_{robot_id}: policy {policy_path}, {self.controller.rounds} exchange rounds "
                                f"per step, {'lockstep' if p['lockstep'] else 'real time'}")
 

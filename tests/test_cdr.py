@@ -67,54 +67,74 @@ def test_feature_messages_built_as_bytes_equal_rclpy_serialisation():
 
     rng = np.random.default_rng(1)
     for size in (0, 1, 18, 32):
-        message = wire.FeatureMessage(3, 41, 1, 1, (0, 5, 12), rng.normal(size=size), goal=7, proposal=-1,
-                                      orphans=((4, 30), (9, -1)), taken=((2, 35, 30, 250, 17), (6, 36, -1, -1, -1)),
-                                      kept=11)
+        message = wire.FeatureMessage(3, 41, 1, 2, rng.normal(size=size))
         raw = wire.encode_cdr(message)
         assert deserialize_message(raw, Float64MultiArray) == wire.encode(message)
         decoded = wire.decode_cdr(serialize_message(wire.encode(message)), [size, size])
         assert decoded.vector.tolist() == message.vector.tolist()
-        assert (decoded.sender, decoded.step, decoded.layer, decoded.goal, decoded.proposal) == (3, 41, 1, 7, -1)
-        assert decoded.listed == (0, 5, 12) and decoded.sender_degree == 3
-        assert decoded.swap_fields[3:] == (((4, 30), (9, -1)), ((2, 35, 30, 250, 17), (6, 36, -1, -1, -1)), 11)
-    bad_news = wire.encode(message)
-    bad_news.data[wire.FIXED_SIZE + 1] = 2.5  # an orphan's step that is no integer
-    with pytest.raises(wire.FeatureRejected, match="news of orphans"):
-        wire.decode(bad_news, [size, size])
+        assert (decoded.sender, decoded.step, decoded.layer, decoded.hop) == (3, 41, 1, 2)
     with pytest.raises(wire.FeatureRejected, match="not a Float64MultiArray"):
         wire.decode_cdr(b"\x00\x01\x00\x00\x01", [18])
     for text in ("", "a", '{"robot": 3}'):
         assert deserialize_message(cdr.string_to_cdr(text), String).data == text
 
 
-def test_the_fast_decode_reads_what_the_field_by_field_checks_read_and_rejects_what_they_reject():
+def test_a_corrupt_feature_message_is_rejected_with_the_field_named():
     from gpg_msgs_py import features as wire
 
-    rng = np.random.default_rng(2)
-    message = wire.FeatureMessage(3, 41, 0, 2, (0, 5, 12), rng.normal(size=50), goal=7, proposal=5,
-                                  orphans=((4, 30),), taken=((2, 35, 30, 250, 17),), kept=-1)
-    good = wire._values(message)
-    sizes, senders = [50, 50, 0, None], range(20)
-    def read(decode, values):  # a decode, then the receiver's checks (sender known, at most 2 steps ahead of 40)
-        return wire.check_receiver(decode(values, sizes), senders, 40, 2)
+    good = wire._values(wire.FeatureMessage(3, 41, 0, 2, np.random.default_rng(2).normal(size=50)))
+    sizes, senders = [50, 50, 0], range(20)
+    def read(values):  # a decode, then the receiver's checks (sender known, at most 2 steps ahead of 40)
+        return wire.check_receiver(wire._validated(values, sizes), senders, 40, 2)
 
-    fast, checked = read(wire._validated, good), read(wire._checked, good)
-    fields = lambda m: (m.sender, m.step, m.layer, m.hop, m.swap_fields, m.vector.tolist())  # noqa: E731
-    assert fields(fast) == fields(checked) == fields(message)
-    corruptions = {"vector NaN": (-1, np.nan), "listed 2.5": (wire.HEADER_SIZE + 1, 2.5),
-                   "listed -1": (wire.HEADER_SIZE, -1.0), "version": (0, 7.0), "goal -2": (6, -2.0),
-                   "sender 99": (1, 99.0), "step far ahead": (2, 80.0), "hop 0": (4, 0.0), "layer 5": (3, 5.0),
-                   "degree past the end": (5, 90.0), "news 2.5": (wire.FIXED_SIZE + 1, 2.5)}
-    for name, (index, value) in corruptions.items():
+    assert read(good).vector.tolist() == good[wire.HEADER_SIZE:].tolist()
+    corruptions = {"non-finite": (-1, np.nan), "format": (0, 7.0), "unknown sender": (1, 99.0),
+                   "steps ahead": (2, 80.0), "hops count from 1": (4, 0.0), "the policy has 3": (3, 5.0),
+                   "not a non-negative integer": (2, 2.5)}
+    for reason, (index, value) in corruptions.items():
         bad = good.copy()
         bad[index] = value
-        with pytest.raises(wire.FeatureRejected) as checked:
-            read(wire._checked, bad)
-        with pytest.raises(wire.FeatureRejected) as fast:
-            read(wire._validated, bad)
-        assert str(fast.value) == str(checked.value), name
+        with pytest.raises(wire.FeatureRejected, match=reason):
+            read(bad)
     with pytest.raises(wire.FeatureRejected, match="has 49 values, expected 50"):
-        read(wire._validated, good[:-1])
+        read(good[:-1])
+
+
+def test_assignment_messages_built_as_bytes_equal_rclpy_serialisation_and_corrupt_ones_are_rejected():
+    from std_msgs.msg import Float64MultiArray
+
+    from gpg_core.assignment.protocol import ProtocolSpec
+    from gpg_core.assignment.robot import AssignmentMessage
+    from gpg_msgs_py import assignment as wire
+
+    spec = ProtocolSpec()
+    entries = np.array([[4, 1.25, 0, 2.0, -1.5, 3 * 2**20 + 4, 7], [9, 0.5, 1, -3.0, 0.25, 2**20 + 1, -1]])
+    message = AssignmentMessage(4, 12345, 3 * 2**20 + 4, 77, 2**51 + 5, 30, (1, 9, 12), entries)
+    raw = wire.encode_cdr(message)
+    plain = deserialize_message(raw, Float64MultiArray)
+    assert plain.layout.data_offset == wire.HEADER_SIZE + 3 and plain.layout.dim[0].size == 14
+    received = wire.decode_cdr(serialize_message(plain), spec, 20)
+    assert (received.sender, received.round) == (4, 77) and received.message == message
+    keepalive = AssignmentMessage(4, 12345, 3 * 2**20 + 4, 80, 2**51 + 5, 30, (), np.zeros((0, 7)))
+    assert wire.decode_cdr(wire.encode_cdr(keepalive), spec, 20).message == keepalive  # the header-only path
+    silent = wire.decode_cdr(wire.encode_silent_cdr(4, 81, 12345), spec, 20)
+    assert (silent.sender, silent.round, silent.message) == (4, 81, None)
+    good = wire._values(message, 0)
+    header = wire.HEADER_SIZE
+    corruptions = {"format": (0, 2.0), "robots 0..19": (1, 25.0), "no integer": (4, 1.5),
+                   "names a robot outside": (header, 40.0), "gone flag": (header + 3 + 2, 2.0),
+                   "not finite": (header + 3 + 1, np.inf)}
+    for reason, (index, value) in corruptions.items():
+        bad = good.copy()
+        bad[index] = value
+        with pytest.raises(wire.AssignmentRejected, match=reason):
+            wire.decode_values(bad, spec, 20)
+    with pytest.raises(wire.AssignmentRejected, match="its header announces"):
+        wire.decode_values(good[:-1], spec, 20)
+    too_many = np.concatenate([good[:header], np.zeros(0)])
+    too_many[8] = spec.slots + 1
+    with pytest.raises(wire.AssignmentRejected, match="at most"):
+        wire.decode_values(too_many, spec, 20)
 
 
 def test_command_templates_render_what_rclpy_would_serialize():

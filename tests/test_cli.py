@@ -30,7 +30,7 @@ def test_gpg_train_smoke_run_and_resume(tmp_path):
     # the folder deploys what it was trained with: the shipped assignment and the final approach
     assert policy.config.observation.goal_selection == policy.training["goal_selection"] == "assigned"
     assert policy.config.dock_radius == policy.training["dock_radius"] == 0.25
-    assert (policy.training["swap_k"], policy.training["swap_min_gain"]) == (policy.config.swap_k, policy.config.swap_min_gain)
+    assert policy.training["assignment"] == policy.config.assignment.to_dict()  # the protocol the rollouts ran
     assert card_cli.main([str(out)]) == 0
     card = (out / "MODEL_CARD.md").read_text()
     assert "| goal selection | assigned | assigned |" in card and "| final approach radius m | 0.25 | 0.25 |" in card
@@ -178,20 +178,3 @@ def test_gpg_eval_says_when_robots_start_in_groups_out_of_range_of_each_other(tm
         if noted:
             assert notes[0].startswith("gpg-eval: note: apart-20: the robots start in 2 groups out of "
                                        "communication range of each other (3, 3 robots)")
-
-
-def test_gpg_eval_says_when_goals_will_never_enter_the_assignment(tmp_path, capsys):
-    """3 robots for 8 goals: a robot keeps one free goal, so goals 6 and 7 never enter; gpg-eval says so in one
-    line and runs; 3 robots for 6 goals draw no note."""
-    starts = [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]
-    for goal_count, noted in ((8, True), (6, False)):
-        goals = [[float(i), 2.0] for i in range(goal_count)]
-        scenario = save_scenario(Scenario(name=f"three-for-{goal_count}", starts=np.array(starts),
-                                          goals=np.array(goals)), tmp_path / f"s{goal_count}.json")
-        assert eval_cli.main(["--policy", str(SHIPPED_SI), "--scenario", str(scenario), "--out",
-                              str(tmp_path / f"o{goal_count}"), "--max-time", "5", "--no-plots"]) == 0
-        notes = [line for line in capsys.readouterr().err.splitlines() if "never enter the assignment" in line]
-        assert len(notes) == int(noted)
-        if noted:
-            assert notes[0] == ("gpg-eval: note: three-for-8: 8 goals for 3 robots: a robot keeps one free goal, "
-                                "so goals 6..7 never enter the assignment")

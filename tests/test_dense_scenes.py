@@ -16,7 +16,8 @@ def test_dense_scenes_keep_their_spacing_and_start_robots_among_or_near_their_go
     assert closest_pair(scenario.starts)[2] >= 0.5 - 1e-9
     optimal = np.linalg.norm(scenario.goals[capt_assignment(scenario.starts, scenario.goals)] - scenario.starts, axis=1)
     as_listed = np.linalg.norm(scenario.goals - scenario.starts, axis=1)
-    assert optimal.mean() < 0.6 * as_listed.mean()  # listed in random order: robot n's goal n is no hint
+    hint = 0.95 if kind == "halves" else 0.6  # mirrored halves: every pairing crosses the middle, about as far
+    assert optimal.mean() < hint * as_listed.mean()  # listed in random order: robot n's goal n is no hint
     again = dense_scenario(kind, 120, seed=3)
     assert np.array_equal(again.starts, scenario.starts) and np.array_equal(again.goals, scenario.goals)
     assert not np.array_equal(dense_scenario(kind, 120, seed=4).goals, scenario.goals) or kind == "two_lines"

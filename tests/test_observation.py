@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gpg_core import neighbors
-from gpg_core.assignment.swaps import standby_points
+from gpg_core.assignment.spares import standby_points
 from gpg_core.metrics import coverage
 from gpg_core.observation import ObservationSpec, observe, saturate
 from gpg_core.policy_folder import CONFIG_FILE, PolicyError, load_policy

@@ -51,7 +51,7 @@ def _docking_with_late_commands(aim_from_in_flight: bool, late: float = 0.25, st
     state, sent, distance = np.array([1.0, 0.3]), [], []
     for k in range(steps):
         now = k * dt + late
-        robot.begin_step(state[None], np.zeros(2), goals, step=k)
+        robot.begin_step(state[None], np.zeros(2), goals, held=0, step=k)
         while robot.exchanging:
             robot.absorb({})
         in_flight = commands_in_flight(sent, k, now, dt) if aim_from_in_flight else None

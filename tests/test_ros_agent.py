@@ -160,9 +160,9 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
         phase(1.5)
         goals_pub.publish(state.encode_points(np.array([[3.0, 0.0], [0.6, 0.0]])))
         phase(1.5)
-        bad_length = wire.encode(wire.FeatureMessage(1, 10**9, 0, 1, (0,), np.zeros(5)))
+        bad_length = wire.encode(wire.FeatureMessage(1, 10**9, 0, 1, np.zeros(5)))
         bad_length.data[2] = 0.0  # step 0: not from the future
-        unknown = wire.encode(wire.FeatureMessage(7, 0, 0, 1, (0,), np.zeros(18)))
+        unknown = wire.encode(wire.FeatureMessage(7, 0, 0, 1, np.zeros(18)))
         for _ in range(5):
             neighbour_pub.publish(bad_length)
             neighbour_pub.publish(unknown)
@@ -250,30 +250,6 @@ def test_real_time_simulator_stops_a_robot_whose_command_expired(ros_domain, tmp
         stop(sim)
 
 
-def test_an_agents_assignment_log_is_written_through_to_its_file_and_a_bad_folder_is_a_clear_error(tmp_path):
-    import logging
-
-    from gpg_ros.robot_agent import log_assignment_to
-
-    log = logging.getLogger("gpg_core.assignment.robot")
-    handlers, propagate, level = list(log.handlers), log.propagate, log.level
-    try:
-        path = log_assignment_to(str(tmp_path / "logs"), 7)
-        log_assignment_to(str(tmp_path / "logs"), 8)  # another robot of the same process
-        log.debug("step 3 robot 7: goal 1 -> 2: test", extra={"robot": 7})
-        log.debug("step 3 robot 8: goal 2 -> 1: test", extra={"robot": 8})
-        assert path == tmp_path / "logs" / "robot_7.log"
-        assert path.read_text() == "step 3 robot 7: goal 1 -> 2: test\n"  # its own lines, on disk at once
-        assert (tmp_path / "logs" / "robot_8.log").read_text() == "step 3 robot 8: goal 2 -> 1: test\n"
-        (tmp_path / "a_file").write_text("")
-        with pytest.raises(ValueError, match="assignment_log .*a_file: cannot write"):
-            log_assignment_to(str(tmp_path / "a_file"), 7)
-    finally:
-        for handler in log.handlers[len(handlers):]:
-            handler.close()
-        log.handlers[:], log.propagate, log.level = handlers, propagate, level
-
-
 def test_a_real_time_agent_behind_on_its_poses_accepts_neighbours_on_newer_ones_and_rejects_the_future(ros_domain):
     """An agent whose poses are 0.6 s old (a loaded host) hears a neighbour whose messages carry the clock's
     step, 6 steps past its own: those are taken, not rejected as from the future; a message a million steps
@@ -295,7 +271,7 @@ def test_a_real_time_agent_behind_on_its_poses_accepts_neighbours_on_newer_ones_
         now = node.get_clock().now()
         publish_sensed(odom_pub, poses_pub, positions, rclpy.time.Time(nanoseconds=now.nanoseconds - lag_ns).to_msg())
         clock_step = int(now.nanoseconds // 100_000_000)  # floor(t / dt), dt = 0.1 s
-        neighbour_pub.publish(wire.encode(wire.FeatureMessage(1, clock_step + step_offset, 0, 1, (0,), np.zeros(size))))
+        neighbour_pub.publish(wire.encode(wire.FeatureMessage(1, clock_step + step_offset, 0, 1, np.zeros(size))))
         test.spin_for(0.1)
 
     try:

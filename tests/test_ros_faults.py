@@ -109,7 +109,7 @@ def test_hop_deadlines_are_simulated_seconds_under_use_sim_time(ros_domain):
         test.close()
     delays = [arrivals[t] - sent[t] for t in sorted(sent)[2:] if t in arrivals]  # the first steps: discovery
     assert len(delays) >= 4, output[-2000:]
-    assert 0.35 < float(np.median(delays)) < 0.75, f"command delays {delays} s of wall time"
+    assert 0.35 < float(np.median(delays)) < 0.75, f"command delays {delays} s of wall time" + output[-3000:]
 
 
 def test_a_killed_agent_is_reported_by_name_and_the_bag_survives(tmp_path, ros_domain):

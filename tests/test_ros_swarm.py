@@ -82,10 +82,10 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
     assert sorted(final_goals) == [-1] + list(range(10))  # one holder each, one spare
     assert final_goals != list(range(10)) + [-1]  # they swapped
     for (robot, step), d in by_robot_step.items():
-        assert d["received"] == len(d["neighbours"]) * (d["rounds"] + d["settle_rounds"]), d
+        assert d["received"] == len(d["neighbours"]) * d["rounds"], d
         assert d["hops_late"] == 0
-        if d["from_others"]:  # only right after a change of the robots listened to (robot_controller.listening:
-            # neighbours, robots that may list it, a swap partner): an early message of one it left
+        if d["from_others"]:  # only right after a change of the robots listened to (the filter's neighbours,
+            # and the delayed filter's robots within reach of becoming one): an early message of one it left
             earlier = [by_robot_step.get((robot, step - k)) for k in (1, 2)]
             assert any(e is not None and set(e["listening"]) != set(d["listening"]) for e in earlier), d
 
@@ -188,24 +188,22 @@ def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path,
     assert np.abs(recorded - reference).max() < 1e-4
 
 
-def test_lockstep_run_with_the_auction_reproduces_gpg_eval(tmp_path):
-    """13 robots for 12 goals spread among each other (uniform seed 2), where the settle's swaps leave 3.3 x CAPT's
-    summed squared distance: over DDS in lockstep every robot runs the auction's rounds from its neighbours'
-    tables, they all stop in the same round, and the run equals gpg-eval at every step."""
+def test_lockstep_run_on_a_dense_scene_reproduces_gpg_eval_with_the_assignments_rounds(tmp_path):
+    """13 robots for 12 goals spread among each other (uniform seed 2), listed in random order: over DDS in
+    lockstep every robot runs the assignment's rounds of each step on its own topic, from its links' messages,
+    and the run equals gpg-eval at every step, the rounds charged their time; the protocol's plan is CAPT's."""
     pytest.importorskip("rclpy")
-    import dataclasses
-
+    from gpg_core.capt import capt_assignment
     from gpg_core.dense_scenes import dense_scenario
     from gpg_core.evaluation import evaluate
-    from gpg_core.policy_folder import Policy, load_policy
+    from gpg_core.policy_folder import load_policy
 
     policy = load_policy(SI)
-    assert policy.config.auction_rounds > 0
     scenario = dense_scenario("uniform", 13, 2, goal_count=12)
     offline = evaluate(policy, scenario, max_time=8.0)
-    swaps_only = Policy(dataclasses.replace(policy.config, auction_rounds=0), policy.weights, policy.training)
-    assert offline.metrics["auction_rounds"] < policy.config.auction_rounds  # it stopped
-    assert not np.array_equal(evaluate(swaps_only, scenario, max_time=0.1).goals_held, offline.goals_held)
+    capt = capt_assignment(scenario.starts, scenario.goals)
+    assert offline.goals_held.tolist() == capt.tolist()  # one group, started connected: CAPT's own plan
+    assert offline.goals_held.tolist() != list(range(12)) + [-1]  # not the start convention
     assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "uniform13x12.json"), 8, tmp_path)
 
 
@@ -252,11 +250,11 @@ def test_real_time_delayed_steps_take_each_neighbours_newest_message_when_the_st
     assert sum(d["heard"] for d in later) >= 0.8 * neighbours  # and older ones stood in (the old code: 0)
 
 
-def test_real_time_delayed_agents_that_skip_the_same_steps_still_swap_goals(tmp_path, ros_domain):
-    """Six robots in a row whose goals (robot n holds goal n at the start) lie in the reverse order, agents at
-    control_rate 3.3 Hz (a loaded host: they step every third period, the robots of one process on the same
-    steps). A swap's rounds take the partners' messages of each robot's own last step and of the same swap
-    step; taking only the step just before's, such agents never swapped (0 goal changes)."""
+def test_real_time_delayed_agents_that_skip_steps_still_end_on_capts_goals(tmp_path, ros_domain):
+    """Six robots in a row whose goals lie in the reverse order of their ids, agents at control_rate 3.3 Hz (a
+    loaded host: they step every third period, the robots of one process on the same steps): the assignment's
+    rounds run on their own clock, so each robot ends on CAPT's goal for it (robot n on goal 5 - n), each goal
+    with one holder."""
     from gpg_core.scenario import Scenario
 
     starts = [[float(x), 0.0] for x in range(6)]
@@ -269,10 +267,6 @@ def test_real_time_delayed_agents_that_skip_the_same_steps_still_swap_goals(tmp_
     steps = diagnostics_by_robot_step(tmp_path / "bag")
     gaps = np.concatenate([np.diff(sorted(step for r, step in steps if r == robot)) for robot in range(6)])
     assert np.median(gaps) >= 2  # the robots did skip steps
-    goal_changes = 0
-    for robot in range(6):
-        held = [steps[key]["goal"] for key in sorted(key for key in steps if key[0] == robot)]
-        goal_changes += sum(1 for a, b in zip(held, held[1:]) if a != b)
-    assert goal_changes >= 2, goal_changes  # at least one swap (two robots change goals)
     final = {robot: steps[max(key for key in steps if key[0] == robot)]["goal"] for robot in range(6)}
-    assert sorted(final.values()) == list(range(6)), final  # and every goal has one holder
+    assert final == {robot: 5 - robot for robot in range(6)}, final  # CAPT's, every goal one holder
+    assert all(steps[max(key for key in steps if key[0] == robot)]["planned"] for robot in range(6))

@@ -18,8 +18,6 @@ from gpg_core.assignment.plan import PlanCache, plan_quiet_rows, provisional_goa
 from gpg_core.assignment.protocol import Messages, ProtocolState, goal_list_id, protocol_round
 from gpg_core.assignment.links import links_of
 from gpg_core.assignment.spares import HOLD, held_goals
-import os
-WAIT = bool(os.environ.get('GPG_WAIT'))
 
 
 class Assignment:
@@ -53,10 +51,7 @@ class Assignment:
         positions [B, N, 2], goals [B, M, 2], m."""
         self._join(goals)
         state = self.state
-        if WAIT:
-            provisional = np.full(state.ids.shape, HOLD)
-        else:
-            provisional = provisional_goals(positions, goals, state.ids, self.config.observation.sense_radius,
+        provisional = provisional_goals(positions, goals, state.ids, self.config.observation.sense_radius,
                                         ~state.planned)
         self.last_held = held_goals(np.where(state.planned, state.plan_goal, provisional), goals.shape[1])
         self._targets = np.where((self.last_held >= 0)[..., None],

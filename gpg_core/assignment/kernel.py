@@ -18,6 +18,11 @@ MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
 MIX_2 = np.uint64(0x94D049BB133111EB)
 DIGEST_BITS = 52
 DIGEST_MASK = np.uint64((1 << DIGEST_BITS) - 1)
+# A link never heard at all is marked gone after NEVER_HEARD_FACTOR x the silence limit of a known one (at start-up
+# DDS may take a second to match a new reader: a robot merely not yet heard should not be written off), by an
+# entry stamped NEVER_HEARD_STAMP s, before any stamp a robot makes (clocks start at 0), which its first entry beats.
+NEVER_HEARD_FACTOR = 3.0
+NEVER_HEARD_STAMP = -1.0
 
 
 @numba.njit(cache=True)
@@ -161,10 +166,21 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                 last_check[b, q] = now
                 limit = max(silent_after, silence_factor * longest_silence[b, q])
                 for e in range(num_ids):
-                    if linked[e] and np.isfinite(stamp[b, q, e]) and not gone[b, q, e] and unheard[b, q, e] >= limit - 1e-9:
+                    if not linked[e] or gone[b, q, e] or e == own:
+                        continue
+                    if np.isfinite(stamp[b, q, e]):
+                        if unheard[b, q, e] >= limit - 1e-9:
+                            _note(b, q, e, stamp, gone, touched, known_before, alive_before)
+                            _write(b, q, e, stamp[b, q, e], True, xy[b, q, e, 0], xy[b, q, e, 1], table_gen[b, q, e],
+                                   claim[b, q, e], stamp, gone, xy, table_gen, claim, fresh, changed_at, digest,
+                                   round_now)
+                            changed = True
+                    elif unheard[b, q, e] >= NEVER_HEARD_FACTOR * limit - 1e-9 and heard_at[b, q, e] == -np.inf:
+                        # never heard at all (off, or dead from the start): an entry of its own, gone, older than
+                        # any it makes itself, so its start goal is free and its first word revives it
                         _note(b, q, e, stamp, gone, touched, known_before, alive_before)
-                        _write(b, q, e, stamp[b, q, e], True, xy[b, q, e, 0], xy[b, q, e, 1], table_gen[b, q, e],
-                               claim[b, q, e], stamp, gone, xy, table_gen, claim, fresh, changed_at, digest, round_now)
+                        _write(b, q, e, NEVER_HEARD_STAMP, True, positions[b, e, 0], positions[b, e, 1], np.int64(0),
+                               np.int64(-1), stamp, gone, xy, table_gen, claim, fresh, changed_at, digest, round_now)
                         changed = True
                 if check_claims:
                     changed |= _overdue(b, q, now, occupied_m, claim_factor, claim_slack, v_max, seeing, ids,

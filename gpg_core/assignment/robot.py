@@ -185,3 +185,17 @@ class RobotAssignment:
             self._following_key = key
             self._following = sorted(set(int(j) for j in links if j >= 0) | set(listeners))
         return list(self._following)
+
+
+def warm_up(config) -> None:
+    """Run a few rounds of a two-robot swarm and plan once: loads the compiled round (numba's cache) and the
+    solvers, ~0.25-0.6 s the first time in a process, so that a robot pays it before its first poses rather than
+    in its first control steps (it fell behind a step there and, every step as long as the control period, never
+    caught up)."""
+    robots = RobotAssignment(config, 0, 2)
+    positions = np.array([[0.0, 0.0], [0.5, 0.0]])
+    robots.new_goals(positions + 1.0)
+    for number in range(robots.spec.quiet_rounds + 2):
+        robots.round(number * robots.spec.round_time_s, positions, {})
+    robots.goal(positions)
+    robots.following(positions)

@@ -1,4 +1,4 @@
-"""The feature bus of an agent process (gpg_ros.feature_bus) over real DDS: one reader per followed topic, each
+"""The topic bus of an agent process (gpg_ros.topic_bus, here its feature topics) over real DDS: one reader per followed topic, each
 message decoded once for every agent that follows its sender, the transient-local history replayed to an agent
 that begins following late, and a topic no one follows any longer dropped after its linger time."""
 import time
@@ -13,8 +13,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from gpg_msgs_py import features as wire  # noqa: E402
 from gpg_msgs_py import topics  # noqa: E402
-from gpg_ros import feature_bus  # noqa: E402
-from gpg_ros.feature_bus import FeatureBus, deliver  # noqa: E402
+from gpg_ros import topic_bus  # noqa: E402
 
 SIZES = [4]
 
@@ -33,8 +32,7 @@ class Follower:
 
 
 def message(sender: int, step: int, size: int = 4) -> bytes:
-    return wire.encode_cdr(wire.FeatureMessage(sender, step, 0, 1, (), np.arange(size, dtype=float), -1, -1, (), (),
-                                               -1))
+    return wire.encode_cdr(wire.FeatureMessage(sender, step, 0, 1, np.arange(size, dtype=float)))
 
 
 def spin_until(executor, condition, timeout: float = 10.0) -> None:
@@ -45,7 +43,7 @@ def spin_until(executor, condition, timeout: float = 10.0) -> None:
 
 
 def test_followers_share_one_reader_and_a_late_follower_is_replayed_the_history(ros_domain, monkeypatch):
-    monkeypatch.setattr(feature_bus, "LINGER_S", 0.0)
+    monkeypatch.setattr(topic_bus, "LINGER_S", 0.0)
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain)
     try:
@@ -55,7 +53,7 @@ def test_followers_share_one_reader_and_a_late_follower_is_replayed_the_history(
         executor.add_node(node)
         executor.add_node(sender)
         pub = sender.create_publisher(Float64MultiArray, topics.features_topic(7), topics.FEATURES_LOCKSTEP)
-        bus = FeatureBus(node, SIZES, topics.FEATURES_LOCKSTEP)
+        bus = topic_bus.feature_bus(node, SIZES, topics.FEATURES_LOCKSTEP)
         first, second, late = Follower(), Follower(), Follower()
         assert bus.follow(first, [7]) == [] and bus.follow(second, [7, 7]) == []
         assert bus.subscribed() == [7]
@@ -69,7 +67,7 @@ def test_followers_share_one_reader_and_a_late_follower_is_replayed_the_history(
         replayed = bus.follow(late, [7])  # handed back, not delivered inside the call
         assert late.messages == []
         for item in replayed:
-            deliver(item, late)
+            bus.deliver(item, late)
         assert late.messages == [(7, 0), (7, 1), (7, 2)] and len(late.rejected) == 1
         for follower in (first, second, late):
             bus.follow(follower, [])
