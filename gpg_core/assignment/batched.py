@@ -17,7 +17,7 @@ import numpy as np
 from gpg_core.assignment.plan import PlanCache, plan_quiet_rows, provisional_goals
 from gpg_core.assignment.protocol import Messages, ProtocolState, goal_list_id, protocol_round
 from gpg_core.assignment.links import links_of
-from gpg_core.assignment.spares import HOLD, held_goals
+from gpg_core.assignment.spares import held_goals
 
 
 class Assignment:
