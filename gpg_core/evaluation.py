@@ -27,7 +27,7 @@ import torch
 
 from gpg_core.capt import capt_plan
 from gpg_core.faults import EvalFaults, PerRobotControl
-from gpg_core.metrics import colliding_pairs, coverage, min_separation, obstacle_hits, path_lengths
+from gpg_core.metrics import StallWatch, colliding_pairs, coverage, min_separation, obstacle_hits, path_lengths
 from gpg_core.policy_folder import Policy
 from gpg_core.scenario import Scenario
 from gpg_core.world import World
@@ -67,6 +67,7 @@ class RunMonitor:
         self.separation = min_separation(scenario.starts)
         self.covered_since = 0 if self.covered[0] >= 1.0 else None
         self.phase_results: list[tuple[float, int | None]] = []  # finished lists: (final coverage, covered since)
+        self.stalls = StallWatch(dt)
 
     @property
     def steps(self) -> int:
@@ -84,6 +85,7 @@ class RunMonitor:
             self.goals = self.goal_lists[phase + 1][1]
             self.covered_since = None
         self.covered.append(coverage(positions, self.goals, scenario.goal_radius))
+        self.stalls.record(self.trajectory, self.goals, scenario.goal_radius, self.covered[-1])
         self.pairs |= colliding_pairs(positions, scenario.robot_radius)
         self.hits |= obstacle_hits(positions, scenario.obstacles, scenario.robot_radius)
         self.separation = min(self.separation, min_separation(positions))
@@ -136,6 +138,7 @@ class RunMonitor:
             "min_separation_m": round(self.separation, 5),
             "mean_path_length_m": round(float(lengths.mean()), 4),
             "max_path_length_m": round(float(lengths.max()), 4),
+            **self.stalls.metrics(),
         }
         if scenario.goal_changes:
             lists = self._goal_list_metrics(v_max)
@@ -246,6 +249,7 @@ SUMMARY_COLUMNS = [
     ("collisions", "collisions"),
     ("obstacle_hits", "obstacle hits"),
     ("min_separation_m", "min sep [m]"),
+    ("stalled_robots", "stalled"),
 ]
 
 
@@ -270,7 +274,7 @@ def summary_table(metrics: list[dict]) -> str:
     rows.append(
         f"| **all ({totals['scenarios']})** | | **{totals['mean_coverage']:.3f}** | | | "
         f"**{cell(totals['median_time_ratio'])}** | **{totals['collisions']}** | **{totals['obstacle_hits']}** | "
-        f"**{cell(totals['min_separation_m'])}** |"
+        f"**{cell(totals['min_separation_m'])}** | **{totals['stalled_robots']}** |"
     )
     return "\n".join(rows)
 
@@ -297,4 +301,5 @@ def summarize(metrics: list[dict]) -> dict:
         "collisions": int(sum(m["collisions"] for m in metrics)),
         "obstacle_hits": int(sum(m["obstacle_hits"] for m in metrics)),
         "min_separation_m": min((m["min_separation_m"] for m in metrics), default=None),
+        "stalled_robots": int(sum(m.get("stalled_robots", 0) for m in metrics)),
     }

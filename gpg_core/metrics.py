@@ -4,6 +4,15 @@ coverage: the share of goals matched to distinct robots within the goal radius
 (a maximum bipartite matching on the robot-goal pairs closer than the radius),
 so that one robot sitting between two goals covers only one of them; out of
 min(robots, goals), so spare robots or free goals do not count against a run.
+
+Liveness (`StallWatch`): a robot *stalls* at step t when over the last
+STALL_WINDOW_S it moved less than STILL_M, it stands farther than the goal
+radius from every goal, and more goals are uncovered than robots are moving
+(so at least one uncovered goal has no robot on its way to it: a spare standing
+by while a holder drives to the last goal does not count). A run that ends
+covered may still have stalled on the way; a run that stalls and never
+recovers is what this catches early (robots frozen against robots on their
+goals, a goal planned for no one).
 """
 from __future__ import annotations
 
@@ -50,3 +59,36 @@ def obstacle_hits(positions: np.ndarray, obstacles: np.ndarray, robot_radius: fl
 def path_lengths(trajectory: np.ndarray) -> np.ndarray:
     """[N] path length of each robot over a [T, N, 2] trajectory, m."""
     return np.linalg.norm(np.diff(trajectory, axis=0), axis=-1).sum(axis=0)
+
+
+STALL_WINDOW_S = 2.0  # s a robot must stand still to stall
+STILL_M = 0.05  # m it may move in that window and still stand still
+
+
+class StallWatch:
+    """The robots that stalled (module docstring) over a trajectory fed step by step; dt in s."""
+
+    def __init__(self, dt: float):
+        self.window = max(1, int(round(STALL_WINDOW_S / dt)))
+        self.dt = dt
+        self.robots: set[int] = set()  # robots that stalled at some step
+        self.robot_steps = 0  # robot-steps stalled
+
+    def record(self, trajectory: list, goals: np.ndarray, goal_radius: float, covered: float) -> None:
+        """The step just appended to `trajectory` (positions [N, 2] per step, m), `covered` its coverage of
+        goals [M, 2] (m)."""
+        if covered >= 1.0 or len(trajectory) <= self.window or len(goals) == 0:
+            return
+        now, before = trajectory[-1], trajectory[-1 - self.window]
+        still = np.linalg.norm(now - before, axis=1) < STILL_M
+        uncovered = int(round((1.0 - covered) * min(len(goals), len(now))))
+        moving = int((~still).sum())
+        if uncovered <= moving:
+            return
+        away = cKDTree(goals).query(now[still])[0] > goal_radius
+        stalled = np.flatnonzero(still)[away]
+        self.robots.update(int(n) for n in stalled)
+        self.robot_steps += len(stalled)
+
+    def metrics(self) -> dict:
+        return {"stalled_robots": len(self.robots), "stalled_robot_s": round(self.robot_steps * self.dt, 3)}

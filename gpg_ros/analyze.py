@@ -23,7 +23,7 @@ from gpg_core.evaluation import summary_table
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.fault_report import fault_lines
 
-COMPARED = ("final_coverage", "time_to_cover_all_s", "collisions", "obstacle_hits", "min_separation_m")
+COMPARED = ("final_coverage", "time_to_cover_all_s", "collisions", "obstacle_hits", "min_separation_m", "stalled_robots")
 
 
 def same_figure(a, b) -> bool:

@@ -105,6 +105,10 @@ def main(argv=None) -> int:
             plot_trajectories(run.t, run.positions, scenario.goals, scenario.obstacles, scenario.name, folder / "trajectory.png")
         runs.append(run)
         metrics.append(run.metrics)
+        if run.metrics["stalled_robots"]:
+            print(f"gpg-eval: note: {scenario.name}: {run.metrics['stalled_robots']} robots stood still over 2 s "
+                  f"away from any goal while goals went uncovered ({run.metrics['stalled_robot_s']} robot-s)",
+                  file=sys.stderr)
         progress.update(done + 1, f"{scenario.name}: coverage {run.metrics['final_coverage']:.3f}, "
                                   f"collisions {run.metrics['collisions']}, {run.metrics['wall_time_s']} s")
     progress.close()

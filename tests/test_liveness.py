@@ -1,0 +1,29 @@
+"""Liveness (gpg_core.metrics.StallWatch, in every run's metrics): robots that stand still away from any goal
+while more goals are uncovered than robots are moving."""
+import numpy as np
+
+from gpg_core.evaluation import RunMonitor
+from gpg_core.scenario import Scenario
+
+
+def monitor_of(trajectory, goals, dt=0.1):
+    scenario = Scenario(name="stall", starts=np.array(trajectory[0]), goals=np.array(goals))
+    monitor = RunMonitor(scenario, dt)
+    for positions in trajectory[1:]:
+        monitor.record(np.array(positions))
+    return monitor.run(v_max=1.0, shield=True).metrics
+
+
+def test_a_robot_frozen_away_from_its_uncovered_goal_stalls_and_a_spare_standing_by_does_not():
+    goals = [[0.0, 0.0], [5.0, 0.0]]
+    on_goal, frozen = [0.0, 0.0], [3.0, 0.0]
+    # robot 1 stands 2 m short of goal 1 for 4 s, nobody moves: it stalls (from 2 s on)
+    stuck = monitor_of([[on_goal, frozen]] * 41, goals)
+    assert stuck["stalled_robots"] == 1 and 1.9 <= stuck["stalled_robot_s"] <= 2.1
+    # the same, but robot 1 drives on to its goal at 0.5 m/s: no stall, while a spare (robot 2) stands by
+    driving = [[on_goal, [3.0 + min(0.05 * k, 2.0), 0.0], [0.0, 1.5]] for k in range(60)]
+    run = monitor_of(driving, goals)
+    assert run["stalled_robots"] == 0 and run["final_coverage"] == 1.0
+    # once the driving robot freezes 1 m short, one goal is uncovered and no one moves: both stall
+    halted = [[on_goal, [3.0 + min(0.05 * k, 1.0), 0.0], [0.0, 1.5]] for k in range(80)]
+    assert monitor_of(halted, goals)["stalled_robots"] == 2
