@@ -1,13 +1,18 @@
-"""Asynchronous runs of a formation suite beside lockstep runs of the same scenarios.
+"""Real-time runs of a suite beside gpg-eval's runs of the same scenarios: the agreement table.
 
-    .venv/bin/python benchmarks/async_suite.py --scenarios 'scenarios/n100/F2-*.json' --rate 0.25 [--hosts 0]
+    .venv/bin/python benchmarks/async_suite.py --scenarios 'scenarios/dense_n30/*.json' --rate 1 [--hosts 0]
+        [--lab '--loss 0.1 --delay 0.02:0.01'] [--lockstep]
 
 For each scenario file: one gpg-swarm run without --lockstep at RATE x real
-time (agents on simulated time; with --hosts H in the network laboratory) and
-one lockstep run, both with bags; prints per scenario coverage, time to cover
-all goals against CAPT, colliding pairs, goals held by two live robots at the
-end, expired commands and the achieved rate, then the medians and the
-asynchronous-to-lockstep time ratio. Everything is read back from the bags.
+time (agents on simulated time; with --hosts H in the network laboratory, and
+the laboratory's other flags in --lab), read back from its bag, and gpg-eval's
+rollout of the same scenario (every assignment round charged its time; a
+lockstep ROS run equals it step by step, tests/test_ros_swarm.py; --lockstep
+runs that instead). Prints per scenario coverage, time to cover all goals
+against CAPT, colliding pairs, robots that stalled (gpg_core.metrics), goals
+held by two live robots at the end, expired commands and the achieved rate,
+then the medians and the real-time-to-gpg-eval time ratio (1.000: they
+agree).
 """
 from __future__ import annotations
 
@@ -24,6 +29,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from gpg_core.evaluation import evaluate  # noqa: E402
+from gpg_core.policy_folder import load_policy  # noqa: E402
+from gpg_core.scenario import load_scenario  # noqa: E402
 from gpg_ros.bag_analysis import read_bag  # noqa: E402
 
 
@@ -53,7 +61,8 @@ def main() -> int:
     p.add_argument("--rate", type=float, default=0.25)
     p.add_argument("--hosts", type=int, default=0)
     p.add_argument("--max-time", type=float, default=60.0)
-    p.add_argument("--no-lockstep", action="store_true", help="skip the lockstep runs")
+    p.add_argument("--lab", default="", help="more gpg-swarm flags for the real-time runs, e.g. '--loss 0.1'")
+    p.add_argument("--lockstep", action="store_true", help="compare with lockstep gpg-swarm runs, not gpg-eval")
     args = p.parse_args()
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
     if not args.hosts:
@@ -62,18 +71,20 @@ def main() -> int:
     if not files:
         print(f"no scenario files match {args.scenarios}", file=sys.stderr)
         return 2
-    flags = ["--rate", str(args.rate)] + (["--hosts", str(args.hosts)] if args.hosts else [])
-    print(f"asynchronous at rate {args.rate:g}{f' on {args.hosts} lab hosts' if args.hosts else ''} beside lockstep; "
-          f"policy {Path(args.policy).name}; {len(files)} scenarios")
-    print("| scenario | N | async coverage | async time / CAPT | collisions | held twice | expired | rate | "
-          "lockstep time / CAPT | async / lockstep |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    flags = ["--rate", str(args.rate)] + (["--hosts", str(args.hosts)] if args.hosts else []) + args.lab.split()
+    other = "lockstep gpg-swarm" if args.lockstep else "gpg-eval"
+    policy = load_policy(args.policy)
+    print(f"real time at rate {args.rate:g}{f' on {args.hosts} lab hosts' if args.hosts else ''} {args.lab} beside "
+          f"{other}; policy {Path(args.policy).name}; {len(files)} scenarios")
+    print(f"| scenario | N | real-time coverage | real-time time / CAPT | collisions | stalled | held twice | expired | "
+          f"rate | {other} time / CAPT | real time / {other} |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     async_ratios, lock_ratios, relative = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for k, scenario in enumerate(files):
             a = run(scenario, args.policy, Path(tmp) / f"async{k}_bag", args.max_time, flags)
-            b = None if args.no_lockstep else run(scenario, args.policy, Path(tmp) / f"lock{k}_bag", args.max_time,
-                                                   ["--lockstep"])
+            b = (run(scenario, args.policy, Path(tmp) / f"lock{k}_bag", args.max_time, ["--lockstep"]) if args.lockstep
+                 else evaluate(policy, load_scenario(scenario), max_time=args.max_time).metrics)
             ratio = None if b is None or a["time_ratio"] is None or b["time_ratio"] is None \
                 else a["time_ratio"] / b["time_ratio"]
             async_ratios.append(a["time_ratio"] if a["time_ratio"] is not None else float("inf"))
@@ -82,11 +93,12 @@ def main() -> int:
             if ratio is not None:
                 relative.append(ratio)
             print(f"| {a['scenario']} | {a['robots']} | {a['final_coverage']:.3f} | {cell(a['time_ratio'])} | "
-                  f"{a['collisions']} | {a['held_twice']} | {a['expired']} | {cell(a['rate'], 2)} | "
+                  f"{a['collisions']} | {a['stalled_robots']} | {a['held_twice']} | {a['expired']} | {cell(a['rate'], 2)} | "
                   f"{cell(b['time_ratio']) if b else '-'} | {cell(ratio)} |", flush=True)
-    print(f"median async time / CAPT {statistics.median(async_ratios):.3f}"
-          + (f", lockstep {statistics.median(lock_ratios):.3f}" if lock_ratios else "")
-          + (f", async / lockstep median {statistics.median(relative):.3f}" if relative else ""))
+    print(f"median real-time time / CAPT {statistics.median(async_ratios):.3f} (max {max(async_ratios):.3f})"
+          + (f", {other} {statistics.median(lock_ratios):.3f} (max {max(lock_ratios):.3f})" if lock_ratios else "")
+          + (f", real time / {other}: median {statistics.median(relative):.3f}, range {min(relative):.3f}-"
+             f"{max(relative):.3f}" if relative else ""))
     return 0
 
 

@@ -771,7 +771,8 @@ class RobotAgent(Node):
         points = self.poses[1].copy()
         if self.odom is not None and self.robot_id < len(points):
             points[self.robot_id] = self.odom[1]
-        self._publish_assignment(self.schedule.run(now, points), self.schedule.rounds_run - 1)
+        unhearable = self.assignment_bus.unmatched(self.schedule.following)  # silence of these not counted
+        self._publish_assignment(self.schedule.run(now, points, unhearable), self.schedule.rounds_run - 1)
         self._follow_assignment()
 
     def _start_rounds(self, step: int, points: np.ndarray) -> None:

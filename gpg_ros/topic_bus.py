@@ -43,6 +43,7 @@ from gpg_msgs_py import features as wire
 from gpg_msgs_py import topics
 
 LINGER_S = 2.0  # s a topic no agent follows stays subscribed (wall time)
+MATCH_GRACE_S = 2.0  # wall s a new reader that has delivered nothing yet may still be waiting for DDS to match it
 # Feature subscriptions come and go with the neighbours and all use the agents' own QoS, so they need no QoS-event
 # handlers (rclpy's default ones cost a wait-set entry each; other topics keep theirs, whose incompatible-QoS
 # warnings help when a real robot's odometry is published otherwise).
@@ -68,6 +69,7 @@ class TopicBus:
         self._subscriptions: dict[int, object] = {}
         self._idle_since: dict[int, float] = {}  # sender -> wall s since no agent follows it
         self._followed_by: dict[int, set[int]] = {}  # id(agent) -> senders it follows
+        self._matching: dict[int, float] = {}  # sender -> wall s its reader was made, until its first message
         replays = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
         self._history: dict[int, collections.deque] = collections.defaultdict(
             lambda: collections.deque(maxlen=qos.depth if replays else 0))  # sender -> [CDR bytes, decoded or None]
@@ -90,22 +92,33 @@ class TopicBus:
             self._followers.setdefault(j, []).append(agent)
             self._idle_since.pop(j, None)
             if j not in self._subscriptions:
+                self._matching[j] = now
                 self._subscriptions[j] = self.node.create_subscription(
                     Float64MultiArray, self.topic_of(j), lambda data, j=j: self._on_message(j, data),
                     self.qos, raw=True, event_callbacks=NO_QOS_EVENTS)
             replayed += [self._decoded(entry) for entry in self._history.get(j, ())]  # what a reader of its
             # own would have been replayed
         for j in [j for j, since in self._idle_since.items() if now - since >= LINGER_S]:
+            self._matching.pop(j, None)
             self.node.destroy_subscription(self._subscriptions.pop(j))
             del self._idle_since[j], self._followers[j]
             self._history.pop(j, None)
         return replayed
+
+    def unmatched(self, senders) -> list[int]:
+        """Those of `senders` whose messages cannot reach this process yet: no reader, or a reader made less than
+        MATCH_GRACE_S ago that has delivered nothing (DDS may still be matching it)."""
+        now = time.monotonic()
+        for j in [j for j, made in self._matching.items() if now - made >= MATCH_GRACE_S]:
+            del self._matching[j]
+        return [j for j in senders if j not in self._subscriptions or j in self._matching]
 
     def subscribed(self) -> list[int]:
         """The senders whose topics have a reader now (followed or lingering)."""
         return sorted(self._subscriptions)
 
     def _on_message(self, sender: int, data: bytes) -> None:
+        self._matching.pop(sender, None)
         entry = [data, None]
         history = self._history[sender]
         if history.maxlen:

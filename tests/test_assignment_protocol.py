@@ -138,6 +138,28 @@ def test_a_dead_robots_goal_is_taken_by_a_live_one(robots, spares, seed):
     assert len(held[live][held[live] >= 0]) == goal_count
 
 
+def test_a_link_whose_messages_cannot_reach_a_robot_yet_is_never_marked_gone_by_it():
+    """Robot 1 hears robot 0 for a while, then its messages stop reaching robot 1 (a new subscription DDS has not
+    matched): counted as silence robot 0 is marked gone after silent_after_s; declared unhearable it is not."""
+    starts, goals = np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 1.0], [1.0, 1.0]])
+    spec = CONFIG.assignment
+    marked = {}
+    for unhearable in (False, True):
+        robots = [RobotAssignment(CONFIG, n, 2) for n in range(2)]
+        for robot in robots:
+            robot.new_goals(goals)
+        sent = {}
+        for number in range(int(3 * spec.silent_after_s / spec.round_time_s)):
+            now = number * spec.round_time_s
+            cut = number >= 10
+            heard = {0: {1: sent[1]} if 1 in sent and sent[1] is not None else {},
+                     1: {0: sent[0]} if 0 in sent and sent[0] is not None and not cut else {}}
+            sent = {n: robot.round(now, starts, heard[n], unhearable=(0,) if cut and unhearable and n == 1 else ())
+                    for n, robot in enumerate(robots)}
+        marked[unhearable] = bool(robots[1].state.table.gone[0, 0, 0])
+    assert marked == {False: True, True: False}
+
+
 def test_one_robot_fed_its_messages_computes_its_row_of_the_batched_rounds():
     starts, goals = scene(12, 10, 4.0, 3)
     batched = Assignment(CONFIG, 1, 12)

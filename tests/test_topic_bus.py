@@ -1,6 +1,7 @@
 """The topic bus of an agent process (gpg_ros.topic_bus, here its feature topics) over real DDS: one reader per followed topic, each
 message decoded once for every agent that follows its sender, the transient-local history replayed to an agent
-that begins following late, and a topic no one follows any longer dropped after its linger time."""
+that begins following late, a reader that has delivered nothing yet reported unmatched, and a topic no one follows
+any longer dropped after its linger time."""
 import time
 
 import numpy as np
@@ -57,12 +58,14 @@ def test_followers_share_one_reader_and_a_late_follower_is_replayed_the_history(
         first, second, late = Follower(), Follower(), Follower()
         assert bus.follow(first, [7]) == [] and bus.follow(second, [7, 7]) == []
         assert bus.subscribed() == [7]
+        assert bus.unmatched([7, 8]) == [7, 8]  # a reader not yet heard from, and no reader
         spin_until(executor, lambda: pub.get_subscription_count() == 1)
         for step in range(3):
             pub.publish(message(7, step))
         pub.publish(message(7, 3, size=5))  # the wrong size for the policy: rejected, for each follower
         spin_until(executor, lambda: len(first.rejected) == 1 and len(second.rejected) == 1)
         assert first.messages == second.messages == [(7, 0), (7, 1), (7, 2)]
+        assert bus.unmatched([7, 8]) == [8]  # robot 7's reader has delivered: its silence would count
         assert "has 5 values, expected 4" in first.rejected[0]
         replayed = bus.follow(late, [7])  # handed back, not delivered inside the call
         assert late.messages == []

@@ -92,11 +92,12 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                heard_token, heard_round, unheard, last_check, longest_silence, cursor, quiet, state_round, planned,
                plan_goal, active, links, positions, goals,
                in_sent, in_epoch, in_generation, in_digest, in_listed, in_slot_id, in_stamp, in_gone, in_xy, in_gen,
-               in_claim, delivered,
+               in_claim, delivered, hearable,
                out_sent, out_slot_id, out_stamp, out_gone, out_xy, out_gen, out_claim):
     """One round of every active row (protocol.protocol_round): hear and merge, every keepalive round mark the
     silent and the overdue gone, take up or start a generation, renew the own entry, count the round quiet or
-    not, and fill the row's message (out_*, slot ids -1 where empty)."""
+    not, and fill the row's message (out_*, slot ids -1 where empty). hearable [B, Q, N]: the robots whose
+    messages could reach the row now (a runtime's subscription to them matched); only their silence counts."""
     batch, rows, num_ids = stamp.shape
     slots = out_slot_id.shape[2]
     touched = np.zeros(num_ids, dtype=np.bool_)
@@ -159,7 +160,7 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                         if unheard[b, q, e] > ended:
                             ended = unheard[b, q, e]
                         unheard[b, q, e] = 0.0
-                    elif linked[e]:
+                    elif linked[e] and hearable[b, q, e]:
                         unheard[b, q, e] += elapsed
                 if ended > longest_silence[b, q]:
                     longest_silence[b, q] = ended

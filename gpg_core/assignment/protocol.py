@@ -332,7 +332,7 @@ class Messages:
 def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, delivered: np.ndarray,
                    positions: np.ndarray, now: float, comm_radius: float, active: np.ndarray | None = None,
                    targets: np.ndarray | None = None, goals: np.ndarray | None = None, v_max: float = 1.0,
-                   links: np.ndarray | None = None) -> Messages:
+                   links: np.ndarray | None = None, hearable: np.ndarray | None = None) -> Messages:
     """One round of rows `state` [B, Q] at time `now` (s): hear, merge, (every keepalive_every rounds) mark the
     silent and the overdue gone, take up or start a generation, renew, send (the compiled rows of
     gpg_core.assignment.kernel). Updates `state` in place and returns the rows' messages.
@@ -347,6 +347,9 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
         goals: [B, M, 2] the goal list, m, and v_max (m/s): to see claims that should have been kept by now
             (kernel._overdue; None: not looked at).
         links: [B, Q, k + GOAL_LINKS] the rows' links_of(positions, ..., targets), when the caller has them.
+        hearable: [B, Q, N] the senders whose messages can reach each row now (default all): a runtime that has
+            just subscribed to a robot (DDS takes up to a second or two to match a new reader) does not count
+            that robot's silence until the subscription can deliver, or it marks live robots gone.
     """
     batch, rows = state.ids.shape
     active = np.ones((batch, rows), dtype=bool) if active is None else np.ascontiguousarray(active, dtype=bool)
@@ -370,6 +373,7 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
         inbox.sent, inbox.epoch, inbox.generation, inbox.digest, inbox.listed, inbox.slot_id, inbox.slots.stamp,
         inbox.slots.gone, inbox.slots.xy, inbox.slots.generation, inbox.slots.claim,
         np.ascontiguousarray(delivered, dtype=bool),
+        np.ones(delivered.shape, dtype=bool) if hearable is None else np.ascontiguousarray(hearable, dtype=bool),
         outbox.sent, outbox.slot_id, outbox.slots.stamp, outbox.slots.gone, outbox.slots.xy,
         outbox.slots.generation, outbox.slots.claim)
     outbox.sender, outbox.epoch, outbox.generation = state.ids.copy(), state.epoch.copy(), state.generation.copy()

@@ -130,15 +130,19 @@ class RobotAssignment:
         self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
         self.state.begin_epoch(np.array([goal_list_id(self.goals)]))
 
-    def round(self, now: float, positions: np.ndarray, heard: dict) -> AssignmentMessage | None:
+    def round(self, now: float, positions: np.ndarray, heard: dict, unhearable=()) -> AssignmentMessage | None:
         """One round at time `now` (s) on the swarm positions [N, 2] (m) this robot senses, with the messages
-        heard since the last round {sender: AssignmentMessage or a list of them}; returns this robot's message
-        (None: silent)."""
+        heard since the last round {sender: AssignmentMessage or a list of them}; `unhearable`: robots whose
+        messages cannot reach it yet (protocol_round's `hearable`). Returns this robot's message (None: silent)."""
         positions = np.asarray(positions, dtype=np.float64)
         inbox, delivered = inbox_of(heard, self.num_robots, self.spec)
+        hearable = None
+        if len(unhearable):
+            hearable = np.ones((1, 1, self.num_robots), dtype=bool)
+            hearable[0, 0, [j for j in unhearable if 0 <= j < self.num_robots]] = False
         outbox = protocol_round(self.spec, self.state, inbox, delivered, positions[None], now, self.config.comm_radius,
                                 targets=self._target()[None, None], goals=None if self.goals is None else self.goals[None],
-                                v_max=self.config.dynamics.v_max, links=self._links(positions))
+                                v_max=self.config.dynamics.v_max, links=self._links(positions), hearable=hearable)
         if self.goals is not None:
             plan_quiet_rows(self.spec, self.state, self.goals[None], self.cache)
         return message_of(outbox)

@@ -76,11 +76,12 @@ class AssignmentSchedule:
             return False
         return round_of(self.assignment.spec, now) % self.assignment.spec.keepalive_every != 0
 
-    def run(self, now: float, positions: np.ndarray) -> AssignmentMessage | None:
-        """Real time: the round at `now` (s) on positions [N, 2] (m); returns the message to send (None: none)."""
+    def run(self, now: float, positions: np.ndarray, unhearable=()) -> AssignmentMessage | None:
+        """Real time: the round at `now` (s) on positions [N, 2] (m), `unhearable` the robots whose messages
+        cannot reach this one yet (a subscription not yet matched); returns the message to send (None: none)."""
         heard, self._inbox = self._inbox, {}
         self._woken = False
-        message = self.assignment.round(now, positions, heard)
+        message = self.assignment.round(now, positions, heard, unhearable)
         self.following = self.assignment.following(positions)
         self.rounds_run += 1
         return message
