@@ -105,13 +105,15 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
     alive_before = np.zeros(num_ids, dtype=np.bool_)
     linked = np.zeros(num_ids, dtype=np.bool_)
     keys = np.empty(num_ids, dtype=np.int64)
-    is_keepalive = round_now % keepalive == 0
     for b in range(batch):
         for q in range(rows):
             if not active[b, q]:
                 continue
             own = ids[b, q]
             in_ep = epoch[b, q] >= 0
+            # a keep-alive round: the first this row runs at or past a multiple of keepalive (every such multiple
+            # when it runs every round; a runtime whose timer is late or skips still keeps the pace)
+            is_keepalive = round_now // keepalive > state_round[b, q] // keepalive
             changed = False
             touched[:] = False
             linked[:] = False

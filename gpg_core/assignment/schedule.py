@@ -6,8 +6,9 @@ messages it receives; nothing here knows about ROS.
 - Real time: a round every `round_time_s` of the clock, hearing every message
   that came since the round before (a round merges them all: entries are news),
   on the newest positions. An idle robot (RobotAssignment.idle: planned, quiet,
-  nothing to send) skips all but the keep-alive rounds, whose number is a
-  multiple of keepalive_every (`skips`): the rounds between would change nothing
+  nothing to send) skips all but the keep-alive rounds, the first at or past
+  each multiple of keepalive_every (`skips`; a timer that fires late or skips
+  a tick still keeps the pace): the rounds between would change nothing
   but what was heard, so the protocol is the same as gpg-eval's, which runs them
   all; a message with news (`note_news`) wakes it for the next round.
 - Lockstep: the R = dt / round_time_s rounds of control step k run after its
@@ -74,7 +75,9 @@ class AssignmentSchedule:
         number a multiple of keepalive_every) and nothing woke it."""
         if self._woken or not self.assignment.idle:
             return False
-        return round_of(self.assignment.spec, now) % self.assignment.spec.keepalive_every != 0
+        every = self.assignment.spec.keepalive_every
+        last = int(self.assignment.state.round[0, 0])  # the keep-alive round is the first run past a multiple
+        return round_of(self.assignment.spec, now) // every <= last // every
 
     def run(self, now: float, positions: np.ndarray, unhearable=()) -> AssignmentMessage | None:
         """Real time: the round at `now` (s) on positions [N, 2] (m), `unhearable` the robots whose messages
