@@ -9,7 +9,8 @@ the laboratory's other flags in --lab), read back from its bag, and gpg-eval's
 rollout of the same scenario (every assignment round charged its time; a
 lockstep ROS run equals it step by step, tests/test_ros_swarm.py; --lockstep
 runs that instead). Prints per scenario coverage, time to cover all goals
-against CAPT, colliding pairs, robots that stalled (gpg_core.metrics), goals
+against CAPT (and, for scenes whose robots start in groups out of each other's
+range, against the decentralised bound, gpg_core.assignment.groups), colliding pairs, robots that stalled (gpg_core.metrics), goals
 held by two live robots at the end, expired commands and the achieved rate,
 then the medians and the real-time-to-gpg-eval time ratio (1.000: they
 agree).
@@ -29,6 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from gpg_core.assignment.groups import decentralised_bound, start_groups  # noqa: E402
 from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
 from gpg_core.scenario import load_scenario  # noqa: E402
@@ -77,8 +79,8 @@ def main() -> int:
     print(f"real time at rate {args.rate:g}{f' on {args.hosts} lab hosts' if args.hosts else ''} {args.lab} beside "
           f"{other}; policy {Path(args.policy).name}; {len(files)} scenarios")
     print(f"| scenario | N | real-time coverage | real-time time / CAPT | collisions | stalled | held twice | expired | "
-          f"rate | {other} time / CAPT | real time / {other} |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          f"rate | {other} time / CAPT | real time / {other} | start groups | real time / decentralised bound |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     async_ratios, lock_ratios, relative = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for k, scenario in enumerate(files):
@@ -92,9 +94,16 @@ def main() -> int:
                 lock_ratios.append(b["time_ratio"] if b["time_ratio"] is not None else float("inf"))
             if ratio is not None:
                 relative.append(ratio)
+            loaded = load_scenario(scenario)
+            groups = len(start_groups(policy.config, loaded.starts))
+            bound = "-"
+            if groups > 1 and a["time_to_cover_all_s"] is not None:
+                best = decentralised_bound(loaded.starts, loaded.goals, policy.config.assignment.links,
+                                           policy.config.comm_radius, policy.config.dynamics.v_max, loaded.goal_radius)
+                bound = f"{a['time_to_cover_all_s'] / best:.3f}"
             print(f"| {a['scenario']} | {a['robots']} | {a['final_coverage']:.3f} | {cell(a['time_ratio'])} | "
                   f"{a['collisions']} | {a['stalled_robots']} | {a['held_twice']} | {a['expired']} | {cell(a['rate'], 2)} | "
-                  f"{cell(b['time_ratio']) if b else '-'} | {cell(ratio)} |", flush=True)
+                  f"{cell(b['time_ratio']) if b else '-'} | {cell(ratio)} | {groups} | {bound} |", flush=True)
     print(f"median real-time time / CAPT {statistics.median(async_ratios):.3f} (max {max(async_ratios):.3f})"
           + (f", {other} {statistics.median(lock_ratios):.3f} (max {max(lock_ratios):.3f})" if lock_ratios else "")
           + (f", real time / {other}: median {statistics.median(relative):.3f}, range {min(relative):.3f}-"
