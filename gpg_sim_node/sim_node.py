@@ -102,12 +102,15 @@ PARAMETERS = {
                                 "(its agent, plus a recorder), every cmd_vel a publisher, and the poses and "
                                 "/goals one per robot plus the recorders; 0: start at once"),
     "start_timeout": (60.0, "s of wall time to wait for them before starting anyway"),
+    "links_timeout": (5.0, "real time: s of wall time the clock may stay at 0 after the start poses while the agents "
+                           "subscribe to each other (until their subscriptions stop growing; 0: start at once)"),
 }
 
 
 READY_GRACE_S = 0.5  # wall s between every reader matched at the simulator and its first step: discovery is
 # asymmetric, a reader may match the simulator's writers a moment after they matched it (and drop what came first)
 SILENT_AFTER_S = 1.0  # simulated s without a command after which a robot base reports ERROR
+LINKS_SETTLED_S = 0.5  # wall s the agents' subscriptions to each other must stay unchanged before the clock starts
 
 ODOM_SENTINELS = {"sec": (1234567891, "<i"), "nanosec": (987654321, "<I"), "x": (111.125, "<d"),
                   "y": (222.375, "<d"), "vx": (333.625, "<d"), "vy": (444.875, "<d")}
@@ -190,6 +193,7 @@ class SimNode(Node):
         self.create_timer(1.0, self._publish_progress, clock=self.wall_clock)
         self.created_at = time.monotonic()
         self.ready_at: float | None = None  # wall s when _ready() first held
+        self.pre_roll: list | None = None  # real time: [wall s the start poses went out, readers, wall s since]
         self._start_timer = self.create_timer(0.05, self._first_step, clock=self.wall_clock)
         if p["lockstep"]:
             self.create_timer(0.01, self._check_timeout)
@@ -352,6 +356,26 @@ class SimNode(Node):
                 and self.poses_pub.get_subscription_count() >= readers
                 and self.goals_pub.get_subscription_count() >= readers)
 
+    def _links_settled(self) -> bool:
+        """Real time: the start poses are out with the clock held at 0, and the agents' subscriptions to each other's
+        feature and assignment topics have stopped growing (or links_timeout passed). An agent subscribes to the
+        robots it follows when it sees where they are; DDS then takes up to a second or two to match each new
+        reader, and rounds run meanwhile lost their messages. A real fleet's are matched long before its mission
+        starts; here no simulated time passes and no round runs (the agents' clocks stand at 0) while they match."""
+        if self.params["lockstep"] or self.params["links_timeout"] <= 0:
+            return True
+        now = time.monotonic()
+        present = [i for i in range(self.scenario.num_robots) if i not in self.late_robots]
+        readers = sum(self.count_subscribers(topics.features_topic(i)) + self.count_subscribers(
+            topics.assignment_topic(i)) for i in present)
+        if self.pre_roll is None:
+            self._publish_state()
+            self.pre_roll = [now, readers, now]
+            return False
+        if readers != self.pre_roll[1]:
+            self.pre_roll[1:] = [readers, now]
+        return now - self.pre_roll[2] >= LINKS_SETTLED_S or now - self.pre_roll[0] >= self.params["links_timeout"]
+
     def _first_step(self) -> None:
         waited = time.monotonic() - self.created_at
         if not self._ready():
@@ -361,6 +385,8 @@ class SimNode(Node):
             self.get_logger().warning(f"starting without every robot connected after {waited:.0f} s")
         elif self.ready_at is None or time.monotonic() - self.ready_at < READY_GRACE_S:
             self.ready_at = self.ready_at or time.monotonic()
+            return
+        if not self._links_settled():
             return
         self._start_timer.cancel()
         self.wall_start = time.monotonic()
