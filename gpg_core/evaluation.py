@@ -85,7 +85,7 @@ class RunMonitor:
             self.goals = self.goal_lists[phase + 1][1]
             self.covered_since = None
         self.covered.append(coverage(positions, self.goals, scenario.goal_radius))
-        self.stalls.record(self.trajectory, self.goals, scenario.goal_radius, self.covered[-1])
+        self.stalls.record(self.trajectory, self.goals, scenario.goal_radius, self.covered[-1], self.phase_starts[-1])
         self.pairs |= colliding_pairs(positions, scenario.robot_radius)
         self.hits |= obstacle_hits(positions, scenario.obstacles, scenario.robot_radius)
         self.separation = min(self.separation, min_separation(positions))

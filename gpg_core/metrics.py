@@ -74,10 +74,11 @@ class StallWatch:
         self.robots: set[int] = set()  # robots that stalled at some step
         self.robot_steps = 0  # robot-steps stalled
 
-    def record(self, trajectory: list, goals: np.ndarray, goal_radius: float, covered: float) -> None:
+    def record(self, trajectory: list, goals: np.ndarray, goal_radius: float, covered: float,
+               since: int = 0) -> None:
         """The step just appended to `trajectory` (positions [N, 2] per step, m), `covered` its coverage of
-        goals [M, 2] (m)."""
-        if covered >= 1.0 or len(trajectory) <= self.window or len(goals) == 0:
+        goals [M, 2] (m), which came into force at step `since` (a robot counts only what it did since)."""
+        if covered >= 1.0 or len(trajectory) - 1 - since < self.window or len(goals) == 0:
             return
         now, before = trajectory[-1], trajectory[-1 - self.window]
         still = np.linalg.norm(now - before, axis=1) < STILL_M

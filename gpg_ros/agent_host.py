@@ -23,7 +23,7 @@ from rclpy.time_source import TimeSource
 
 from gpg_core.policy_folder import PolicyError
 from gpg_msgs_py import runtime
-from gpg_ros.robot_agent import RobotAgent
+from gpg_ros.robot_agent import RobotAgent, start_round_ticks
 
 
 def robot_range(text: str) -> list[int]:
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
         return 2
     clock = share_sim_clock(nodes) if sim_time else None  # noqa: F841 (kept alive while the nodes spin)
     if not args.lockstep:  # one timer ticks every agent's assignment rounds (50 timers cost the executor more)
-        nodes[0].create_timer(nodes[0].config.assignment.round_time_s, lambda: [node.assignment_tick() for node in nodes])
+        ticks = start_round_ticks(nodes[0], nodes)  # noqa: F841 (kept alive while the nodes spin)
     runtime.spin_until(executor, stop, nodes)
     return 0
 

@@ -111,10 +111,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray, String
 
+from gpg_core.assignment.protocol import round_of
 from gpg_core.assignment.robot import RobotAssignment, warm_up
 from gpg_core.assignment.schedule import AssignmentSchedule
 from gpg_core.docking import commands_in_flight
@@ -413,7 +415,7 @@ class RobotAgent(Node):
         if self.goals is not None:
             assignment.new_goals(self.goals)
         if not self.params["lockstep"] and self.own_round_timer:
-            self.round_timer = self.create_timer(self.config.assignment.round_time_s, self.assignment_tick)
+            self.round_timer = start_round_ticks(self, [self])
 
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: zero now (a step under way is abandoned) and every control period while it holds."""
@@ -894,6 +896,29 @@ class RobotAgent(Node):
         stamp = self.poses[2] if self.poses is not None else Time()
         self._publish_command(np.zeros(2), stamp)
         self.cmd_pub.wait_for_all_acked(Duration(nanoseconds=int(EXIT_ACK_TIMEOUT_S * 1e9)))
+
+
+
+ROUND_POLL_S = 0.005  # wall s between looks at the clock for the next assignment round
+
+
+def start_round_ticks(clock_node, agents):
+    """Real time: run each agent's assignment round (RobotAgent.assignment_tick) once for every round number of
+    `clock_node`'s clock (simulated time under use_sim_time), looked up every ROUND_POLL_S of wall time. A
+    periodic timer on simulated time is not used: under rclpy's EventsExecutor (gpg_msgs_py.runtime) such timers
+    stopped firing for seconds at a time (an agent host's robots ran no round for 15 s after a goal change, their
+    tables frozen while the other host's moved on)."""
+    spec = agents[0].config.assignment
+    last = [None]
+
+    def tick() -> None:
+        number = round_of(spec, clock_node._now())
+        if number != last[0]:
+            last[0] = number
+            for agent in agents:
+                agent.assignment_tick()
+
+    return clock_node.create_timer(ROUND_POLL_S, tick, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
 
 
 def main(argv=None) -> int:

@@ -27,3 +27,16 @@ def test_a_robot_frozen_away_from_its_uncovered_goal_stalls_and_a_spare_standing
     # once the driving robot freezes 1 m short, one goal is uncovered and no one moves: both stall
     halted = [[on_goal, [3.0 + min(0.05 * k, 1.0), 0.0], [0.0, 1.5]] for k in range(80)]
     assert monitor_of(halted, goals)["stalled_robots"] == 2
+
+
+def test_robots_still_on_the_old_goals_when_a_new_list_comes_do_not_stall_at_once():
+    """A goal change at 3 s: the robots stood still on the old list for 3 s; only what they do after the change
+    counts (they move off within the window here: no stall)."""
+    old, new = [[0.0, 0.0], [5.0, 0.0]], [[0.0, 3.0], [5.0, 3.0]]
+    scenario = Scenario(name="change", starts=np.array(old), goals=np.array(old),
+                        goal_changes=[(3.0, new)])
+    monitor = RunMonitor(scenario, 0.1)
+    for k in range(1, 80):
+        lift = 0.0 if k <= 30 else min(3.0, 0.1 * (k - 30))
+        monitor.record(np.array(old) + [0.0, lift])
+    assert monitor.run(v_max=1.0, shield=True).metrics["stalled_robots"] == 0
