@@ -30,7 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from gpg_core.assignment.groups import decentralised_bound, start_groups  # noqa: E402
+from gpg_core.assignment.groups import against_decentralised_bound  # noqa: E402
 from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
 from gpg_core.scenario import load_scenario  # noqa: E402
@@ -94,13 +94,9 @@ def main() -> int:
                 lock_ratios.append(b["time_ratio"] if b["time_ratio"] is not None else float("inf"))
             if ratio is not None:
                 relative.append(ratio)
-            loaded = load_scenario(scenario)
-            groups = len(start_groups(policy.config, loaded.starts))
-            bound = "-"
-            if groups > 1 and a["time_to_cover_all_s"] is not None:
-                best = decentralised_bound(loaded.starts, loaded.goals, policy.config.assignment.links,
-                                           policy.config.comm_radius, policy.config.dynamics.v_max, loaded.goal_radius)
-                bound = f"{a['time_to_cover_all_s'] / best:.3f}"
+            groups, bound = against_decentralised_bound(policy.config, load_scenario(scenario),
+                                                        a["time_to_cover_all_s"])
+            bound = "-" if bound is None else f"{bound:.3f}"
             print(f"| {a['scenario']} | {a['robots']} | {a['final_coverage']:.3f} | {cell(a['time_ratio'])} | "
                   f"{a['collisions']} | {a['stalled_robots']} | {a['held_twice']} | {a['expired']} | {cell(a['rate'], 2)} | "
                   f"{cell(b['time_ratio']) if b else '-'} | {cell(ratio)} | {groups} | {bound} |", flush=True)

@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from gpg_core.assignment.groups import decentralised_bound, start_groups  # noqa: E402
+from gpg_core.assignment.groups import against_decentralised_bound  # noqa: E402
 from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.faults import EvalFaults  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
@@ -54,12 +54,8 @@ def main() -> int:
         scenario = load_scenario(file)
         started = time.monotonic()
         metrics = evaluate(policy, scenario, max_time=args.max_time, faults=faults).metrics
-        groups = len(start_groups(config, scenario.starts))
-        bound = ""
-        if groups > 1 and metrics["time_to_cover_all_s"] is not None:
-            best = decentralised_bound(scenario.starts, scenario.goals, config.assignment.links, config.comm_radius,
-                                       config.dynamics.v_max, scenario.goal_radius)
-            bound = f"{metrics['time_to_cover_all_s'] / best:.3f}"
+        groups, bound = against_decentralised_bound(config, scenario, metrics["time_to_cover_all_s"])
+        bound = "" if bound is None else f"{bound:.3f}"
         ratio = metrics["time_ratio"] if metrics["time_ratio"] is not None else float("inf")
         ratios.append(ratio)
         print(f"| {scenario.name} | {metrics['final_coverage']:.3f} | {ratio:.3f} | {metrics['collisions']} | "

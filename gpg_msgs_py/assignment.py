@@ -137,3 +137,17 @@ def decode_values(values: np.ndarray, spec: ProtocolSpec, num_robots: int) -> Re
     message = AssignmentMessage(sender, epoch, generation, round_, digest, known, tuple(int(j) for j in links),
                                 np.ascontiguousarray(table))
     return Received(sender, round_, message)
+
+
+def check_receiver(received: Received, num_robots: int) -> Received:
+    """`received`, or AssignmentRejected when it names a robot outside a swarm of `num_robots` (a message the
+    process's shared bus decoded against any swarm size, gpg_ros.topic_bus)."""
+    message = received.message
+    outside = received.sender >= num_robots or (message is not None and (
+        (len(message.entries) > 0 and message.entries[:, 0].max() >= num_robots)
+        or (len(message.listed) > 0 and max(message.listed) >= num_robots)))
+    if outside:
+        raise AssignmentRejected(f"assignment message from robot_{received.sender} names a robot outside the "
+                                 f"swarm's {num_robots}")
+    return received
+

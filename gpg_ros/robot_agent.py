@@ -834,15 +834,12 @@ class RobotAgent(Node):
         """A followed robot's assignment message (or lockstep silent marker), decoded by the bus."""
         if self.schedule is None or self.feature_drop():
             return
-        message = received.message
-        outside = received.sender >= self.num_robots or (message is not None and (
-            (len(message.entries) and message.entries[:, 0].max() >= self.num_robots)
-            or any(j >= self.num_robots for j in message.listed)))
-        if outside:
-            self.assignment_rejected(assignment_wire.AssignmentRejected(
-                f"assignment message from robot_{received.sender} names a robot outside the swarm's "
-                f"{self.num_robots}"))
+        try:
+            assignment_wire.check_receiver(received, self.num_robots)
+        except assignment_wire.AssignmentRejected as error:
+            self.assignment_rejected(error)
             return
+        message = received.message
         self.schedule.hear(received.sender, received.round, message)
         if self.schedule.lockstep:
             if self.schedule.pending and self.step is None:
@@ -896,7 +893,6 @@ class RobotAgent(Node):
         stamp = self.poses[2] if self.poses is not None else Time()
         self._publish_command(np.zeros(2), stamp)
         self.cmd_pub.wait_for_all_acked(Duration(nanoseconds=int(EXIT_ACK_TIMEOUT_S * 1e9)))
-
 
 
 ROUND_POLL_S = 0.005  # wall s between looks at the clock for the next assignment round

@@ -361,7 +361,8 @@ class SimNode(Node):
         feature and assignment topics have stopped growing (or links_timeout passed). An agent subscribes to the
         robots it follows when it sees where they are; DDS then takes up to a second or two to match each new
         reader, and rounds run meanwhile lost their messages. A real fleet's are matched long before its mission
-        starts; here no simulated time passes and no round runs (the agents' clocks stand at 0) while they match."""
+        starts; here no simulated time passes while they match (the agents' clocks stand at 0: they run their
+        assignment round of time 0, no later one)."""
         if self.params["lockstep"] or self.params["links_timeout"] <= 0:
             return True
         now = time.monotonic()

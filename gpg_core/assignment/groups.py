@@ -104,3 +104,15 @@ def _merge(group: np.ndarray, heard: np.ndarray) -> np.ndarray:
     size = count + np.max(group) + np.max(heard) + 2
     graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(size, size))
     return connected_components(graph, directed=False)[1][:count]
+
+
+def against_decentralised_bound(config, scenario, time_to_cover: float | None) -> tuple[int, float | None]:
+    """(start groups, time_to_cover (s) / decentralised_bound) of `scenario` under ControllerConfig `config`; the
+    ratio None for a scene that starts in one group (CAPT's makespan is its bound) or was never covered."""
+    groups = len(start_groups(config, scenario.starts))
+    if groups < 2 or time_to_cover is None:
+        return groups, None
+    best = decentralised_bound(scenario.starts, scenario.goals, config.assignment.links, config.comm_radius,
+                               config.dynamics.v_max, scenario.goal_radius)
+    return groups, time_to_cover / best
+
