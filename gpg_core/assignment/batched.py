@@ -36,6 +36,7 @@ class Assignment:
         self.state = ProtocolState.empty(ids, num_robots)
         self.outbox = Messages.none(batch, num_robots, self.spec)
         self.cache = PlanCache()
+        self.provisional_cache = PlanCache()
         self.round_index = 0  # rounds run so far; round r happens at r round_time_s
         self.steps = 0
         self._epochs: np.ndarray | None = None  # the goal list id each scene's robots are in
@@ -51,8 +52,8 @@ class Assignment:
         positions [B, N, 2], goals [B, M, 2], m."""
         self._join(goals)
         state = self.state
-        provisional = provisional_goals(positions, goals, state.ids, self.config.observation.sense_radius,
-                                        ~state.planned)
+        provisional = provisional_goals(state, positions, goals, self.config.observation.sense_radius,
+                                        ~state.planned, self.provisional_cache)
         self.last_held = held_goals(np.where(state.planned, state.plan_goal, provisional), goals.shape[1])
         self._targets = np.where((self.last_held >= 0)[..., None],
                                  np.take_along_axis(goals, np.maximum(self.last_held, 0)[..., None], 1), np.nan)

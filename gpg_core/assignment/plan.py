@@ -21,10 +21,17 @@ robot's plan changes only when its table does. Planning over every goal
 instead, groups that start apart took the same goals and left others to no one
 (the measurements are in docs/assignment.md).
 
-Before its first plan of a goal list a robot heads for its goal in the CAPT of
-itself and the robots it senses (at most GROUP nearest) over the goals nearest
-to it: a plan of what it can see, remade each step (`provisional_goals`), that
-sends neighbours to distinct goals near them while the flood runs.
+Before its first plan of a goal list a robot heads for a provisional goal,
+remade each step (`provisional_goals`, anytime: it drives while the flood
+runs): CAPT of itself and the robots it knows of (at most GROUP nearest) over
+the 2 GROUP goals nearest to it, without the default holders' reservation. The
+robots it knows of are those of its table, where their entries put them, and
+those it senses that the table does not hold yet. So at the start, when it has
+heard of no one, it is a plan of what it sees, and once a connected group's
+flood is done (and the group is at most GROUP robots) it is the plan itself,
+before the table has stood quiet: in real time, where rounds are slow, the
+robots were otherwise driving to the goals of their neighbourhood's plan for a
+second or more before turning (docs/assignment.md).
 """
 from __future__ import annotations
 
@@ -34,9 +41,8 @@ import numpy as np
 
 from gpg_core.assignment.protocol import OCCUPIED_M, ProtocolSpec, ProtocolState, entry_hash
 from gpg_core.capt import capt_assignment
-from gpg_core.neighbors import nearest_within
 
-GROUP = 12  # robots of a provisional plan: the robot and its nearest sensed
+GROUP = 48  # robots of a provisional plan at most: the robot and those it knows of nearest to it
 
 CACHED_PLANS = 64
 
@@ -68,20 +74,11 @@ class PlanCache:
 
 def plan_input(state: ProtocolState, b: int, q: int, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """(ids, xy [K, 2], free [M], key) of row (b, q)'s plan over goals [M, 2] (m): the live robots of its
-    generation, where their entries put them, and the goals theirs to share (module docstring; a claim yields to a
-    robot of the plan within OCCUPIED_M of the goal: it was made before that robot got there); the key names
+    generation, where their entries put them, and the goals theirs to share (module docstring); the key names
     that input."""
     table = state.table[b, q]
-    alive = table.alive
-    current = alive & (table.generation == state.generation[b, q])
-    ids = np.flatnonzero(current)
-    claimed = table.claim[alive & ~current]
-    claimed = claimed[(claimed >= 0) & (claimed < len(goals))]
-    free = np.ones(len(goals), dtype=bool)
-    if len(claimed) and len(ids):
-        standing = np.linalg.norm(goals[claimed][:, None] - table.xy[ids][None], axis=-1).min(axis=1) <= OCCUPIED_M
-        claimed = claimed[~standing]
-    free[claimed] = False
+    ids = np.flatnonzero(table.alive & (table.generation == state.generation[b, q]))
+    free = ~claimed_elsewhere(state, b, q, goals)
     default_holder = np.arange(len(goals))
     held_by_default = default_holder < len(table.stamp)
     free[held_by_default] &= table.known[default_holder[held_by_default]]  # robot g's goal g stays its own
@@ -90,6 +87,24 @@ def plan_input(state: ProtocolState, b: int, q: int, goals: np.ndarray) -> tuple
     reserved = entry_hash(-2, 0.0, False, np.zeros(2), 0, np.flatnonzero(~free))
     key = int(np.bitwise_xor.reduce(robots) if len(ids) else 0) ^ int(np.bitwise_xor.reduce(reserved) if (~free).any() else 0)
     return ids, table.xy[ids], free, key
+
+
+def claimed_elsewhere(state: ProtocolState, b: int, q: int, goals: np.ndarray) -> np.ndarray:
+    """[M] the goals (goals [M, 2], m) that row (b, q) leaves to the live robots of other generations its table
+    holds (known, out of reach: each keeps what it claims), but for those a robot of its own generation stands
+    on by its entry (within OCCUPIED_M: the claim was made before that robot got there)."""
+    table = state.table[b, q]
+    alive = table.alive
+    current = alive & (table.generation == state.generation[b, q])
+    claimed = table.claim[alive & ~current]
+    claimed = claimed[(claimed >= 0) & (claimed < len(goals))]
+    ids = np.flatnonzero(current)
+    if len(claimed) and len(ids):
+        standing = np.linalg.norm(goals[claimed][:, None] - table.xy[ids][None], axis=-1).min(axis=1) <= OCCUPIED_M
+        claimed = claimed[~standing]
+    reserved = np.zeros(len(goals), dtype=bool)
+    reserved[claimed] = True
+    return reserved
 
 
 def plan_quiet_rows(spec: ProtocolSpec, state: ProtocolState, goals: np.ndarray, cache: PlanCache,
@@ -109,21 +124,38 @@ def plan_quiet_rows(spec: ProtocolSpec, state: ProtocolState, goals: np.ndarray,
         state.planned[b, q] = True
 
 
-def provisional_goals(positions: np.ndarray, goals: np.ndarray, ids: np.ndarray, sense_radius: float,
-                      rows: np.ndarray) -> np.ndarray:
-    """[B, Q] the provisional goal of rows `rows` [B, Q] bool (-1 elsewhere) of robots `ids` [B, Q]: CAPT of the
-    robot and its GROUP - 1 nearest robots within sense_radius (m) over the 2 GROUP goals nearest to it.
-    positions [B, N, 2], goals [B, M, 2], m."""
-    result = np.full(ids.shape, -1, dtype=np.int64)
+def provisional_goals(state: ProtocolState, positions: np.ndarray, goals: np.ndarray, sense_radius: float,
+                      rows: np.ndarray, cache: PlanCache) -> np.ndarray:
+    """[B, Q] the provisional goal of rows `rows` [B, Q] bool (-1 elsewhere): CAPT of the robot and the robots
+    it knows of, at most GROUP of them nearest, over the 2 GROUP goals nearest to it that no robot of another
+    generation claims (goals [B, M, 2], m). It knows the live robots of its generation in its table, where their
+    entries put them (the plan's input: once its group's table is whole, the provisional goal is the plan's
+    goal), and the robots it senses within sense_radius (m) of positions [B, N, 2] that its table does not hold
+    yet, where they stand. Rows of one input solve it once (`cache`)."""
+    result = np.full(state.ids.shape, -1, dtype=np.int64)
     if not rows.any() or goals.shape[1] == 0:
         return result
-    own = np.take_along_axis(positions, ids[..., None], 1)  # B x Q x 2
-    group = nearest_within(own, positions, GROUP, sense_radius)  # the robot itself first (distance 0)
-    near_goals = nearest_within(own, goals, 2 * GROUP)
     for b, q in zip(*np.nonzero(rows)):
-        members = group.index[b, q][group.valid[b, q]]
-        members = np.concatenate([[ids[b, q]], members[members != ids[b, q]]])
-        candidates = near_goals.index[b, q][near_goals.valid[b, q]]
-        chosen = capt_assignment(positions[b, members], goals[b, candidates])
-        result[b, q] = candidates[chosen[0]] if chosen[0] >= 0 else -1
+        own = state.ids[b, q]
+        table = state.table[b, q]
+        members = table.alive & (table.generation == state.generation[b, q])
+        xy = table.xy.copy()
+        sensed = np.linalg.norm(positions[b] - positions[b, own], axis=-1) <= sense_radius
+        newcomers = sensed & ~table.known
+        newcomers[own] |= not members[own]
+        xy[newcomers] = positions[b, newcomers]
+        members |= newcomers
+        ids = np.flatnonzero(members)
+        if len(ids) > GROUP:
+            gap = np.linalg.norm(xy[ids] - xy[own], axis=-1)
+            ids = np.sort(ids[np.lexsort((ids, gap))[:GROUP]])
+        open_goals = np.flatnonzero(~claimed_elsewhere(state, b, q, goals[b]))
+        if len(open_goals) > 2 * GROUP:
+            gap = np.linalg.norm(goals[b, open_goals] - xy[own], axis=-1)
+            open_goals = np.sort(open_goals[np.lexsort((open_goals, gap))[:2 * GROUP]])
+        free = np.zeros(goals.shape[1], dtype=bool)
+        free[open_goals] = True
+        key = (int(state.epoch[b, q]), ids.tobytes(), xy[ids].tobytes(), open_goals.tobytes())
+        plan_ids, plan_goals = cache.plan(key, ids, xy[ids], goals[b], free)
+        result[b, q] = plan_goals[np.searchsorted(plan_ids, own)]
     return result

@@ -105,6 +105,7 @@ class RobotAssignment:
         self.robot_id, self.num_robots = int(robot_id), int(num_robots)
         self.state = ProtocolState.empty(np.array([[self.robot_id]]), self.num_robots)
         self.cache = PlanCache(limit=4)
+        self.provisional_cache = PlanCache(limit=4)
         self.goals: np.ndarray | None = None
         self.last_goal = -1  # what `goal` gave last: its position links the robots standing there (links_of)
         self._links_key, self._links_cache = None, None
@@ -171,9 +172,9 @@ class RobotAssignment:
         elif self.planned:
             self.last_goal = int(held_goals(self.state.plan_goal, len(self.goals))[0, 0])
         else:
-            self.last_goal = int(provisional_goals(np.asarray(positions, dtype=np.float64)[None], self.goals[None],
-                                                   self.state.ids, self.config.observation.sense_radius,
-                                                   np.ones((1, 1), dtype=bool))[0, 0])
+            self.last_goal = int(provisional_goals(self.state, np.asarray(positions, dtype=np.float64)[None],
+                                                   self.goals[None], self.config.observation.sense_radius,
+                                                   np.ones((1, 1), dtype=bool), self.provisional_cache)[0, 0])
         return self.last_goal
 
     def following(self, positions: np.ndarray) -> list[int]:
