@@ -312,13 +312,8 @@ class RobotAgent(Node):
         self.create_subscription(Bool, topics.ESTOP, self._on_estop, topics.LATCHED)
         self.receive_features = self._delayed(self._on_features)  # what the buses hand a message to
         self.receive_assignment = self._delayed(self._on_assignment)
-        # Real time: timers run on the steady clock and compare against the node clock (simulated time under
-        # use_sim_time): periodic and one-shot timers on simulated time under rclpy's EventsExecutor stopped firing
-        # for 10-20 s at a time (an agent host's robots sent no command, thousands of expired commands a run).
-        # Lockstep keeps the node clock, which stands still while a step waits.
-        self.timer_clock = None if p["lockstep"] else RclpyClock(clock_type=ClockType.STEADY_TIME)
         if self.delay_line.active:
-            self.create_timer(self.dt / 10, lambda: self.delay_line.release(self._now()), clock=self.timer_clock)
+            self.create_timer(self.dt / 10, lambda: self.delay_line.release(self._now()))
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if p["hop_deadline"] < 0:
@@ -326,7 +321,7 @@ class RobotAgent(Node):
         # Timers run only while they have something to do (periodic checks took 50 idle real-time agents 0.27
         # cores). A round's deadline: checked every half deadline while a step waits (it waits 1-1.5 deadlines)
         self.deadline_timer = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline,
-                                                autostart=False, clock=self.timer_clock)
+                                                autostart=False)
         self.round_timer = None  # real time: the assignment's rounds, every round_time_s once the swarm is known
         self.own_round_timer = own_round_timer
         self._pumping = False
@@ -337,7 +332,7 @@ class RobotAgent(Node):
         self.create_timer(1.0, self._try_begin_step)  # only warns while nothing has arrived
         self.stale_timer = None  # real time: a one-shot at the next step's stale moment (_arm_stale_step)
         if not p["lockstep"]:
-            self.stale_timer = self.create_timer(self.dt, self._step_on_time, autostart=False, clock=self.timer_clock)
+            self.stale_timer = self.create_timer(self.dt, self._step_on_time, autostart=False)
             self._arm_stale_step()
         if self.assigned:
             warm_up(self.config)  # the compiled round loaded now, not in the first steps
@@ -506,8 +501,6 @@ class RobotAgent(Node):
         now = self._now()  # the next stale moment strictly after now: a wait of ~0 under sim time (whose clock
         due = max(self.last_step + 1, math.floor(now / self.dt - STALE_STEP_AFTER + 1e-6) + 1)  # stands still
         wait = (due + STALE_STEP_AFTER) * self.dt - now  # between ticks) fired the timer again and again
-        wait = min(wait, self.dt / 4)  # a steady timer: in wall s, which the rate stretches; a look at least every
-        # quarter step, re-armed while the moment has not come (_step_on_time)
         self.stale_timer.timer_period_ns = max(round(1e-3 * 1e9), round(wait * 1e9))
         self.stale_timer.reset()
 
