@@ -228,10 +228,6 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
             if in_ep and new_gen != generation[b, q]:
                 generation[b, q] = new_gen
                 _recount_own_claims(b, q, stamp, table_gen, claim, generation, plan_parts)
-                # until it plans in this generation it heads for its provisional goal, which follows the new
-                # generation's table as it fills (in real time a merge's flood and quiet took a second or more,
-                # spent driving to the old plan's goals)
-                planned[b, q] = False
 
             # own entry: made where it stands at the epoch's first round, when gone, at a new generation;
             # re-stamped where it was when the goal it holds differs from its entry's claim

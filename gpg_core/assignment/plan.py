@@ -21,9 +21,9 @@ robot's plan changes only when its table does. Planning over every goal
 instead, groups that start apart took the same goals and left others to no one
 (the measurements are in docs/assignment.md).
 
-Before its first plan of a goal list, and of each generation it takes up, a
-robot heads for a provisional goal, remade each step (`provisional_goals`,
-anytime: it drives while the flood runs): CAPT of itself and the robots it knows of (at most GROUP nearest) over
+Before its first plan of a goal list a robot heads for a provisional goal,
+remade each step (`provisional_goals`, anytime: it drives while the flood
+runs): CAPT of itself and the robots it knows of (at most GROUP nearest) over
 the 2 GROUP goals nearest to it, without the default holders' reservation. The
 robots it knows of are those of its table, where their entries put them, and
 those it senses that the table does not hold yet. So at the start, when it has

@@ -23,8 +23,7 @@ every message carries the sender's, and a robot that hears a greater one takes
 it up. At each generation a robot makes its entry anew where it stands: the
 robots that hear of it (a connected group) plan from where they are, and the
 goals held by robots of other generations (known, out of reach) stay theirs
-(gpg_core.assignment.plan). A robot that takes up or starts a generation has
-not planned in it: it heads for its provisional goal until it does.
+(gpg_core.assignment.plan).
 
 Each round a robot sends one message: its links (the receiver uses a message
 when either names the other: links are symmetric), its generation and table
