@@ -4,22 +4,21 @@ One message per robot per round on `/robot_<j>/gpg/assignment`, its own topic,
 apart from the filter's feature vectors. Layout of `data` (float64; integers
 are exact below 2^53):
 
-    data[0]  format version (2)
+    data[0]  format version (1)
     data[1]  sender robot id j
     data[2]  epoch: the id of the goal list j is in (gpg_core.assignment.protocol.goal_list_id, < 2^52)
     data[3]  generation id of j's entries (count * 2^20 + the robot that started it)
     data[4]  j's round
     data[5]  digest of j's table (< 2^52)
-    data[6]  plan digest of j's table: of what a plan reads of it (gpg_core.assignment.kernel.plan_digest, < 2^52)
-    data[7]  entries j's table holds
-    data[8]  L: links listed
-    data[9]  E: entries carried
-    data[10] flags: bit 0 = a silent round (lockstep only: j sends nothing this round; the receivers stop
+    data[6]  entries j's table holds
+    data[7]  L: links listed
+    data[8]  E: entries carried
+    data[9]  flags: bit 0 = a silent round (lockstep only: j sends nothing this round; the receivers stop
              waiting for it)
-    data[11:11+L]          j's links (robot ids)
-    data[11+L:11+L+7E]     entries: (robot id, stamp s, gone 0/1, x m, y m, generation id, claimed goal or -1)
+    data[10:10+L]          j's links (robot ids)
+    data[10+L:10+L+7E]     entries: (robot id, stamp s, gone 0/1, x m, y m, generation id, claimed goal or -1)
 
-`layout.data_offset` = 11 + L and `layout.dim[0]` = ("entries", 7 E, 7) describe
+`layout.data_offset` = 10 + L and `layout.dim[0]` = ("entries", 7 E, 7) describe
 the entries as a 7-column table for generic tools. The message size is bounded
 by the policy's protocol (links + 2 listed, `slots` entries), whatever the
 number of robots. Decoding checks every field and rejects with one line
@@ -39,8 +38,8 @@ from gpg_core.assignment.protocol import DIGEST_MASK, ENTRY_VALUES, GENERATION_B
 from gpg_core.assignment.robot import AssignmentMessage
 from gpg_msgs_py import cdr
 
-FORMAT_VERSION = 2
-HEADER_SIZE = 11
+FORMAT_VERSION = 1
+HEADER_SIZE = 10
 ENTRIES_LABEL = "entries"
 SILENT = 1  # flags bit 0
 MAX_ROBOTS = GENERATION_BASE  # robot ids below this (a generation id holds its starter's)
@@ -67,13 +66,13 @@ def encode_cdr(message: AssignmentMessage) -> bytes:
 
 def encode_silent_cdr(sender: int, round_: int, epoch: int = 0) -> bytes:
     """A lockstep robot's silent round: no message of the protocol, only that it sends none this round."""
-    values = np.array([FORMAT_VERSION, sender, epoch, 0, round_, 0, 0, 0, 0, 0, SILENT], dtype=np.float64)
+    values = np.array([FORMAT_VERSION, sender, epoch, 0, round_, 0, 0, 0, 0, SILENT], dtype=np.float64)
     return cdr.float64_multi_array_to_cdr(values, ENTRIES_LABEL, HEADER_SIZE)
 
 
 def _values(message: AssignmentMessage, flags: int) -> np.ndarray:
     header = [FORMAT_VERSION, message.sender, message.epoch, message.generation, message.round, message.digest,
-              message.plan_digest, message.known, len(message.listed), len(message.entries), flags]
+              message.known, len(message.listed), len(message.entries), flags]
     entries = np.asarray(message.entries, dtype=np.float64).reshape(-1, ENTRY_VALUES)  # (id, stamp, gone, x, y,
     # generation, claim) rows
     return np.concatenate([np.asarray(header, dtype=np.float64), np.asarray(message.listed, dtype=np.float64),
@@ -96,13 +95,13 @@ def decode_values(values: np.ndarray, spec: ProtocolSpec, num_robots: int) -> Re
     if values.size == HEADER_SIZE:  # a header alone (a keep-alive, a silent round): checked on plain floats
         head = values.tolist()
         if (head[0] == FORMAT_VERSION and all(math.isfinite(v) and v == int(v) and v >= 0 for v in head[1:])
-                and head[8] == 0 and head[9] == 0 and head[1] < num_robots and head[2] <= DIGEST_MASK
-                and head[5] <= DIGEST_MASK and head[6] <= DIGEST_MASK):
-            _, sender, epoch, generation, round_, digest, plan_digest, known, _, _, flags = (int(v) for v in head)
+                and head[7] == 0 and head[8] == 0 and head[1] < num_robots and head[2] <= DIGEST_MASK
+                and head[5] <= DIGEST_MASK):
+            _, sender, epoch, generation, round_, digest, known, _, _, flags = (int(v) for v in head)
             if flags & SILENT:
                 return Received(sender, round_, None)
             return Received(sender, round_, AssignmentMessage(sender, epoch, generation, round_, digest, known, (),
-                                                              np.zeros((0, ENTRY_VALUES)), plan_digest))
+                                                              np.zeros((0, ENTRY_VALUES))))
     if values.size < HEADER_SIZE:
         raise AssignmentRejected(f"assignment message of {values.size} values, shorter than its {HEADER_SIZE}-value header")
     if not np.isfinite(values).all():
@@ -112,12 +111,12 @@ def decode_values(values: np.ndarray, spec: ProtocolSpec, num_robots: int) -> Re
         raise AssignmentRejected(f"assignment message format {head[0]:g}, this node reads format {FORMAT_VERSION}")
     if not (head == np.rint(head)).all() or (head[1:] < 0).any():
         raise AssignmentRejected("assignment message header holds a value that is no integer >= 0")
-    _, sender, epoch, generation, round_, digest, plan_digest, known, listed, entries, flags = (int(v) for v in head)
+    _, sender, epoch, generation, round_, digest, known, listed, entries, flags = (int(v) for v in head)
     if sender >= num_robots:
         raise AssignmentRejected(f"assignment message from robot_{sender}, the swarm has robots 0..{num_robots - 1}")
     if flags & SILENT:
         return Received(sender, round_, None)
-    if epoch > DIGEST_MASK or digest > DIGEST_MASK or plan_digest > DIGEST_MASK:
+    if epoch > DIGEST_MASK or digest > DIGEST_MASK:
         raise AssignmentRejected(f"assignment message from robot_{sender} has an epoch or digest of more than 52 bits")
     if listed > spec.links + GOAL_LINKS or entries > spec.slots:
         raise AssignmentRejected(f"assignment message from robot_{sender} lists {listed} links and {entries} entries, "
@@ -136,7 +135,7 @@ def decode_values(values: np.ndarray, spec: ProtocolSpec, num_robots: int) -> Re
         raise AssignmentRejected(f"assignment message from robot_{sender} has a gone flag other than 0 / 1, or a "
                                  f"negative generation or claim")
     message = AssignmentMessage(sender, epoch, generation, round_, digest, known, tuple(int(j) for j in links),
-                                np.ascontiguousarray(table), plan_digest)
+                                np.ascontiguousarray(table))
     return Received(sender, round_, message)
 
 

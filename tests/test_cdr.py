@@ -109,19 +109,19 @@ def test_assignment_messages_built_as_bytes_equal_rclpy_serialisation_and_corrup
 
     spec = ProtocolSpec()
     entries = np.array([[4, 1.25, 0, 2.0, -1.5, 3 * 2**20 + 4, 7], [9, 0.5, 1, -3.0, 0.25, 2**20 + 1, -1]])
-    message = AssignmentMessage(4, 12345, 3 * 2**20 + 4, 77, 2**51 + 5, 30, (1, 9, 12), entries, 2**50 + 3)
+    message = AssignmentMessage(4, 12345, 3 * 2**20 + 4, 77, 2**51 + 5, 30, (1, 9, 12), entries)
     raw = wire.encode_cdr(message)
     plain = deserialize_message(raw, Float64MultiArray)
     assert plain.layout.data_offset == wire.HEADER_SIZE + 3 and plain.layout.dim[0].size == 14
     received = wire.decode_cdr(serialize_message(plain), spec, 20)
     assert (received.sender, received.round) == (4, 77) and received.message == message
-    keepalive = AssignmentMessage(4, 12345, 3 * 2**20 + 4, 80, 2**51 + 5, 30, (), np.zeros((0, 7)), 2**50 + 3)
+    keepalive = AssignmentMessage(4, 12345, 3 * 2**20 + 4, 80, 2**51 + 5, 30, (), np.zeros((0, 7)))
     assert wire.decode_cdr(wire.encode_cdr(keepalive), spec, 20).message == keepalive  # the header-only path
     silent = wire.decode_cdr(wire.encode_silent_cdr(4, 81, 12345), spec, 20)
     assert (silent.sender, silent.round, silent.message) == (4, 81, None)
     good = wire._values(message, 0)
     header = wire.HEADER_SIZE
-    corruptions = {"format": (0, 1.0), "52 bits": (6, 2.0**53), "robots 0..19": (1, 25.0), "no integer": (4, 1.5),
+    corruptions = {"format": (0, 2.0), "robots 0..19": (1, 25.0), "no integer": (4, 1.5),
                    "names a robot outside": (header, 40.0), "gone flag": (header + 3 + 2, 2.0),
                    "not finite": (header + 3 + 1, np.inf)}
     for reason, (index, value) in corruptions.items():
@@ -132,7 +132,7 @@ def test_assignment_messages_built_as_bytes_equal_rclpy_serialisation_and_corrup
     with pytest.raises(wire.AssignmentRejected, match="its header announces"):
         wire.decode_values(good[:-1], spec, 20)
     too_many = np.concatenate([good[:header], np.zeros(0)])
-    too_many[9] = spec.slots + 1
+    too_many[8] = spec.slots + 1
     with pytest.raises(wire.AssignmentRejected, match="at most"):
         wire.decode_values(too_many, spec, 20)
 

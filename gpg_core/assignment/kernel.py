@@ -63,25 +63,6 @@ def entry_hashes(ids, stamp, gone, x, y, generation, claim):
 
 
 @numba.njit(cache=True)
-def plan_hash_one(entry_id, gone, x, y, generation):
-    """int64 hash of what of an entry a plan reads: robot id, gone, x, y, generation (not its stamp or claim)."""
-    return entry_hash_one(entry_id, 0.0, gone, x, y, generation, np.int64(-2))
-
-
-@numba.njit(cache=True)
-def claim_hash_one(entry_id, generation, claim):
-    """int64 hash of an entry's claim, which a plan reads where the entry is of another generation."""
-    return entry_hash_one(entry_id, -2.0, False, 0.0, 0.0, generation, claim)
-
-
-@numba.njit(cache=True)
-def plan_digest(shape, claims_all, claims_own):
-    """A row's plan digest: the XOR of its known entries' plan hashes and of the claim hashes of those of other
-    generations (all claims XOR those of its own generation)."""
-    return shape ^ claims_all ^ claims_own
-
-
-@numba.njit(cache=True)
 def sync_token(digest, generation):
     """What two robots compare to know they hold one table: its digest with a hash of its generation XORed in."""
     salt = (np.uint64(generation) * GOLDEN) >> np.uint64(12)
@@ -107,12 +88,12 @@ def _beats(s1, g1, x1, y1, n1, c1, s2, g2, x2, y2, n2, c2):
 @numba.njit(cache=True)
 def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted, silence_factor, moved_m,
                generation_base, occupied_m, claim_factor, claim_slack, v_max, seeing, check_claims,
-               ids, epoch, generation, stamp, gone, xy, table_gen, claim, fresh, changed_at, digest, plan_parts,
-               heard_at, heard_token, heard_plan_token, heard_round, unheard, last_check, longest_silence, cursor, quiet, state_round, planned,
+               ids, epoch, generation, stamp, gone, xy, table_gen, claim, fresh, changed_at, digest, heard_at,
+               heard_token, heard_round, unheard, last_check, longest_silence, cursor, quiet, state_round, planned,
                plan_goal, active, links, positions, goals,
-               in_sent, in_epoch, in_generation, in_digest, in_plan_digest, in_listed, in_slot_id, in_stamp, in_gone, in_xy, in_gen,
+               in_sent, in_epoch, in_generation, in_digest, in_listed, in_slot_id, in_stamp, in_gone, in_xy, in_gen,
                in_claim, delivered, hearable,
-               out_sent, out_plan_digest, out_slot_id, out_stamp, out_gone, out_xy, out_gen, out_claim):
+               out_sent, out_slot_id, out_stamp, out_gone, out_xy, out_gen, out_claim):
     """One round of every active row (protocol.protocol_round): hear and merge, every keepalive round mark the
     silent and the overdue gone, take up or start a generation, renew the own entry, count the round quiet or
     not, and fill the row's message (out_*, slot ids -1 where empty). hearable [B, Q, N]: the robots whose
@@ -133,7 +114,7 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
             # a keep-alive round: the first this row runs at or past a multiple of keepalive (every such multiple
             # when it runs every round; a runtime whose timer is late or skips still keeps the pace)
             is_keepalive = round_now // keepalive > state_round[b, q] // keepalive
-            plan_digest_before = plan_digest(plan_parts[b, q, 0], plan_parts[b, q, 1], plan_parts[b, q, 2])
+            changed = False
             touched[:] = False
             linked[:] = False
             for s in range(links.shape[2]):
@@ -155,7 +136,6 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                 if not (linked[n] or names_me):
                     continue
                 heard_token[b, q, n] = sync_token(in_digest[b, n], in_generation[b, n])
-                heard_plan_token[b, q, n] = sync_token(in_plan_digest[b, n], in_generation[b, n])
                 heard_round[b, q, n] = round_now
                 if in_generation[b, n] > heard_gen:
                     heard_gen = in_generation[b, n]
@@ -169,7 +149,8 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                         _note(b, q, e, stamp, gone, touched, known_before, alive_before)
                         _write(b, q, e, in_stamp[b, n, s], in_gone[b, n, s], in_xy[b, n, s, 0], in_xy[b, n, s, 1],
                                in_gen[b, n, s], in_claim[b, n, s], stamp, gone, xy, table_gen, claim, fresh,
-                               changed_at, digest, round_now, plan_parts, generation)
+                               changed_at, digest, round_now)
+                        changed = True
 
             if in_ep and is_keepalive:  # the silent and the overdue, every keepalive round
                 period = listening * stall_counted
@@ -195,18 +176,19 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                             _note(b, q, e, stamp, gone, touched, known_before, alive_before)
                             _write(b, q, e, stamp[b, q, e], True, xy[b, q, e, 0], xy[b, q, e, 1], table_gen[b, q, e],
                                    claim[b, q, e], stamp, gone, xy, table_gen, claim, fresh, changed_at, digest,
-                                   round_now, plan_parts, generation)
+                                   round_now)
+                            changed = True
                     elif unheard[b, q, e] >= NEVER_HEARD_FACTOR * limit - 1e-9 and heard_at[b, q, e] == -np.inf:
                         # never heard at all (off, or dead from the start): an entry of its own, gone, older than
                         # any it makes itself, so its start goal is free and its first word revives it
                         _note(b, q, e, stamp, gone, touched, known_before, alive_before)
                         _write(b, q, e, NEVER_HEARD_STAMP, True, positions[b, e, 0], positions[b, e, 1], np.int64(0),
-                               np.int64(-1), stamp, gone, xy, table_gen, claim, fresh, changed_at, digest, round_now,
-                               plan_parts, generation)
+                               np.int64(-1), stamp, gone, xy, table_gen, claim, fresh, changed_at, digest, round_now)
+                        changed = True
                 if check_claims:
-                    _overdue(b, q, now, occupied_m, claim_factor, claim_slack, v_max, seeing, ids,
+                    changed |= _overdue(b, q, now, occupied_m, claim_factor, claim_slack, v_max, seeing, ids,
                                         generation, stamp, gone, xy, table_gen, claim, fresh, changed_at, digest,
-                                        round_now, positions, goals, touched, known_before, alive_before, plan_parts)
+                                        round_now, positions, goals, touched, known_before, alive_before)
 
             # members changed: a robot (not itself) became known, or gone, or alive again, in this round
             members = False
@@ -225,9 +207,8 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
             if in_ep and planned[b, q] and members and moved:
                 new_gen = (new_gen // generation_base + 1) * generation_base + own
             advanced = in_ep and new_gen > generation[b, q]
-            if in_ep and new_gen != generation[b, q]:
+            if in_ep:
                 generation[b, q] = new_gen
-                _recount_own_claims(b, q, stamp, table_gen, claim, generation, plan_parts)
 
             # own entry: made where it stands at the epoch's first round, when gone, at a new generation;
             # re-stamped where it was when the goal it holds differs from its entry's claim
@@ -240,32 +221,24 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                     x = positions[b, own, 0] if renew else xy[b, q, own, 0]
                     y = positions[b, own, 1] if renew else xy[b, q, own, 1]
                     _write(b, q, own, new_stamp, False, x, y, generation[b, q], held, stamp, gone, xy, table_gen,
-                           claim, fresh, changed_at, digest, round_now, plan_parts, generation)
+                           claim, fresh, changed_at, digest, round_now)
+                    changed = True
 
-            # quiet: the plan's input unchanged and every robot heard lately holds the same (its plan token); a
-            # claim of a robot of its own generation is no input (robots with one input make one plan), so the
-            # claims of a group's first plan, flooding, do not keep its slower robots from planning
             token = sync_token(digest[b, q], generation[b, q])
-            planning = plan_digest(plan_parts[b, q, 0], plan_parts[b, q, 1], plan_parts[b, q, 2])
-            plan_token = sync_token(planning, generation[b, q])
             out_of_sync = False
-            plan_out_of_sync = planning != plan_digest_before
             if in_ep:
                 for e in range(num_ids):
-                    if heard_round[b, q, e] >= round_now - keepalive:
-                        if heard_token[b, q, e] != token:
-                            out_of_sync = True
-                        if heard_plan_token[b, q, e] != plan_token:
-                            plan_out_of_sync = True
+                    if heard_round[b, q, e] >= round_now - keepalive and heard_token[b, q, e] != token:
+                        out_of_sync = True
+                        break
                 # a link never heard, while the robot is new to the goal list (it may be starting up, or its
                 # messages not yet matched): not quiet, for up to silent_after_s
                 if now - stamp[b, q, own] < silent_after:
                     for e in range(num_ids):
                         if linked[e] and heard_at[b, q, e] == -np.inf:
-                            plan_out_of_sync = True
+                            out_of_sync = True
                             break
-            quiet[b, q] = 0 if plan_out_of_sync else quiet[b, q] + 1
-            out_plan_digest[b, q] = planning
+            quiet[b, q] = 0 if (changed or out_of_sync) else quiet[b, q] + 1
             state_round[b, q] = round_now
 
             # the message: fresh entries oldest change first, then (out of sync, keepalive rounds) the rotation
@@ -311,16 +284,6 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
 
 
 @numba.njit(cache=True)
-def _recount_own_claims(b, q, stamp, table_gen, claim, generation, plan_parts):
-    """The claims_own part of row (b, q)'s plan digest anew, after its generation changed."""
-    own_claims = np.int64(0)
-    for e in range(stamp.shape[2]):
-        if np.isfinite(stamp[b, q, e]) and table_gen[b, q, e] == generation[b, q]:
-            own_claims ^= claim_hash_one(e, table_gen[b, q, e], claim[b, q, e])
-    plan_parts[b, q, 2] = own_claims
-
-
-@numba.njit(cache=True)
 def _note(b, q, e, stamp, gone, touched, known_before, alive_before):
     """Remember entry e's state before the round's first write to it."""
     if not touched[e]:
@@ -331,24 +294,12 @@ def _note(b, q, e, stamp, gone, touched, known_before, alive_before):
 
 @numba.njit(cache=True)
 def _write(b, q, e, new_stamp, new_gone, x, y, new_gen, new_claim, stamp, gone, xy, table_gen, claim, fresh,
-           changed_at, digest, round_now, plan_parts, generation):
-    """Write entry e of row (b, q) and keep its digests: XOR out the old entry's hashes (if known), XOR in the
-    new. plan_parts [B, Q, 3]: the plan digest's shape, claims_all and claims_own (of the row's generation)."""
-    own_gen = generation[b, q]
+           changed_at, digest, round_now):
+    """Write entry e of row (b, q) and keep its digest: XOR out the old entry's hash (if known), XOR in the new."""
     if np.isfinite(stamp[b, q, e]):
         digest[b, q] ^= entry_hash_one(e, stamp[b, q, e], gone[b, q, e], xy[b, q, e, 0], xy[b, q, e, 1],
                                        table_gen[b, q, e], claim[b, q, e])
-        plan_parts[b, q, 0] ^= plan_hash_one(e, gone[b, q, e], xy[b, q, e, 0], xy[b, q, e, 1], table_gen[b, q, e])
-        old_claim = claim_hash_one(e, table_gen[b, q, e], claim[b, q, e])
-        plan_parts[b, q, 1] ^= old_claim
-        if table_gen[b, q, e] == own_gen:
-            plan_parts[b, q, 2] ^= old_claim
     digest[b, q] ^= entry_hash_one(e, new_stamp, new_gone, x, y, new_gen, new_claim)
-    plan_parts[b, q, 0] ^= plan_hash_one(e, new_gone, x, y, new_gen)
-    new_claim_hash = claim_hash_one(e, new_gen, new_claim)
-    plan_parts[b, q, 1] ^= new_claim_hash
-    if new_gen == own_gen:
-        plan_parts[b, q, 2] ^= new_claim_hash
     stamp[b, q, e], gone[b, q, e], xy[b, q, e, 0], xy[b, q, e, 1] = new_stamp, new_gone, x, y
     table_gen[b, q, e], claim[b, q, e] = new_gen, new_claim
     fresh[b, q, e] = True
@@ -358,7 +309,7 @@ def _write(b, q, e, new_stamp, new_gone, x, y, new_gen, new_claim, stamp, gone, 
 @numba.njit(cache=True)
 def _overdue(b, q, now, occupied_m, claim_factor, claim_slack, v_max, seeing, ids, generation, stamp, gone, xy,
              table_gen, claim, fresh, changed_at, digest, round_now, positions, goals, touched, known_before,
-             alive_before, plan_parts):
+             alive_before):
     """Mark gone the live entries of other generations whose claim row (b, q) sees unkept long after it should
     have been kept (protocol._overdue_claims); True if it marked any."""
     marked = False
@@ -386,6 +337,6 @@ def _overdue(b, q, now, occupied_m, claim_factor, claim_slack, v_max, seeing, id
         if empty:
             _note(b, q, e, stamp, gone, touched, known_before, alive_before)
             _write(b, q, e, stamp[b, q, e], True, xy[b, q, e, 0], xy[b, q, e, 1], table_gen[b, q, e], c, stamp,
-                   gone, xy, table_gen, claim, fresh, changed_at, digest, round_now, plan_parts, generation)
+                   gone, xy, table_gen, claim, fresh, changed_at, digest, round_now)
             marked = True
     return marked

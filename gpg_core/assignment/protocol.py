@@ -35,13 +35,9 @@ flood, about D + N / slots rounds for N robots over D hops), and the rotation
 repairs what was lost. A robot with nothing to tell sends a message of no
 entries every `keepalive_every` rounds.
 
-A robot's table stands *quiet* when what a plan reads of it has not changed and
-every robot it heard reports the same (its *plan digest*: the entries' ids,
-gone flags, positions and generations, and the claims of other generations'
-robots; kernel.plan_digest) and generation for `quiet_rounds` rounds in a row;
-it then plans. A claim of its own generation is not read by its plan (robots of
-one table make one plan), so the claims a group's first plans flood do not
-hold back its slower robots. Robots with one table solve one plan, so once the messages of a
+A robot's table stands *quiet* when it has not changed and every robot it heard
+reports its digest and generation for `quiet_rounds` rounds in a row; it then
+plans. Robots with one table solve one plan, so once the messages of a
 connected group settle, each goal has one holder and every goal a holder while
 robots suffice. The message size is bounded whatever N is (`message_values`).
 
@@ -130,9 +126,9 @@ class ProtocolSpec:
 
 
 def message_values(spec: ProtocolSpec) -> int:
-    """The most float64 values of one message on the wire (gpg_msgs_py.assignment): a header of 11, the links,
+    """The most float64 values of one message on the wire (gpg_msgs_py.assignment): a header of 10, the links,
     `slots` entries of ENTRY_VALUES. Independent of N."""
-    return 11 + spec.links + GOAL_LINKS + ENTRY_VALUES * spec.slots
+    return 10 + spec.links + GOAL_LINKS + ENTRY_VALUES * spec.slots
 
 
 def generation_id(count, starter) -> np.ndarray:
@@ -236,10 +232,8 @@ class ProtocolState:
 
     ids: each row's robot id; epoch: its goal list's id (-1: none yet); generation: its generation id; round:
     the number of its last round (round_of). table: Entries [B, Q, N]; fresh: changed, not yet sent; changed_at: the round it last
-    changed; digest: of the known entries; plan_parts [B, Q, 3]: the parts of the plan digest (kernel.plan_digest:
-    of what a plan reads). heard_at (s, -inf: never): the last message of each robot, any epoch; heard_token,
-    heard_plan_token, heard_round: the sync_tokens of the digest and plan digest of the last one used and this
-    row's round then.
+    changed; digest: of the known entries. heard_at (s, -inf: never): the last message of each robot, any
+    epoch; heard_token, heard_round: the sync_token of the last one used and this row's round then.
     unheard (s): how long each robot has been one of its links since it last heard it, as of last_check (s, nan:
     none), the time of the row's last check of the silent; longest_silence (s): the longest unheard that ended. cursor: the next
     entry of the rotation. quiet: rounds in a row it stood quiet. plan_key (NO_DIGEST: none), plan_goal (-1:
@@ -253,10 +247,8 @@ class ProtocolState:
     fresh: np.ndarray
     changed_at: np.ndarray
     digest: np.ndarray
-    plan_parts: np.ndarray
     heard_at: np.ndarray
     heard_token: np.ndarray
-    heard_plan_token: np.ndarray
     heard_round: np.ndarray
     unheard: np.ndarray
     last_check: np.ndarray
@@ -275,9 +267,8 @@ class ProtocolState:
         return cls(ids=ids.copy(), epoch=np.full(rows, -1, dtype=np.int64), generation=np.zeros(rows, dtype=np.int64),
                    round=np.full(rows, -1, dtype=np.int64), table=Entries.unknown(table),
                    fresh=np.zeros(table, dtype=bool), changed_at=np.zeros(table, dtype=np.int64),
-                   digest=np.zeros(rows, dtype=np.int64), plan_parts=np.zeros(rows + (3,), dtype=np.int64),
-                   heard_at=np.full(table, -np.inf), heard_token=np.full(table, NO_DIGEST, dtype=np.int64),
-                   heard_plan_token=np.full(table, NO_DIGEST, dtype=np.int64),
+                   digest=np.zeros(rows, dtype=np.int64), heard_at=np.full(table, -np.inf),
+                   heard_token=np.full(table, NO_DIGEST, dtype=np.int64),
                    heard_round=np.full(table, -(1 << 40), dtype=np.int64), unheard=np.zeros(table), last_check=np.full(rows, np.nan),
                    longest_silence=np.zeros(rows),
                    cursor=np.zeros(rows, dtype=np.int64), quiet=np.zeros(rows, dtype=np.int64),
@@ -297,9 +288,7 @@ class ProtocolState:
         self.table = Entries.unknown(self.table.stamp.shape).where(wide, self.table)
         self.fresh &= ~wide
         self.digest = np.where(rows, 0, self.digest)
-        self.plan_parts = np.where(wide, 0, self.plan_parts)
         self.heard_token = np.where(wide, NO_DIGEST, self.heard_token)
-        self.heard_plan_token = np.where(wide, NO_DIGEST, self.heard_plan_token)
         self.quiet = np.where(rows, 0, self.quiet)
         self.plan_key = np.where(rows, NO_DIGEST, self.plan_key)
         self.plan_goal = np.where(rows, -1, self.plan_goal)
@@ -314,7 +303,7 @@ class ProtocolState:
 @dataclass
 class Messages:
     """One message per row [B, Q] (absent where `sent` is False): sender id, epoch, generation, the sender's
-    round, digest, plan digest (kernel.plan_digest) and count of known entries, its links [B, Q, links + GOAL_LINKS] (-1: none), and its entries:
+    round, digest and count of known entries, its links [B, Q, links + GOAL_LINKS] (-1: none), and its entries:
     slot_id [B, Q, slots] (-1: empty) and slots (Entries [B, Q, slots])."""
 
     sender: np.ndarray
@@ -323,7 +312,6 @@ class Messages:
     generation: np.ndarray
     round: np.ndarray
     digest: np.ndarray
-    plan_digest: np.ndarray
     known: np.ndarray
     listed: np.ndarray
     slot_id: np.ndarray
@@ -336,7 +324,7 @@ class Messages:
         return cls(sender=np.zeros(shape, dtype=np.int64), sent=np.zeros(shape, dtype=bool),
                    epoch=np.full(shape, -1, dtype=np.int64), generation=np.zeros(shape, dtype=np.int64),
                    round=np.zeros(shape, dtype=np.int64), digest=np.zeros(shape, dtype=np.int64),
-                   plan_digest=np.zeros(shape, dtype=np.int64), known=np.zeros(shape, dtype=np.int64),
+                   known=np.zeros(shape, dtype=np.int64),
                    listed=np.full(shape + (spec.links + GOAL_LINKS,), -1, dtype=np.int64),
                    slot_id=np.full(shape + (spec.slots,), -1, dtype=np.int64), slots=Entries.unknown(shape + (spec.slots,)))
 
@@ -378,16 +366,15 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
         np.int64(GENERATION_BASE), OCCUPIED_M, CLAIM_TRAVEL_FACTOR, CLAIM_SLACK_S, float(v_max), float(comm_radius),
         check_claims,
         state.ids, state.epoch, state.generation, table.stamp, table.gone, table.xy, table.generation, table.claim,
-        state.fresh, state.changed_at, state.digest, state.plan_parts, state.heard_at, state.heard_token,
-        state.heard_plan_token, state.heard_round,
+        state.fresh, state.changed_at, state.digest, state.heard_at, state.heard_token, state.heard_round,
         state.unheard, state.last_check, state.longest_silence, state.cursor, state.quiet, state.round,
         state.planned, state.plan_goal, active, np.ascontiguousarray(links, dtype=np.int64),
         np.ascontiguousarray(positions, dtype=np.float64), goal_xy,
-        inbox.sent, inbox.epoch, inbox.generation, inbox.digest, inbox.plan_digest, inbox.listed, inbox.slot_id, inbox.slots.stamp,
+        inbox.sent, inbox.epoch, inbox.generation, inbox.digest, inbox.listed, inbox.slot_id, inbox.slots.stamp,
         inbox.slots.gone, inbox.slots.xy, inbox.slots.generation, inbox.slots.claim,
         np.ascontiguousarray(delivered, dtype=bool),
         np.ones(delivered.shape, dtype=bool) if hearable is None else np.ascontiguousarray(hearable, dtype=bool),
-        outbox.sent, outbox.plan_digest, outbox.slot_id, outbox.slots.stamp, outbox.slots.gone, outbox.slots.xy,
+        outbox.sent, outbox.slot_id, outbox.slots.stamp, outbox.slots.gone, outbox.slots.xy,
         outbox.slots.generation, outbox.slots.claim)
     outbox.sender, outbox.epoch, outbox.generation = state.ids.copy(), state.epoch.copy(), state.generation.copy()
     outbox.round[:] = round_now

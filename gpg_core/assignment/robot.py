@@ -24,8 +24,8 @@ FOLLOW_MARGIN_M = 1.0  # m beyond the communication radius within which robots t
 @dataclass(frozen=True, eq=False)
 class AssignmentMessage:
     """One robot's message of a round (gpg_msgs_py.assignment carries it): sender id, the id of its goal list,
-    its generation, its round, its table's digest and count of entries, its links, entries [E, 7] (float64
-    rows: robot id, stamp s, gone 0 / 1, x m, y m, generation, claim) and its table's plan digest."""
+    its generation, its round, its table's digest and count of entries, its links, and entries [E, 7] (float64
+    rows: robot id, stamp s, gone 0 / 1, x m, y m, generation, claim)."""
 
     sender: int
     epoch: int
@@ -35,15 +35,12 @@ class AssignmentMessage:
     known: int
     listed: tuple
     entries: np.ndarray
-    plan_digest: int = 0
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, AssignmentMessage):
             return NotImplemented
-        return ((self.sender, self.epoch, self.generation, self.round, self.digest, self.plan_digest, self.known,
-                 self.listed)
-                == (other.sender, other.epoch, other.generation, other.round, other.digest, other.plan_digest,
-                    other.known, other.listed)
+        return ((self.sender, self.epoch, self.generation, self.round, self.digest, self.known, self.listed)
+                == (other.sender, other.epoch, other.generation, other.round, other.digest, other.known, other.listed)
                 and np.array_equal(self.entries, other.entries))
 
 
@@ -58,8 +55,7 @@ def message_of(outbox: Messages, b: int = 0, q: int = 0) -> AssignmentMessage | 
                               ).astype(np.float64).reshape(-1, ENTRY_VALUES)
     listed = tuple(int(j) for j in outbox.listed[b, q] if j >= 0)
     return AssignmentMessage(int(outbox.sender[b, q]), int(outbox.epoch[b, q]), int(outbox.generation[b, q]),
-                             int(outbox.round[b, q]), int(outbox.digest[b, q]), int(outbox.known[b, q]), listed, entries,
-                             int(outbox.plan_digest[b, q]))
+                             int(outbox.round[b, q]), int(outbox.digest[b, q]), int(outbox.known[b, q]), listed, entries)
 
 
 def inbox_of(messages: dict, num_ids: int, spec) -> tuple[Messages, np.ndarray]:
@@ -87,7 +83,6 @@ def inbox_of(messages: dict, num_ids: int, spec) -> tuple[Messages, np.ndarray]:
         inbox.sent[0, n], inbox.sender[0, n], inbox.epoch[0, n] = True, n, message.epoch
         inbox.generation[0, n], inbox.round[0, n] = message.generation, message.round
         inbox.digest[0, n], inbox.known[0, n] = message.digest, message.known
-        inbox.plan_digest[0, n] = message.plan_digest
         listed = message.listed[:links]
         inbox.listed[0, n, :len(listed)] = listed
         if entries is not None:
