@@ -45,6 +45,8 @@ from gpg_core.capt import capt_assignment
 GROUP = 48  # robots of a provisional plan at most: the robot and those it knows of nearest to it
 
 CACHED_PLANS = 64
+PLAN_DECIMALS = 9  # positions enter CAPT rounded to 1e-9 m: robots on a regular formation tie exactly, and two
+# forms of one run whose positions differ by float rounding (1e-16 m) must break the tie alike
 
 
 class PlanCache:
@@ -60,7 +62,7 @@ class PlanCache:
         plan = self._plans.get(key)
         if plan is None:
             open_goals = np.flatnonzero(free)
-            chosen = (capt_assignment(xy, goals[open_goals]) if len(ids) and len(open_goals)
+            chosen = (capt_assignment(np.round(xy, PLAN_DECIMALS), goals[open_goals]) if len(ids) and len(open_goals)
                       else np.full(len(ids), -1, dtype=np.int64))
             plan = (ids, np.where(chosen >= 0, open_goals[np.maximum(chosen, 0)] if len(open_goals) else -1, -1))
             self._plans[key] = plan
