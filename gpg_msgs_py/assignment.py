@@ -150,4 +150,3 @@ def check_receiver(received: Received, num_robots: int) -> Received:
         raise AssignmentRejected(f"assignment message from robot_{received.sender} names a robot outside the "
                                  f"swarm's {num_robots}")
     return received
-

@@ -115,4 +115,3 @@ def against_decentralised_bound(config, scenario, time_to_cover: float | None) -
     best = decentralised_bound(scenario.starts, scenario.goals, config.assignment.links, config.comm_radius,
                                config.dynamics.v_max, scenario.goal_radius)
     return groups, time_to_cover / best
-

@@ -79,7 +79,7 @@ def plan_input(state: ProtocolState, b: int, q: int, goals: np.ndarray) -> tuple
     generation, where their entries put them, and the goals theirs to share (module docstring); the key names
     that input."""
     table = state.table[b, q]
-    ids = np.flatnonzero(table.alive & (table.generation == state.generation[b, q]))
+    ids = np.flatnonzero(generation_members(state, b, q))
     free = ~claimed_elsewhere(state, b, q, goals)
     default_holder = np.arange(len(goals))
     held_by_default = default_holder < len(table.stamp)
@@ -91,14 +91,19 @@ def plan_input(state: ProtocolState, b: int, q: int, goals: np.ndarray) -> tuple
     return ids, table.xy[ids], free, key
 
 
+def generation_members(state: ProtocolState, b: int, q: int) -> np.ndarray:
+    """[N] the robots row (b, q)'s table holds alive in the row's own generation."""
+    table = state.table[b, q]
+    return table.alive & (table.generation == state.generation[b, q])
+
+
 def claimed_elsewhere(state: ProtocolState, b: int, q: int, goals: np.ndarray) -> np.ndarray:
     """[M] the goals (goals [M, 2], m) that row (b, q) leaves to the live robots of other generations its table
     holds (known, out of reach: each keeps what it claims), but for those a robot of its own generation stands
     on by its entry (within OCCUPIED_M: the claim was made before that robot got there)."""
     table = state.table[b, q]
-    alive = table.alive
-    current = alive & (table.generation == state.generation[b, q])
-    claimed = table.claim[alive & ~current]
+    current = generation_members(state, b, q)
+    claimed = table.claim[table.alive & ~current]
     claimed = claimed[(claimed >= 0) & (claimed < len(goals))]
     ids = np.flatnonzero(current)
     if len(claimed) and len(ids):
@@ -140,7 +145,7 @@ def provisional_goals(state: ProtocolState, positions: np.ndarray, goals: np.nda
     for b, q in zip(*np.nonzero(rows)):
         own = state.ids[b, q]
         table = state.table[b, q]
-        members = table.alive & (table.generation == state.generation[b, q])
+        members = generation_members(state, b, q)
         xy = table.xy.copy()
         sensed = np.linalg.norm(positions[b] - positions[b, own], axis=-1) <= sense_radius
         newcomers = sensed & ~table.known
