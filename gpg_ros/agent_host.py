@@ -4,8 +4,8 @@
 
 Each node is a full RobotAgent in namespace robot_<i>, with its own
 subscriptions and publishers, but for the neighbours' feature and assignment topics: those the
-process subscribes to once and shares (gpg_ros.topic_bus), one timer for every node's assignment
-rounds (RobotAgent.assignment_tick), and /clock under
+process subscribes to once and shares (gpg_ros.topic_bus), one steady timer for every node's
+alarms and assignment rounds (robot_agent.start_ticks), and /clock under
 `--param use_sim_time=true`: the process subscribes once and every node's clock follows
 it (`share_sim_clock`; the nodes' own use_sim_time parameter then reads false). Nodes of
 one process share one DDS participant and one executor. `--param` values are parsed as
@@ -23,7 +23,7 @@ from rclpy.time_source import TimeSource
 
 from gpg_core.policy_folder import PolicyError
 from gpg_msgs_py import runtime
-from gpg_ros.robot_agent import RobotAgent, start_round_ticks
+from gpg_ros.robot_agent import RobotAgent, start_ticks
 
 
 def robot_range(text: str) -> list[int]:
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
             node = RobotAgent(namespace=f"robot_{robot}",  # first node
                               parameter_overrides=overrides + [Parameter("robot_id", value=robot)],
                               buses=(nodes[0].feature_bus, nodes[0].assignment_bus) if nodes else None,
-                              own_round_timer=False)
+                              own_ticks=False)
             nodes.append(node)
             executor.add_node(node)
     except (PolicyError, ValueError) as error:
@@ -79,8 +79,7 @@ def main(argv=None) -> int:
         rclpy.try_shutdown()
         return 2
     clock = share_sim_clock(nodes) if sim_time else None  # noqa: F841 (kept alive while the nodes spin)
-    if not args.lockstep:  # one timer ticks every agent's assignment rounds (50 timers cost the executor more)
-        ticks = start_round_ticks(nodes[0], nodes)  # noqa: F841 (kept alive while the nodes spin)
+    ticks = start_ticks(nodes[0], nodes)  # noqa: F841 (one timer ticks every agent's alarms and rounds; kept alive)
     runtime.spin_until(executor, stop, nodes)
     return 0
 

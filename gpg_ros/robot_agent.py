@@ -84,9 +84,11 @@ runs (`ros2 param set`); every other parameter is read-only.
 
 `/diagnostics` (diagnostic_msgs/DiagnosticArray, once per second of the node
 clock): one status `robot_<i>: agent`, OK, WARN (e-stop held; more than
-LATE_WARNING of the period's rounds short of a neighbour; poses older than two
-steps) or ERROR (no poses or no goals for a second), with the period's steps,
-neighbours heard, rounds late, pose age, goal and e-stop as values.
+LATE_WARNING of the period's rounds short of a neighbour; its process more than
+LAG_WARNING_S behind; poses older than two steps) or ERROR (no poses or no goals
+for a second), with the period's steps, neighbours heard, rounds late, pose
+age, process lag (the longest wall time between two of its process's ticks),
+goal and e-stop as values.
 
 A new goal list (a different `/goals` message) starts a new epoch of the
 assignment, as gpg-eval does at a scenario's goal change (in lockstep at the step
@@ -130,6 +132,7 @@ from gpg_msgs_py import cdr, runtime
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array, diagnostic_status
+from gpg_ros.alarms import Alarms
 from gpg_ros.delay_line import DelayLine, SeededDrop
 from gpg_ros.topic_bus import TopicBus, assignment_bus, feature_bus
 from gpg_ros.pose_age import PoseAge
@@ -139,6 +142,7 @@ LOG_EVERY_S = 5.0  # one line per kind of bad input per this many seconds
 MAX_POSE_AGE_S = 0.5  # s: the safety margin grows with the poses' age up to this (v_max x 0.5 s)
 DIAGNOSTICS_PERIOD_S = 1.0  # s of the node clock between /diagnostics arrays
 LATE_WARNING = 0.2  # share of a period's rounds short of a neighbour above which the agent reports WARN
+LAG_WARNING_S = 0.25  # wall s between two ticks of the agent's process (start_ticks) above which it reports WARN
 SILENT_ERROR_S = 1.0  # s without poses (or goals) after which the agent reports ERROR
 EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command to be acknowledged
 STALE_STEP_AFTER = 0.75  # real time: steps of dt after a step is due at which it starts on the newest poses it has
@@ -226,10 +230,10 @@ class RobotAgent(Node):
     """The node; see the module docstring."""
 
     def __init__(self, node_name: str = "robot_agent", namespace: str | None = None, parameter_overrides=None,
-                 context=None, buses: tuple[TopicBus, TopicBus] | None = None, own_round_timer: bool = True):
+                 context=None, buses: tuple[TopicBus, TopicBus] | None = None, own_ticks: bool = True):
         """`buses`: the (feature, assignment) subscriptions shared with the other agents of this process
-        (gpg_ros.topic_bus; None: buses of its own). `own_round_timer`: False where the agent host ticks the
-        assignment rounds of all its agents from one timer (`assignment_tick`)."""
+        (gpg_ros.topic_bus; None: buses of its own). `own_ticks`: False where the agent host ticks the alarms
+        and assignment rounds of all its agents from one timer (`start_ticks`)."""
         super().__init__(node_name, namespace=namespace, parameter_overrides=parameter_overrides or [],
                          context=context)
         for name, (default, description) in PARAMETERS.items():
@@ -280,7 +284,8 @@ class RobotAgent(Node):
         # delayed, real time: steps back a robot's newest message may come from (_previous_messages); lockstep: 1
         self.oldest_delayed = 1 if p["lockstep"] else max(1, int(round(MAX_FEATURE_AGE_S / self.dt)))
         self.stats = {"hops_late": 0, "rejected": 0, "steps_cut": 0}
-        self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0}
+        self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0,
+                       "tick_gap_s": 0.0}
         self.estop = False
         self.last_poses_at: float | None = None  # node clock, s
         self.delay_line = DelayLine(p["receive_delay"], p["receive_jitter"], p["drop_seed"])
@@ -312,28 +317,28 @@ class RobotAgent(Node):
         self.create_subscription(Bool, topics.ESTOP, self._on_estop, topics.LATCHED)
         self.receive_features = self._delayed(self._on_features)  # what the buses hand a message to
         self.receive_assignment = self._delayed(self._on_assignment)
+        self.alarms = Alarms(self._now)  # every timer of the node clock (gpg_ros.alarms: none of rclpy's)
         if self.delay_line.active:
-            self.create_timer(self.dt / 10, lambda: self.delay_line.release(self._now()))
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+            self.alarms.create(self.dt / 10, lambda: self.delay_line.release(self._now()))
+        self.alarms.create(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if p["hop_deadline"] < 0:
             p["hop_deadline"] = 0.5 if p["lockstep"] else self.dt / 4
         # Timers run only while they have something to do (periodic checks took 50 idle real-time agents 0.27
         # cores). A round's deadline: checked every half deadline while a step waits (it waits 1-1.5 deadlines)
-        self.deadline_timer = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_deadline,
-                                                autostart=False)
-        self.round_timer = None  # real time: the assignment's rounds, every round_time_s once the swarm is known
-        self.own_round_timer = own_round_timer
+        self.deadline_timer = self.alarms.create(max(0.005, p["hop_deadline"] / 2), self._check_deadline,
+                                                 autostart=False)
         self._pumping = False
-        self.round_deadline = self.create_timer(max(0.005, p["hop_deadline"] / 2), self._check_round_deadline,
-                                                autostart=False)  # lockstep: the wait of an assignment round
+        self.round_deadline = self.alarms.create(max(0.005, p["hop_deadline"] / 2), self._check_round_deadline,
+                                                 autostart=False)  # lockstep: the wait of an assignment round
         rate = p["control_rate"] if p["control_rate"] > 0 else 1.0 / self.dt
         self.min_period = 0.0 if p["lockstep"] else 0.9 / rate  # real time: at most control_rate steps per s
-        self.create_timer(1.0, self._try_begin_step)  # only warns while nothing has arrived
+        self.alarms.create(1.0, self._try_begin_step)  # only warns while nothing has arrived
         self.stale_timer = None  # real time: a one-shot at the next step's stale moment (_arm_stale_step)
         if not p["lockstep"]:
-            self.stale_timer = self.create_timer(self.dt, self._step_on_time, autostart=False)
+            self.stale_timer = self.alarms.create(self.dt, self._step_on_time, autostart=False, periodic=False)
             self._arm_stale_step()
+        self.ticks = start_ticks(self, [self]) if own_ticks else None  # else the agent host ticks it
         if self.assigned:
             warm_up(self.config)  # the compiled round loaded now, not in the first steps
         self.get_logger().info(f"robot_{robot_id}: policy {policy_path}, {self.controller.rounds} exchange rounds "
@@ -414,8 +419,6 @@ class RobotAgent(Node):
         self.num_robots = num_robots
         if self.goals is not None:
             assignment.new_goals(self.goals)
-        if not self.params["lockstep"] and self.own_round_timer:
-            self.round_timer = start_round_ticks(self, [self])
 
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: zero now (a step under way is abandoned) and every control period while it holds."""
@@ -497,12 +500,11 @@ class RobotAgent(Node):
     # ----- the step -----
     def _arm_stale_step(self) -> None:
         """Real time: wake `_step_on_time` once, at (k + STALE_STEP_AFTER) dt on the node clock for the next step
-        k past the last begun that is not yet stale (a one-shot: the timer's period set to the wait, then reset)."""
+        k past the last begun that is not yet stale (a one-shot alarm)."""
         now = self._now()  # the next stale moment strictly after now: a wait of ~0 under sim time (whose clock
         due = max(self.last_step + 1, math.floor(now / self.dt - STALE_STEP_AFTER + 1e-6) + 1)  # stands still
         wait = (due + STALE_STEP_AFTER) * self.dt - now  # between ticks) fired the timer again and again
-        self.stale_timer.timer_period_ns = max(round(1e-3 * 1e9), round(wait * 1e9))
-        self.stale_timer.reset()
+        self.stale_timer.reset(max(1e-3, wait))
 
     def _step_on_time(self) -> None:
         """Real time: a step whose poses were lost (best effort) starts anyway, STALE_STEP_AFTER dt after it
@@ -876,6 +878,8 @@ class RobotAgent(Node):
             level, message = WARN, "e-stop: commanding zero"
         elif late_share > LATE_WARNING:
             level, message = WARN, f"{late_share:.0%} of the rounds short of a neighbour"
+        elif period["tick_gap_s"] > LAG_WARNING_S:
+            level, message = WARN, f"its process fell {period['tick_gap_s']:.2f} s behind (CPU starved?)"
         elif period["pose_age_s"] > 2 * self.dt:
             level, message = WARN, f"acting on poses {period['pose_age_s']:.2f} s old"
         else:
@@ -884,9 +888,9 @@ class RobotAgent(Node):
         self.ros_diag_pub.publish(diagnostic_array(now, [diagnostic_status(
             f"{name}: agent", name, level, message, steps=period["steps"], rounds=period["rounds"],
             rounds_late=period["late_rounds"], neighbours_heard=f"{period['heard']}/{period['expected']}",
-            pose_age_s=round(period["pose_age_s"], 3), goal=self.controller.goal, estop=self.estop,
+            pose_age_s=round(period["pose_age_s"], 3), process_lag_s=round(period["tick_gap_s"], 3), goal=self.controller.goal, estop=self.estop,
             features_dropped=self.feature_drop.dropped, rejected=self.stats["rejected"])]))
-        self.period = {key: 0 for key in period} | {"pose_age_s": 0.0}
+        self.period = {key: 0 for key in period} | {"pose_age_s": 0.0, "tick_gap_s": 0.0}
 
     def close(self) -> None:
         """On exit: command zero, and give it a moment to be acknowledged (runtime.shutdown calls this)."""
@@ -895,26 +899,35 @@ class RobotAgent(Node):
         self.cmd_pub.wait_for_all_acked(Duration(nanoseconds=int(EXIT_ACK_TIMEOUT_S * 1e9)))
 
 
-ROUND_POLL_S = 0.005  # wall s between looks at the clock for the next assignment round
+TICK_S = 0.005  # wall s between looks at the node clock for due alarms and the next assignment round
 
 
-def start_round_ticks(clock_node, agents):
-    """Real time: run each agent's assignment round (RobotAgent.assignment_tick) once for every round number of
-    `clock_node`'s clock (simulated time under use_sim_time), looked up every ROUND_POLL_S of wall time. A
-    periodic timer on simulated time is not used: under rclpy's EventsExecutor (gpg_msgs_py.runtime) such timers
-    stopped firing for seconds at a time (an agent host's robots ran no round for 15 s after a goal change, their
-    tables frozen while the other host's moved on)."""
+def start_ticks(clock_node, agents):
+    """One steady-clock timer that, every TICK_S of wall time, reads `clock_node`'s clock (simulated time under
+    use_sim_time; the agents of a process share it) and runs each agent's due alarms (gpg_ros.alarms), then,
+    once for every new round number, each agent's real-time assignment round (RobotAgent.assignment_tick).
+    A tick later than 2 TICK_S is the process falling behind (CPU starved): the gap goes to each agent's
+    diagnostics (process_lag_s). Nothing here is an rclpy timer on simulated time (gpg_ros.alarms says why)."""
     spec = agents[0].config.assignment
     last = [None]
+    ticked = [time.monotonic()]
 
     def tick() -> None:
-        number = round_of(spec, clock_node._now())
+        wall = time.monotonic()
+        gap, ticked[0] = wall - ticked[0], wall
+        if gap > 2 * TICK_S:  # the process fell behind: each agent's diagnostics report the longest gap
+            for agent in agents:
+                agent.period["tick_gap_s"] = max(agent.period["tick_gap_s"], gap)
+        now = clock_node._now()
+        for agent in agents:
+            agent.alarms.poll(now)
+        number = round_of(spec, now)
         if number != last[0]:
             last[0] = number
             for agent in agents:
                 agent.assignment_tick()
 
-    return clock_node.create_timer(ROUND_POLL_S, tick, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+    return clock_node.create_timer(TICK_S, tick, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
 
 
 def main(argv=None) -> int:

@@ -154,6 +154,26 @@ def test_real_time_run_drives_the_robots_to_their_goals(tmp_path, ros_domain):
     metrics = read_bag(tmp_path / "rt_bag").run.metrics
     assert metrics["final_coverage"] >= 0.6, metrics
     assert metrics["min_separation_m"] > 0.1, metrics  # nobody drove through anybody
+    # every agent's timers run on simulated time (gpg_ros.alarms): each reported on /diagnostics, with the lag
+    # of its process
+    statuses = agent_statuses(tmp_path / "rt_bag")
+    assert set(statuses) == {f"robot_{i}" for i in range(10)}, sorted(statuses)
+    assert all(len(values) >= 5 and "process_lag_s" in values[0] for values in statuses.values())
+
+
+def agent_statuses(bag: Path) -> dict[str, list[dict]]:
+    """{hardware id: the key-values of each of its 'robot_<i>: agent' statuses on /diagnostics} from a bag."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore, statuses = get_typestore(Stores.ROS2_JAZZY), {}
+    with Reader(bag) as reader:
+        connections = [c for c in reader.connections if c.topic == "/diagnostics"]
+        for connection, _, raw in reader.messages(connections=connections):
+            for status in typestore.deserialize_cdr(raw, connection.msgtype).status:
+                if status.name.endswith(": agent"):
+                    statuses.setdefault(status.hardware_id, []).append({kv.key: kv.value for kv in status.values})
+    return statuses
 
 
 def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
