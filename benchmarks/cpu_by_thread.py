@@ -1,8 +1,10 @@
-"""Where a lockstep gpg-swarm run's CPU goes, by process and thread, per step: DDS's own threads included.
+"""Where a gpg-swarm run's CPU goes, by process and thread, per step: DDS's own threads included.
 
     .venv/bin/python benchmarks/cpu_by_thread.py [--robots 100] [--sim-time 20] [--policy DIR]
+        [--rate R [--hosts H]]
 
-Runs the ring formation at F2 in lockstep (real DDS, bag recorded, as
+Runs the ring formation at F2 in lockstep (or, with --rate, in real time at R
+simulated s per wall s, on H lab hosts with --hosts) (real DDS, bag recorded, as
 benchmarks/ros_runtime.py does) and reads the CPU time of every thread of the
 agent hosts, the simulator and gpg-swarm itself (the bag recorder) from
 /proc/<pid>/task/<tid>/stat once a second. py-spy (benchmarks/profile_runtime.py)
@@ -13,7 +15,9 @@ third of its steps to the last (the first steps hold the settle rounds), the
 steps counted from the bag's /swarm/poses (written at arrival, wall time).
 
 Printed per process kind and thread name (digits dropped): cores used, CPU ms per
-control step, and us per robot-step (that / N). On 2 cores a simulated-to-wall
+control step, and us per robot-step (that / N); and the assignment's share of the
+agents' Python threads, which each agent measures of itself (robot_agent's
+assignment_cpu_s in its step diagnostics, gpg_core.cpu_meter). On 2 cores a simulated-to-wall
 ratio of 1.0 at dt = 0.1 s leaves 2 x 100 ms of CPU per step in all: 2000 us per
 robot-step at N = 100.
 """
@@ -32,7 +36,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.profile_runtime import run_processes, run_ratio, start_lockstep_ring  # noqa: E402
+from benchmarks.profile_runtime import run_processes, run_ratio, start_ring  # noqa: E402
+from gpg_ros.bag_analysis import read_bag  # noqa: E402
 
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc's time unit, per s
 
@@ -65,6 +70,18 @@ def pose_arrivals(bag: Path) -> list[float]:
         return [stamp / 1e9 for _, stamp, _ in reader.messages(connections=connections)]
 
 
+def assignment_seconds(assignment_cpu: dict[int, list[tuple[float, float]]], start: float, end: float) -> float:
+    """CPU s the agents spent in their assignments between wall times start and end (s): per robot, its
+    cumulative figure at its last diagnostics before `end` less that at its last before `start` (0 before any)."""
+    total = 0.0
+    for samples in assignment_cpu.values():
+        before_start = [cpu for wall, cpu in samples if wall <= start]
+        before_end = [cpu for wall, cpu in samples if wall <= end]
+        if before_end:
+            total += before_end[-1] - (before_start[-1] if before_start else 0.0)
+    return total
+
+
 def nearest(snapshots: list[tuple[float, dict]], moment: float) -> tuple[float, dict]:
     """The (wall s, thread_times) snapshot taken closest to `moment`."""
     return min(snapshots, key=lambda snapshot: abs(snapshot[0] - moment))
@@ -75,11 +92,16 @@ def main() -> int:
     p.add_argument("--robots", type=int, default=100)
     p.add_argument("--sim-time", type=float, default=20.0, help="simulated seconds (default 20: 200 steps)")
     p.add_argument("--policy", default=str(ROOT / "policies" / "single_integrator_delayed"))
+    p.add_argument("--rate", type=float, default=None, help="real time at this many simulated s per wall s "
+                   "(default: lockstep)")
+    p.add_argument("--hosts", type=int, default=0, help="with --rate: the agents on this many lab hosts")
     args = p.parse_args()
+    if args.hosts and args.rate is None:
+        p.error("--hosts needs --rate (lab hosts run in real time)")
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     with tempfile.TemporaryDirectory() as tmp:
-        swarm, bag = start_lockstep_ring(args.robots, args.sim_time, args.policy, Path(tmp))
+        swarm, bag = start_ring(args.robots, args.sim_time, args.policy, Path(tmp), args.rate, args.hosts)
         snapshots: list[tuple[float, dict]] = []
         while swarm.poll() is None:
             processes = {swarm.pid: "launcher"} | run_processes(swarm.pid)
@@ -90,6 +112,7 @@ def main() -> int:
             print(log[-2000:], file=sys.stderr)
             return 1
         arrivals = pose_arrivals(bag)
+        assignment_cpu = read_bag(bag).assignment_cpu
     if len(arrivals) < 30:
         print(f"only {len(arrivals)} steps recorded: run longer (--sim-time)", file=sys.stderr)
         return 1
@@ -101,7 +124,9 @@ def main() -> int:
         if key in start[1]:
             kind, _, _, name = key
             used[(kind, re.sub(r"[\d.]+$", "", name) or name)] += cpu - start[1][key]
-    print(f"lockstep ring at F2, N = {args.robots}, policy {Path(args.policy).name}: sim/wall "
+    timing = ("lockstep" if args.rate is None else
+              f"real time at rate {args.rate:g}" + (f" on {args.hosts} lab hosts" if args.hosts else ""))
+    print(f"{timing} ring at F2, N = {args.robots}, policy {Path(args.policy).name}: sim/wall "
           f"{run_ratio(log)} over the run; window {seconds:.0f} s of wall time, {steps} steps "
           f"({steps / seconds:.1f} steps/s)")
     print("| process | thread | cores | CPU ms / step | us / robot-step |\n|---|---|---|---|---|")
@@ -109,6 +134,9 @@ def main() -> int:
         if cpu / seconds >= 0.005:
             print(f"| {kind} | {name} | {cpu / seconds:.2f} | {1e3 * cpu / steps:.1f} | "
                   f"{1e6 * cpu / steps / args.robots:.0f} |")
+    assignment = assignment_seconds(assignment_cpu, start[0], end[0])
+    print(f"| agents | python: of it the assignment | {assignment / seconds:.2f} | {1e3 * assignment / steps:.1f} | "
+          f"{1e6 * assignment / steps / args.robots:.0f} |")
     total = sum(used.values())
     print(f"| **all** | | **{total / seconds:.2f}** | **{1e3 * total / steps:.1f}** | "
           f"**{1e6 * total / steps / args.robots:.0f}** |")

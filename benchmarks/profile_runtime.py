@@ -88,13 +88,16 @@ def run_processes(parent: int) -> dict[int, str]:
     return found
 
 
-def start_lockstep_ring(robots: int, sim_time: float, policy: str, folder: Path) -> tuple[subprocess.Popen, Path]:
-    """gpg-swarm started on the ring at F2 of `robots` in lockstep for `sim_time` simulated s (no plots, quiet;
-    stdout and stderr piped together): the process and its bag folder, both in `folder`."""
+def start_ring(robots: int, sim_time: float, policy: str, folder: Path,
+               rate: float | None = None, hosts: int = 0) -> tuple[subprocess.Popen, Path]:
+    """gpg-swarm started on the ring at F2 of `robots` in lockstep (or, with `rate`, in real time at that many
+    simulated s per wall s, on `hosts` lab hosts when > 0) for `sim_time` simulated s (no plots, quiet; stdout
+    and stderr piped together): the process and its bag folder, both in `folder`."""
     scenario = save_scenario(formation_scenario("ring", robots, "F2"), folder / "ring.json")
     bag = folder / "bag"
+    timing = ["--lockstep"] if rate is None else ["--rate", str(rate)] + (["--hosts", str(hosts)] if hosts else [])
     swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", policy, "--scenario", str(scenario),
-                              "--bag", str(bag), "--lockstep", "--max-time", str(sim_time), "--no-plots", "--quiet"],
+                              "--bag", str(bag), *timing, "--max-time", str(sim_time), "--no-plots", "--quiet"],
                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     return swarm, bag
 
@@ -122,7 +125,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out or tmp)
         out.mkdir(parents=True, exist_ok=True)
-        swarm, _ = start_lockstep_ring(args.robots, args.sim_time, args.policy, Path(tmp))
+        swarm, _ = start_ring(args.robots, args.sim_time, args.policy, Path(tmp))
         spies, watched = [], set()
 
         def record(pid: int, kind: str) -> None:

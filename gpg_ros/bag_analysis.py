@@ -42,6 +42,8 @@ class BagRun:
     last_step: dict[int, int]  # robot id -> its last step
     base_levels: dict[int, list[tuple[float, int]]]  # robot id -> [(sim time s, level 0 OK / 1 WARN / 2 ERROR)]
     rate_achieved: float | None  # simulated s per wall s, from the poses' stamps and receive times
+    assignment_cpu: dict[int, list[tuple[float, float]]]  # robot id -> [(receive wall s, CPU s in its assignment
+    # so far)], from its step diagnostics (robot_agent's assignment_cpu_s)
 
     def goals_held_twice(self, live: set[int] | None = None) -> dict[int, list[int]]:
         """Goals that more than one (live) robot held at the end: goal -> robots."""
@@ -58,7 +60,7 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
     if not (bag / "metadata.yaml").is_file():
         raise BagError(f"{bag}: not a rosbag2 bag folder (no metadata.yaml)")
     scenario_text, status, poses, latencies = None, None, {}, {}
-    received, final_goals, last_step, base_levels = {}, {}, {}, {}
+    received, final_goals, last_step, base_levels, assignment_cpu = {}, {}, {}, {}, {}
     try:
         typestore = get_typestore(Stores.ROS2_JAZZY)
         with Reader(bag) as reader:  # rosbag2 directly: AnyReader takes folders named *.bag for ROS 1 bags
@@ -84,6 +86,9 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
                     diagnostic = json.loads(msg.data)
                     robot = int(diagnostic["robot"])
                     latencies.setdefault(robot, []).append(float(diagnostic["latency_s"]))
+                    if "assignment_cpu_s" in diagnostic:
+                        assignment_cpu.setdefault(robot, []).append((timestamp * 1e-9,
+                                                                     float(diagnostic["assignment_cpu_s"])))
                     if diagnostic["step"] >= last_step.get(robot, -1):
                         last_step[robot] = int(diagnostic["step"])
                         final_goals[robot] = int(diagnostic.get("goal", -1))
@@ -105,7 +110,7 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
     wall_span = received[stamps[-1]] - received[stamps[0]] if len(stamps) > 1 else 0.0
     rate = (stamps[-1] - stamps[0]) / wall_span if wall_span > 0 else None
     return BagRun(scenario, monitor.run(v_max, shield), status, {r: np.array(v) for r, v in latencies.items()},
-                  types, counts, final_goals, last_step, base_levels, rate)
+                  types, counts, final_goals, last_step, base_levels, rate, assignment_cpu)
 
 
 LEVELS = {b"\x00": 0, b"\x01": 1, b"\x02": 2, b"\x03": 3}

@@ -63,7 +63,9 @@ generation, known (robots in its table), assignment_rounds, heard (vectors
 used), received (feature messages of the step that arrived from its
 neighbours), from_others (those that came from a robot it no longer follows),
 rounds, hops_late, latency_s, pose_age_s (how old the poses were when the
-command left), rejected).
+command left), rejected, assignment_cpu_s (CPU s this agent has spent in its
+assignment so far: rounds, plans, provisional goals, its messages' encoding
+and reading, not DDS's delivery; gpg_core.cpu_meter)).
 
 Time: every control timing (rate limit, hop deadlines, pose ages, receive
 delays) is on the node clock, which is simulated time under `use_sim_time`
@@ -121,6 +123,7 @@ from std_msgs.msg import Bool, Float64MultiArray, String
 from gpg_core.assignment.protocol import round_of
 from gpg_core.assignment.robot import RobotAssignment, warm_up
 from gpg_core.assignment.schedule import AssignmentSchedule
+from gpg_core.cpu_meter import CpuMeter
 from gpg_core.docking import commands_in_flight
 from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_from_planar
 from gpg_core.dynamics import clip_norm, velocity_from_command
@@ -284,6 +287,7 @@ class RobotAgent(Node):
         # delayed, real time: steps back a robot's newest message may come from (_previous_messages); lockstep: 1
         self.oldest_delayed = 1 if p["lockstep"] else max(1, int(round(MAX_FEATURE_AGE_S / self.dt)))
         self.stats = {"hops_late": 0, "rejected": 0, "steps_cut": 0}
+        self.assignment_cpu = CpuMeter()  # this agent's CPU s in its assignment (the gpg/diagnostics field)
         self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0,
                        "tick_gap_s": 0.0}
         self.estop = False
@@ -571,7 +575,8 @@ class RobotAgent(Node):
         self.yaw = yaw
         self.velocity = velocity
         self.odom_step = odom_step
-        held = self.schedule.assignment.goal(points) if self.schedule is not None else -1
+        with self.assignment_cpu:
+            held = self.schedule.assignment.goal(points) if self.schedule is not None else -1
         self.controller.begin_step(points, velocity, self.goals, self.obstacles, held,
                                    stamp=state.stamp_to_seconds(stamp), step=step)
         self.followed = (self.controller.followed(FOLLOW_MARGIN_M) if self.controller.delayed
@@ -747,6 +752,7 @@ class RobotAgent(Node):
             "heard": self.heard_total, "received": sum(arrivals.get(j, 0) for j in self.controller.neighbours),
             "from_others": sum(n for j, n in arrivals.items() if j not in self.followed),
             "goal": self.controller.goal, "rounds": self.controller.rounds, **self._assignment_state(),
+            "assignment_cpu_s": round(self.assignment_cpu.seconds, 6),
             "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
             "steps_cut": self.stats["steps_cut"], "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
         self.last_step = self.step
@@ -772,12 +778,13 @@ class RobotAgent(Node):
         now = self._now()
         if self.schedule is None or self.schedule.lockstep or self.poses is None or self.estop or self.schedule.skips(now):
             return
-        points = self.poses[1].copy()
-        if self.odom is not None and self.robot_id < len(points):
-            points[self.robot_id] = self.odom[1]
-        unhearable = self.assignment_bus.unmatched(self.schedule.following)  # silence of these not counted
-        self._publish_assignment(self.schedule.run(now, points, unhearable), self.schedule.rounds_run - 1)
-        self._follow_assignment()
+        with self.assignment_cpu:
+            points = self.poses[1].copy()
+            if self.odom is not None and self.robot_id < len(points):
+                points[self.robot_id] = self.odom[1]
+            unhearable = self.assignment_bus.unmatched(self.schedule.following)  # silence of these not counted
+            self._publish_assignment(self.schedule.run(now, points, unhearable), self.schedule.rounds_run - 1)
+            self._follow_assignment()
 
     def _start_rounds(self, step: int, points: np.ndarray) -> None:
         """Lockstep: the assignment rounds of control step `step`, after its command."""
@@ -792,15 +799,16 @@ class RobotAgent(Node):
             return
         self._pumping = True
         try:
-            schedule = self.schedule
-            while schedule.pending:
-                if not schedule.ready(self._now()):
-                    self.round_deadline.reset()
-                    return
-                round_, message = schedule.run_next(self._now())
-                self._publish_assignment(message, round_)
-                self._follow_assignment()
-            self.round_deadline.cancel()
+            with self.assignment_cpu:
+                schedule = self.schedule
+                while schedule.pending:
+                    if not schedule.ready(self._now()):
+                        self.round_deadline.reset()
+                        return
+                    round_, message = schedule.run_next(self._now())
+                    self._publish_assignment(message, round_)
+                    self._follow_assignment()
+                self.round_deadline.cancel()
         finally:
             self._pumping = False
         self._try_begin_step()
@@ -836,6 +844,10 @@ class RobotAgent(Node):
         """A followed robot's assignment message (or lockstep silent marker), decoded by the bus."""
         if self.schedule is None or self.feature_drop():
             return
+        with self.assignment_cpu:
+            self._hear_assignment(received)
+
+    def _hear_assignment(self, received: assignment_wire.Received) -> None:
         try:
             assignment_wire.check_receiver(received, self.num_robots)
         except assignment_wire.AssignmentRejected as error:

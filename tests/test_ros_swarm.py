@@ -151,9 +151,16 @@ def test_real_time_run_drives_the_robots_to_their_goals(tmp_path, ros_domain):
     swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario), "--bag", str(tmp_path / "rt_bag"),
                  "--max-time", "30", "--quiet", "--no-plots"])
     assert swarm.returncode == 0, swarm.stderr[-2000:]
-    metrics = read_bag(tmp_path / "rt_bag").run.metrics
+    bag_run = read_bag(tmp_path / "rt_bag")
+    metrics = bag_run.run.metrics
     assert metrics["final_coverage"] >= 0.6, metrics
     assert metrics["min_separation_m"] > 0.1, metrics  # nobody drove through anybody
+    # each agent meters its assignment's CPU (benchmarks/cpu_by_thread.py reads it): it grows, and stays a
+    # fraction of the run's wall time
+    assert set(bag_run.assignment_cpu) == set(range(10)), sorted(bag_run.assignment_cpu)
+    for samples in bag_run.assignment_cpu.values():
+        cpu = [seconds for _, seconds in samples]
+        assert cpu == sorted(cpu) and 0 < cpu[-1] < samples[-1][0] - samples[0][0], samples[:3]
     # every agent's timers run on simulated time (gpg_ros.alarms): each reported on /diagnostics, with the lag
     # of its process
     statuses = agent_statuses(tmp_path / "rt_bag")
