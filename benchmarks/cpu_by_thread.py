@@ -126,8 +126,8 @@ def main() -> int:
             used[(kind, re.sub(r"[\d.]+$", "", name) or name)] += cpu - start[1][key]
     timing = ("lockstep" if args.rate is None else
               f"real time at rate {args.rate:g}" + (f" on {args.hosts} lab hosts" if args.hosts else ""))
-    print(f"{timing} ring at F2, N = {args.robots}, policy {Path(args.policy).name}: sim/wall "
-          f"{run_ratio(log)} over the run; window {seconds:.0f} s of wall time, {steps} steps "
+    pace = f"sim/wall {run_ratio(log)} over the run" if args.rate is None else f"rate {args.rate:g}"
+    print(f"{timing} ring at F2, N = {args.robots}, policy {Path(args.policy).name}: {pace}; window {seconds:.0f} s of wall time, {steps} steps "
           f"({steps / seconds:.1f} steps/s)")
     print("| process | thread | cores | CPU ms / step | us / robot-step |\n|---|---|---|---|---|")
     for (kind, name), cpu in sorted(used.items(), key=lambda item: -item[1]):

@@ -841,25 +841,24 @@ class RobotAgent(Node):
         self._warn(f"assignment: {error}", f"rejected an assignment message: {error}")
 
     def _on_assignment(self, received: assignment_wire.Received) -> None:
-        """A followed robot's assignment message (or lockstep silent marker), decoded by the bus."""
+        """A followed robot's assignment message (or lockstep silent marker), decoded by the bus; in lockstep it
+        may complete the step's pending round (the rounds meter themselves, the step they let begin is not the
+        assignment's CPU)."""
         if self.schedule is None or self.feature_drop():
             return
         with self.assignment_cpu:
-            self._hear_assignment(received)
-
-    def _hear_assignment(self, received: assignment_wire.Received) -> None:
-        try:
-            assignment_wire.check_receiver(received, self.num_robots)
-        except assignment_wire.AssignmentRejected as error:
-            self.assignment_rejected(error)
-            return
-        message = received.message
-        self.schedule.hear(received.sender, received.round, message)
-        if self.schedule.lockstep:
-            if self.schedule.pending and self.step is None:
-                self._pump_rounds()
-        else:
-            self.schedule.note_news(message)  # news: the next round runs, not only the next keep-alive
+            try:
+                assignment_wire.check_receiver(received, self.num_robots)
+            except assignment_wire.AssignmentRejected as error:
+                self.assignment_rejected(error)
+                return
+            message = received.message
+            self.schedule.hear(received.sender, received.round, message)
+            if not self.schedule.lockstep:
+                self.schedule.note_news(message)  # news: the next round runs, not only the next keep-alive
+                return
+        if self.schedule.pending and self.step is None:
+            self._pump_rounds()
 
     def _publish_command(self, velocity: np.ndarray, stamp: Time) -> None:
         """Planar world velocity (m/s) -> cmd_vel in the robot's drive model (bytes patched into a
