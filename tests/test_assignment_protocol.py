@@ -109,6 +109,32 @@ def test_at_quiescence_every_group_holds_capt_of_its_own_robots_over_their_goals
         assert len(taken) == min(robots, goal_count)
 
 
+def first_plan_round(assignment: Assignment, starts: np.ndarray, goals: np.ndarray, steps: int = 20) -> np.ndarray:
+    """[N] the round after which each robot of a standing swarm first held a plan (-1: never in `steps` steps)."""
+    first = np.full(len(starts), -1)
+    for _ in range(steps):
+        assignment.held(starts[None], goals[None])
+        assignment.rounds(starts[None], goals[None])
+        first = np.where((first < 0) & assignment.state.planned[0], assignment.round_index, first)
+    return first
+
+
+def test_a_first_plan_from_a_table_that_lacks_a_robot_waits_the_longer_quiet():
+    """Two groups 20 m apart: their tables never hold each other, so each robot's first plan waits
+    first_plan_quiet_rounds quiet rounds; one group alone (tables complete) plans after quiet_rounds."""
+    rng = np.random.default_rng(3)
+    group = points(6, 2.0, 0.5, rng)
+    apart = np.concatenate([group, group + [20.0, 0.0]])
+    goals = apart + [0.0, 1.5]
+    spec = CONFIG.assignment
+    assert spec.first_plan_quiet_rounds > spec.quiet_rounds
+    complete = first_plan_round(Assignment(CONFIG, 1, 6), group, goals[:6])
+    partial = first_plan_round(Assignment(CONFIG, 1, 12), apart, goals)
+    assert (complete > 0).all() and (partial > 0).all()
+    # the same flood in each group: the wait is the difference of the quiet rounds required
+    assert partial.min() - complete.max() >= spec.first_plan_quiet_rounds - spec.quiet_rounds - spec.keepalive_every
+
+
 @SETTINGS
 @given(robots=st.integers(4, 16), seed=st.integers(0, 10_000))
 def test_the_flood_converges_with_30_percent_of_the_messages_lost(robots, seed):

@@ -78,6 +78,8 @@ class ProtocolSpec:
             name it among theirs).
         slots: table entries one message carries.
         quiet_rounds: rounds a table must stand quiet before its robot plans.
+        first_plan_quiet_rounds: rounds a table that lacks an entry of some robot must stand quiet before its
+            robot's first plan of a goal list (gpg_core.assignment.plan.plan_quiet_rows says why).
         keepalive_every: a robot with nothing to tell sends every this many rounds.
         silent_after_s: a linked robot unheard this long is marked gone, or (kernel.round_rows) for SILENCE_FACTOR x the
             longest silence the robot has seen end, when that is longer.
@@ -87,6 +89,7 @@ class ProtocolSpec:
     links: int = 8
     slots: int = 32
     quiet_rounds: int = 3
+    first_plan_quiet_rounds: int = 25
     keepalive_every: int = 5
     silent_after_s: float = 0.6
 
@@ -97,6 +100,7 @@ class ProtocolSpec:
                             and np.isfinite(value))]
         problems += [f"{name} {value!r}, expected an integer >= 1" for name, value in
                      (("links", self.links), ("slots", self.slots), ("quiet_rounds", self.quiet_rounds),
+                      ("first_plan_quiet_rounds", self.first_plan_quiet_rounds),
                       ("keepalive_every", self.keepalive_every))
                      if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1)]
         if problems:
