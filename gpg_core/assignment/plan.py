@@ -119,9 +119,9 @@ def plan_quiet_rows(spec: ProtocolSpec, state: ProtocolState, goals: np.ndarray,
     """Rows whose table stood quiet `quiet_rounds` rounds plan (goals [B, M, 2], m); in place.
 
     A row's first plan of a goal list from a table that lacks an entry of some robot waits for
-    `first_plan_quiet_rounds` quiet rounds instead (0.5 s; it drives on its provisional goal meanwhile): a
-    long group driving on provisional goals opens gaps wider than the communication radius for a few rounds,
-    and with 3 rounds the parts on either side of a gap planned as if apart; the default holders sent robots
+    `first_plan_quiet_rounds` quiet rounds instead (0.5 s; it drives on its provisional goal meanwhile): in a
+    long group driving on provisional goals the flood stalled for a few rounds (a gap opening and closing, most
+    likely), and with 3 rounds the parts on either side planned as if apart; the default holders sent robots
     to the other part's goals hundreds of metres away, and each meeting after started a generation
     (two_lines-1000: not covered at 90 s; docs/assignment.md). The wait lets the flood cross a gap that closes
     within it; a group that truly cannot hear the others plans 0.44 s later."""
