@@ -35,6 +35,7 @@ from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
 from gpg_core.scenario import load_scenario  # noqa: E402
 from gpg_ros.bag_analysis import read_bag  # noqa: E402
+from benchmarks.profile_runtime import real_time_flags, real_time_label  # noqa: E402
 
 
 def run(scenario: str, policy: str, bag: Path, max_time: float, flags: list[str]) -> dict:
@@ -73,10 +74,10 @@ def main() -> int:
     if not files:
         print(f"no scenario files match {args.scenarios}", file=sys.stderr)
         return 2
-    flags = ["--rate", str(args.rate)] + (["--hosts", str(args.hosts)] if args.hosts else []) + args.lab.split()
+    flags = real_time_flags(args.rate, args.hosts) + args.lab.split()
     other = "lockstep gpg-swarm" if args.lockstep else "gpg-eval"
     policy = load_policy(args.policy)
-    print(f"real time at rate {args.rate:g}{f' on {args.hosts} lab hosts' if args.hosts else ''} {args.lab} beside "
+    print(f"{real_time_label(args.rate, args.hosts)} {args.lab} beside "
           f"{other}; policy {Path(args.policy).name}; {len(files)} scenarios")
     print(f"| scenario | N | real-time coverage | real-time time / CAPT | collisions | stalled | held twice | expired | "
           f"rate | {other} time / CAPT | real time / {other} | start groups | real time / decentralised bound |")

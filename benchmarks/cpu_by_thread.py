@@ -36,7 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.profile_runtime import run_processes, run_ratio, start_ring  # noqa: E402
+from benchmarks.profile_runtime import real_time_label, run_processes, run_ratio, start_ring  # noqa: E402
 from gpg_ros.bag_analysis import read_bag  # noqa: E402
 
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc's time unit, per s
@@ -124,11 +124,10 @@ def main() -> int:
         if key in start[1]:
             kind, _, _, name = key
             used[(kind, re.sub(r"[\d.]+$", "", name) or name)] += cpu - start[1][key]
-    timing = ("lockstep" if args.rate is None else
-              f"real time at rate {args.rate:g}" + (f" on {args.hosts} lab hosts" if args.hosts else ""))
+    timing = "lockstep" if args.rate is None else real_time_label(args.rate, args.hosts)
     pace = f"sim/wall {run_ratio(log)} over the run" if args.rate is None else f"rate {args.rate:g}"
-    print(f"{timing} ring at F2, N = {args.robots}, policy {Path(args.policy).name}: {pace}; window {seconds:.0f} s of wall time, {steps} steps "
-          f"({steps / seconds:.1f} steps/s)")
+    print(f"{timing} ring at F2, N = {args.robots}, policy {Path(args.policy).name}: {pace}; window "
+          f"{seconds:.0f} s of wall time, {steps} steps ({steps / seconds:.1f} steps/s)")
     print("| process | thread | cores | CPU ms / step | us / robot-step |\n|---|---|---|---|---|")
     for (kind, name), cpu in sorted(used.items(), key=lambda item: -item[1]):
         if cpu / seconds >= 0.005:

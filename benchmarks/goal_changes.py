@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.async_suite import run  # noqa: E402
+from benchmarks.profile_runtime import real_time_flags, real_time_label  # noqa: E402
 from gpg_core.evaluation import goal_list_rows  # noqa: E402
 
 WITHIN = 1.5  # the acceptance: each list covered within this many times CAPT's makespan
@@ -45,7 +46,7 @@ def main() -> int:
     args = p.parse_args()
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(150, 199)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    flags = ["--rate", str(args.rate)] + (["--hosts", str(args.hosts)] if args.hosts else [])
+    flags = real_time_flags(args.rate, args.hosts)
     rows, passed = [], 0
     with tempfile.TemporaryDirectory() as tmp:
         for index in range(args.runs):
@@ -56,8 +57,7 @@ def main() -> int:
             rows.append((index + 1, lists, metrics))
             print(f"run {index + 1}: " + ", ".join(list_cell(r) for r in lists), file=sys.stderr, flush=True)
     count = max(len(lists) for _, lists, _ in rows)
-    print(f"{Path(args.scenario).stem}, real time at rate {args.rate:g}" + (f" on {args.hosts} lab hosts" if args.hosts
-                                                                          else "") + f"; {args.runs} runs")
+    print(f"{Path(args.scenario).stem}, {real_time_label(args.rate, args.hosts)}; {args.runs} runs")
     print("| run | " + " | ".join(f"list {k}" for k in range(count)) + " | collisions | stalled | expired |")
     print("|---|" + "---|" * (count + 3))
     for index, lists, metrics in rows:

@@ -88,6 +88,16 @@ def run_processes(parent: int) -> dict[int, str]:
     return found
 
 
+def real_time_flags(rate: float, hosts: int = 0) -> list[str]:
+    """gpg-swarm's flags for a real-time run at `rate` simulated s per wall s, on `hosts` lab hosts when > 0."""
+    return ["--rate", str(rate)] + (["--hosts", str(hosts)] if hosts else [])
+
+
+def real_time_label(rate: float, hosts: int = 0) -> str:
+    """How the benchmarks name such a run in their titles."""
+    return f"real time at rate {rate:g}" + (f" on {hosts} lab hosts" if hosts else "")
+
+
 def start_ring(robots: int, sim_time: float, policy: str, folder: Path,
                rate: float | None = None, hosts: int = 0) -> tuple[subprocess.Popen, Path]:
     """gpg-swarm started on the ring at F2 of `robots` in lockstep (or, with `rate`, in real time at that many
@@ -95,7 +105,7 @@ def start_ring(robots: int, sim_time: float, policy: str, folder: Path,
     and stderr piped together): the process and its bag folder, both in `folder`."""
     scenario = save_scenario(formation_scenario("ring", robots, "F2"), folder / "ring.json")
     bag = folder / "bag"
-    timing = ["--lockstep"] if rate is None else ["--rate", str(rate)] + (["--hosts", str(hosts)] if hosts else [])
+    timing = ["--lockstep"] if rate is None else real_time_flags(rate, hosts)
     swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", policy, "--scenario", str(scenario),
                               "--bag", str(bag), *timing, "--max-time", str(sim_time), "--no-plots", "--quiet"],
                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -899,7 +899,8 @@ class RobotAgent(Node):
         self.ros_diag_pub.publish(diagnostic_array(now, [diagnostic_status(
             f"{name}: agent", name, level, message, steps=period["steps"], rounds=period["rounds"],
             rounds_late=period["late_rounds"], neighbours_heard=f"{period['heard']}/{period['expected']}",
-            pose_age_s=round(period["pose_age_s"], 3), process_lag_s=round(period["tick_gap_s"], 3), goal=self.controller.goal, estop=self.estop,
+            pose_age_s=round(period["pose_age_s"], 3), process_lag_s=round(period["tick_gap_s"], 3),
+            goal=self.controller.goal, estop=self.estop,
             features_dropped=self.feature_drop.dropped, rejected=self.stats["rejected"])]))
         self.period = {key: 0 for key in period} | {"pose_age_s": 0.0, "tick_gap_s": 0.0}
 
