@@ -12,10 +12,16 @@ The file format is the contract in ARCHITECTURE.md (JSON or YAML)::
       - {t: 60.0, goals: [[x, y], ...]}   # s of simulated time, any number of rows
 
 `load_scenario` validates everything a user can get wrong and raises
-`ScenarioError` with one sentence that names the file and the problem.
+`ScenarioError` with one sentence that names the file and the problem: keys
+outside the contract (a typo such as `obstacle` would otherwise be ignored),
+numbers that are not finite, robots that start in collision or in an obstacle,
+and goals no robot can cover: two goals closer than 2 * robot_radius (two
+robots cannot stand on both), or a goal whose disk of goal_radius no robot
+centre can reach without overlapping an obstacle.
 """
 from __future__ import annotations
 
+import difflib
 import json
 import math
 from dataclasses import dataclass, field, replace
@@ -26,6 +32,22 @@ import numpy as np
 
 class ScenarioError(ValueError):
     """A scenario file or scenario object that breaks the contract."""
+
+
+SCENARIO_KEYS = ("name", "robot_radius", "goal_radius", "starts", "goals", "obstacles", "goal_changes")
+GOAL_CHANGE_KEYS = ("t", "goals")
+
+
+def unknown_key_error(where: str, data: dict, known: tuple[str, ...], what: str = "key") -> str | None:
+    """One line naming the first key of mapping `data` that is not in `known` (with the nearest known one when
+    it looks like a typo), or None when every key is known."""
+    unknown = [key for key in data if key not in known]
+    if not unknown:
+        return None
+    key = unknown[0]
+    near = difflib.get_close_matches(str(key), known, n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    return f"{where}: unknown {what} {key!r}{hint}; known: {', '.join(known)}"
 
 
 @dataclass
@@ -134,6 +156,25 @@ class Scenario:
             if np.any(gap < 0):
                 i, m = np.unravel_index(int(np.argmin(gap)), gap.shape)
                 raise ScenarioError(f"{where}: start {i} overlaps obstacle {m}")
+        for label, goals in [("goals", self.goals)] + [(f"goal_changes[{k}]", g) for k, (_, g) in
+                                                        enumerate(self.goal_changes)]:
+            self._check_coverable(where, label, goals)
+
+    def _check_coverable(self, where: str, label: str, goals: np.ndarray) -> None:
+        """Raise ScenarioError when goal list `goals` [M, 2] (m) has a goal no robot can cover: two goals closer
+        than 2 robot_radius, or one whose goal_radius disk lies inside an obstacle grown by robot_radius
+        (|goal - centre| + goal_radius < r + robot_radius)."""
+        closest = closest_pair(goals)
+        if closest is not None and closest[2] < 2 * self.robot_radius - 1e-9:
+            i, j, d = closest
+            raise ScenarioError(f"{where}: {label} {i} and {j} are {d:.3f} m apart, expected at least "
+                                f"{2 * self.robot_radius:.3f} m (2 x robot_radius: two robots cannot cover both)")
+        if self.obstacles.shape[0] and len(goals):
+            reach = (np.linalg.norm(goals[:, None, :] - self.obstacles[None, :, :2], axis=-1) + self.goal_radius
+                     - self.obstacles[None, :, 2] - self.robot_radius)
+            if np.any(reach < -1e-9):
+                i, m = np.unravel_index(int(np.argmin(reach)), reach.shape)
+                raise ScenarioError(f"{where}: {label} {i} lies inside obstacle {m}: no robot can reach it")
 
     def to_dict(self) -> dict:
         data = {
@@ -161,7 +202,9 @@ def closest_pair(points: np.ndarray) -> tuple[int, int, float] | None:
 
     distances, indices = cKDTree(points).query(points, k=2)
     i = int(np.argmin(distances[:, 1]))
-    return i, int(indices[i, 1]), float(distances[i, 1])
+    # of two points at one place the tree may name either first, the point itself among them
+    j = int(indices[i, 1]) if int(indices[i, 1]) != i else int(indices[i, 0])
+    return min(i, j), max(i, j), float(distances[i, 1])
 
 
 def _read_mapping(path: Path) -> dict:
@@ -207,6 +250,9 @@ def _goal_changes(path: Path, data: dict) -> list[tuple[float, np.ndarray]]:
     for k, change in enumerate(changes):
         if not isinstance(change, dict) or "t" not in change or "goals" not in change:
             raise ScenarioError(f"{path}: goal_changes[{k}] must be a mapping with 't' (s) and 'goals'")
+        problem = unknown_key_error(f"{path}: goal_changes[{k}]", change, GOAL_CHANGE_KEYS)
+        if problem:
+            raise ScenarioError(problem)
         try:
             t = float(change["t"])
         except (TypeError, ValueError):
@@ -226,6 +272,9 @@ def load_scenario(path: str | Path) -> Scenario:
 def scenario_from_mapping(data: dict, source: str | Path = "scenario") -> Scenario:
     """Build and validate a scenario from the file contract's mapping (errors name `source`)."""
     path = Path(source)
+    problem = unknown_key_error(str(path), data, SCENARIO_KEYS)
+    if problem:
+        raise ScenarioError(problem)
     try:
         robot_radius = float(data.get("robot_radius", 0.1))
         goal_radius = float(data.get("goal_radius", 0.1))

@@ -79,6 +79,15 @@ def run_cli(*args):
         ({"starts": [[0, 0], [0.1, 0]], "goals": [[0, 1], [1, 1]]}, "starts 0 and 1 are 0.100 m apart"),
         ({"starts": [[0, 0, 0]], "goals": [[0, 1]]}, "'starts' has shape [1, 3]"),
         ({"goals": [[0, 1]]}, "missing 'starts'"),
+        ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1], [1, 1]], "obstacle": [[5, 5, 1]]},
+         "unknown key 'obstacle' (did you mean 'obstacles'?)"),
+        ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1], [0, 1]]}, "goals 0 and 1 are 0.000 m apart"),
+        ({"starts": [[0, 0], [1, 0]], "goals": [[0, 3], [1, 3]], "obstacles": [[1, 3.2, 0.5]]},
+         "goals 1 lies inside obstacle 0"),
+        ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1], [1, 1]], "goal_changes": [{"t": 5, "goal": [[0, 2]]}]},
+         "goal_changes[0] must be a mapping with 't' (s) and 'goals'"),
+        ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1], [1, 1]],
+          "goal_changes": [{"t": 5, "goals": [[0, 2], [1, 2]], "when": 3}]}, "goal_changes[0]: unknown key 'when'"),
     ],
 )
 def test_bad_scenario_files_give_one_clear_line(tmp_path, random_policy_folder, content, message):
