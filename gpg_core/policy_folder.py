@@ -27,6 +27,9 @@ from gpg_core.safety import SafetySpec, shield
 
 WEIGHTS_FILE = "weights.npz"
 CONFIG_FILE = "policy.json"
+POLICY_KEYS = ("dynamics", "dt", "v_max", "a_max", "observation", "graph_k", "comm_radius", "robot_radius",
+               "dock_radius", "assignment", "filter", "weights", "training")
+FILTER_KEYS = ("layers", "taps", "widths", "activation", "exchange_rounds", "exchange")
 
 
 class PolicyError(ValueError):
@@ -223,20 +226,90 @@ def load_policy(folder: str | Path) -> Policy:
         raise PolicyError(f"{folder}: not a policy folder (no {CONFIG_FILE})")
     try:
         description = json.loads(config_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise PolicyError(f"{config_path}: not valid JSON ({error})") from None
+    if not isinstance(description, dict):
+        raise PolicyError(f"{config_path}: expected a JSON object, got {type(description).__name__}")
+    problem = _description_problem(description)
+    if problem:
+        raise PolicyError(f"{config_path}: {problem}")
+    try:
         config = ControllerConfig.from_dict(description)
         config.assignment.rounds_per_step(config.dynamics.dt)
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+    except (KeyError, TypeError, ValueError) as error:
         raise PolicyError(f"{config_path}: malformed ({error})") from None
     weights_path = folder / description.get("weights", WEIGHTS_FILE)
     try:
         weights = FilterWeights.load(weights_path)
-    except (OSError, KeyError, ValueError) as error:
-        raise PolicyError(f"{weights_path}: cannot read the weights ({error})") from None
-    if weights.input_size != config.observation.size:
-        raise PolicyError(
-            f"{folder}: weights take {weights.input_size} features, the observation in {CONFIG_FILE} has {config.observation.size}"
-        )
+    except Exception as error:  # noqa: BLE001 -- whatever a damaged file raises (BadZipFile, EOFError, zlib.error)
+        raise PolicyError(f"{weights_path}: cannot read the weights ({type(error).__name__}: {error})") from None
+    problem = _weights_problem(weights, description, config)
+    if problem:
+        raise PolicyError(f"{weights_path}: {problem}")
     exchange = description.get("filter", {}).get("exchange", "exact")
     if exchange not in EXCHANGES:
         raise PolicyError(f"{config_path}: filter.exchange is {exchange!r}, expected one of {', '.join(EXCHANGES)}")
     return Policy(config, weights, description.get("training", {}), exchange)
+
+
+def _description_problem(description: dict) -> str | None:
+    """One line on what policy.json's `description` gets wrong (unknown keys, limits that are not positive
+    finite numbers, weights trained for other dynamics), or None."""
+    from gpg_core.scenario import unknown_key_error
+
+    problem = unknown_key_error("top level", description, POLICY_KEYS)
+    if problem is None and isinstance(description.get("filter"), dict):
+        problem = unknown_key_error("filter", description["filter"], FILTER_KEYS)
+    if problem:
+        return problem
+    positive = ("dt", "v_max", "a_max", "comm_radius", "robot_radius")
+    for key in positive + ("dock_radius",):
+        if key not in description:
+            continue
+        value = description[key]
+        number = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+        if not number or value < 0 or (key in positive and value == 0):
+            bound = "> 0" if key in positive else ">= 0"
+            return f"{key} is {value!r}, expected a number {bound}"
+    graph_k = description.get("graph_k")
+    if graph_k is not None and not (isinstance(graph_k, int) and not isinstance(graph_k, bool) and graph_k >= 1):
+        return f"graph_k is {graph_k!r}, expected a whole number >= 1"
+    trained = description.get("training", {}).get("dynamics") if isinstance(description.get("training"), dict) else None
+    if trained and description.get("dynamics") != trained:
+        return (f"dynamics is {description.get('dynamics')!r}, but these weights were trained for {trained!r} "
+                f"(training.dynamics): a policy runs only on the dynamics it learnt")
+    return None
+
+
+def _weights_problem(weights: FilterWeights, description: dict, config: ControllerConfig) -> str | None:
+    """One line on weights that cannot be the filter policy.json describes (layer shapes that do not chain,
+    widths or taps other than its `filter`, an observation of another size, values that are not finite), or
+    None."""
+    from gpg_core.graph_filter import ACTIVATIONS
+
+    if weights.num_layers == 0 or len(weights.biases) != weights.num_layers:
+        return f"{weights.num_layers} layers of taps and {len(weights.biases)} of biases, expected as many (>= 1)"
+    for layer, (taps, bias) in enumerate(zip(weights.taps, weights.biases)):
+        if taps.ndim != 3 or bias.shape != (taps.shape[-1],):
+            return f"layer {layer}: taps {list(taps.shape)} and bias {list(bias.shape)} do not fit ([K, F, G] and [G])"
+        if layer and taps.shape[1] != weights.taps[layer - 1].shape[2]:
+            return f"layer {layer} takes {taps.shape[1]} features, layer {layer - 1} gives {weights.taps[layer - 1].shape[2]}"
+    if weights.taps[-1].shape[2] != 2:
+        return f"the last layer gives {weights.taps[-1].shape[2]} values, expected 2 (the action)"
+    if weights.input_size != config.observation.size:
+        return (f"the weights take {weights.input_size} features, the observation in {CONFIG_FILE} has "
+                f"{config.observation.size}")
+    described = description.get("filter", {})
+    widths = [int(h.shape[1]) for h in weights.taps] + [2]
+    taps = [int(h.shape[0]) for h in weights.taps]
+    for key, actual in (("widths", widths), ("taps", taps), ("layers", weights.num_layers)):
+        if key in described and described[key] != actual:
+            return f"the weights have {key} {actual}, {CONFIG_FILE}'s filter says {described[key]}"
+    if weights.activation not in ACTIVATIONS:
+        return f"activation {weights.activation!r}, expected one of {', '.join(ACTIVATIONS)}"
+    arrays = [("log_std", weights.log_std)] + [(f"layer{l}_taps", h) for l, h in enumerate(weights.taps)] + \
+        [(f"layer{l}_bias", b) for l, b in enumerate(weights.biases)]
+    for name, array in arrays:
+        if not np.all(np.isfinite(array)):
+            return f"{name} holds values that are not finite (NaN or inf)"
+    return None

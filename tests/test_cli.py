@@ -100,6 +100,52 @@ def test_bad_scenario_files_give_one_clear_line(tmp_path, random_policy_folder, 
     assert lines[0].startswith("gpg-eval: error: ") and message in lines[0]
 
 
+def _spoil_description(folder, change):
+    path = folder / "policy.json"
+    description = json.loads(path.read_text())
+    change(description)
+    path.write_text(json.dumps(description))
+
+
+def _truncate_weights(folder):
+    path = folder / "weights.npz"
+    path.write_bytes(path.read_bytes()[:200])
+
+
+def _nan_weights(folder):
+    with np.load(folder / "weights.npz") as data:
+        arrays = {key: data[key] for key in data.files}
+    arrays["layer0_taps"] = arrays["layer0_taps"].copy()
+    arrays["layer0_taps"][0, 0, 0] = np.nan
+    np.savez(folder / "weights.npz", **arrays)
+
+
+@pytest.mark.parametrize(
+    "spoil, message",
+    [
+        (_truncate_weights, "weights.npz: cannot read the weights (BadZipFile"),
+        (_nan_weights, "weights.npz: layer0_taps holds values that are not finite"),
+        (lambda f: _spoil_description(f, lambda d: d.update(v_max=0)), "v_max is 0, expected a number > 0"),
+        (lambda f: _spoil_description(f, lambda d: d.update(dt=-0.1)), "dt is -0.1, expected a number > 0"),
+        (lambda f: _spoil_description(f, lambda d: d.update(v_maxx=2.0)),
+         "unknown key 'v_maxx' (did you mean 'v_max'?)"),
+        (lambda f: _spoil_description(f, lambda d: d.update(training={"dynamics": "single_integrator"},
+                                                             dynamics="double_integrator")),
+         "dynamics is 'double_integrator', but these weights were trained for 'single_integrator'"),
+        (lambda f: _spoil_description(f, lambda d: d["filter"].update(widths=[18, 64, 2])),
+         "the weights have widths"),
+    ],
+)
+def test_bad_policy_folders_give_one_clear_line(tmp_path, random_policy_folder, small_scenario, spoil, message):
+    spoil(random_policy_folder)
+    scenario_file = save_scenario(small_scenario, tmp_path / "ring.json")
+    result = run_cli("gpg_core.cli.eval", "--policy", str(random_policy_folder), "--scenario", str(scenario_file),
+                     "--out", str(tmp_path / "o"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gpg-eval: error: ") and message in lines[0], lines
+
+
 def test_missing_policy_folder_is_a_clear_error(tmp_path, small_scenario):
     scenario_file = save_scenario(small_scenario, tmp_path / "ring.json")
     result = run_cli("gpg_core.cli.eval", "--policy", str(tmp_path / "nope"), "--scenario", str(scenario_file), "--out", str(tmp_path / "o"))
