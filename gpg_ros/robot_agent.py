@@ -114,7 +114,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -129,18 +129,18 @@ from gpg_core.drive import Frame2D, body_from_world, lookahead_point, unicycle_f
 from gpg_core.dynamics import clip_norm, velocity_from_command
 from gpg_core.policy_folder import Policy, PolicyError, load_policy
 from gpg_core.robot_controller import RobotController
-from gpg_core.straight_controller import CONTROLLERS, StraightController
+from gpg_core.straight_controller import StraightController
 from gpg_msgs_py import assignment as assignment_wire
 from gpg_msgs_py import cdr, runtime
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array, diagnostic_status
+from gpg_ros import agent_parameters
 from gpg_ros.alarms import Alarms
 from gpg_ros.delay_line import DelayLine, SeededDrop
 from gpg_ros.topic_bus import TopicBus, assignment_bus, feature_bus
 from gpg_ros.pose_age import PoseAge
 
-DRIVE_MODELS = ("holonomic", "unicycle")
 LOG_EVERY_S = 5.0  # one line per kind of bad input per this many seconds
 MAX_POSE_AGE_S = 0.5  # s: the safety margin grows with the poses' age up to this (v_max x 0.5 s)
 DIAGNOSTICS_PERIOD_S = 1.0  # s of the node clock between /diagnostics arrays
@@ -149,7 +149,6 @@ LAG_WARNING_S = 0.25  # wall s between two ticks of the agent's process (start_t
 SILENT_ERROR_S = 1.0  # s without poses (or goals) after which the agent reports ERROR
 EXIT_ACK_TIMEOUT_S = 0.5  # wall s an exiting agent waits for its zero command to be acknowledged
 STALE_STEP_AFTER = 0.75  # real time: steps of dt after a step is due at which it starts on the newest poses it has
-RUNTIME_PARAMETERS = ("max_speed", "shield")  # settable while the node runs; the rest are read-only
 MAX_FEATURE_AGE_S = 0.5  # s: a delayed step in real time takes a robot's newest message up to this old
 HOLD_WINDOW = 5  # real time: own steps whose longest interval is how long a command is taken to stay in force
 MAX_HOLD_S = 0.5  # s: at most (a robot base's cmd_vel watchdog stops it by then; the simulator's after 0.25 s)
@@ -158,47 +157,6 @@ FOLLOW_MARGIN_M = 1.0  # delayed filters: subscribed to every robot within the k
 # so that a robot that becomes a neighbour has been heard the step before (the next step's k nearest are within
 # that distance + 4 v_max dt = 0.4 m; the rest leaves a new subscription some steps to be matched)
 
-PARAMETERS = {
-    # name: (default, description)
-    "robot_id": (-1, "index of this robot in /swarm/poses; -1: from the namespace robot_<i>"),
-    "policy": ("", "policy folder (policy.json + weights.npz)"),
-    "controller": ("policy", "policy: the trained filter; straight: the hand-written controller (straight at the "
-                             "held goal) with the policy's assignment, final approach and safety filter"),
-    "lockstep": (False, "start a step when poses and odometry of the same stamp have arrived (simulation)"),
-    "control_rate": (0.0, "Hz of the real-time control loop; 0: 1 / the policy's dt"),
-    "odom_topic": (topics.ODOM, "own odometry, nav_msgs/Odometry"),
-    "cmd_vel_topic": (topics.CMD_VEL, "velocity command output"),
-    "poses_topic": (topics.SWARM_POSES, "swarm poses, geometry_msgs/PoseArray, index = robot id"),
-    "goals_topic": (topics.GOALS, "goal list, geometry_msgs/PoseArray"),
-    "obstacles_topic": (topics.OBSTACLES, "obstacle disks, std_msgs/Float64MultiArray rows (x, y, r)"),
-    "twist_stamped": (False, "publish geometry_msgs/TwistStamped instead of Twist"),
-    "sense_radius": (0.0, "m; robots and obstacles farther away are ignored; 0: the policy's"),
-    "comm_radius": (0.0, "m; graph neighbours are at most this far; 0: the policy's"),
-    "neighbours": (0, "graph neighbours k; 0: the policy's"),
-    "hop_deadline": (-1.0, "s a round waits for its neighbours before leaving the missing ones out; -1: 0.5 s in "
-                           "lockstep, dt / 4 in real time (a longer wait ages the poses the command answers, which "
-                           "widens the safety margin: with 30 ms link delays, waiting for them made the robots "
-                           "too wide to pass between robots on goals 1 m apart)"),
-    "world_from_odom": ([0.0, 0.0, 0.0], "pose (x m, y m, yaw rad) of the odometry frame in the world frame"),
-    "drive_model": ("holonomic", "holonomic (Twist x, y) or unicycle (look-ahead point: Twist v, omega)"),
-    "lookahead": (0.1, "m ahead of the axle of the point a unicycle robot steers"),
-    "max_speed": (0.0, "m/s command limit; 0: the policy's v_max"),
-    "max_angular_speed": (2.0, "rad/s command limit of the unicycle model"),
-    "robot_radius": (0.0, "m the safety filter keeps between robot centres / 2; 0: the policy's"),
-    "safety_margin": (-1.0, "m added to robot_radius in the safety filter, for commands that act on poses a step "
-                            "old; -1: 0 in lockstep, v_max * (dt / 2 + the poses' age) in real time"),
-    "shield": (True, "apply the decentralised safety filter"),
-    "receive_delay": (0.0, "s (node clock) every poses, odometry and feature message is held before it is used"),
-    "receive_jitter": (0.0, "s: half-width of the uniform jitter on receive_delay (at most receive_delay)"),
-    "drop_features": (0.0, "probability with which each received feature and assignment message is lost (seeded, "
-                           "for tests)"),
-    "drop_seed": (0, "seed of drop_features and of the delay jitter"),
-    "approach_gain": (-1.0, "share of the gap to the goal the final approach closes per step; -1: 1 in lockstep "
-                            "(as gpg-eval), 0.5 in real time, where the robot's own odometry can be a step old "
-                            "and the full step overshoots and circles the goal (gpg_core.docking)"),
-    "feature_repeats": (0, "times each feature message is published (best-effort links lose each copy "
-                           "independently); 0: 1 in lockstep, 2 in real time"),
-}
 
 
 def stale_margin(v_max: float, age: float, in_flight: np.ndarray) -> float:
@@ -239,19 +197,18 @@ class RobotAgent(Node):
         and assignment rounds of all its agents from one timer (`start_ticks`)."""
         super().__init__(node_name, namespace=namespace, parameter_overrides=parameter_overrides or [],
                          context=context)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=name not in RUNTIME_PARAMETERS))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        unknown = agent_parameters.unknown_names(self._parameter_overrides)
+        if unknown:
+            raise ValueError(agent_parameters.unknown_name_error(unknown[0]))
+        for parameter in agent_parameters.TABLE:
+            self.declare_parameter(parameter.name, parameter.default, parameter.descriptor())
+        p = agent_parameters.checked({parameter.name: self.get_parameter(parameter.name).value
+                                      for parameter in agent_parameters.TABLE})
         policy_path = p["policy"]
         if not policy_path:
             raise PolicyError("no policy folder given: set the parameter policy:=/path/to/policy")
         policy = _configured_policy(load_policy(policy_path), p["sense_radius"], p["comm_radius"], p["neighbours"])
         robot_id = p["robot_id"] if p["robot_id"] >= 0 else topics.robot_id_from_name(self.get_namespace())
-        if p["drive_model"] not in DRIVE_MODELS:
-            raise ValueError(f"drive_model {p['drive_model']!r}, expected one of {DRIVE_MODELS}")
-        if p["controller"] not in CONTROLLERS:
-            raise ValueError(f"controller {p['controller']!r}, expected one of {CONTROLLERS}")
         self.params = p
         self.robot_id = robot_id
         self.dt = policy.config.dynamics.dt
@@ -361,20 +318,24 @@ class RobotAgent(Node):
         return min(max_speed, self.dynamics.v_max) if max_speed > 0 else self.dynamics.v_max
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
-        """max_speed (m/s, >= 0; 0: the policy's) and shield, while the node runs."""
+        """max_speed (m/s, >= 0; 0: the policy's) and shield, while the node runs: checked by the rule they were
+        started with (gpg_ros.agent_parameters); rclpy refuses the read-only rest."""
+        values = {}
         for parameter in parameters:
-            if parameter.name == "max_speed" and not (isinstance(parameter.value, (int, float)) and parameter.value >= 0):
-                return SetParametersResult(successful=False, reason="max_speed must be a number of m/s >= 0")
-            if parameter.name == "shield" and not isinstance(parameter.value, bool):
-                return SetParametersResult(successful=False, reason="shield must be true or false")
-        for parameter in parameters:
-            if parameter.name == "max_speed":
-                self.params["max_speed"] = float(parameter.value)
-                self.v_max = self._speed_limit(float(parameter.value))
+            if parameter.name not in agent_parameters.BY_NAME:
+                continue
+            try:
+                values[parameter.name] = agent_parameters.BY_NAME[parameter.name].check(parameter.value)
+            except ValueError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        for name, value in values.items():
+            if name == "max_speed":
+                self.params["max_speed"] = value
+                self.v_max = self._speed_limit(value)
                 self.get_logger().info(f"max_speed now {self.v_max:g} m/s")
-            elif parameter.name == "shield":
-                self.params["shield"] = parameter.value
-                self.get_logger().info(f"safety filter {'on' if parameter.value else 'OFF'}")
+            elif name == "shield":
+                self.params["shield"] = value
+                self.get_logger().info(f"safety filter {'on' if value else 'OFF'}")
         return SetParametersResult(successful=True)
 
     def _delayed(self, callback):
@@ -943,7 +904,12 @@ def start_ticks(clock_node, agents):
 
 
 def main(argv=None) -> int:
-    """Entry point of `ros2 run gpg_ros robot_agent` (ROS arguments after --ros-args)."""
+    """Entry point of `ros2 run gpg_ros robot_agent` (ROS arguments after --ros-args); `--help` (anywhere, also
+    after --ros-args) prints the parameter table."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    if "--help" in words or "-h" in words:
+        print(agent_parameters.help_text())
+        return 0
     return runtime.run_node("robot_agent", RobotAgent, (PolicyError, ValueError), argv)
 
 

@@ -110,13 +110,21 @@ def parser() -> argparse.ArgumentParser:
 
 
 def agent_param(text: str) -> tuple[str, object]:
-    """'feature_repeats=1' -> ('feature_repeats', 1) (the value read as YAML)."""
+    """'feature_repeats=1' -> ('feature_repeats', 1) (the value read as YAML), checked by robot_agent's own rule
+    (gpg_ros.agent_parameters): an unknown name or a bad value stops gpg-swarm before it starts anything."""
     import yaml
+
+    from gpg_ros import agent_parameters
 
     name, sep, value = text.partition("=")
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE")
-    return name, yaml.safe_load(value)
+    if name not in agent_parameters.BY_NAME:
+        raise argparse.ArgumentTypeError(agent_parameters.unknown_name_error(name))
+    try:
+        return name, agent_parameters.BY_NAME[name].check(yaml.safe_load(value))
+    except (ValueError, yaml.YAMLError) as error:
+        raise argparse.ArgumentTypeError(str(error).splitlines()[0]) from None
 
 
 class StatusListener(Node):

@@ -189,6 +189,61 @@ def test_a_missing_policy_folder_is_one_clear_exit_message(ros_domain):
     assert result.stderr.strip() == "robot_agent: /no/such/policy: no such policy folder"
 
 
+@pytest.mark.parametrize("parameter, message", [
+    ("robot_radius:=-0.1", "parameter robot_radius: -0.1, expected a number >= 0"),  # once: the safety filter off
+    ("max_speed:=-1", "parameter max_speed: -1, expected a number >= 0"),
+    ("hop_deadline:=abc", "parameter hop_deadline: 'abc', expected -1 (automatic) or a number > 0"),
+    ("control_rate:=-5", "parameter control_rate: -5, expected 0 (automatic) or a number from 0.1 to 1000"),
+    ("world_from_odom:=[1.0,2.0]", "parameter world_from_odom: [1.0, 2.0], expected three finite numbers"),
+    ("max_sped:=1", "unknown parameter 'max_sped' (did you mean max_speed?)"),
+])
+def test_a_bad_parameter_is_refused_at_start_in_one_line(ros_domain, parameter, message):
+    result = subprocess.run([sys.executable, "-m", "gpg_ros.robot_agent", "--ros-args", "-p", f"policy:={SI}",
+                             "-p", "robot_id:=0", "-p", parameter], capture_output=True, text=True, cwd=ROOT,
+                            timeout=60)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.strip() == f"robot_agent: {message}" or result.stderr.strip().startswith(
+        f"robot_agent: {message}"), result.stderr
+
+
+def test_parameters_take_an_integer_as_a_float_and_ros2_param_set_follows_the_start_rule(ros_domain):
+    """`-p max_speed:=1` is 1.0 m/s (rclpy read it as an integer and raised); a set refused at run time is
+    refused with the rule's own words, and one that is taken acts."""
+    from rclpy.parameter import Parameter
+
+    from gpg_ros.robot_agent import RobotAgent
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        agent = RobotAgent(context=context, parameter_overrides=[
+            Parameter("policy", value=SI), Parameter("robot_id", value=0), Parameter("max_speed", value=1)])
+        assert agent.params["max_speed"] == 1.0 and isinstance(agent.params["max_speed"], float)
+        refused = agent.set_parameters([Parameter("max_speed", value=-1.0)])[0]
+        assert not refused.successful and refused.reason == "parameter max_speed: -1.0, expected a number >= 0"
+        refused = agent.set_parameters([Parameter("shield", value=1)])[0]
+        assert not refused.successful and "parameter shield: 1, expected a bool" in refused.reason
+        read_only = agent.set_parameters([Parameter("robot_radius", value=0.2)])[0]
+        assert not read_only.successful
+        taken = agent.set_parameters([Parameter("max_speed", value=0.5)])[0]
+        assert taken.successful and agent.v_max == 0.5
+        agent.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_robot_agent_help_prints_every_parameter_with_its_type_default_and_rule():
+    from gpg_ros.agent_parameters import TABLE
+
+    result = subprocess.run([sys.executable, "-m", "gpg_ros.robot_agent", "--ros-args", "--help"],
+                            capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert result.returncode == 0 and "Traceback" not in result.stderr
+    for parameter in TABLE:
+        assert f"  {parameter.name}" in result.stdout
+    assert "max_speed*" in result.stdout and "float, default 0.0 [m/s]" in result.stdout
+    assert "allowed: a number >= 0" in result.stdout
+
+
 @pytest.mark.parametrize("module", ["gpg_ros.robot_agent", "gpg_ros.swarm"])
 def test_a_domain_id_dds_cannot_use_is_one_clear_exit_message(module):
     """Fast DDS fails past domain 232 with its own port error and nothing of ours."""

@@ -1,0 +1,209 @@
+"""robot_agent's parameters: one table, declared from it, checked by it at start and in `ros2 param set`, printed
+by `robot_agent --help`.
+
+Each parameter has a type (that of its default), a unit, a meaning and a rule
+(a range or a set of choices). A value is taken when it has the parameter's
+type, an integer where a number of a unit is meant counting as that float (ROS
+reads `-p max_speed:=1` as an integer), and obeys the rule; anything else is
+refused in one line that names the parameter, the value and what is expected.
+The same `check` runs on the values the node starts with and on every
+`ros2 param set`, so a value refused at run time is refused at start too (a
+negative robot_radius once switched the safety filter off; a negative max_speed
+silently meant the policy's).
+
+Parameters are declared with dynamic typing so that the node, not rclpy, sees a
+value of the wrong type and answers it in one line (rclpy raised
+InvalidParameterTypeException); the descriptor still states the rule
+(`additional_constraints`) for `ros2 param describe`.
+"""
+from __future__ import annotations
+
+import math
+import textwrap
+from dataclasses import dataclass
+from typing import Callable
+
+from rcl_interfaces.msg import ParameterDescriptor
+
+from gpg_core.straight_controller import CONTROLLERS
+from gpg_msgs_py import topics
+
+DRIVE_MODELS = ("holonomic", "unicycle")
+PASSED_THROUGH = ("use_sim_time",)  # parameters rclpy declares itself
+PASSED_THROUGH_PREFIXES = ("qos_overrides.",)
+
+
+@dataclass(frozen=True)
+class AgentParameter:
+    """One parameter: its default (whose type is the parameter's), unit ('' for none), meaning, the rule a value
+    must obey (`allowed`, stated for people in `expected`), and whether `ros2 param set` may change it."""
+
+    name: str
+    default: object
+    unit: str
+    meaning: str
+    expected: str = ""
+    allowed: Callable[[object], bool] | None = None
+    runtime: bool = False
+
+    @property
+    def kind(self) -> str:
+        """bool, int, float, str or float[3], from the default."""
+        if isinstance(self.default, list):
+            return f"float[{len(self.default)}]"
+        return type(self.default).__name__
+
+    def check(self, value):
+        """`value` as this parameter's type (an integer taken as a float where a float is meant); ValueError with
+        one line when it has another type or breaks the rule."""
+        taken = _as_kind(self.kind, value)
+        if taken is None or (self.allowed is not None and not self.allowed(taken)):
+            wanted = self.expected or f"a {self.kind}"
+            raise ValueError(f"parameter {self.name}: {value!r}, expected {wanted}")
+        return taken
+
+    def descriptor(self) -> ParameterDescriptor:
+        unit = f" [{self.unit}]" if self.unit else ""
+        return ParameterDescriptor(description=f"{self.meaning}{unit}", additional_constraints=self.expected,
+                                   read_only=not self.runtime, dynamic_typing=True)
+
+
+def _as_kind(kind: str, value):
+    """`value` as `kind`, or None when it is not one (bool is not a number here, NaN and inf are not floats)."""
+    if kind == "bool":
+        return value if isinstance(value, bool) else None
+    if kind == "int":
+        return value if isinstance(value, int) and not isinstance(value, bool) else None
+    if kind == "float":
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        return float(value) if number and math.isfinite(value) else None
+    if kind == "str":
+        return value if isinstance(value, str) else None
+    if kind.startswith("float["):
+        length = int(kind[6:-1])
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != length:
+            return None
+        items = [_as_kind("float", item) for item in value]
+        return None if any(item is None for item in items) else items
+    return None
+
+
+def _topic_name(name: str) -> bool:
+    from rclpy.validate_topic_name import validate_topic_name
+
+    try:
+        return validate_topic_name(name) is True
+    except Exception:  # noqa: BLE001 -- rclpy's InvalidTopicNameException and kin: not a topic name
+        return False
+
+
+_AT_LEAST_0 = ("a number >= 0", lambda v: v >= 0)
+_AUTO_OR_POSITIVE = ("-1 (automatic) or a number > 0", lambda v: v == -1 or v > 0)
+_TOPIC = ("a valid ROS topic name", _topic_name)
+
+
+def _one_of(choices: tuple) -> tuple[str, Callable]:
+    return f"one of {', '.join(choices)}", lambda v: v in choices
+
+
+TABLE = [AgentParameter(*row[:4], *((row[4] if len(row) > 4 else None) or ()), **(row[5] if len(row) > 5 else {}))
+         for row in [
+    ("robot_id", -1, "", "index of this robot in /swarm/poses; -1: from the namespace robot_<i>",
+     ("-1 or a whole number >= 0", lambda v: v >= -1)),
+    ("policy", "", "", "policy folder (policy.json + weights.npz)"),
+    ("controller", "policy", "", "policy: the trained filter; straight: the hand-written controller (straight at "
+                                 "the held goal) with the policy's assignment, final approach and safety filter",
+     _one_of(CONTROLLERS)),
+    ("lockstep", False, "", "start a step when poses and odometry of the same stamp have arrived (simulation)"),
+    ("control_rate", 0.0, "Hz", "rate of the real-time control loop; 0: 1 / the policy's dt",
+     ("0 (automatic) or a number from 0.1 to 1000", lambda v: v == 0 or 0.1 <= v <= 1000)),
+    ("odom_topic", topics.ODOM, "", "own odometry, nav_msgs/Odometry", _TOPIC),
+    ("cmd_vel_topic", topics.CMD_VEL, "", "velocity command output", _TOPIC),
+    ("poses_topic", topics.SWARM_POSES, "", "swarm poses, geometry_msgs/PoseArray, index = robot id", _TOPIC),
+    ("goals_topic", topics.GOALS, "", "goal list, geometry_msgs/PoseArray", _TOPIC),
+    ("obstacles_topic", topics.OBSTACLES, "", "obstacle disks, std_msgs/Float64MultiArray rows (x, y, r)", _TOPIC),
+    ("twist_stamped", False, "", "publish geometry_msgs/TwistStamped instead of Twist"),
+    ("sense_radius", 0.0, "m", "robots and obstacles farther away are ignored; 0: the policy's", _AT_LEAST_0),
+    ("comm_radius", 0.0, "m", "graph neighbours are at most this far; 0: the policy's", _AT_LEAST_0),
+    ("neighbours", 0, "", "graph neighbours k; 0: the policy's", ("a whole number >= 0", lambda v: v >= 0)),
+    ("hop_deadline", -1.0, "s", "how long a round waits for its neighbours before leaving the missing ones out; "
+                                "-1: 0.5 s in lockstep, dt / 4 in real time (a longer wait ages the poses the "
+                                "command answers, which widens the safety margin)", _AUTO_OR_POSITIVE),
+    ("world_from_odom", [0.0, 0.0, 0.0], "m, m, rad", "pose (x, y, yaw) of the odometry frame in the world frame",
+     ("three finite numbers [x, y, yaw]", None)),
+    ("drive_model", "holonomic", "", "holonomic (Twist x, y) or unicycle (look-ahead point: Twist v, omega)",
+     _one_of(DRIVE_MODELS)),
+    ("lookahead", 0.1, "m", "distance ahead of the axle of the point a unicycle robot steers",
+     ("a number > 0", lambda v: v > 0)),
+    ("max_speed", 0.0, "m/s", "command limit; 0: the policy's v_max", _AT_LEAST_0, {"runtime": True}),
+    ("max_angular_speed", 2.0, "rad/s", "command limit of the unicycle model", ("a number > 0", lambda v: v > 0)),
+    ("robot_radius", 0.0, "m", "half the distance the safety filter keeps between robot centres; 0: the policy's",
+     _AT_LEAST_0),
+    ("safety_margin", -1.0, "m", "added to robot_radius in the safety filter, for commands that act on poses a "
+                                 "step old; -1: 0 in lockstep, v_max (dt / 2 + the poses' age) in real time",
+     ("-1 (automatic) or a number >= 0", lambda v: v == -1 or v >= 0)),
+    ("shield", True, "", "apply the decentralised safety filter", None, {"runtime": True}),
+    ("receive_delay", 0.0, "s", "node-clock time every poses, odometry and feature message is held before it is "
+                                "used", ("a number from 0 to 10", lambda v: 0 <= v <= 10)),
+    ("receive_jitter", 0.0, "s", "half-width of the uniform jitter on receive_delay (at most receive_delay)",
+     ("a number from 0 to 10", lambda v: 0 <= v <= 10)),
+    ("drop_features", 0.0, "", "probability with which each received feature and assignment message is lost "
+                               "(seeded, for tests)", ("a number from 0 to 1", lambda v: 0 <= v <= 1)),
+    ("drop_seed", 0, "", "seed of drop_features and of the delay jitter", ("a whole number >= 0", lambda v: v >= 0)),
+    ("approach_gain", -1.0, "", "share of the gap to the goal the final approach closes per step; -1: 1 in "
+                                "lockstep (as gpg-eval), 0.5 in real time, where the robot's own odometry can be a "
+                                "step old and the full step overshoots (gpg_core.docking)",
+     ("-1 (automatic) or a number in (0, 1]", lambda v: v == -1 or 0 < v <= 1)),
+    ("feature_repeats", 0, "", "times each feature message is published (best-effort links lose each copy "
+                               "independently); 0: 1 in lockstep, 2 in real time",
+     ("a whole number from 0 to 10", lambda v: 0 <= v <= 10)),
+]]
+BY_NAME = {parameter.name: parameter for parameter in TABLE}
+
+
+def passed_through(name: str) -> bool:
+    """A parameter robot_agent leaves to rclpy (use_sim_time, QoS overrides)."""
+    return name in PASSED_THROUGH or name.startswith(PASSED_THROUGH_PREFIXES)
+
+
+def unknown_names(names) -> list[str]:
+    """The names among `names` that are neither robot_agent's nor rclpy's own."""
+    return [name for name in names if name not in BY_NAME and not passed_through(name)]
+
+
+def unknown_name_error(name: str) -> str:
+    """One line for a parameter name robot_agent does not have, with the nearest it has."""
+    import difflib
+
+    near = difflib.get_close_matches(name, list(BY_NAME), n=1)
+    hint = f" (did you mean {near[0]}?)" if near else ""
+    return f"unknown parameter {name!r}{hint}; robot_agent --help lists them"
+
+
+def checked(values: dict) -> dict:
+    """Every parameter of `values` (name -> value, all of the table) checked, and the rules that tie two of them
+    (receive_jitter <= receive_delay); ValueError with one line on the first that fails."""
+    result = {name: BY_NAME[name].check(value) for name, value in values.items()}
+    if result.get("receive_jitter", 0.0) > result.get("receive_delay", 0.0):
+        raise ValueError(f"parameter receive_jitter: {result['receive_jitter']!r}, expected at most receive_delay "
+                         f"({result['receive_delay']!r} s)")
+    return result
+
+
+def help_text() -> str:
+    """The table for `robot_agent --help`: name, type, default, unit, rule and meaning of every parameter."""
+    lines = ["usage: ros2 run gpg_ros robot_agent --ros-args -p policy:=DIR [-p NAME:=VALUE ...] "
+             "[-r __ns:=/robot_<i>]", "",
+             "One robot's decentralised controller (ARCHITECTURE.md). Parameters (* = settable with ros2 param "
+             "set while it runs):", ""]
+    width = max(len(p.name) for p in TABLE) + 1
+    for p in TABLE:
+        default = repr(p.default) if isinstance(p.default, str) else str(p.default).lower() \
+            if isinstance(p.default, bool) else str(p.default)
+        unit = f" [{p.unit}]" if p.unit else ""
+        head = f"  {(p.name + ('*' if p.runtime else '')).ljust(width)} {p.kind}, default {default}{unit}"
+        lines.append(head)
+        lines += textwrap.wrap(p.meaning, 100, initial_indent="      ", subsequent_indent="      ")
+        if p.expected:
+            lines.append(f"      allowed: {p.expected}")
+    return "\n".join(lines)
