@@ -20,7 +20,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from gpg_core.evaluation import Run, RunMonitor
-from gpg_core.scenario import Scenario, scenario_from_mapping
+from gpg_core.scenario import SCENARIO_KEYS, Scenario, scenario_from_mapping
 from gpg_msgs_py import state, topics
 
 
@@ -97,7 +97,9 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
     if scenario_text is None:
         raise BagError(f"{bag}: no {topics.SCENARIO} message: not a gpg-swarm bag")
     described = json.loads(scenario_text)
-    scenario = scenario_from_mapping(described, source=f"{bag}:{topics.SCENARIO}")
+    # the simulator's description carries the run's dynamics beside the scenario file's keys
+    scenario = scenario_from_mapping({key: value for key, value in described.items() if key in SCENARIO_KEYS},
+                                     source=f"{bag}:{topics.SCENARIO}")
     v_max = float(described.get("dynamics", {}).get("v_max", 1.0))
     if not poses:
         raise BagError(f"{bag}: no {topics.SWARM_POSES} messages")

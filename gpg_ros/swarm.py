@@ -11,7 +11,13 @@ coverage, per-robot latency) into `<bag>_plots/` beside the bag. Ctrl-C or
 SIGTERM stops the run and still closes the bag.
 
 Every child process inherits the environment, so ROS_DOMAIN_ID and
-ROS_AUTOMATIC_DISCOVERY_RANGE choose the DDS domain of the whole run.
+ROS_AUTOMATIC_DISCOVERY_RANGE choose the DDS domain of the whole run. A
+simulated run keeps its DDS traffic on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE
+defaults to LOCALHOST here, not DDS's subnet, so a lab network with real robots
+never hears it) unless the variable is set. Two runs on one domain merge
+silently (the agents of one act on the other's poses), so gpg-swarm listens
+for DOMAIN_CHECK_S first and refuses to start, in one line, when a simulator,
+a run's status or robot agents are already live on its domain.
 
 Asynchronous runs (no --lockstep) and the network laboratory:
 - `--rate R`: the simulator steps R simulated seconds per wall second and
@@ -37,6 +43,7 @@ import ctypes
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -182,6 +189,33 @@ def agent_parameters(args, plan: FaultPlan) -> dict:
     if plan.delay:
         params.update(receive_delay=plan.delay, receive_jitter=plan.jitter)
     return params
+
+
+DOMAIN_CHECK_S = 1.0  # wall s gpg-swarm listens for another run on its domain before it starts its own
+
+
+def refuse_a_busy_domain(executor, node, listen: float = DOMAIN_CHECK_S) -> None:
+    """Raise runtime.DomainError (one line) when, within `listen` wall s, `node` sees publishers of a run's
+    topics on its domain before this run has started any: a simulator (/clock, /swarm/poses), a run's status,
+    or robot agents (their exchange topics)."""
+    watched = (topics.CLOCK, topics.SWARM_POSES, topics.STATUS)
+    agent_topics = ("/" + topics.FEATURES, "/" + topics.ASSIGNMENT)  # each robot's, in its namespace
+    end = time.monotonic() + listen
+    while True:
+        names = [name for name, _ in node.get_topic_names_and_types()]
+        seen = [name for name in names if name in watched or name.endswith(agent_topics)]
+        busy = {name: node.count_publishers(name) for name in seen}
+        busy = {name: count for name, count in busy.items() if count}
+        if busy:
+            domain = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
+            shown = ", ".join(f"{count} publisher{'s' if count > 1 else ''} of {name}"
+                              for name, count in list(busy.items())[:3]) + (", ..." if len(busy) > 3 else "")
+            raise runtime.DomainError(
+                f"another run is live on ROS_DOMAIN_ID={domain} ({shown}): two runs on one domain merge and each "
+                f"acts on the other's poses; stop it, or run this one with ROS_DOMAIN_ID set to a free domain")
+        if time.monotonic() >= end:
+            return
+        executor.spin_once(timeout_sec=0.05)
 
 
 def lockstep_hop_deadline(rounds: int) -> float:
@@ -339,6 +373,7 @@ def describe_layout(plan: FaultPlan, processes: list[AgentProcess], lab: Network
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     runtime.check_domain_id()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # the children inherit it
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     RobotController(policy, 0)  # a clear error now rather than N of them in the children
@@ -371,6 +406,12 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
     executor = runtime.make_executor()
     executor.add_node(recorder)
     executor.add_node(listener)
+    try:
+        refuse_a_busy_domain(executor, listener)
+    except runtime.DomainError:
+        runtime.shutdown(executor, [recorder, listener])
+        shutil.rmtree(bag, ignore_errors=True)
+        raise
     processes = agent_processes(args, plan, scenario.num_robots)
     env = os.environ.copy()
 

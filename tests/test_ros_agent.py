@@ -244,6 +244,35 @@ def test_robot_agent_help_prints_every_parameter_with_its_type_default_and_rule(
     assert "allowed: a number >= 0" in result.stdout
 
 
+def test_gpg_swarm_refuses_a_domain_where_another_run_is_live(ros_domain, tmp_path):
+    """Two runs on one domain merged silently (one run's agents drove on the other's poses): a simulator's
+    /clock already on the domain stops gpg-swarm in one line, before it starts anything, and leaves no bag."""
+    from rosgraph_msgs.msg import Clock
+
+    peer = RosPeer(ros_domain, "another_simulator")
+    try:
+        clock = peer.node.create_publisher(Clock, "/clock", topics.STATE)
+        bag = tmp_path / "bag"
+        run = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", SI, "--scenario",
+                                str(ROOT / "scenarios" / "n20" / "F2-chevron-20.json"), "--bag", str(bag), "--quiet",
+                                "--no-plots"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        end = time.monotonic() + 60
+        while run.poll() is None and time.monotonic() < end:
+            clock.publish(Clock())
+            peer.spin_for(0.05)
+        if run.poll() is None:
+            run.kill()
+        _, stderr = run.communicate(timeout=15)
+    finally:
+        peer.close()
+    assert run.returncode == 2, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in stderr
+    assert lines[0].startswith(f"gpg-swarm: error: another run is live on ROS_DOMAIN_ID={ros_domain} (1 publisher "
+                               f"of /clock)"), lines
+    assert not bag.exists()
+
+
 @pytest.mark.parametrize("module", ["gpg_ros.robot_agent", "gpg_ros.swarm"])
 def test_a_domain_id_dds_cannot_use_is_one_clear_exit_message(module):
     """Fast DDS fails past domain 232 with its own port error and nothing of ours."""
