@@ -55,12 +55,12 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, String
 
-from gpg_core.assignment.notes import scene_notes
+from gpg_core.assignment.notes import memory_problem, scene_notes
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import summary_table
 from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
-from gpg_core.scenario import load_scenario
+from gpg_core.scenario import ScenarioError, load_scenario
 from gpg_msgs_py import runtime, state, topics
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.fault_plan import Event, FaultPlan, FaultPlanError, fault_plan, host_of_robot
@@ -191,15 +191,16 @@ def agent_parameters(args, plan: FaultPlan) -> dict:
     return params
 
 
-DOMAIN_CHECK_S = 1.0  # wall s gpg-swarm listens for another run on its domain before it starts its own
+DOMAIN_CHECK_S = 2.0  # wall s gpg-swarm listens for another run on its domain before it starts its own (and it
+# looks again once its agents are up, before it starts the simulator)
 
 
-def refuse_a_busy_domain(executor, node, listen: float = DOMAIN_CHECK_S) -> None:
-    """Raise runtime.DomainError (one line) when, within `listen` wall s, `node` sees publishers of a run's
-    topics on its domain before this run has started any: a simulator (/clock, /swarm/poses), a run's status,
-    or robot agents (their exchange topics)."""
+def refuse_a_busy_domain(executor, node, listen: float = DOMAIN_CHECK_S, agents: bool = True) -> None:
+    """Raise runtime.DomainError (one line) when, within `listen` wall s (at least one look), `node` sees
+    publishers of a run's topics on its domain that are not this run's: a simulator (/clock, /swarm/poses), a
+    run's status, or (`agents`: before this run has started its own) robot agents (their exchange topics)."""
     watched = (topics.CLOCK, topics.SWARM_POSES, topics.STATUS)
-    agent_topics = ("/" + topics.FEATURES, "/" + topics.ASSIGNMENT)  # each robot's, in its namespace
+    agent_topics = ("/" + topics.FEATURES, "/" + topics.ASSIGNMENT) if agents else ()  # each robot's
     end = time.monotonic() + listen
     while True:
         names = [name for name, _ in node.get_topic_names_and_types()]
@@ -377,6 +378,9 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     RobotController(policy, 0)  # a clear error now rather than N of them in the children
+    problem = memory_problem(policy.config, scenario.num_robots)
+    if problem:
+        raise ScenarioError(f"{scenario.name}: {problem}")
     for note in scene_notes(policy.config, scenario):
         print(f"gpg-swarm: note: {note}", file=sys.stderr)
     if not args.rate > 0:
@@ -429,6 +433,13 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
         print(f"gpg-swarm: {scenario.num_robots} robots, {describe_layout(plan, processes, lab)}", file=sys.stderr)
     running = [p.popen for p in processes if p.popen is not None]
     wait_until_recorded(executor, recorder, running, set(plan.joins))  # the bag has the agents' topics from step 0
+    try:  # discovery on a loaded machine can take longer than the first look: a second before the simulator
+        refuse_a_busy_domain(executor, listener, listen=0.0, agents=False)
+    except runtime.DomainError:
+        stop_children(running)
+        runtime.shutdown(executor, [recorder, listener])
+        shutil.rmtree(bag, ignore_errors=True)
+        raise
     simulator = launch(0, simulator_command(args, plan))
     player = FaultPlayer(plan, lab, listener, processes, start)
     started = time.monotonic()

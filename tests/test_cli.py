@@ -233,3 +233,19 @@ def test_gpg_eval_says_when_robots_start_in_groups_out_of_range_of_each_other(tm
         if noted:
             assert notes[0].startswith("gpg-eval: note: apart-20: the robots start in 2 groups out of "
                                        "communication range of each other (3, 3 robots)")
+
+
+def test_gpg_eval_refuses_a_swarm_whose_tables_cannot_fit_in_memory_before_any_work(tmp_path, monkeypatch, capsys):
+    """100,000 robots printed nothing for 25 s and grew to 2 GB on their way to needing 820: the tables' N^2
+    memory is weighed against the machine's before the run starts (here a machine of 100 MB)."""
+    from gpg_core.assignment import notes
+
+    monkeypatch.setattr(notes, "available_memory_bytes", lambda: 100_000_000)
+    grid = np.stack(np.meshgrid(np.arange(40.0), np.arange(30.0)), -1).reshape(-1, 2)  # 1200 robots: 118 MB
+    scenario_file = save_scenario(Scenario("grid-1200", grid, grid + 0.5), tmp_path / "grid.json")
+    code = eval_cli.main(["--policy", str(SHIPPED_SI), "--scenario", str(scenario_file), "--out", str(tmp_path / "o")])
+    assert code == 2 and not (tmp_path / "o").exists()
+    assert capsys.readouterr().err.strip() == (
+        "gpg-eval: error: grid-1200: 1200 robots need about 0.1 GB for the assignment's tables (every robot keeps "
+        "all 1200: N^2 entries), and this machine has 0.1 GB available; run fewer robots")
+    assert "about 0.3 GB together" in notes.large_swarm_note(load_policy(SHIPPED_SI).config, 2000)

@@ -246,7 +246,8 @@ def test_robot_agent_help_prints_every_parameter_with_its_type_default_and_rule(
 
 def test_gpg_swarm_refuses_a_domain_where_another_run_is_live(ros_domain, tmp_path):
     """Two runs on one domain merged silently (one run's agents drove on the other's poses): a simulator's
-    /clock already on the domain stops gpg-swarm in one line, before it starts anything, and leaves no bag."""
+    /clock already on the domain stops gpg-swarm in one line, before it starts its simulator, and leaves no
+    bag."""
     from rosgraph_msgs.msg import Clock
 
     peer = RosPeer(ros_domain, "another_simulator")
@@ -265,11 +266,12 @@ def test_gpg_swarm_refuses_a_domain_where_another_run_is_live(ros_domain, tmp_pa
         _, stderr = run.communicate(timeout=15)
     finally:
         peer.close()
-    assert run.returncode == 2, stderr
+    assert run.returncode == 2 and "Traceback" not in stderr, stderr
+    refusal = f"gpg-swarm: error: another run is live on ROS_DOMAIN_ID={ros_domain} (1 publisher of /clock)"
     lines = stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in stderr
-    assert lines[0].startswith(f"gpg-swarm: error: another run is live on ROS_DOMAIN_ID={ros_domain} (1 publisher "
-                               f"of /clock)"), lines
+    # one line when the first look sees the other run; on a loaded machine discovery can take longer, and the
+    # second look (agents up, before the simulator) refuses after the agents' start-up lines
+    assert lines[-1].startswith(refusal) and sum(line.startswith("gpg-swarm: error") for line in lines) == 1, lines
     assert not bag.exists()
 
 

@@ -20,13 +20,13 @@ import sys
 import time
 from pathlib import Path
 
-from gpg_core.assignment.notes import scene_notes
+from gpg_core.assignment.notes import memory_problem, scene_notes
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import evaluate, summarize, summary_table, write_run
 from gpg_core.faults import EvalFaults, FaultError, parse_kill
 from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.progress import Progress
-from gpg_core.scenario import load_scenario
+from gpg_core.scenario import ScenarioError, load_scenario
 from gpg_core.straight_controller import CONTROLLERS, StraightController
 
 
@@ -87,6 +87,9 @@ def main(argv=None) -> int:
                         joins=dict(parse_kill(text, "--join") for text in args.join))
     for scenario in scenarios:
         faults.check(scenario.num_robots)
+        problem = memory_problem(policy.config, scenario.num_robots)
+        if problem:
+            raise ScenarioError(f"{scenario.name}: {problem}")
         for note in scene_notes(policy.config, scenario):
             print(f"gpg-eval: note: {scenario.name}: {note}", file=sys.stderr)
     out = Path(args.out)
