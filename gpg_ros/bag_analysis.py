@@ -72,6 +72,9 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
             for connection, timestamp, raw in reader.messages(connections=wanted):
                 msg = typestore.deserialize_cdr(raw, connection.msgtype)
                 if connection.topic == topics.SCENARIO:
+                    if scenario_text is not None and msg.data != scenario_text:
+                        raise BagError(f"{bag}: the bag holds two different {topics.SCENARIO} messages: two runs on "
+                                       f"one ROS domain were recorded together")
                     scenario_text = msg.data
                 elif connection.topic == topics.STATUS:
                     if status is None or not status.get("done"):  # the final status, whatever came after it
@@ -92,6 +95,8 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
                     if diagnostic["step"] >= last_step.get(robot, -1):
                         last_step[robot] = int(diagnostic["step"])
                         final_goals[robot] = int(diagnostic.get("goal", -1))
+    except BagError:
+        raise
     except (OSError, ValueError, KeyError) as error:
         raise BagError(f"{bag}: cannot read the bag ({error})") from None
     if scenario_text is None:
@@ -103,6 +108,11 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
     v_max = float(described.get("dynamics", {}).get("v_max", 1.0))
     if not poses:
         raise BagError(f"{bag}: no {topics.SWARM_POSES} messages")
+    foreign = sorted(stamp for stamp, points in poses.items() if len(points) != scenario.num_robots)
+    if foreign:
+        raise BagError(f"{bag}: {len(foreign)} {topics.SWARM_POSES} messages (the first at t = {foreign[0]:.2f} s) hold "
+                       f"{len(poses[foreign[0]])} robots where the scenario has {scenario.num_robots}: poses of another "
+                       f"run on the same ROS domain were recorded with this one")
     stamps = sorted(poses)
     dt = float(np.median(np.diff(stamps))) if len(stamps) > 1 else 0.1
     monitor = RunMonitor(scenario, dt, hold_time)

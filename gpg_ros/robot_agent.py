@@ -231,6 +231,7 @@ class RobotAgent(Node):
         self.goals: np.ndarray | None = None
         self.obstacles = np.zeros((0, 3))
         self.poses: tuple[int, np.ndarray, Time] | None = None  # (step, [N, 2], stamp)
+        self.swarm_size: int | None = None  # robots in the first swarm poses; poses of another count are refused
         self.odom: tuple[int, np.ndarray, float, np.ndarray] | None = None  # (step, position, yaw, velocity)
         self.step: int | None = None  # the step being computed
         self.last_step = -1
@@ -435,9 +436,14 @@ class RobotAgent(Node):
             bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
             self._warn("poses", f"ignoring swarm poses: entry {bad} is not finite")
             return
+        if self.swarm_size is not None and len(points) != self.swarm_size:
+            self._warn("swarm size", f"ignoring swarm poses of {len(points)} robots: this swarm has "
+                                     f"{self.swarm_size} (another run or fleet on this ROS domain?)")
+            return
         stamp = Time(sec=sec, nanosec=nanosec)
         if self.poses is not None and (self.poses[2].sec, self.poses[2].nanosec) == (sec, nanosec):
             return  # a repeat (the simulator's sensor_repeats) of the poses already here
+        self.swarm_size = len(points)  # the first poses fix it: the assignment's tables are made for it
         self.last_poses_at = self._now()
         self.pose_age.arrived(state.stamp_to_seconds(stamp), self.last_poses_at)
         self.poses = (state.step_of(stamp, self.dt), points, stamp)

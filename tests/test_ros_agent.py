@@ -167,6 +167,10 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
             neighbour_pub.publish(bad_length)
             neighbour_pub.publish(unknown)
             phase(0.2)
+        foreign = np.array([[5.0, 5.0], [6.0, 5.0], [7.0, 5.0]])  # another run's simulator on this domain
+        for _ in range(5):
+            poses_pub.publish(state.encode_points(foreign, stamp_now(node)))
+            phase(0.1)
         phase(1.5, odom_x=float("nan"))
         before = len(commands)
         phase(2.0)
@@ -175,7 +179,8 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
         output = stop(agent)
         test.close()
     lines = output.splitlines()
-    expected = ["goal list is empty", "has 5 values, expected 18", "unknown sender robot_7", "odometry with non-finite values"]
+    expected = ["goal list is empty", "has 5 values, expected 18", "unknown sender robot_7",
+                "ignoring swarm poses of 3 robots: this swarm has 2", "odometry with non-finite values"]
     for text in expected:
         assert sum(text in line for line in lines) == 1, f"{text!r} in\n{output[-3000:]}"
     assert "Traceback" not in output
