@@ -1,6 +1,7 @@
 """gpg-analyze: a gpg-swarm bag back into the run's metrics and plots.
 
     gpg-analyze runs/ring.bag [--out DIR]
+    gpg-analyze BAG --scenario FILE [--v-max V]   (a bag recorded by anything: only /swarm/poses needed)
 
 Prints the metrics table replayed from the recorded poses (the same
 bookkeeping as gpg-eval and the live run) beside the live run's own figures,
@@ -20,6 +21,7 @@ from pathlib import Path
 
 from gpg_core.cli.errors import reports_user_errors
 from gpg_core.evaluation import summary_table
+from gpg_core.scenario import load_scenario
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.fault_report import fault_lines
 
@@ -38,8 +40,16 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="gpg-analyze", description=__doc__.split("\n\n")[0])
     p.add_argument("bag", metavar="BAG")
     p.add_argument("--out", metavar="DIR", default=None)
+    p.add_argument("--scenario", metavar="FILE", default=None,
+                   help="the run's scenario file, for a bag without /swarm/scenario (e.g. ros2 bag record of a real "
+                        "fleet's /swarm/poses); given, it decides over the bag's own")
+    p.add_argument("--v-max", type=float, default=None, metavar="V",
+                   help="m/s the robots drive at most, for CAPT's makespan (default: the bag's, else 1.0)")
     args = p.parse_args(argv)
-    bag_run = read_bag(args.bag)
+    if args.v_max is not None and not (math.isfinite(args.v_max) and args.v_max > 0):
+        raise BagError(f"--v-max {args.v_max:g}: expected a speed > 0 m/s")
+    bag_run = read_bag(args.bag, scenario=load_scenario(args.scenario) if args.scenario else None,
+                       v_max=args.v_max)
     print(summary_table([bag_run.run.metrics]))
     live = (bag_run.live_status or {}).get("metrics")
     if live:

@@ -8,6 +8,11 @@ stopped (gpg_ros.fault_report reads them). The achieved real-time factor is
 the poses' simulated span over their receive times' wall span. The trajectory is
 replayed through gpg_core.evaluation.RunMonitor, the bookkeeping gpg-eval and
 the simulator use, so the metrics of a bag equal those of the live run.
+
+A bag recorded by anything else (`ros2 bag record /swarm/poses` on a real
+fleet) needs only `/swarm/poses`, with the scenario given as a file
+(`scenario`) and the robots' speed limit (`v_max`, for CAPT's makespan); the
+file's robot count must match the poses'.
 """
 from __future__ import annotations
 
@@ -54,8 +59,10 @@ class BagRun:
         return {goal: robots for goal, robots in holders.items() if len(robots) > 1}
 
 
-def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
-    """Replay a bag (see module docstring)."""
+def read_bag(bag: str | Path, hold_time: float = 2.0, scenario: Scenario | None = None,
+             v_max: float | None = None) -> BagRun:
+    """Replay a bag (see module docstring): its own /swarm/scenario, or `scenario` when given (which then
+    decides); `v_max` (m/s) when given, else the bag's description's, else 1.0."""
     bag = Path(bag)
     if not (bag / "metadata.yaml").is_file():
         raise BagError(f"{bag}: not a rosbag2 bag folder (no metadata.yaml)")
@@ -99,20 +106,25 @@ def read_bag(bag: str | Path, hold_time: float = 2.0) -> BagRun:
         raise
     except (OSError, ValueError, KeyError) as error:
         raise BagError(f"{bag}: cannot read the bag ({error})") from None
-    if scenario_text is None:
-        raise BagError(f"{bag}: no {topics.SCENARIO} message: not a gpg-swarm bag")
-    described = json.loads(scenario_text)
-    # the simulator's description carries the run's dynamics beside the scenario file's keys
-    scenario = scenario_from_mapping({key: value for key, value in described.items() if key in SCENARIO_KEYS},
-                                     source=f"{bag}:{topics.SCENARIO}")
-    v_max = float(described.get("dynamics", {}).get("v_max", 1.0))
+    if scenario_text is None and scenario is None:
+        raise BagError(f"{bag}: no {topics.SCENARIO} message (not a gpg-swarm bag): give the scenario file with "
+                       f"--scenario FILE")
+    described = json.loads(scenario_text) if scenario_text is not None else {}
+    if scenario is None:  # the simulator's description carries the run's dynamics beside the scenario file's keys
+        scenario = scenario_from_mapping({key: value for key, value in described.items() if key in SCENARIO_KEYS},
+                                         source=f"{bag}:{topics.SCENARIO}")
+    v_max = float(v_max if v_max is not None else described.get("dynamics", {}).get("v_max", 1.0))
     if not poses:
         raise BagError(f"{bag}: no {topics.SWARM_POSES} messages")
     foreign = sorted(stamp for stamp, points in poses.items() if len(points) != scenario.num_robots)
+    if foreign and len(foreign) == len(poses):
+        raise BagError(f"{bag}: every {topics.SWARM_POSES} message holds {len(poses[foreign[0]])} robots where the "
+                       f"scenario {scenario.name} has {scenario.num_robots}: not this run's scenario")
     if foreign:
-        raise BagError(f"{bag}: {len(foreign)} {topics.SWARM_POSES} messages (the first at t = {foreign[0]:.2f} s) hold "
-                       f"{len(poses[foreign[0]])} robots where the scenario has {scenario.num_robots}: poses of another "
-                       f"run on the same ROS domain were recorded with this one")
+        start = min(poses)
+        raise BagError(f"{bag}: {len(foreign)} {topics.SWARM_POSES} messages (the first at t = "
+                       f"{foreign[0] - start:.2f} s) hold {len(poses[foreign[0]])} robots where the scenario has "
+                       f"{scenario.num_robots}: poses of another run on the same ROS domain were recorded with this one")
     stamps = sorted(poses)
     dt = float(np.median(np.diff(stamps))) if len(stamps) > 1 else 0.1
     monitor = RunMonitor(scenario, dt, hold_time)

@@ -17,9 +17,9 @@ from gpg_msgs_py import topics  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def write_bag(path: Path, scenarios: list[dict], poses: list[np.ndarray], dt: float = 0.1) -> Path:
+def write_bag(path: Path, scenarios: list[dict], poses: list[np.ndarray], dt: float = 0.1, start: float = 0.0) -> Path:
     """A rosbag2 MCAP bag with one /swarm/scenario message per mapping of `scenarios` and one /swarm/poses per
-    array [N, 2] of `poses`, stamped k dt."""
+    array [N, 2] of `poses`, stamped start + k dt (s)."""
     store = get_typestore(Stores.ROS2_JAZZY)
     String, PoseArray = store.types["std_msgs/msg/String"], store.types["geometry_msgs/msg/PoseArray"]
     Pose, Point = store.types["geometry_msgs/msg/Pose"], store.types["geometry_msgs/msg/Point"]
@@ -32,7 +32,7 @@ def write_bag(path: Path, scenarios: list[dict], poses: list[np.ndarray], dt: fl
             writer.write(scenario_connection, k, store.serialize_cdr(String(data=json.dumps(scenario)),
                                                                      "std_msgs/msg/String"))
         for k, points in enumerate(poses):
-            sec, nanosec = divmod(int(round(k * dt * 1e9)), 10**9)
+            sec, nanosec = divmod(int(round(start * 1e9)) + int(round(k * dt * 1e9)), 10**9)
             msg = PoseArray(header=Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id="world"),
                             poses=[Pose(position=Point(x=float(x), y=float(y), z=0.0),
                                         orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)) for x, y in points])
@@ -69,3 +69,30 @@ def test_a_bag_where_two_runs_merged_is_one_clear_line(tmp_path, scenarios, pose
     result = analyze(bag)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.strip() == f"gpg-analyze: error: {bag}: {message}"
+
+
+def test_a_plain_recorded_bag_is_analysed_with_the_scenario_file(tmp_path):
+    """`ros2 bag record /swarm/poses` on a real fleet: no /swarm/scenario, poses stamped in ROS time."""
+    from gpg_core.scenario import load_scenario, save_scenario, Scenario
+
+    starts = np.array(SCENE["starts"], dtype=float)
+    scenario_file = save_scenario(Scenario("two", starts, np.array(SCENE["goals"], dtype=float)),
+                                  tmp_path / "two.json")
+    bag = write_bag(tmp_path / "plain", [], [starts + [0.0, 0.1 * k] for k in range(11)], start=1_798_000_000.0)
+    without = analyze(bag)
+    assert without.returncode == 2 and without.stderr.strip() == (
+        f"gpg-analyze: error: {bag}: no /swarm/scenario message (not a gpg-swarm bag): give the scenario file with "
+        f"--scenario FILE")
+    result = subprocess.run([sys.executable, "-m", "gpg_ros.analyze", str(bag), "--scenario", str(scenario_file),
+                             "--v-max", "0.5", "--out", str(tmp_path / "plots")], capture_output=True, text=True,
+                            cwd=ROOT, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "| two | 2 | 1.000 |" in result.stdout and "the bag has no final /swarm/status" in result.stdout
+    assert load_scenario(scenario_file).num_robots == 2
+    wrong = save_scenario(Scenario("three", np.array([[0.0, 0], [1, 0], [2, 0]]), np.array([[0.0, 1], [1, 1], [2, 1]])),
+                          tmp_path / "three.json")
+    mismatch = subprocess.run([sys.executable, "-m", "gpg_ros.analyze", str(bag), "--scenario", str(wrong)],
+                              capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert mismatch.returncode == 2 and mismatch.stderr.strip() == (
+        f"gpg-analyze: error: {bag}: every /swarm/poses message holds 2 robots where the scenario three has 3: not "
+        f"this run's scenario")
