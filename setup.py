@@ -1,4 +1,5 @@
 """One distribution, one ROS 2 (ament_python) package `gpg_ros`, four Python packages."""
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -13,7 +14,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/scenarios", glob("scenarios/*/*.json")),
+        *[(f"share/{PACKAGE}/{folder}", glob(f"{folder}/*.json")) for folder in sorted(glob("scenarios/*"))],
+        *[(f"share/{PACKAGE}/{folder}", [path for path in glob(f"{folder}/*")
+                                          if os.path.isfile(path) and not path.endswith(".png")])
+          for folder in sorted(glob("policies/*"))],  # what a robot needs to run a policy, and its card
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
@@ -54,6 +58,8 @@ setup(
             "gpg-analyze = gpg_ros.analyze:main",
             "robot_agent = gpg_ros.robot_agent:main",
             "sim_node = gpg_sim_node.sim_node:main",
+            "pose_aggregator = gpg_ros.pose_aggregator:main",
+            "goals_publisher = gpg_ros.goals_publisher:main",
         ]
     },
     zip_safe=True,

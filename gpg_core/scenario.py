@@ -161,20 +161,9 @@ class Scenario:
             self._check_coverable(where, label, goals)
 
     def _check_coverable(self, where: str, label: str, goals: np.ndarray) -> None:
-        """Raise ScenarioError when goal list `goals` [M, 2] (m) has a goal no robot can cover: two goals closer
-        than 2 robot_radius, or one whose goal_radius disk lies inside an obstacle grown by robot_radius
-        (|goal - centre| + goal_radius < r + robot_radius)."""
-        closest = closest_pair(goals)
-        if closest is not None and closest[2] < 2 * self.robot_radius - 1e-9:
-            i, j, d = closest
-            raise ScenarioError(f"{where}: {label} {i} and {j} are {d:.3f} m apart, expected at least "
-                                f"{2 * self.robot_radius:.3f} m (2 x robot_radius: two robots cannot cover both)")
-        if self.obstacles.shape[0] and len(goals):
-            reach = (np.linalg.norm(goals[:, None, :] - self.obstacles[None, :, :2], axis=-1) + self.goal_radius
-                     - self.obstacles[None, :, 2] - self.robot_radius)
-            if np.any(reach < -1e-9):
-                i, m = np.unravel_index(int(np.argmin(reach)), reach.shape)
-                raise ScenarioError(f"{where}: {label} {i} lies inside obstacle {m}: no robot can reach it")
+        problem = uncoverable_goal(goals, self.robot_radius, self.goal_radius, self.obstacles, label)
+        if problem:
+            raise ScenarioError(f"{where}: {problem}")
 
     def to_dict(self) -> dict:
         data = {
@@ -189,6 +178,26 @@ class Scenario:
         if self.goal_changes:
             data["goal_changes"] = [{"t": t, "goals": np.round(g, 6).tolist()} for t, g in self.goal_changes]
         return data
+
+
+def uncoverable_goal(goals: np.ndarray, robot_radius: float, goal_radius: float, obstacles: np.ndarray | None = None,
+                     label: str = "goals") -> str | None:
+    """One line naming a goal of list `goals` [M, 2] (m) that no robot of radius robot_radius (m) can cover, or
+    None: two goals closer than 2 robot_radius (two robots cannot stand on both), or one whose goal_radius disk
+    lies inside an obstacle [K, 3] (x, y, r) grown by robot_radius (|goal - centre| + goal_radius < r +
+    robot_radius)."""
+    closest = closest_pair(goals)
+    if closest is not None and closest[2] < 2 * robot_radius - 1e-9:
+        i, j, d = closest
+        return (f"{label} {i} and {j} are {d:.3f} m apart, expected at least {2 * robot_radius:.3f} m "
+                f"(2 x robot_radius: two robots cannot cover both)")
+    if obstacles is not None and len(obstacles) and len(goals):
+        reach = (np.linalg.norm(goals[:, None, :] - obstacles[None, :, :2], axis=-1) + goal_radius
+                 - obstacles[None, :, 2] - robot_radius)
+        if np.any(reach < -1e-9):
+            i, m = np.unravel_index(int(np.argmin(reach)), reach.shape)
+            return f"{label} {i} lies inside obstacle {m}: no robot can reach it"
+    return None
 
 
 def closest_pair(points: np.ndarray) -> tuple[int, int, float] | None:

@@ -9,7 +9,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ["setup.py", "setup.cfg", "package.xml", "resource", "gpg_core", "gpg_ros", "gpg_sim_node", "gpg_msgs_py",
-           "launch", "config", "scenarios", "README.md"]
+           "launch", "config", "scenarios", "policies", "README.md"]
 
 
 def test_colcon_build_installs_the_executables_where_ros2_run_finds_them(tmp_path):
@@ -32,8 +32,12 @@ def test_colcon_build_installs_the_executables_where_ros2_run_finds_them(tmp_pat
     found = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=60)
     assert found.returncode == 0, found.stderr
     prefix, share = found.stdout.split()
-    for executable in ("robot_agent", "sim_node", "gpg-swarm", "gpg-analyze"):
+    for executable in ("robot_agent", "sim_node", "pose_aggregator", "goals_publisher", "gpg-swarm", "gpg-analyze"):
         assert os.access(Path(prefix) / "lib" / "gpg_ros" / executable, os.X_OK), executable
     assert (Path(share) / "package.xml").is_file()
     assert (Path(share) / "launch" / "fleet.launch.py").is_file()
     assert (Path(share) / "config" / "robot_agent.example.yaml").is_file()
+    assert (Path(share) / "scenarios" / "n100" / "F2-ring-100.json").is_file()  # each suite in a folder of its own
+    for policy in ("single_integrator", "double_integrator"):
+        assert (Path(share) / "policies" / policy / "policy.json").is_file()
+        assert (Path(share) / "policies" / policy / "weights.npz").is_file()

@@ -13,12 +13,12 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseArray, TwistStamped, Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from gpg_core.drive import Frame2D  # noqa: E402
 from gpg_msgs_py import features as wire  # noqa: E402
 from gpg_msgs_py import state, topics  # noqa: E402
+from ros_peer import RosPeer  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SI = str(ROOT / "policies" / "single_integrator")
@@ -37,32 +37,6 @@ def stop(agent) -> str:
         agent.kill()
         output, _ = agent.communicate()
     return output
-
-
-class RosPeer:
-    """A node of the test's own, in its own rclpy context on the test's domain."""
-
-    def __init__(self, domain: int, name: str):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def wait_for_subscribers(self, *publishers, timeout: float = 30.0) -> None:
-        """Spin until every publisher has matched a subscriber (the agent is up)."""
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not all(p.get_subscription_count() for p in publishers):
-            self.spin_for(0.05)
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 def stamp_now(node):

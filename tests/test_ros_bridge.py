@@ -1,0 +1,131 @@
+"""The real-fleet bridge over real DDS: the pose aggregator (odometry to /swarm/poses) and the goals publisher."""
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseArray  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+
+from gpg_core.scenario import Scenario, save_scenario  # noqa: E402
+from gpg_msgs_py import state, topics  # noqa: E402
+from gpg_ros.goals_publisher import GOALS_REQUEST  # noqa: E402
+from ros_peer import RosPeer  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def start(module: str, *parameters: str) -> subprocess.Popen:
+    args = [item for parameter in parameters for item in ("-p", parameter)]
+    return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def stop(process: subprocess.Popen) -> str:
+    process.send_signal(2)
+    try:
+        output, _ = process.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+    return output
+
+
+def odometry(x: float, y: float, stamp) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation.w = 1.0
+    return msg
+
+
+def test_the_pose_aggregator_maps_each_robots_odometry_into_the_world_and_reports_a_stale_robot(ros_domain):
+    aggregator = start("gpg_ros.pose_aggregator", "robots:=2", "rate:=20.0", "stale_after:=0.3",
+                       f"world_from_odom:=[0.0, 0.0, 0.0, 2.0, 1.0, {math.pi / 2}]")
+    peer = RosPeer(ros_domain, "fleet")
+    poses, diagnostics = [], []
+    try:
+        node = peer.node
+        odom = [node.create_publisher(Odometry, f"/robot_{i}/odom", topics.STATE) for i in range(2)]
+        node.create_subscription(PoseArray, topics.SWARM_POSES, lambda m: poses.append(state.decode_points(m)),
+                                 topics.SENSOR)
+        node.create_subscription(DiagnosticArray, topics.ROS_DIAGNOSTICS, diagnostics.append, topics.STATE)
+        peer.wait_for_subscribers(*odom)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:  # robot 1 not heard yet: no poses
+            odom[0].publish(odometry(1.0, 0.0, node.get_clock().now().to_msg()))
+            peer.spin_for(0.05)
+        before_all = len(poses)
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            for publisher in odom:
+                publisher.publish(odometry(1.0, 0.0, node.get_clock().now().to_msg()))
+            peer.spin_for(0.05)
+        fresh = len(poses)
+        diagnostics.clear()
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:  # robot 1 falls silent
+            odom[0].publish(odometry(1.0, 0.0, node.get_clock().now().to_msg()))
+            peer.spin_for(0.05)
+    finally:
+        output = stop(aggregator)
+        peer.close()
+    assert before_all == 0, "poses went out before every robot was heard"
+    assert fresh > 10 and len(poses) > fresh + 10, output
+    # robot 1's odometry frame: at (2, 1), turned a quarter: its (1, 0) is the world's (2, 2)
+    assert np.allclose(poses[-1], [[1.0, 0.0], [2.0, 2.0]], atol=1e-9), poses[-1]
+    statuses = {s.name: s for array in diagnostics for s in array.status}
+    assert statuses["robot_1: pose"].level == b"\x01" and "old" in statuses["robot_1: pose"].message
+    assert statuses["robot_0: pose"].level == b"\x00"
+    assert sum("robot_1: odometry" in line and "its last pose stands in" in line for line in output.splitlines()) == 1
+
+
+def test_the_goals_publisher_publishes_the_file_then_each_checked_request(ros_domain, tmp_path):
+    scenario = Scenario("mission", np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 2.0], [1.0, 2.0]]))
+    publisher = start("gpg_ros.goals_publisher", f"goals_file:={save_scenario(scenario, tmp_path / 'mission.yaml')}")
+    peer = RosPeer(ros_domain, "operator")
+    lists = []
+    try:
+        node = peer.node
+        node.create_subscription(PoseArray, topics.GOALS, lambda m: lists.append(state.decode_points(m)),
+                                 topics.LATCHED)
+        request = node.create_publisher(PoseArray, GOALS_REQUEST, topics.LATCHED)
+        end = time.monotonic() + 30
+        while not lists and time.monotonic() < end:
+            peer.spin_for(0.05)
+        peer.wait_for_subscribers(request)
+        request.publish(state.encode_points(np.array([[3.0, 3.0], [3.0, 3.0]])))  # two goals at one point
+        peer.spin_for(1.0)
+        request.publish(state.encode_points(np.array([[5.0, 0.0], [6.0, 0.0]])))
+        end = time.monotonic() + 10
+        while len(lists) < 2 and time.monotonic() < end:
+            peer.spin_for(0.05)
+        peer.spin_for(0.3)
+    finally:
+        output = stop(publisher)
+        peer.close()
+    assert len(lists) == 2, (lists, output)
+    assert np.allclose(lists[0], scenario.goals) and np.allclose(lists[1], [[5.0, 0.0], [6.0, 0.0]])
+    assert sum(f"goal list on {GOALS_REQUEST} refused: goals 0 and 1 are 0.000 m apart" in line
+               for line in output.splitlines()) == 1, output
+    assert "Traceback" not in output
+
+
+def test_the_bridge_nodes_refuse_bad_parameters_in_one_line(ros_domain, tmp_path):
+    for module, parameters, message in [
+        ("gpg_ros.pose_aggregator", ["robots:=2", "world_from_odom:=[1.0, 2.0]"],
+         "pose_aggregator: parameter world_from_odom: 2 values, expected 3 finite numbers (x, y, yaw) per robot: 6"),
+        ("gpg_ros.pose_aggregator", ["robots:=0"], "pose_aggregator: parameter robots: 0, expected a whole number >= 1"),
+        ("gpg_ros.goals_publisher", [f"goals_file:={tmp_path / 'none.yaml'}"],
+         f"goals_publisher: {tmp_path / 'none.yaml'}: no such goal file"),
+    ]:
+        args = [item for parameter in parameters for item in ("-p", parameter)]
+        result = subprocess.run([sys.executable, "-m", module, "--ros-args", *args], capture_output=True, text=True,
+                                cwd=ROOT, timeout=60)
+        assert result.returncode == 2 and result.stderr.strip() == message, result.stderr
