@@ -1,5 +1,7 @@
-# A fleet for `ros2 launch gpg_ros fleet.launch.py fleet:=this-file`.
+# A fleet for `ros2 launch gpg_ros fleet.launch.py fleet:=this-file` (the agents) or real_fleet.launch.py (the
+# agents, the pose aggregator and the goals publisher). Checked by gpg_ros.launch_plan.read_fleet.
 policy: /opt/gpg/policies/single_integrator   # policy folder on every robot's computer
+goals_file: /opt/gpg/mission.yaml             # optional: the goals publisher's first list (scenario or goal file)
 parameters:                                   # shared by every robot_agent (see robot_agent.example.yaml)
   lockstep: false
   twist_stamped: true

@@ -4,7 +4,8 @@
 
 What the simulator (or a motion-capture system) publishes in simulation, built
 here from the robots: it subscribes to `/robot_<i>/<odom_topic>`
-(nav_msgs/Odometry) for i = 0 .. robots - 1, maps each robot's odometry
+(nav_msgs/Odometry) for i = 0 .. robots - 1 (or to `odom_topics`, one per
+robot, where the bases publish elsewhere), maps each robot's odometry
 position p_odom into the world frame with that robot's pose of its odometry
 frame, p_world = R(yaw_i) p_odom + (x_i, y_i) (`world_from_odom`, three values
 per robot, m, m, rad; empty: every odometry frame is the world frame), and
@@ -49,6 +50,8 @@ class PoseAggregator(Node):
         declared = {
             "robots": (0, "robots in the fleet, ids 0 .. robots - 1 (required)"),
             "odom_topic": (topics.ODOM, "each robot's odometry topic, relative to its namespace robot_<i>"),
+            "odom_topics": ([""], "one odometry topic per robot in id order (a fleet whose bases publish e.g. "
+                                  "/tb3_0/odom); ['']: /robot_<i>/<odom_topic> for all"),
             "world_from_odom": ([0.0], "x (m), y (m), yaw (rad) of each robot's odometry frame in the world frame, "
                                        "three values per robot in id order; [] or [0.0]: the world frame for all"),
             "rate": (10.0, "Hz at which /swarm/poses is published"),
@@ -62,12 +65,15 @@ class PoseAggregator(Node):
         self.period = 1.0 / _positive(p["rate"], "rate", "Hz")
         self.stale_after = _positive(p["stale_after"], "stale_after", "s")
         odom_topic = p["odom_topic"]
+        named = [name for name in p["odom_topics"] if name]
+        if named and len(named) != self.count:
+            raise ValueError(f"parameter odom_topics: {len(named)} topics, expected one per robot: {self.count}")
+        odom_topics = named or [f"/{topics.robot_namespace(r)}/{odom_topic.lstrip('/')}" for r in range(self.count)]
         self.latest: list[tuple[np.ndarray, float] | None] = [None] * self.count  # (world xy, node-clock s)
         self._last_log: dict[str, float] = {}
         self.poses_pub = self.create_publisher(PoseArray, topics.SWARM_POSES, topics.SENSOR)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.ROS_DIAGNOSTICS, topics.STATE)
-        for robot in range(self.count):
-            topic = f"/{topics.robot_namespace(robot)}/{odom_topic.lstrip('/')}"
+        for robot, topic in enumerate(odom_topics):
             self.create_subscription(Odometry, topic, lambda data, r=robot: self._on_odom(r, data),
                                      topics.SENSOR, raw=True)
         self.create_timer(self.period, self._publish)
