@@ -17,6 +17,6 @@
     comm_radius: 0.0             # 0: the policy's
     neighbours: 0                # 0: the policy's graph k
     hop_deadline: 0.03           # s a round waits for neighbours before leaving them out
-    robot_radius: 0.0            # 0: the policy's (0.1 m); set your robot's radius + margin
+    # robot_radius: 0.15         # m; unset: the policy's (0.1 m); set your robot's radius + margin
     shield: true
     use_sim_time: false

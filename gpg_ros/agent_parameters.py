@@ -137,8 +137,8 @@ TABLE = [AgentParameter(*row[:4], *((row[4] if len(row) > 4 else None) or ()), *
      ("a number > 0", lambda v: v > 0)),
     ("max_speed", 0.0, "m/s", "command limit; 0: the policy's v_max", _AT_LEAST_0, {"runtime": True}),
     ("max_angular_speed", 2.0, "rad/s", "command limit of the unicycle model", ("a number > 0", lambda v: v > 0)),
-    ("robot_radius", 0.0, "m", "half the distance the safety filter keeps between robot centres; 0: the policy's",
-     _AT_LEAST_0),
+    ("robot_radius", 0.0, "m", "half the distance the safety filter keeps between robot centres; unset: the "
+                               "policy's", ("a number > 0 (unset: the policy's)", lambda v: v >= 0)),
     ("safety_margin", -1.0, "m", "added to robot_radius in the safety filter, for commands that act on poses a "
                                  "step old; -1: 0 in lockstep, v_max (dt / 2 + the poses' age) in real time",
      ("-1 (automatic) or a number >= 0", lambda v: v == -1 or v >= 0)),
@@ -180,10 +180,18 @@ def unknown_name_error(name: str) -> str:
     return f"unknown parameter {name!r}{hint}; robot_agent --help lists them"
 
 
-def checked(values: dict) -> dict:
-    """Every parameter of `values` (name -> value, all of the table) checked, and the rules that tie two of them
-    (receive_jitter <= receive_delay); ValueError with one line on the first that fails."""
+GIVEN_POSITIVE = ("robot_radius",)  # 0 is their default (the policy's), never a value to give: the safety filter
+# with robot_radius 0 keeps no distance at all
+
+
+def checked(values: dict, given=()) -> dict:
+    """Every parameter of `values` (name -> value, all of the table) checked, the names `given` by the user held
+    to their stricter rule (GIVEN_POSITIVE: > 0), and the rules that tie two (receive_jitter <= receive_delay);
+    ValueError with one line on the first that fails."""
     result = {name: BY_NAME[name].check(value) for name, value in values.items()}
+    for name in GIVEN_POSITIVE:
+        if name in given and name in result and not result[name] > 0:
+            raise ValueError(f"parameter {name}: {values[name]!r}, expected {BY_NAME[name].expected}")
     if result.get("receive_jitter", 0.0) > result.get("receive_delay", 0.0):
         raise ValueError(f"parameter receive_jitter: {result['receive_jitter']!r}, expected at most receive_delay "
                          f"({result['receive_delay']!r} s)")

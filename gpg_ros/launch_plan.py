@@ -74,8 +74,9 @@ def read_fleet(path: str | Path) -> dict:
             if name not in agent_parameters.BY_NAME and not agent_parameters.passed_through(name):
                 raise FleetError(f"{path}: robot {robot['id']}: {agent_parameters.unknown_name_error(name)}")
         try:
-            agent_parameters.checked({name: value for name, value in _agent_parameters(fleet, robot).items()
-                                      if name in agent_parameters.BY_NAME})
+            values = {name: value for name, value in _agent_parameters(fleet, robot).items()
+                      if name in agent_parameters.BY_NAME}
+            agent_parameters.checked(values, given=values)
         except ValueError as error:
             raise FleetError(f"{path}: robot {robot['id']}: {error}") from None
     return fleet

@@ -203,7 +203,7 @@ class RobotAgent(Node):
         for parameter in agent_parameters.TABLE:
             self.declare_parameter(parameter.name, parameter.default, parameter.descriptor())
         p = agent_parameters.checked({parameter.name: self.get_parameter(parameter.name).value
-                                      for parameter in agent_parameters.TABLE})
+                                      for parameter in agent_parameters.TABLE}, given=self._parameter_overrides)
         policy_path = p["policy"]
         if not policy_path:
             raise PolicyError("no policy folder given: set the parameter policy:=/path/to/policy")

@@ -129,7 +129,7 @@ def agent_param(text: str) -> tuple[str, object]:
     if name not in agent_parameters.BY_NAME:
         raise argparse.ArgumentTypeError(agent_parameters.unknown_name_error(name))
     try:
-        return name, agent_parameters.BY_NAME[name].check(yaml.safe_load(value))
+        return name, agent_parameters.checked({name: yaml.safe_load(value)}, given={name})[name]
     except (ValueError, yaml.YAMLError) as error:
         raise argparse.ArgumentTypeError(str(error).splitlines()[0]) from None
 

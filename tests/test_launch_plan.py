@@ -38,7 +38,9 @@ def test_the_example_fleet_gives_one_agent_per_robot_and_a_bridge_over_their_own
     (lambda f: f.update(robot=[]), "unknown key 'robot' (did you mean 'robots'?)"),
     (lambda f: f["robots"][1].update(id=0), "robot ids [0, 0], expected each of 0 .. 1 once"),
     (lambda f: f["robots"][0].update(robot_radius=-0.1),
-     "robot 0: parameter robot_radius: -0.1, expected a number >= 0"),
+     "robot 0: parameter robot_radius: -0.1, expected a number > 0 (unset: the policy's)"),
+    (lambda f: f["robots"][0].update(robot_radius=0),
+     "robot 0: parameter robot_radius: 0, expected a number > 0 (unset: the policy's)"),
     (lambda f: f["parameters"].update(max_sped=0.3), "robot 0: unknown parameter 'max_sped' (did you mean max_speed?)"),
 ])
 def test_a_bad_fleet_file_is_one_line(tmp_path, change, message):

@@ -169,7 +169,9 @@ def test_a_missing_policy_folder_is_one_clear_exit_message(ros_domain):
 
 
 @pytest.mark.parametrize("parameter, message", [
-    ("robot_radius:=-0.1", "parameter robot_radius: -0.1, expected a number >= 0"),  # once: the safety filter off
+    ("robot_radius:=-0.1", "parameter robot_radius: -0.1, expected a number > 0 (unset: the policy's)"),  # once:
+    # the safety filter off
+    ("robot_radius:=0.0", "parameter robot_radius: 0.0, expected a number > 0 (unset: the policy's)"),
     ("max_speed:=-1", "parameter max_speed: -1, expected a number >= 0"),
     ("hop_deadline:=abc", "parameter hop_deadline: 'abc', expected -1 (automatic) or a number > 0"),
     ("control_rate:=-5", "parameter control_rate: -5, expected 0 (automatic) or a number from 0.1 to 1000"),
