@@ -33,6 +33,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from gpg_core.drive import Frame2D
@@ -71,13 +73,15 @@ class PoseAggregator(Node):
         odom_topics = named or [f"/{topics.robot_namespace(r)}/{odom_topic.lstrip('/')}" for r in range(self.count)]
         self.latest: list[tuple[np.ndarray, float] | None] = [None] * self.count  # (world xy, node-clock s)
         self._last_log: dict[str, float] = {}
-        self.poses_pub = self.create_publisher(PoseArray, topics.SWARM_POSES, topics.SENSOR)
+        self.poses_pub = self.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)  # as the simulator's: a
+        # reliable writer serves best-effort readers (the agents in real time) and reliable ones (recorders) alike
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.ROS_DIAGNOSTICS, topics.STATE)
         for robot, topic in enumerate(odom_topics):
             self.create_subscription(Odometry, topic, lambda data, r=robot: self._on_odom(r, data),
                                      topics.SENSOR, raw=True)
-        self.create_timer(self.period, self._publish)
-        self.create_timer(1.0, self._publish_diagnostics)
+        steady = RclpyClock(clock_type=ClockType.STEADY_TIME)  # published at its rate in wall time, stamped on the
+        self.create_timer(self.period, self._publish, clock=steady)  # node clock (simulated time under a simulator)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.get_logger().info(f"pose_aggregator: {self.count} robots' {odom_topic} to {topics.SWARM_POSES} at "
                                f"{1.0 / self.period:g} Hz")
 

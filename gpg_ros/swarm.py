@@ -51,6 +51,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from geometry_msgs.msg import PoseArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool, String
@@ -65,6 +66,7 @@ from gpg_msgs_py import runtime, state, topics
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.fault_plan import Event, FaultPlan, FaultPlanError, fault_plan, host_of_robot
 from gpg_ros.fault_report import fault_lines
+from gpg_ros.goals_publisher import GOALS_REQUEST
 from gpg_ros.netlab import LabUnavailable, NetworkLab
 from gpg_ros.recorder import BagRecorder, run_topics
 
@@ -90,6 +92,11 @@ def parser() -> argparse.ArgumentParser:
                         f"{MAX_ROBOTS_PER_PROCESS} per process)")
     p.add_argument("--process-per-robot", action="store_true")
     p.add_argument("--twist-stamped", action="store_true", help="commands as geometry_msgs/TwistStamped")
+    p.add_argument("--bridge", action="store_true",
+                   help="drive the run through the real-fleet bridge: the simulator publishes only each robot's "
+                        "odometry, pose_aggregator builds /swarm/poses from it, goals_publisher publishes the goals "
+                        "and each of the scenario's goal changes, sent to it on /swarm/goals_request at its time "
+                        "(real time only)")
     p.add_argument("--hop-deadline", type=float, default=None, metavar="S",
                    help="per-round wait for neighbours (default in lockstep: 5 s / (rounds + 1), the rounds of a step "
                         "ending before the simulator's 5 s wait for commands; the agents' dt / 4 in real time)")
@@ -144,6 +151,7 @@ class StatusListener(Node):
         self.create_subscription(String, topics.STATUS, self._on_status, topics.LATCHED)
         self.create_subscription(Clock, topics.CLOCK, self._on_clock, topics.STATE)
         self.estop_pub = self.create_publisher(Bool, topics.ESTOP, topics.LATCHED)
+        self.goals_request_pub = self.create_publisher(PoseArray, GOALS_REQUEST, topics.LATCHED)
 
     def _on_clock(self, msg: Clock) -> None:
         self.sim_time = max(self.sim_time, state.stamp_to_seconds(msg.clock))
@@ -171,6 +179,8 @@ def simulator_command(args, plan: FaultPlan) -> list[str]:
                "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}", "-p", f"max_time:={args.max_time}",
                "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2", "-p", f"rate:={args.rate}",
                "-p", f"command_timeout:={LOCKSTEP_COMMAND_TIMEOUT_S}"]
+    if args.bridge:  # each odometry is read by its agent, the recorder and the pose aggregator
+        command += ["-p", "bridge:=true", "-p", "wait_for_subscribers:=3"]
     if not plan.loss:
         command += ["-p", "sensor_repeats:=1"]  # as the agents' feature_repeats (agent_parameters)
     if plan.joins:  # a string of ids ("3,7"; an empty value cannot be passed as a ROS argument)
@@ -195,11 +205,12 @@ DOMAIN_CHECK_S = 2.0  # wall s gpg-swarm listens for another run on its domain b
 # looks again once its agents are up, before it starts the simulator)
 
 
-def refuse_a_busy_domain(executor, node, listen: float = DOMAIN_CHECK_S, agents: bool = True) -> None:
+def refuse_a_busy_domain(executor, node, listen: float = DOMAIN_CHECK_S, agents: bool = True,
+                         watched: tuple[str, ...] = (topics.CLOCK, topics.SWARM_POSES, topics.STATUS)) -> None:
     """Raise runtime.DomainError (one line) when, within `listen` wall s (at least one look), `node` sees
-    publishers of a run's topics on its domain that are not this run's: a simulator (/clock, /swarm/poses), a
-    run's status, or (`agents`: before this run has started its own) robot agents (their exchange topics)."""
-    watched = (topics.CLOCK, topics.SWARM_POSES, topics.STATUS)
+    publishers of a run's topics on its domain that are not this run's: a simulator (`watched`: /clock,
+    /swarm/poses), a run's status, or (`agents`: before this run has started its own) robot agents (their
+    exchange topics)."""
     agent_topics = ("/" + topics.FEATURES, "/" + topics.ASSIGNMENT) if agents else ()  # each robot's
     end = time.monotonic() + listen
     while True:
@@ -304,6 +315,29 @@ def stop_children(children: list[subprocess.Popen], grace: float = 5.0) -> None:
             child.wait()
 
 
+def bridge_commands(args, num_robots: int) -> list[list[str]]:
+    """--bridge: the pose aggregator over the simulated robots' odometry and the goals publisher of the scenario's
+    first goal list, both on the simulator's clock."""
+    python = [sys.executable, "-m"]
+    return [python + ["gpg_ros.pose_aggregator", "--ros-args", "-p", f"robots:={num_robots}", "-p", "use_sim_time:=true"],
+            python + ["gpg_ros.goals_publisher", "--ros-args", "-p", f"goals_file:={args.scenario}", "-p",
+                      "use_sim_time:=true"]]
+
+
+class GoalChangePlayer:
+    """--bridge: each of the scenario's goal changes sent to the goals publisher on /swarm/goals_request at its
+    simulated time, as an operator's mission node would."""
+
+    def __init__(self, scenario, listener: "StatusListener"):
+        self.pending = list(scenario.goal_changes)
+        self.listener = listener
+
+    def play(self, now: float) -> None:
+        while self.pending and self.pending[0][0] <= now + 1e-9:
+            _, goals = self.pending.pop(0)
+            self.listener.goals_request_pub.publish(state.encode_points(goals))
+
+
 class FaultPlayer:
     """Plays a FaultPlan's events against the simulated time (see gpg_ros.fault_plan)."""
 
@@ -389,6 +423,8 @@ def main(argv=None) -> int:
         raise FaultPlanError("--rate is for asynchronous runs; lockstep runs as fast as the agents allow")
     if args.hosts < 0:
         raise FaultPlanError(f"--hosts {args.hosts}: expected a number of hosts >= 1")
+    if args.bridge and args.lockstep:
+        raise FaultPlanError("--bridge drives the run as a real fleet, in real time: drop --lockstep")
     plan = fault_plan(scenario.num_robots, args.hosts, args.kill, args.join, args.partition, args.estop, args.delay,
                       args.loss, args.bandwidth, args.lockstep)
     bag = Path(args.bag)
@@ -429,25 +465,31 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
     for process in processes:
         if not set(process.robots) & set(plan.joins):
             start(process)
+    bridge = [launch(0, command) for command in bridge_commands(args, scenario.num_robots)] if args.bridge else []
     if not args.quiet:
         print(f"gpg-swarm: {scenario.num_robots} robots, {describe_layout(plan, processes, lab)}", file=sys.stderr)
     running = [p.popen for p in processes if p.popen is not None]
     wait_until_recorded(executor, recorder, running, set(plan.joins))  # the bag has the agents' topics from step 0
     try:  # discovery on a loaded machine can take longer than the first look: a second before the simulator
-        refuse_a_busy_domain(executor, listener, listen=0.0, agents=False)
+        ours = (topics.SWARM_POSES,) if args.bridge else ()  # --bridge: the pose aggregator's, started above
+        refuse_a_busy_domain(executor, listener, listen=0.0, agents=False,
+                             watched=tuple(t for t in (topics.CLOCK, topics.SWARM_POSES, topics.STATUS) if t not in ours))
     except runtime.DomainError:
-        stop_children(running)
+        stop_children(running + bridge)
         runtime.shutdown(executor, [recorder, listener])
         shutil.rmtree(bag, ignore_errors=True)
         raise
     simulator = launch(0, simulator_command(args, plan))
     player = FaultPlayer(plan, lab, listener, processes, start)
+    goal_changes = GoalChangePlayer(scenario, listener)
     started = time.monotonic()
     shown = 0.0
     try:
         while not stop:
             executor.spin_once(timeout_sec=0.02)
             player.play(listener.sim_time)
+            if args.bridge:
+                goal_changes.play(listener.sim_time)
             status = listener.status
             if status and status.get("done"):
                 flush_recorder(executor, recorder, status)
@@ -460,7 +502,7 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
                 print(f"gpg-swarm: t = {status['sim_time_s']:.1f} s of {args.max_time:g}, coverage "
                       f"{status['coverage']:.2f}, wall {time.monotonic() - started:.0f} s", file=sys.stderr, flush=True)
     finally:
-        stop_children([p.popen for p in processes if p.popen is not None] + [simulator])
+        stop_children([p.popen for p in processes if p.popen is not None] + [simulator] + bridge)
         runtime.shutdown(executor, [recorder, listener])
     status = listener.status or {}
     if not status.get("done"):

@@ -102,6 +102,8 @@ PARAMETERS = {
                                 "(its agent, plus a recorder), every cmd_vel a publisher, and the poses and "
                                 "/goals one per robot plus the recorders; 0: start at once"),
     "start_timeout": (60.0, "s of wall time to wait for them before starting anyway"),
+    "bridge": (False, "a real fleet's stand-in: publish each robot's odometry (and /clock) but neither /swarm/poses "
+                      "nor /goals, which the bridge's pose_aggregator and goals_publisher provide"),
     "links_timeout": (5.0, "real time: s of wall time the clock may stay at 0 after the start poses while the agents "
                            "subscribe to each other (until their subscriptions stop growing; 0: start at once)"),
 }
@@ -186,7 +188,8 @@ class SimNode(Node):
         described = dict(self.scenario.to_dict(), dynamics={"kind": self.dynamics.kind, "dt": self.dynamics.dt,
                                                              "v_max": self.dynamics.v_max, "a_max": self.dynamics.a_max})
         self.scenario_pub.publish(String(data=json.dumps(described)))
-        self.goals_pub.publish(state.encode_points(self.scenario.goals))
+        if not p["bridge"]:
+            self.goals_pub.publish(state.encode_points(self.scenario.goals))
         self.obstacles_pub.publish(state.encode_obstacles(self.scenario.obstacles))
         self._publish_markers()
         self.wall_clock = RclpyClock(clock_type=ClockType.STEADY_TIME)  # the simulator's own pace, never sim time
@@ -224,8 +227,9 @@ class SimNode(Node):
         goal_list = self.scenario.goal_list_index(t)
         if goal_list != self.goal_list:  # a new goal list comes into force with this step
             self.goal_list = goal_list
-            self.goals_pub.publish(state.encode_points(self.scenario.goal_lists()[goal_list][1], stamp))
-            self.get_logger().info(f"t = {t:.1f} s: goal list {goal_list} published")
+            if not self.params["bridge"]:  # with the bridge, the goals publisher sends it
+                self.goals_pub.publish(state.encode_points(self.scenario.goal_lists()[goal_list][1], stamp))
+                self.get_logger().info(f"t = {t:.1f} s: goal list {goal_list} published")
         self.clock_pub.publish(Clock(clock=stamp))
         positions = self.world.positions.numpy()[0]
         velocities = self.world.velocities.numpy()[0]
@@ -236,7 +240,8 @@ class SimNode(Node):
         for _ in range(self.sensor_repeats):
             for pub, message in zip(self.odom_pubs, odometry):
                 pub.publish(message)
-            self.poses_pub.publish(poses)
+            if not self.params["bridge"]:
+                self.poses_pub.publish(poses)
         if self.params["marker_period"] > 0 and self.step % max(1, round(self.params["marker_period"] / self.dynamics.dt)) == 0:
             self._publish_markers()
         period = self.params["diagnostics_period"]
@@ -351,9 +356,11 @@ class SimNode(Node):
         wanted = self.params["wait_for_subscribers"]
         present = [i for i in range(self.scenario.num_robots) if i not in self.late_robots]
         readers = len(present) + wanted - 1 if wanted > 0 else 0
-        return (all(self.odom_pubs[i].get_subscription_count() >= wanted for i in present)
-                and all(self.cmd_subs[i].get_publisher_count() >= 1 for i in present)
-                and self.poses_pub.get_subscription_count() >= readers
+        sensors = all(self.odom_pubs[i].get_subscription_count() >= wanted for i in present)
+        commands = all(self.cmd_subs[i].get_publisher_count() >= 1 for i in present)
+        if self.params["bridge"]:  # the bridge's pose aggregator reads every odometry beside each robot's agent
+            return sensors and commands
+        return (sensors and commands and self.poses_pub.get_subscription_count() >= readers
                 and self.goals_pub.get_subscription_count() >= readers)
 
     def _links_settled(self) -> bool:
