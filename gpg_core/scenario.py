@@ -196,7 +196,7 @@ def uncoverable_goal(goals: np.ndarray, robot_radius: float, goal_radius: float,
                  - obstacles[None, :, 2] - robot_radius)
         if np.any(reach < -1e-9):
             i, m = np.unravel_index(int(np.argmin(reach)), reach.shape)
-            return f"{label} {i} lies inside obstacle {m}: no robot can reach it"
+            return f"goal {i} of {label} lies inside obstacle {m}: no robot can reach it"
     return None
 
 

@@ -83,7 +83,7 @@ def run_cli(*args):
          "unknown key 'obstacle' (did you mean 'obstacles'?)"),
         ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1], [0, 1]]}, "goals 0 and 1 are 0.000 m apart"),
         ({"starts": [[0, 0], [1, 0]], "goals": [[0, 3], [1, 3]], "obstacles": [[1, 3.2, 0.5]]},
-         "goals 1 lies inside obstacle 0"),
+         "goal 1 of goals lies inside obstacle 0"),
         ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1], [1, 1]], "goal_changes": [{"t": 5, "goal": [[0, 2]]}]},
          "goal_changes[0] must be a mapping with 't' (s) and 'goals'"),
         ({"starts": [[0, 0], [1, 0]], "goals": [[0, 1], [1, 1]],
