@@ -224,7 +224,7 @@ def _read_mapping(path: Path) -> dict:
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as error:
-            raise ScenarioError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+            raise ScenarioError(f"{path}: not valid YAML ({yaml_error_text(error)})") from None
     else:
         try:
             data = json.loads(text)
@@ -233,6 +233,13 @@ def _read_mapping(path: Path) -> dict:
     if not isinstance(data, dict):
         raise ScenarioError(f"{path}: expected a mapping with 'starts' and 'goals', got {type(data).__name__}")
     return data
+
+
+def yaml_error_text(error) -> str:
+    """A YAML error in one line, with the line and column where the parser stopped ('line 3, column 7: ...')."""
+    mark = getattr(error, "problem_mark", None) or getattr(error, "context_mark", None)
+    problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+    return f"line {mark.line + 1}, column {mark.column + 1}: {problem}" if mark is not None else problem
 
 
 def _as_rows(path: Path, data: dict, key: str, width: int, required: bool) -> np.ndarray:

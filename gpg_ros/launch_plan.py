@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gpg_core.scenario import unknown_key_error
+from gpg_core.scenario import unknown_key_error, yaml_error_text
 from gpg_ros import agent_parameters
 
 FLEET_KEYS = ("policy", "parameters", "goals_file", "robots")
@@ -53,7 +53,7 @@ def read_fleet(path: str | Path) -> dict:
     try:
         fleet = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
-        raise FleetError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+        raise FleetError(f"{path}: not valid YAML ({yaml_error_text(error)})") from None
     if not isinstance(fleet, dict):
         raise FleetError(f"{path}: expected a mapping with 'policy' and 'robots'")
     problem = unknown_key_error(str(path), fleet, FLEET_KEYS)

@@ -249,3 +249,12 @@ def test_gpg_eval_refuses_a_swarm_whose_tables_cannot_fit_in_memory_before_any_w
         "gpg-eval: error: grid-1200: 1200 robots need about 0.1 GB for the assignment's tables (every robot keeps "
         "all 1200: N^2 entries), and this machine has 0.1 GB available; run fewer robots")
     assert "about 0.3 GB together" in notes.large_swarm_note(load_policy(SHIPPED_SI).config, 2000)
+
+
+def test_a_yaml_scenario_with_a_syntax_error_names_the_line(tmp_path, random_policy_folder):
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: x\nstarts: [[0, 0], [1, 0]\ngoals: [[0, 1], [1, 1]]\n")  # a bracket left open on line 2
+    result = run_cli("gpg_core.cli.eval", "--policy", str(random_policy_folder), "--scenario", str(path), "--out",
+                     str(tmp_path / "o"))
+    assert result.returncode == 2 and result.stderr.strip() == (
+        f"gpg-eval: error: {path}: not valid YAML (line 3, column 1: expected ',' or ']', but got '<scalar>')")
