@@ -1,119 +1,31 @@
-"""robot_agent's parameters: one table, declared from it, checked by it at start and in `ros2 param set`, printed
-by `robot_agent --help`.
+"""robot_agent's parameters: one table (gpg_msgs_py.parameters), declared from it, checked by it at start and in
+`ros2 param set`, printed by `robot_agent --help`.
 
-Each parameter has a type (that of its default), a unit, a meaning and a rule
-(a range or a set of choices). A value is taken when it has the parameter's
-type, an integer where a number of a unit is meant counting as that float (ROS
-reads `-p max_speed:=1` as an integer), and obeys the rule; anything else is
-refused in one line that names the parameter, the value and what is expected.
-The same `check` runs on the values the node starts with and on every
+The same check runs on the values the node starts with and on every
 `ros2 param set`, so a value refused at run time is refused at start too (a
 negative robot_radius once switched the safety filter off; a negative max_speed
-silently meant the policy's).
-
-Parameters are declared with dynamic typing so that the node, not rclpy, sees a
-value of the wrong type and answers it in one line (rclpy raised
-InvalidParameterTypeException); the descriptor still states the rule
-(`additional_constraints`) for `ros2 param describe`.
+silently meant the policy's). A robot_radius given must be > 0: its default 0
+stands for the policy's, never for a distance the safety filter keeps.
 """
 from __future__ import annotations
 
-import math
-import textwrap
-from dataclasses import dataclass
-from typing import Callable
-
-from rcl_interfaces.msg import ParameterDescriptor
-
 from gpg_core.straight_controller import CONTROLLERS
-from gpg_msgs_py import topics
+from gpg_msgs_py import parameters, topics
+from gpg_msgs_py.parameters import NodeParameter, one_of, passed_through, table_of, topic_name
 
 DRIVE_MODELS = ("holonomic", "unicycle")
-PASSED_THROUGH = ("use_sim_time",)  # parameters rclpy declares itself
-PASSED_THROUGH_PREFIXES = ("qos_overrides.",)
-
-
-@dataclass(frozen=True)
-class AgentParameter:
-    """One parameter: its default (whose type is the parameter's), unit ('' for none), meaning, the rule a value
-    must obey (`allowed`, stated for people in `expected`), and whether `ros2 param set` may change it."""
-
-    name: str
-    default: object
-    unit: str
-    meaning: str
-    expected: str = ""
-    allowed: Callable[[object], bool] | None = None
-    runtime: bool = False
-
-    @property
-    def kind(self) -> str:
-        """bool, int, float, str or float[3], from the default."""
-        if isinstance(self.default, list):
-            return f"float[{len(self.default)}]"
-        return type(self.default).__name__
-
-    def check(self, value):
-        """`value` as this parameter's type (an integer taken as a float where a float is meant); ValueError with
-        one line when it has another type or breaks the rule."""
-        taken = _as_kind(self.kind, value)
-        if taken is None or (self.allowed is not None and not self.allowed(taken)):
-            wanted = self.expected or f"a {self.kind}"
-            raise ValueError(f"parameter {self.name}: {value!r}, expected {wanted}")
-        return taken
-
-    def descriptor(self) -> ParameterDescriptor:
-        unit = f" [{self.unit}]" if self.unit else ""
-        return ParameterDescriptor(description=f"{self.meaning}{unit}", additional_constraints=self.expected,
-                                   read_only=not self.runtime, dynamic_typing=True)
-
-
-def _as_kind(kind: str, value):
-    """`value` as `kind`, or None when it is not one (bool is not a number here, NaN and inf are not floats)."""
-    if kind == "bool":
-        return value if isinstance(value, bool) else None
-    if kind == "int":
-        return value if isinstance(value, int) and not isinstance(value, bool) else None
-    if kind == "float":
-        number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        return float(value) if number and math.isfinite(value) else None
-    if kind == "str":
-        return value if isinstance(value, str) else None
-    if kind.startswith("float["):
-        length = int(kind[6:-1])
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != length:
-            return None
-        items = [_as_kind("float", item) for item in value]
-        return None if any(item is None for item in items) else items
-    return None
-
-
-def _topic_name(name: str) -> bool:
-    from rclpy.validate_topic_name import validate_topic_name
-
-    try:
-        return validate_topic_name(name) is True
-    except Exception:  # noqa: BLE001 -- rclpy's InvalidTopicNameException and kin: not a topic name
-        return False
-
 
 _AT_LEAST_0 = ("a number >= 0", lambda v: v >= 0)
 _AUTO_OR_POSITIVE = ("-1 (automatic) or a number > 0", lambda v: v == -1 or v > 0)
-_TOPIC = ("a valid ROS topic name", _topic_name)
+_TOPIC = ("a valid ROS topic name", topic_name)
 
-
-def _one_of(choices: tuple) -> tuple[str, Callable]:
-    return f"one of {', '.join(choices)}", lambda v: v in choices
-
-
-TABLE = [AgentParameter(*row[:4], *((row[4] if len(row) > 4 else None) or ()), **(row[5] if len(row) > 5 else {}))
-         for row in [
+TABLE = table_of([
     ("robot_id", -1, "", "index of this robot in /swarm/poses; -1: from the namespace robot_<i>",
      ("-1 or a whole number >= 0", lambda v: v >= -1)),
     ("policy", "", "", "policy folder (policy.json + weights.npz)"),
     ("controller", "policy", "", "policy: the trained filter; straight: the hand-written controller (straight at "
                                  "the held goal) with the policy's assignment, final approach and safety filter",
-     _one_of(CONTROLLERS)),
+     one_of(CONTROLLERS)),
     ("lockstep", False, "", "start a step when poses and odometry of the same stamp have arrived (simulation)"),
     ("control_rate", 0.0, "Hz", "rate of the real-time control loop; 0: 1 / the policy's dt",
      ("0 (automatic) or a number from 0.1 to 1000", lambda v: v == 0 or 0.1 <= v <= 1000)),
@@ -132,7 +44,7 @@ TABLE = [AgentParameter(*row[:4], *((row[4] if len(row) > 4 else None) or ()), *
     ("world_from_odom", [0.0, 0.0, 0.0], "m, m, rad", "pose (x, y, yaw) of the odometry frame in the world frame",
      ("three finite numbers [x, y, yaw]", None)),
     ("drive_model", "holonomic", "", "holonomic (Twist x, y) or unicycle (look-ahead point: Twist v, omega)",
-     _one_of(DRIVE_MODELS)),
+     one_of(DRIVE_MODELS)),
     ("lookahead", 0.1, "m", "distance ahead of the axle of the point a unicycle robot steers",
      ("a number > 0", lambda v: v > 0)),
     ("max_speed", 0.0, "m/s", "command limit; 0: the policy's v_max", _AT_LEAST_0, {"runtime": True}),
@@ -157,31 +69,22 @@ TABLE = [AgentParameter(*row[:4], *((row[4] if len(row) > 4 else None) or ()), *
     ("feature_repeats", 0, "", "times each feature message is published (best-effort links lose each copy "
                                "independently); 0: 1 in lockstep, 2 in real time",
      ("a whole number from 0 to 10", lambda v: 0 <= v <= 10)),
-]]
-BY_NAME = {parameter.name: parameter for parameter in TABLE}
-
-
-def passed_through(name: str) -> bool:
-    """A parameter robot_agent leaves to rclpy (use_sim_time, QoS overrides)."""
-    return name in PASSED_THROUGH or name.startswith(PASSED_THROUGH_PREFIXES)
+])
+BY_NAME: dict[str, NodeParameter] = {parameter.name: parameter for parameter in TABLE}
+GIVEN_POSITIVE = ("robot_radius",)  # 0 is their default (the policy's), never a value to give: the safety filter
+# with robot_radius 0 keeps no distance at all
+__all__ = ["BY_NAME", "DRIVE_MODELS", "TABLE", "checked", "help_text", "passed_through", "unknown_name_error",
+           "unknown_names"]
 
 
 def unknown_names(names) -> list[str]:
     """The names among `names` that are neither robot_agent's nor rclpy's own."""
-    return [name for name in names if name not in BY_NAME and not passed_through(name)]
+    return parameters.unknown_names(BY_NAME, names)
 
 
 def unknown_name_error(name: str) -> str:
     """One line for a parameter name robot_agent does not have, with the nearest it has."""
-    import difflib
-
-    near = difflib.get_close_matches(name, list(BY_NAME), n=1)
-    hint = f" (did you mean {near[0]}?)" if near else ""
-    return f"unknown parameter {name!r}{hint}; robot_agent --help lists them"
-
-
-GIVEN_POSITIVE = ("robot_radius",)  # 0 is their default (the policy's), never a value to give: the safety filter
-# with robot_radius 0 keeps no distance at all
+    return parameters.unknown_name_error("robot_agent", BY_NAME, name)
 
 
 def checked(values: dict, given=()) -> dict:
@@ -199,19 +102,7 @@ def checked(values: dict, given=()) -> dict:
 
 
 def help_text() -> str:
-    """The table for `robot_agent --help`: name, type, default, unit, rule and meaning of every parameter."""
-    lines = ["usage: ros2 run gpg_ros robot_agent --ros-args -p policy:=DIR [-p NAME:=VALUE ...] "
-             "[-r __ns:=/robot_<i>]", "",
-             "One robot's decentralised controller (ARCHITECTURE.md). Parameters (* = settable with ros2 param "
-             "set while it runs):", ""]
-    width = max(len(p.name) for p in TABLE) + 1
-    for p in TABLE:
-        default = repr(p.default) if isinstance(p.default, str) else str(p.default).lower() \
-            if isinstance(p.default, bool) else str(p.default)
-        unit = f" [{p.unit}]" if p.unit else ""
-        head = f"  {(p.name + ('*' if p.runtime else '')).ljust(width)} {p.kind}, default {default}{unit}"
-        lines.append(head)
-        lines += textwrap.wrap(p.meaning, 100, initial_indent="      ", subsequent_indent="      ")
-        if p.expected:
-            lines.append(f"      allowed: {p.expected}")
-    return "\n".join(lines)
+    """The table for `robot_agent --help`."""
+    return parameters.help_text(TABLE, "ros2 run gpg_ros robot_agent --ros-args -p policy:=DIR [-p NAME:=VALUE ...] "
+                                       "[-r __ns:=/robot_<i>]",
+                                "One robot's decentralised controller (ARCHITECTURE.md).")

@@ -61,7 +61,6 @@ import numpy as np
 import torch
 from geometry_msgs.msg import Point, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
@@ -74,39 +73,48 @@ from gpg_core.evaluation import RunMonitor
 from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.scenario import ScenarioError, load_scenario
 from gpg_core.world import World
-from gpg_msgs_py import cdr, runtime, state, topics
+from gpg_msgs_py import cdr, parameters, runtime, state, topics
+from gpg_msgs_py.parameters import table_of
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, DiagnosticArray, diagnostic_array, diagnostic_status
 
 
-PARAMETERS = {
-    "scenario": ("", "scenario file (JSON or YAML, see ARCHITECTURE.md)"),
-    "policy": ("", "policy folder whose policy.json gives the dynamics (kind, dt, limits)"),
-    "lockstep": (True, "advance only once every robot's command of the step has arrived"),
-    "command_timeout": (5.0, "s a lockstep step waits for missing commands"),
-    "first_step_timeout": (60.0, "s the run's first lockstep step waits for missing commands (agents still starting "
-                                 "up on a busy machine)"),
-    "command_max_age": (0.25, "real time: simulated s after which a robot's last command expires and it holds "
-                              "still or brakes (a cmd_vel watchdog); 0: commands never expire"),
-    "rate": (1.0, "real time: simulated s per wall s (real-time factor)"),
-    "clock_ticks": (10, "real time: /clock messages per step (agents' timers resolve dt / clock_ticks)"),
-    "late_robots": ("", "comma-separated ids of robots whose agents start later: not waited for at the start"),
-    "sensor_repeats": (0, "times each step's odometry and poses are published (a best-effort link loses each copy "
-                          "independently, as with a motion-capture system publishing faster than the robots "
-                          "act); 0: 1 in lockstep, 3 in real time"),
-    "diagnostics_period": (1.0, "simulated s between /diagnostics arrays (0: none)"),
-    "twist_stamped": (False, "robots publish geometry_msgs/TwistStamped instead of Twist"),
-    "max_time": (60.0, "s of simulated time after which the run ends"),
-    "hold_time": (2.0, "s every goal must stay covered to end the run early"),
-    "marker_period": (0.5, "s of simulated time between RViz marker updates (0: never)"),
-    "wait_for_subscribers": (1, "start once every robot's odom has this many subscribers "
-                                "(its agent, plus a recorder), every cmd_vel a publisher, and the poses and "
-                                "/goals one per robot plus the recorders; 0: start at once"),
-    "start_timeout": (60.0, "s of wall time to wait for them before starting anyway"),
-    "bridge": (False, "a real fleet's stand-in: publish each robot's odometry (and /clock) but neither /swarm/poses "
-                      "nor /goals, which the bridge's pose_aggregator and goals_publisher provide"),
-    "links_timeout": (5.0, "real time: s of wall time the clock may stay at 0 after the start poses while the agents "
-                           "subscribe to each other (until their subscriptions stop growing; 0: start at once)"),
-}
+_POSITIVE = ("a number > 0", lambda v: v > 0)
+_AT_LEAST_0 = ("a number >= 0", lambda v: v >= 0)
+PARAMETERS = table_of([
+    ("scenario", "", "", "scenario file (JSON or YAML, see ARCHITECTURE.md)"),
+    ("policy", "", "", "policy folder whose policy.json gives the dynamics (kind, dt, limits)"),
+    ("lockstep", True, "", "advance only once every robot's command of the step has arrived"),
+    ("command_timeout", 5.0, "s", "how long a lockstep step waits for missing commands", _POSITIVE),
+    ("first_step_timeout", 60.0, "s", "how long the run's first lockstep step waits for missing commands (agents "
+                                      "still starting up on a busy machine)", _POSITIVE),
+    ("command_max_age", 0.25, "s", "real time: simulated time after which a robot's last command expires and it "
+                                   "holds still or brakes (a cmd_vel watchdog); 0: commands never expire",
+     _AT_LEAST_0),
+    ("rate", 1.0, "", "real time: simulated s per wall s (real-time factor)",
+     ("a number from 0.01 to 100", lambda v: 0.01 <= v <= 100)),
+    ("clock_ticks", 10, "", "real time: /clock messages per step (agents' timers resolve dt / clock_ticks)",
+     ("a whole number from 1 to 1000", lambda v: 1 <= v <= 1000)),
+    ("late_robots", "", "", "comma-separated ids of robots whose agents start later: not waited for at the start"),
+    ("sensor_repeats", 0, "", "times each step's odometry and poses are published (a best-effort link loses each "
+                              "copy independently, as with a motion-capture system publishing faster than the "
+                              "robots act); 0: 1 in lockstep, 3 in real time",
+     ("a whole number from 0 to 10", lambda v: 0 <= v <= 10)),
+    ("diagnostics_period", 1.0, "s", "simulated time between /diagnostics arrays (0: none)", _AT_LEAST_0),
+    ("twist_stamped", False, "", "robots publish geometry_msgs/TwistStamped instead of Twist"),
+    ("max_time", 60.0, "s", "simulated time after which the run ends", _POSITIVE),
+    ("hold_time", 2.0, "s", "how long every goal must stay covered to end the run early", _AT_LEAST_0),
+    ("marker_period", 0.5, "s", "simulated time between RViz marker updates (0: never)", _AT_LEAST_0),
+    ("wait_for_subscribers", 1, "", "start once every robot's odom has this many subscribers (its agent, plus a "
+                                    "recorder), every cmd_vel a publisher, and the poses and /goals one per robot "
+                                    "plus the recorders; 0: start at once", ("a whole number >= 0", lambda v: v >= 0)),
+    ("start_timeout", 60.0, "s", "wall time to wait for them before starting anyway", _AT_LEAST_0),
+    ("bridge", False, "", "a real fleet's stand-in: publish each robot's odometry (and /clock) but neither "
+                          "/swarm/poses nor /goals, which the bridge's pose_aggregator and goals_publisher provide"),
+    ("links_timeout", 5.0, "s", "real time: wall time the clock may stay at 0 after the start poses while the agents "
+                                "subscribe to each other (until their subscriptions stop growing; 0: start at once)",
+     _AT_LEAST_0),
+])
+BY_NAME = {parameter.name: parameter for parameter in PARAMETERS}
 
 
 READY_GRACE_S = 0.5  # wall s between every reader matched at the simulator and its first step: discovery is
@@ -136,9 +144,12 @@ class SimNode(Node):
 
     def __init__(self, node_name: str = "sim_node", parameter_overrides=None, context=None):
         super().__init__(node_name, parameter_overrides=parameter_overrides or [], context=context)
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=description))
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        unknown = parameters.unknown_names(BY_NAME, self._parameter_overrides)
+        if unknown:
+            raise ValueError(parameters.unknown_name_error("sim_node", BY_NAME, unknown[0]))
+        for parameter in PARAMETERS:
+            self.declare_parameter(parameter.name, parameter.default, parameter.descriptor())
+        p = {parameter.name: parameter.check(self.get_parameter(parameter.name).value) for parameter in PARAMETERS}
         self.params = p
         if not p["scenario"]:
             raise ScenarioError("no scenario file given: set the parameter scenario:=FILE")
@@ -151,13 +162,7 @@ class SimNode(Node):
         self.monitor = RunMonitor(self.scenario, self.dynamics.dt, p["hold_time"])
         self.max_steps = int(math.ceil(p["max_time"] / self.dynamics.dt - 1e-9))
         n = self.scenario.num_robots
-        if not p["rate"] > 0:
-            raise ValueError(f"rate {p['rate']}: expected a positive real-time factor")
-        if p["clock_ticks"] < 1:
-            raise ValueError(f"clock_ticks {p['clock_ticks']}: expected at least 1")
         self.late_robots = parse_robot_ids(p["late_robots"], n)
-        if p["sensor_repeats"] < 0:
-            raise ValueError(f"sensor_repeats {p['sensor_repeats']}: expected 0 (the mode's default) or more")
         self.sensor_repeats = p["sensor_repeats"] or (1 if p["lockstep"] else 3)
         self.step = 0
         self.tick = 0  # real time: /clock ticks since the step's state was published
@@ -477,7 +482,12 @@ def parse_robot_ids(text: str, num_robots: int) -> set[int]:
 
 
 def main(argv=None) -> int:
-    """Entry point of `ros2 run gpg_ros sim_node`."""
+    """Entry point of `ros2 run gpg_ros sim_node`; `--help` (also after --ros-args) prints the parameter table."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    if "--help" in words or "-h" in words:
+        print(parameters.help_text(PARAMETERS, "ros2 run gpg_ros sim_node --ros-args -p scenario:=FILE -p policy:=DIR "
+                                               "[-p NAME:=VALUE ...]", "The simulator (ARCHITECTURE.md)."))
+        return 0
     return runtime.run_node("sim_node", SimNode, (PolicyError, ScenarioError, ValueError), argv)
 
 

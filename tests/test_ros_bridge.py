@@ -117,13 +117,16 @@ def test_the_goals_publisher_publishes_the_file_then_each_checked_request(ros_do
     assert "Traceback" not in output
 
 
-def test_the_bridge_nodes_refuse_bad_parameters_in_one_line(ros_domain, tmp_path):
+def test_the_bridge_nodes_and_the_simulator_refuse_bad_parameters_in_one_line(ros_domain, tmp_path):
     for module, parameters, message in [
         ("gpg_ros.pose_aggregator", ["robots:=2", "world_from_odom:=[1.0, 2.0]"],
          "pose_aggregator: parameter world_from_odom: 2 values, expected 3 finite numbers (x, y, yaw) per robot: 6"),
         ("gpg_ros.pose_aggregator", ["robots:=0"], "pose_aggregator: parameter robots: 0, expected a whole number >= 1"),
         ("gpg_ros.goals_publisher", [f"goals_file:={tmp_path / 'none.yaml'}"],
          f"goals_publisher: {tmp_path / 'none.yaml'}: no such goal file"),
+        ("gpg_sim_node.sim_node", ["rate:=-1"], "sim_node: parameter rate: -1, expected a number from 0.01 to 100"),
+        ("gpg_sim_node.sim_node", ["rat:=1.0"], "sim_node: unknown parameter 'rat' (did you mean rate?); sim_node --help "
+                                                "lists them"),
     ]:
         args = [item for parameter in parameters for item in ("-p", parameter)]
         result = subprocess.run([sys.executable, "-m", module, "--ros-args", *args], capture_output=True, text=True,
@@ -145,3 +148,9 @@ def test_a_run_driven_only_through_the_bridge_covers_each_goal_list(ros_domain, 
     rows = {line.split("|")[1].strip(): line for line in result.stdout.splitlines() if line.startswith("| bridge-4")}
     assert "| 1.000 |" in rows["bridge-4 list 0 (from 0 s)"] and "| 1.000 |" in rows["bridge-4 list 1 (from 6 s)"]
     assert rows["bridge-4"].split("|")[7].strip() == "0"  # collisions
+
+
+def test_sim_node_help_prints_its_parameter_table():
+    result = subprocess.run([sys.executable, "-m", "gpg_sim_node.sim_node", "--ros-args", "--help"],
+                            capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert result.returncode == 0 and "  rate " in result.stdout and "allowed: a number from 0.01 to 100" in result.stdout
