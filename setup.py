@@ -19,7 +19,7 @@ setup(
                                           if os.path.isfile(path) and not path.endswith(".png")])
           for folder in sorted(glob("policies/*"))],  # what a robot needs to run a policy, and its card
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.rviz")),
     ],
     python_requires=">=3.10",
     # What a robot needs to run a policy: numpy maths only (no torch on robots); the assignment protocol's rounds
@@ -60,6 +60,7 @@ setup(
             "sim_node = gpg_sim_node.sim_node:main",
             "pose_aggregator = gpg_ros.pose_aggregator:main",
             "goals_publisher = gpg_ros.goals_publisher:main",
+            "fleet_markers = gpg_ros.fleet_markers:main",
         ]
     },
     zip_safe=True,

@@ -32,11 +32,13 @@ def test_colcon_build_installs_the_executables_where_ros2_run_finds_them(tmp_pat
     found = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=60)
     assert found.returncode == 0, found.stderr
     prefix, share = found.stdout.split()
-    for executable in ("robot_agent", "sim_node", "pose_aggregator", "goals_publisher", "gpg-swarm", "gpg-analyze"):
+    for executable in ("robot_agent", "sim_node", "pose_aggregator", "goals_publisher", "fleet_markers", "gpg-swarm",
+                       "gpg-analyze"):
         assert os.access(Path(prefix) / "lib" / "gpg_ros" / executable, os.X_OK), executable
     assert (Path(share) / "package.xml").is_file()
     assert (Path(share) / "launch" / "fleet.launch.py").is_file()
     assert (Path(share) / "config" / "robot_agent.example.yaml").is_file()
+    assert (Path(share) / "config" / "gpg.rviz").is_file()
     assert (Path(share) / "scenarios" / "n100" / "F2-ring-100.json").is_file()  # each suite in a folder of its own
     for policy in ("single_integrator", "double_integrator"):
         assert (Path(share) / "policies" / policy / "policy.json").is_file()

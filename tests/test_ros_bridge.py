@@ -154,3 +154,48 @@ def test_sim_node_help_prints_its_parameter_table():
     result = subprocess.run([sys.executable, "-m", "gpg_sim_node.sim_node", "--ros-args", "--help"],
                             capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert result.returncode == 0 and "  rate " in result.stdout and "allowed: a number from 0.01 to 100" in result.stdout
+
+
+def test_fleet_markers_draw_each_robots_goal_and_its_graph_neighbours(ros_domain):
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    from gpg_ros.fleet_markers import DECISIONS
+
+    markers_node = start("gpg_ros.fleet_markers", "rate:=10.0")
+    peer = RosPeer(ros_domain, "fleet")
+    received = []
+    try:
+        node = peer.node
+        poses = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
+        goals = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+        diagnostics = [node.create_publisher(String, topics.robot_topic(i, topics.DIAGNOSTICS), topics.STATE)
+                       for i in range(2)]
+        node.create_subscription(MarkerArray, DECISIONS, received.append, topics.STATE)
+        goals.publish(state.encode_points(np.array([[0.0, 3.0], [1.0, 3.0]])))
+        end = time.monotonic() + 30
+        done = False
+        while time.monotonic() < end and not done:
+            poses.publish(state.encode_points(np.array([[0.0, 0.0], [1.0, 0.0]])))
+            diagnostics[0].publish(String(data='{"robot": 0, "goal": 1, "neighbours": [1]}'))
+            diagnostics[1].publish(String(data='{"robot": 1, "goal": -1, "neighbours": [0]}'))  # a spare
+            peer.spin_for(0.1)
+            done = bool(received) and len(received[-1].markers[0].points) == 2
+    finally:
+        output = stop(markers_node)
+        peer.close()
+    assert done, output
+    assignment, graph = received[-1].markers
+    assert [(p.x, p.y) for p in assignment.points] == [(0.0, 0.0), (1.0, 3.0)]  # robot 0 to goal 1; robot 1 none
+    assert [(p.x, p.y) for p in graph.points] == [(0.0, 0.0), (1.0, 0.0)]  # one edge for the pair
+
+
+def test_the_rviz_config_shows_the_runs_topics_in_the_world_frame():
+    import yaml
+
+    from gpg_ros.fleet_markers import DECISIONS
+
+    view = yaml.safe_load((ROOT / "config" / "gpg.rviz").read_text())["Visualization Manager"]
+    shown = {d["Topic"]["Value"] for d in view["Displays"] if "Topic" in d}
+    assert shown == {topics.MARKERS, DECISIONS, topics.SWARM_POSES, topics.GOALS}
+    assert view["Global Options"]["Fixed Frame"] == state.WORLD_FRAME
