@@ -262,6 +262,21 @@ def _description_problem(description: dict) -> str | None:
         problem = unknown_key_error("filter", description["filter"], FILTER_KEYS)
     if problem:
         return problem
+    for key in ("observation", "assignment", "filter", "training"):
+        if key in description and not isinstance(description[key], dict):
+            return f"{key} is {description[key]!r}, expected a mapping"
+    for key in ("dynamics", "weights"):
+        if key in description and not (isinstance(description[key], str) and description[key]):
+            return f"{key} is {description[key]!r}, expected a name"
+    if "observation" in description:
+        from dataclasses import fields as dataclass_fields
+
+        from gpg_core.observation import RETIRED_FIELDS
+
+        known = tuple(f.name for f in dataclass_fields(ObservationSpec)) + tuple(RETIRED_FIELDS)
+        problem = unknown_key_error("observation", description["observation"], known)
+        if problem:
+            return problem
     positive = ("dt", "v_max", "a_max", "comm_radius", "robot_radius")
     for key in positive + ("dock_radius",):
         if key not in description:
@@ -274,7 +289,7 @@ def _description_problem(description: dict) -> str | None:
     graph_k = description.get("graph_k")
     if graph_k is not None and not (isinstance(graph_k, int) and not isinstance(graph_k, bool) and graph_k >= 1):
         return f"graph_k is {graph_k!r}, expected a whole number >= 1"
-    trained = description.get("training", {}).get("dynamics") if isinstance(description.get("training"), dict) else None
+    trained = description.get("training", {}).get("dynamics")
     if trained and description.get("dynamics") != trained:
         return (f"dynamics is {description.get('dynamics')!r}, but these weights were trained for {trained!r} "
                 f"(training.dynamics): a policy runs only on the dynamics it learnt")

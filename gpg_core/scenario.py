@@ -116,7 +116,8 @@ class Scenario:
         `min_start_separation` apart (default 2 * robot_radius, i.e. no robot
         starts in collision).
         """
-        where = f"{source} ({self.name})" if self.name else source
+        shown = self.name if self.name.isprintable() else repr(self.name)  # errors stay one line
+        where = f"{source} ({shown})" if self.name else source
         if self.num_robots == 0:
             raise ScenarioError(f"{where}: 'starts' is empty; a scenario needs at least one robot")
         if self.goals.shape[0] == 0:
