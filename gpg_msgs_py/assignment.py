@@ -37,6 +37,7 @@ from gpg_core.assignment.links import GOAL_LINKS
 from gpg_core.assignment.protocol import DIGEST_MASK, ENTRY_VALUES, GENERATION_BASE, ProtocolSpec
 from gpg_core.assignment.robot import AssignmentMessage
 from gpg_msgs_py import cdr
+from gpg_msgs_py.fleet_key import FleetKey, Refused
 
 FORMAT_VERSION = 1
 HEADER_SIZE = 10
@@ -49,6 +50,17 @@ class AssignmentRejected(ValueError):
     """A received assignment message that must not be used; str() is the reason, one line."""
 
 
+class AssignmentRefused(AssignmentRejected):
+    """An assignment message a keyed fleet refuses (gpg_msgs_py.fleet_key); `cause` says why."""
+
+    def __init__(self, refused: Refused):
+        super().__init__(str(refused))
+        self.cause = refused.cause
+
+
+KIND = b"assignment"  # what the fleet key's authenticator names
+
+
 @dataclass(frozen=True)
 class Received:
     """A decoded message: the protocol's message, or None for a silent round (lockstep), with its sender
@@ -59,15 +71,21 @@ class Received:
     message: AssignmentMessage | None
 
 
-def encode_cdr(message: AssignmentMessage) -> bytes:
-    """The message as a serialized Float64MultiArray (publish it raw)."""
-    return cdr.float64_multi_array_to_cdr(_values(message, 0), ENTRIES_LABEL, HEADER_SIZE + len(message.listed))
+def encode_cdr(message: AssignmentMessage, key: FleetKey | None = None) -> bytes:
+    """The message as a serialized Float64MultiArray (publish it raw); with the fleet `key`, its label carries the
+    authenticator."""
+    return _signed(_values(message, 0), HEADER_SIZE + len(message.listed), key)
 
 
-def encode_silent_cdr(sender: int, round_: int, epoch: int = 0) -> bytes:
+def encode_silent_cdr(sender: int, round_: int, epoch: int = 0, key: FleetKey | None = None) -> bytes:
     """A lockstep robot's silent round: no message of the protocol, only that it sends none this round."""
     values = np.array([FORMAT_VERSION, sender, epoch, 0, round_, 0, 0, 0, 0, SILENT], dtype=np.float64)
-    return cdr.float64_multi_array_to_cdr(values, ENTRIES_LABEL, HEADER_SIZE)
+    return _signed(values, HEADER_SIZE, key)
+
+
+def _signed(values: np.ndarray, data_offset: int, key: FleetKey | None) -> bytes:
+    label = ENTRIES_LABEL if key is None else key.label(KIND, ENTRIES_LABEL, values)
+    return cdr.float64_multi_array_to_cdr(values, label, data_offset)
 
 
 def _values(message: AssignmentMessage, flags: int) -> np.ndarray:
@@ -79,13 +97,19 @@ def _values(message: AssignmentMessage, flags: int) -> np.ndarray:
                            entries.ravel()])
 
 
-def decode_cdr(data: bytes, spec: ProtocolSpec, num_robots: int) -> Received:
+def decode_cdr(data: bytes, spec: ProtocolSpec, num_robots: int, key: FleetKey | None = None) -> Received:
     """A received message (raw CDR bytes) checked against the protocol `spec` and a swarm of `num_robots`;
-    AssignmentRejected with the reason otherwise."""
+    AssignmentRejected with the reason otherwise. With the fleet `key`, a message without its valid
+    authenticator is refused (AssignmentRefused) before anything else is read."""
     try:
-        values = cdr.float64_multi_array_from_cdr(data)
+        label, values = cdr.float64_multi_array_parts(data)
     except cdr.CdrError as error:
         raise AssignmentRejected(f"assignment message is not a Float64MultiArray: {error}") from None
+    if key is not None:
+        try:
+            key.check(KIND, label, values)
+        except Refused as refused:
+            raise AssignmentRefused(refused) from None
     return decode_values(values, spec, num_robots)
 
 

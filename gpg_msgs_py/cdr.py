@@ -127,14 +127,26 @@ def float64_multi_array_to_cdr(values: np.ndarray, label: str, data_offset: int)
 
 def float64_multi_array_from_cdr(data: bytes) -> np.ndarray:
     """Serialized std_msgs/Float64MultiArray -> its `data` field as float64 (the layout is skipped)."""
+    return float64_multi_array_parts(data)[1]
+
+
+def float64_multi_array_parts(data: bytes) -> tuple[str, np.ndarray]:
+    """Serialized std_msgs/Float64MultiArray -> (the label of its first dimension, '' when it has none; its `data`
+    as float64). CdrError for bytes that are not one."""
     try:
         if data[1] != 1:
             raise CdrError("not little-endian CDR")
         (dims,) = struct.unpack_from("<I", data, ENCAPSULATION)
         offset = ENCAPSULATION + 4
-        for _ in range(dims):
+        label = ""
+        for dim in range(dims):
             offset = _align(offset, 4)
             (length,) = struct.unpack_from("<I", data, offset)
+            if dim == 0 and length:
+                raw = data[offset + 4:offset + 3 + length]  # without its NUL
+                if len(raw) != length - 1:
+                    raise CdrError("label runs past the message")
+                label = raw.decode("utf-8", errors="replace")
             offset = _align(offset + 4 + length, 4) + 8  # label, size, stride
         offset = _align(offset, 4) + 4  # data_offset
         (count,) = struct.unpack_from("<I", data, offset)
@@ -142,7 +154,7 @@ def float64_multi_array_from_cdr(data: bytes) -> np.ndarray:
         values = np.frombuffer(data, dtype="<f8", count=count, offset=offset)
     except (IndexError, struct.error, ValueError) as error:
         raise CdrError(f"malformed Float64MultiArray ({error})") from None
-    return values.astype(np.float64)
+    return label, values.astype(np.float64)
 
 
 def string_to_cdr(text: str) -> bytes:

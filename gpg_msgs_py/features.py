@@ -31,6 +31,7 @@ import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from gpg_msgs_py import cdr
+from gpg_msgs_py.fleet_key import FleetKey, Refused
 
 FORMAT_VERSION = 9
 HEADER_SIZE = 5  # values before the vector
@@ -40,6 +41,17 @@ MAX_STEPS_AHEAD = 2  # a message more than this many steps ahead of the receiver
 
 class FeatureRejected(ValueError):
     """A received feature message that must not be used; str() is the reason, one line."""
+
+
+class FeatureRefused(FeatureRejected):
+    """A feature message a keyed fleet refuses (gpg_msgs_py.fleet_key); `cause` says why."""
+
+    def __init__(self, refused: Refused):
+        super().__init__(str(refused))
+        self.cause = refused.cause
+
+
+KIND = b"features"  # what the fleet key's authenticator names
 
 
 @dataclass(frozen=True)
@@ -67,9 +79,12 @@ def _values(message: FeatureMessage) -> np.ndarray:
     return np.concatenate([np.asarray(header, dtype=np.float64), np.asarray(message.vector, dtype=np.float64).ravel()])
 
 
-def encode_cdr(message: FeatureMessage) -> bytes:
-    """FeatureMessage -> the serialized Float64MultiArray `encode` gives, built directly (publish it raw)."""
-    return cdr.float64_multi_array_to_cdr(_values(message), VECTOR_LABEL, HEADER_SIZE)
+def encode_cdr(message: FeatureMessage, key: FleetKey | None = None) -> bytes:
+    """FeatureMessage -> the serialized Float64MultiArray `encode` gives, built directly (publish it raw); with the
+    fleet `key`, its label carries the authenticator."""
+    values = _values(message)
+    label = VECTOR_LABEL if key is None else key.label(KIND, VECTOR_LABEL, values)
+    return cdr.float64_multi_array_to_cdr(values, label, HEADER_SIZE)
 
 
 def decode_cdr(data: bytes, vector_sizes, known_senders=None, current_step=None,
@@ -78,13 +93,19 @@ def decode_cdr(data: bytes, vector_sizes, known_senders=None, current_step=None,
     return check_receiver(decode_cdr_once(data, vector_sizes), known_senders, current_step, max_steps_ahead)
 
 
-def decode_cdr_once(data: bytes, vector_sizes) -> FeatureMessage:
+def decode_cdr_once(data: bytes, vector_sizes, key: FleetKey | None = None) -> FeatureMessage:
     """`decode_cdr` without the receiver's own checks (`check_receiver`): what the agents of one process share
-    when one subscription hands a message to all of them (gpg_ros.topic_bus)."""
+    when one subscription hands a message to all of them (gpg_ros.topic_bus). With the fleet `key`, a message
+    without its valid authenticator is refused (FeatureRefused) before anything else is read."""
     try:
-        values = cdr.float64_multi_array_from_cdr(data)
+        label, values = cdr.float64_multi_array_parts(data)
     except cdr.CdrError as error:
         raise FeatureRejected(f"feature message is not a Float64MultiArray: {error}") from None
+    if key is not None:
+        try:
+            key.check(KIND, label, values)
+        except Refused as refused:
+            raise FeatureRefused(refused) from None
     return _validated(values, vector_sizes)
 
 

@@ -66,6 +66,8 @@ TABLE = table_of([
                                 "lockstep (as gpg-eval), 0.5 in real time, where the robot's own odometry can be a "
                                 "step old and the full step overshoots (gpg_core.docking)",
      ("-1 (automatic) or a number in (0, 1]", lambda v: v == -1 or 0 < v <= 1)),
+    ("fleet_key", "", "", "file of the fleet's shared secret (owner-only): messages of robots without its "
+                          "authenticator are refused and counted; '': an open fleet (a warning says so)"),
     ("feature_repeats", 0, "", "times each feature message is published (best-effort links lose each copy "
                                "independently); 0: 1 in lockstep, 2 in real time",
      ("a whole number from 0 to 10", lambda v: 0 <= v <= 10)),

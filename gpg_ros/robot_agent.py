@@ -135,6 +135,7 @@ from gpg_msgs_py import cdr, runtime
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import state, topics
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array, diagnostic_status
+from gpg_msgs_py.fleet_key import FleetKey, FleetKeyError
 from gpg_ros import agent_parameters
 from gpg_ros.alarms import Alarms
 from gpg_ros.delay_line import DelayLine, SeededDrop
@@ -245,6 +246,7 @@ class RobotAgent(Node):
         # delayed, real time: steps back a robot's newest message may come from (_previous_messages); lockstep: 1
         self.oldest_delayed = 1 if p["lockstep"] else max(1, int(round(MAX_FEATURE_AGE_S / self.dt)))
         self.stats = {"hops_late": 0, "rejected": 0, "steps_cut": 0}
+        self.refused = collections.Counter()  # keyed fleet: messages refused, by cause (gpg_msgs_py.fleet_key)
         self.assignment_cpu = CpuMeter()  # this agent's CPU s in its assignment (the gpg/diagnostics field)
         self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0,
                        "tick_gap_s": 0.0}
@@ -263,9 +265,12 @@ class RobotAgent(Node):
         self.feature_pub = self.create_publisher(Float64MultiArray, topics.FEATURES, feature_qos)
         assignment_qos = topics.ASSIGNMENT_LOCKSTEP if p["lockstep"] else topics.ASSIGNMENT_REALTIME
         self.assignment_pub = self.create_publisher(Float64MultiArray, topics.ASSIGNMENT, assignment_qos)
+        self.fleet_key = FleetKey.load(p["fleet_key"]) if p["fleet_key"] else None
+        if self.fleet_key is None:
+            _warn_open_fleet(self.get_logger())
         self.feature_bus, self.assignment_bus = buses if buses is not None else (
-            feature_bus(self, self.vector_sizes, feature_qos), assignment_bus(self, policy.config.assignment, None,
-                                                                              assignment_qos))
+            feature_bus(self, self.vector_sizes, feature_qos, self.fleet_key),
+            assignment_bus(self, policy.config.assignment, None, assignment_qos, self.fleet_key))
         self.cmd_type = TwistStamped if p["twist_stamped"] else Twist
         self.cmd_template = state.command_template(p["twist_stamped"], f"{topics.robot_namespace(robot_id)}/base_link")
         self.cmd_pub = self.create_publisher(self.cmd_type, p["cmd_vel_topic"], topics.STATE)
@@ -562,7 +567,8 @@ class RobotAgent(Node):
     def _send_round(self) -> None:
         """Publish this robot's message of the current round (feature_repeats copies)."""
         layer, hop = self.controller.current_round
-        data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, self.controller.outgoing()))
+        data = wire.encode_cdr(wire.FeatureMessage(self.robot_id, self.step, layer, hop, self.controller.outgoing()),
+                               self.fleet_key)
         for _ in range(self.feature_repeats):
             self.feature_pub.publish(data)
         self.round_started = self._now()
@@ -623,9 +629,18 @@ class RobotAgent(Node):
             self.period["late_rounds"] += 1
 
     def features_rejected(self, error: wire.FeatureRejected) -> None:
-        """A message from a robot this one follows could not be read (the feature bus decodes it once)."""
+        """A message from a robot this one follows could not be read, or a keyed fleet refused it (the feature
+        bus decodes it once)."""
+        if isinstance(error, wire.FeatureRefused):
+            self._count_refused(error.cause, f"refused a feature message: {error}")
+            return
         self.stats["rejected"] += 1
         self._warn(f"features: {error}", f"rejected a feature message: {error}")
+
+    def _count_refused(self, cause: str, text: str) -> None:
+        """A message the fleet key refused: counted by cause, one WARN line per cause every LOG_EVERY_S."""
+        self.refused[cause] += 1
+        self._warn(f"refused {cause}", f"{text} ({self.refused[cause]} refused for this cause so far)")
 
     def _on_features(self, message: wire.FeatureMessage) -> None:
         """A followed robot's feature message, decoded by the feature bus; this robot's own checks first."""
@@ -720,7 +735,7 @@ class RobotAgent(Node):
             "from_others": sum(n for j, n in arrivals.items() if j not in self.followed),
             "goal": self.controller.goal, "rounds": self.controller.rounds, **self._assignment_state(),
             "assignment_cpu_s": round(self.assignment_cpu.seconds, 6),
-            "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"],
+            "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"], "refused": dict(self.refused),
             "steps_cut": self.stats["steps_cut"], "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
         self.last_step = self.step
         self.step = None
@@ -789,9 +804,9 @@ class RobotAgent(Node):
     def _publish_assignment(self, message, round_: int) -> None:
         """Publish this robot's assignment message of a round (lockstep: a silent marker when it has none)."""
         if message is not None:
-            data = assignment_wire.encode_cdr(message)
+            data = assignment_wire.encode_cdr(message, self.fleet_key)
         elif self.params["lockstep"]:
-            data = assignment_wire.encode_silent_cdr(self.robot_id, round_)
+            data = assignment_wire.encode_silent_cdr(self.robot_id, round_, key=self.fleet_key)
         else:
             return
         for _ in range(self.feature_repeats):
@@ -803,7 +818,11 @@ class RobotAgent(Node):
             self.assignment_bus.deliver(item, self)
 
     def assignment_rejected(self, error: assignment_wire.AssignmentRejected) -> None:
-        """A followed robot's assignment message could not be read (the bus decodes it once)."""
+        """A followed robot's assignment message could not be read, or a keyed fleet refused it (the bus decodes
+        it once)."""
+        if isinstance(error, assignment_wire.AssignmentRefused):
+            self._count_refused(error.cause, f"refused an assignment message: {error}")
+            return
         self.stats["rejected"] += 1
         self._warn(f"assignment: {error}", f"rejected an assignment message: {error}")
 
@@ -868,7 +887,8 @@ class RobotAgent(Node):
             rounds_late=period["late_rounds"], neighbours_heard=f"{period['heard']}/{period['expected']}",
             pose_age_s=round(period["pose_age_s"], 3), process_lag_s=round(period["tick_gap_s"], 3),
             goal=self.controller.goal, estop=self.estop,
-            features_dropped=self.feature_drop.dropped, rejected=self.stats["rejected"])]))
+            features_dropped=self.feature_drop.dropped, rejected=self.stats["rejected"],
+            **{f"refused_{cause.replace(' ', '_')}": count for cause, count in sorted(self.refused.items())})]))
         self.period = {key: 0 for key in period} | {"pose_age_s": 0.0, "tick_gap_s": 0.0}
 
     def close(self) -> None:
@@ -909,6 +929,17 @@ def start_ticks(clock_node, agents):
     return clock_node.create_timer(TICK_S, tick, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
 
 
+_OPEN_FLEET_WARNED = []  # a process's agents warn once between them
+
+
+def _warn_open_fleet(logger) -> None:
+    """Once per process: the fleet has no key, so any participant on the ROS domain can steer it."""
+    if not _OPEN_FLEET_WARNED:
+        _OPEN_FLEET_WARNED.append(True)
+        logger.warning("no fleet_key: this fleet is open, any participant on the ROS domain can steer it "
+                       "(docs/security.md)")
+
+
 def main(argv=None) -> int:
     """Entry point of `ros2 run gpg_ros robot_agent` (ROS arguments after --ros-args); `--help` (anywhere, also
     after --ros-args) prints the parameter table."""
@@ -916,7 +947,7 @@ def main(argv=None) -> int:
     if "--help" in words or "-h" in words:
         print(agent_parameters.help_text())
         return 0
-    return runtime.run_node("robot_agent", RobotAgent, (PolicyError, ValueError), argv)
+    return runtime.run_node("robot_agent", RobotAgent, (PolicyError, FleetKeyError, ValueError), argv)
 
 
 if __name__ == "__main__":

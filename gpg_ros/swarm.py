@@ -63,6 +63,7 @@ from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
 from gpg_core.scenario import ScenarioError, load_scenario
 from gpg_msgs_py import runtime, state, topics
+from gpg_msgs_py.fleet_key import FleetKey, FleetKeyError
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.fault_plan import Event, FaultPlan, FaultPlanError, fault_plan, host_of_robot
 from gpg_ros.fault_report import fault_lines
@@ -92,6 +93,9 @@ def parser() -> argparse.ArgumentParser:
                         f"{MAX_ROBOTS_PER_PROCESS} per process)")
     p.add_argument("--process-per-robot", action="store_true")
     p.add_argument("--twist-stamped", action="store_true", help="commands as geometry_msgs/TwistStamped")
+    p.add_argument("--fleet-key", metavar="FILE", default=None,
+                   help="the fleet's shared secret (a file only its owner can read): every agent signs its robot "
+                        "messages with it and refuses those without its authenticator (gpg_msgs_py.fleet_key)")
     p.add_argument("--bridge", action="store_true",
                    help="drive the run through the real-fleet bridge: the simulator publishes only each robot's "
                         "odometry, pose_aggregator builds /swarm/poses from it, goals_publisher publishes the goals "
@@ -195,6 +199,8 @@ def agent_parameters(args, plan: FaultPlan) -> dict:
     params = {"hop_deadline": deadline, "use_sim_time": not args.lockstep}
     if not plan.loss:  # copies guard against lossy links: --loss; loopback and the laboratory's veth lose none
         params["feature_repeats"] = 1
+    if args.fleet_key:
+        params["fleet_key"] = str(Path(args.fleet_key).resolve())
     params.update(dict(args.agent_param))
     if plan.delay:
         params.update(receive_delay=plan.delay, receive_jitter=plan.jitter)
@@ -404,7 +410,7 @@ def describe_layout(plan: FaultPlan, processes: list[AgentProcess], lab: Network
             + (f"; {faults}" if faults else ""))
 
 
-@reports_user_errors("gpg-swarm", BagError, FaultPlanError, LabUnavailable, runtime.DomainError)
+@reports_user_errors("gpg-swarm", BagError, FaultPlanError, LabUnavailable, runtime.DomainError, FleetKeyError)
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     runtime.check_domain_id()
@@ -412,6 +418,8 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario)
     policy = load_policy(args.policy)
     RobotController(policy, 0)  # a clear error now rather than N of them in the children
+    if args.fleet_key:
+        FleetKey.load(args.fleet_key)  # a key others can read, or none at all: one line now
     problem = memory_problem(policy.config, scenario.num_robots)
     if problem:
         raise ScenarioError(f"{scenario.name}: {problem}")

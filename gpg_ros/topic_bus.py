@@ -41,8 +41,11 @@ from std_msgs.msg import Float64MultiArray
 from gpg_msgs_py import assignment as assignment_wire
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import topics
+from gpg_msgs_py.fleet_key import FleetKey, Refused, ReplayWindow
 
 LINGER_S = 2.0  # s a topic no agent follows stays subscribed (wall time)
+REPEAT_S = 0.5  # wall s a keyed fleet takes copies of a member's message after its first (feature_repeats)
+REORDER_STEPS = 2  # steps behind a member's newest feature message that a keyed fleet still takes (reordering)
 MATCH_GRACE_S = 2.0  # wall s a new reader that has delivered nothing yet may still be waiting for DDS to match it
 # Feature subscriptions come and go with the neighbours and all use the agents' own QoS, so they need no QoS-event
 # handlers (rclpy's default ones cost a wait-set entry each; other topics keep theirs, whose incompatible-QoS
@@ -56,7 +59,8 @@ class TopicBus:
     Args:
         node: the node that owns the subscriptions (the agent host's first agent, or the lone agent).
         topic_of: robot id -> its topic.
-        decode: CDR bytes -> the decoded message; raises `rejection` for a message that cannot be read.
+        decode: (CDR bytes, sender id of the topic) -> the decoded message; raises `rejection` for a message that
+            cannot be read (or, in a keyed fleet, is refused).
         rejection: the exception type `decode` raises.
         qos: the topics' QoS (lockstep or real time).
         receive, reject: the names of the agent's methods a message and a rejection go to.
@@ -119,7 +123,7 @@ class TopicBus:
 
     def _on_message(self, sender: int, data: bytes) -> None:
         self._matching.pop(sender, None)
-        entry = [data, None]
+        entry = [data, None, sender]
         history = self._history[sender]
         if history.maxlen:
             history.append(entry)
@@ -130,10 +134,10 @@ class TopicBus:
                 self.deliver(item, agent)
 
     def _decoded(self, entry: list):
-        """The message of `entry` [CDR bytes, decoded or None], decoded once (or the FeatureRejected)."""
+        """The message of `entry` [CDR bytes, decoded or None, sender], decoded once (or the rejection)."""
         if entry[1] is None:
             try:
-                entry[1] = self.decode(entry[0])
+                entry[1] = self.decode(entry[0], entry[2])
             except self.rejection as error:
                 entry[1] = error
         return entry[1]
@@ -146,16 +150,46 @@ class TopicBus:
             getattr(agent, self.receive)(item)
 
 
-def feature_bus(node: Node, vector_sizes, qos) -> TopicBus:
-    """The bus of the feature topics, decoded for a policy's vector sizes per layer."""
+def feature_bus(node: Node, vector_sizes, qos, key: FleetKey | None = None) -> TopicBus:
+    """The bus of the feature topics, decoded for a policy's vector sizes per layer; with the fleet `key`, each
+    message's authenticator checked first and each sender's (step, layer, hop) held to its ReplayWindow (copies
+    within REPEAT_S taken, steps up to REORDER_STEPS behind let through)."""
     sizes = list(vector_sizes)
-    return TopicBus(node, topics.features_topic, lambda data: wire.decode_cdr_once(data, sizes), wire.FeatureRejected,
-                    qos, "receive_features", "features_rejected")
+    if key is None:
+        return TopicBus(node, topics.features_topic, lambda data, sender: wire.decode_cdr_once(data, sizes),
+                        wire.FeatureRejected, qos, "receive_features", "features_rejected")
+    window = ReplayWindow(REPEAT_S, behind=REORDER_STEPS)
+
+    def decode(data: bytes, sender: int):
+        message = wire.decode_cdr_once(data, sizes, key)
+        _admit(window, sender, (message.step, message.layer, message.hop), wire.FeatureRefused)
+        return message
+
+    return TopicBus(node, topics.features_topic, decode, wire.FeatureRejected, qos, "receive_features",
+                    "features_rejected")
 
 
-def assignment_bus(node: Node, spec, num_robots: int | None, qos) -> TopicBus:
+def assignment_bus(node: Node, spec, num_robots: int | None, qos, key: FleetKey | None = None) -> TopicBus:
     """The bus of the assignment topics, checked against the protocol `spec` and a swarm of `num_robots` (None: any
-    size; each agent then checks the ids against its own swarm)."""
+    size; each agent then checks the ids against its own swarm); with the fleet `key`, each message's
+    authenticator checked first and each sender's rounds held to its ReplayWindow."""
     bound = assignment_wire.MAX_ROBOTS if num_robots is None else num_robots
-    return TopicBus(node, topics.assignment_topic, lambda data: assignment_wire.decode_cdr(data, spec, bound),
-                    assignment_wire.AssignmentRejected, qos, "receive_assignment", "assignment_rejected")
+    if key is None:
+        return TopicBus(node, topics.assignment_topic, lambda data, sender: assignment_wire.decode_cdr(data, spec, bound),
+                        assignment_wire.AssignmentRejected, qos, "receive_assignment", "assignment_rejected")
+    window = ReplayWindow(REPEAT_S)
+
+    def decode(data: bytes, sender: int):
+        received = assignment_wire.decode_cdr(data, spec, bound, key)
+        _admit(window, sender, (received.round,), assignment_wire.AssignmentRefused)
+        return received
+
+    return TopicBus(node, topics.assignment_topic, decode, assignment_wire.AssignmentRejected, qos,
+                    "receive_assignment", "assignment_rejected")
+
+
+def _admit(window: ReplayWindow, sender: int, counter: tuple, refusal) -> None:
+    try:
+        window.admit(sender, counter, time.monotonic())
+    except Refused as refused:
+        raise refusal(refused) from None

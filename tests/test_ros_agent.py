@@ -161,6 +161,63 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
     assert after > before, "the agent stopped publishing commands after bad input"
 
 
+def test_a_keyed_agent_refuses_robot_messages_without_the_fleets_authenticator(ros_domain, tmp_path):
+    """An intruder without the key publishes on a neighbour's feature topic: its unsigned, other-key and forged
+    messages are refused, counted by cause in the step diagnostics, one WARN line per cause, and the agent goes
+    on commanding."""
+    import json
+
+    from std_msgs.msg import String
+
+    from gpg_msgs_py.fleet_key import FleetKey
+
+    key_path = tmp_path / "fleet.key"
+    key_path.write_bytes(b"the fleet's own secret, 32 bytes")
+    key_path.chmod(0o600)
+    key, other = FleetKey.load(key_path), FleetKey(b"an intruder's key of 32 bytes...")
+    agent = start_agent("-r", "__ns:=/robot_0", "-p", f"policy:={SI}", "-p", "hop_deadline:=0.05", "-p",
+                        f"fleet_key:={key_path}")
+    test = RosPeer(ros_domain, "intruder")
+    node = test.node
+    commands, diagnostics = [], []
+    node.create_subscription(Twist, "/robot_0/cmd_vel", lambda m: commands.append(m), topics.STATE)
+    node.create_subscription(String, topics.robot_topic(0, topics.DIAGNOSTICS),
+                             lambda m: diagnostics.append(json.loads(m.data)), topics.STATE)
+    odom_pub, poses_pub, goals_pub = robot_0_inputs(node)
+    neighbour_pub = node.create_publisher(Float64MultiArray, topics.features_topic(1), topics.FEATURES_REALTIME)
+    positions = np.array([[0.0, 0.0], [0.6, 0.0]])
+    try:
+        test.wait_for_subscribers(odom_pub, poses_pub, goals_pub)
+        goals_pub.publish(state.encode_points(np.array([[3.0, 0.0], [0.6, 0.0]])))
+        end = time.monotonic() + 6.0
+        while time.monotonic() < end:
+            stamp = stamp_now(node)
+            publish_sensed(odom_pub, poses_pub, positions, stamp)
+            step = state.step_of(stamp, 0.1)
+            vector = np.zeros(18)
+            for data in (wire.encode_cdr(wire.FeatureMessage(1, step, 0, 1, vector)),
+                         wire.encode_cdr(wire.FeatureMessage(1, step, 0, 1, vector), other),
+                         wire.encode_cdr(wire.FeatureMessage(1, step, 0, 1, vector), key)[:-8]
+                         + np.float64(1.0).tobytes()):  # its last value changed after signing
+                neighbour_pub.publish(cdr_message(data))
+            test.spin_for(0.1)
+    finally:
+        output = stop(agent)
+        test.close()
+    refused = diagnostics[-1].get("refused", {}) if diagnostics else {}
+    assert min(refused.get(cause, 0) for cause in ("unsigned", "other fleet", "forged")) > 5, (refused, output[-2000:])
+    lines = output.splitlines()
+    for cause in ("without the fleet's authenticator", "signed with another key", "authenticator does not match"):
+        assert 1 <= sum(cause in line for line in lines) <= 2, (cause, output[-2000:])  # one per 5 s
+    assert len(commands) > 20 and "Traceback" not in output
+
+
+def cdr_message(data: bytes) -> Float64MultiArray:
+    from rclpy.serialization import deserialize_message
+
+    return deserialize_message(data, Float64MultiArray)
+
+
 def test_a_missing_policy_folder_is_one_clear_exit_message(ros_domain):
     result = subprocess.run([sys.executable, "-m", "gpg_ros.robot_agent", "--ros-args", "-p", "policy:=/no/such/policy"],
                             capture_output=True, text=True, cwd=ROOT, timeout=60)

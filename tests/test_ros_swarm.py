@@ -197,12 +197,13 @@ def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
     assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "grid10x13.json"), 10, tmp_path)
 
 
-def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path, policy: str = SI) -> None:
+def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path, policy: str = SI,
+                                    swarm_args: tuple = ()) -> None:
     """A lockstep gpg-swarm run of the scenario file over DDS and its gpg-eval rollout agree within 1e-4 m at
     every step."""
     with claimed_ros_domain() as variables:
         swarm = run(["gpg_ros.swarm", "--policy", policy, "--scenario", str(path), "--bag", str(tmp_path / "bag"),
-                     "--lockstep", "--max-time", str(max_time), "--quiet"], env={**os.environ, **variables})
+                     "--lockstep", "--max-time", str(max_time), "--quiet", *swarm_args], env={**os.environ, **variables})
     evaluation = run(["gpg_core.cli.eval", "--policy", policy, "--scenario", str(path), "--out", str(tmp_path / "eval"),
                       "--max-time", str(max_time), "--no-plots"])
     assert swarm.returncode == 0, swarm.stderr[-2000:]
@@ -213,6 +214,26 @@ def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path,
     reference = np.load(next((tmp_path / "eval").glob("*/trajectory.npz")))["positions"]
     assert recorded.shape == reference.shape
     assert np.abs(recorded - reference).max() < 1e-4
+
+
+def test_a_keyed_lockstep_run_reproduces_gpg_eval(tmp_path):
+    """Every robot message signed and checked with the fleet key: the run is the same, to 1e-4 m at every step."""
+    key = tmp_path / "fleet.key"
+    key.write_bytes(os.urandom(32).hex().encode())
+    key.chmod(0o600)
+    scenario = formation_scenario("ring", 8, "F1")
+    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "ring8.json"), 8, tmp_path,
+                                    swarm_args=("--fleet-key", str(key)))
+    from rosbags.rosbag2 import Reader
+
+    from gpg_msgs_py import cdr, topics
+    from gpg_msgs_py.fleet_key import FleetKey
+
+    key_id = FleetKey.load(key).key_id
+    with Reader(tmp_path / "bag") as reader:  # the recorded robot messages carry the fleet's authenticator
+        wanted = [c for c in reader.connections if c.topic.endswith((topics.FEATURES, topics.ASSIGNMENT))]
+        labels = [cdr.float64_multi_array_parts(raw)[0] for _, _, raw in reader.messages(connections=wanted)]
+    assert labels and all(f"#{key_id}:" in label for label in labels)
 
 
 def test_lockstep_run_on_a_dense_scene_reproduces_gpg_eval_with_the_assignments_rounds(tmp_path):
