@@ -207,7 +207,7 @@ def agent_parameters(args, plan: FaultPlan) -> dict:
     return params
 
 
-DOMAIN_CHECK_S = 2.0  # wall s gpg-swarm listens for another run on its domain before it starts its own (and it
+DOMAIN_CHECK_S = 1.0  # wall s gpg-swarm listens for another run on its domain before it starts its own (and it
 # looks again once its agents are up, before it starts the simulator)
 
 
@@ -286,13 +286,15 @@ def wait_until_recorded(executor, recorder: BagRecorder, agents: list[subprocess
 
 
 def flush_recorder(executor, recorder: BagRecorder, status: dict, timeout: float = 5.0,
-                   limit: float = 60.0) -> None:
-    """Spin until the recorder has the final status and every step's poses (they travel on other
+                   limit: float = 60.0, every_step: bool = True) -> None:
+    """Spin until the recorder has the final status and (`every_step`) every step's poses (they travel on other
     subscriptions than the listener's, so they may still be on their way): at least `timeout` s, longer
     while the recorder is still writing what it was behind with (a loaded machine: a 100-robot bag had lost
-    its final status after 5 s), at most `limit` s."""
+    its final status after 5 s), at most `limit` s. With --bridge the poses are the aggregator's, one per tick of
+    its own timer, not one per step, so only the final status is awaited."""
     start = time.monotonic()
-    while not (recorder.final_status and recorder.counts[topics.SWARM_POSES] >= status["step"] + 1):
+    wanted = status["step"] + 1 if every_step else 0  # --bridge: the aggregator's poses follow its own timer
+    while not (recorder.final_status and recorder.counts[topics.SWARM_POSES] >= wanted):
         now = time.monotonic()
         if now - start >= limit or (now - start >= timeout and now - recorder.last_write > 1.0):
             break
@@ -325,7 +327,9 @@ def bridge_commands(args, num_robots: int) -> list[list[str]]:
     """--bridge: the pose aggregator over the simulated robots' odometry and the goals publisher of the scenario's
     first goal list, both on the simulator's clock."""
     python = [sys.executable, "-m"]
-    return [python + ["gpg_ros.pose_aggregator", "--ros-args", "-p", f"robots:={num_robots}", "-p", "use_sim_time:=true"],
+    rate = 1.0 / load_policy(args.policy).config.dynamics.dt * args.rate  # one poses message per simulated step
+    return [python + ["gpg_ros.pose_aggregator", "--ros-args", "-p", f"robots:={num_robots}", "-p", "use_sim_time:=true",
+                      "-p", f"rate:={rate:g}"],
             python + ["gpg_ros.goals_publisher", "--ros-args", "-p", f"goals_file:={args.scenario}", "-p",
                       "use_sim_time:=true"]]
 
@@ -500,7 +504,7 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
                 goal_changes.play(listener.sim_time)
             status = listener.status
             if status and status.get("done"):
-                flush_recorder(executor, recorder, status)
+                flush_recorder(executor, recorder, status, every_step=not args.bridge)
                 break
             if simulator.poll() is not None:
                 print(f"gpg-swarm: error: the simulator exited with code {simulator.returncode}", file=sys.stderr)

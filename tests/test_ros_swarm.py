@@ -184,9 +184,9 @@ def agent_statuses(bag: Path) -> dict[str, list[dict]]:
 
 
 def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
-    """10 robots for 13 goals over DDS in lockstep: the free goals ride in the messages as kept goals and enter
-    the swaps (the run ends with robots on goals >= 10, which only custody brings), and the run equals gpg-eval
-    at every step."""
+    """10 robots for 13 goals over DDS in lockstep, a keyed fleet (every robot message signed and checked with
+    the fleet key): the run ends with robots on goals >= 10 and equals gpg-eval at every step, and every recorded
+    robot message carries the fleet's authenticator."""
     pytest.importorskip("rclpy")
     from gpg_core.evaluation import evaluate
     from gpg_core.policy_folder import load_policy
@@ -194,7 +194,21 @@ def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
     scenario = formation_scenario("grid", 10, "F2", goal_count=13).with_goals_shuffled(3)
     offline = evaluate(load_policy(SI), scenario, max_time=10.0)
     assert (offline.goals_held >= 10).any() and len(set(offline.goals_held.tolist())) == 10
-    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "grid10x13.json"), 10, tmp_path)
+    key = tmp_path / "fleet.key"
+    key.write_bytes(os.urandom(32).hex().encode())
+    key.chmod(0o600)
+    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "grid10x13.json"), 10, tmp_path,
+                                    swarm_args=("--fleet-key", str(key)))
+    from rosbags.rosbag2 import Reader
+
+    from gpg_msgs_py import cdr, topics
+    from gpg_msgs_py.fleet_key import FleetKey
+
+    key_id = FleetKey.load(key).key_id
+    with Reader(tmp_path / "bag") as reader:
+        wanted = [c for c in reader.connections if c.topic.endswith((topics.FEATURES, topics.ASSIGNMENT))]
+        labels = [cdr.float64_multi_array_parts(raw)[0] for _, _, raw in reader.messages(connections=wanted)]
+    assert labels and all(f"#{key_id}:" in label for label in labels)
 
 
 def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path, policy: str = SI,
@@ -214,26 +228,6 @@ def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path,
     reference = np.load(next((tmp_path / "eval").glob("*/trajectory.npz")))["positions"]
     assert recorded.shape == reference.shape
     assert np.abs(recorded - reference).max() < 1e-4
-
-
-def test_a_keyed_lockstep_run_reproduces_gpg_eval(tmp_path):
-    """Every robot message signed and checked with the fleet key: the run is the same, to 1e-4 m at every step."""
-    key = tmp_path / "fleet.key"
-    key.write_bytes(os.urandom(32).hex().encode())
-    key.chmod(0o600)
-    scenario = formation_scenario("ring", 8, "F1")
-    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "ring8.json"), 8, tmp_path,
-                                    swarm_args=("--fleet-key", str(key)))
-    from rosbags.rosbag2 import Reader
-
-    from gpg_msgs_py import cdr, topics
-    from gpg_msgs_py.fleet_key import FleetKey
-
-    key_id = FleetKey.load(key).key_id
-    with Reader(tmp_path / "bag") as reader:  # the recorded robot messages carry the fleet's authenticator
-        wanted = [c for c in reader.connections if c.topic.endswith((topics.FEATURES, topics.ASSIGNMENT))]
-        labels = [cdr.float64_multi_array_parts(raw)[0] for _, _, raw in reader.messages(connections=wanted)]
-    assert labels and all(f"#{key_id}:" in label for label in labels)
 
 
 def test_lockstep_run_on_a_dense_scene_reproduces_gpg_eval_with_the_assignments_rounds(tmp_path):
