@@ -106,6 +106,7 @@ import collections
 import dataclasses
 import json
 import math
+import re
 import sys
 import time
 
@@ -635,7 +636,8 @@ class RobotAgent(Node):
             self._count_refused(error.cause, f"refused a feature message: {error}")
             return
         self.stats["rejected"] += 1
-        self._warn(f"features: {error}", f"rejected a feature message: {error}")
+        self._warn(f"features: {_problem(error)}", f"rejected a feature message: {error} "
+                                                   f"({self.stats['rejected']} rejected in all)")
 
     def _count_refused(self, cause: str, text: str) -> None:
         """A message the fleet key refused: counted by cause, one WARN line per cause every LOG_EVERY_S."""
@@ -824,7 +826,8 @@ class RobotAgent(Node):
             self._count_refused(error.cause, f"refused an assignment message: {error}")
             return
         self.stats["rejected"] += 1
-        self._warn(f"assignment: {error}", f"rejected an assignment message: {error}")
+        self._warn(f"assignment: {_problem(error)}", f"rejected an assignment message: {error} "
+                                                     f"({self.stats['rejected']} rejected in all)")
 
     def _on_assignment(self, received: assignment_wire.Received) -> None:
         """A followed robot's assignment message (or lockstep silent marker), decoded by the bus; in lockstep it
@@ -927,6 +930,12 @@ def start_ticks(clock_node, agents):
                 agent.assignment_tick()
 
     return clock_node.create_timer(TICK_S, tick, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+
+
+def _problem(error: Exception) -> str:
+    """The kind of a rejection: its text with the numbers taken out, so that a flood of random messages (each
+    naming other values) still logs one line per kind of problem every LOG_EVERY_S, not one per message."""
+    return re.sub(r"[-+]?\d[\d.e+-]*", "#", str(error))
 
 
 _OPEN_FLEET_WARNED = []  # a process's agents warn once between them

@@ -141,6 +141,13 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
             neighbour_pub.publish(bad_length)
             neighbour_pub.publish(unknown)
             phase(0.2)
+        rng = np.random.default_rng(0)
+        for _ in range(10):  # a flood of random messages, each of another length: one line per kind of problem
+            for size in rng.integers(6, 60, size=20):
+                flood = wire.encode(wire.FeatureMessage(1, 10**9, 0, 1, rng.normal(size=size)))
+                flood.data[2] = 0.0
+                neighbour_pub.publish(flood)
+            phase(0.05)
         foreign = np.array([[5.0, 5.0], [6.0, 5.0], [7.0, 5.0]])  # another run's simulator on this domain
         for _ in range(5):
             poses_pub.publish(state.encode_points(foreign, stamp_now(node)))
@@ -157,6 +164,7 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
                 "ignoring swarm poses of 3 robots: this swarm has 2", "odometry with non-finite values"]
     for text in expected:
         assert sum(text in line for line in lines) == 1, f"{text!r} in\n{output[-3000:]}"
+    assert sum("rejected a feature message" in line for line in lines) <= 3, output[-3000:]  # 200 in the flood
     assert "Traceback" not in output
     assert after > before, "the agent stopped publishing commands after bad input"
 
