@@ -61,6 +61,7 @@ setup(
             "pose_aggregator = gpg_ros.pose_aggregator:main",
             "goals_publisher = gpg_ros.goals_publisher:main",
             "fleet_markers = gpg_ros.fleet_markers:main",
+            "fleet_command = gpg_ros.fleet_command:main",
         ]
     },
     zip_safe=True,

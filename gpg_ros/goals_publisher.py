@@ -21,11 +21,13 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseArray
+from std_msgs.msg import Float64MultiArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from gpg_core.scenario import ScenarioError, load_scenario, uncoverable_goal
-from gpg_msgs_py import runtime, state, topics
+from gpg_msgs_py import runtime, signed_state, state, topics
+from gpg_msgs_py.fleet_key import FleetKey
 
 GOALS_REQUEST = "/swarm/goals_request"  # geometry_msgs/PoseArray: a new goal list for the fleet
 
@@ -68,6 +70,8 @@ class GoalsPublisher(Node):
             "goals_file": ("", "scenario or goal file published at start (required)"),
             "robot_radius": (0.0, "m; goals closer than twice this are refused; 0: the scenario file's, else 0.1"),
             "goal_radius": (0.0, "m; for the check against obstacles; 0: the scenario file's, else 0.1"),
+            "fleet_key": ("", "file of the fleet's shared secret: goal lists go out signed as well, and requests are "
+                              "taken only signed (gpg_msgs_py.signed_state); '': an open fleet"),
         }
         for name, (default, description) in declared.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True))
@@ -80,8 +84,14 @@ class GoalsPublisher(Node):
         problem = self.problem(goals)
         if problem:
             raise ScenarioError(f"{p['goals_file']}: {problem}")
+        self.fleet_key = FleetKey.load(p["fleet_key"]) if p["fleet_key"] else None
         self.goals_pub = self.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
         self.create_subscription(PoseArray, GOALS_REQUEST, self._on_request, topics.LATCHED)
+        if self.fleet_key is not None:
+            self.newer_stamps = signed_state.NewerStamps()
+            self.signed_pub = self.create_publisher(Float64MultiArray, signed_state.GOALS_SIGNED, topics.LATCHED)
+            self.create_subscription(Float64MultiArray, signed_state.GOALS_REQUEST_SIGNED, self._on_signed_request,
+                                     topics.LATCHED, raw=True)
         self.published = 0  # goal lists published
         self._publish(goals, f"{len(goals)} goals from {p['goals_file']}")
 
@@ -94,19 +104,38 @@ class GoalsPublisher(Node):
         return uncoverable_goal(goals, self.robot_radius, self.goal_radius, self.obstacles)
 
     def _on_request(self, msg: PoseArray) -> None:
+        if self.fleet_key is not None:
+            self.get_logger().warning(f"goal list on {GOALS_REQUEST} refused: a keyed fleet takes requests signed on "
+                                      f"{signed_state.GOALS_REQUEST_SIGNED}", throttle_duration_sec=5.0)
+            return
         try:
             goals = state.decode_points(msg, "goal")
         except state.StateRejected as error:
             self.get_logger().warning(f"goal list on {GOALS_REQUEST} refused: {error}")
             return
+        self._take_request(goals, GOALS_REQUEST)
+
+    def _on_signed_request(self, data: bytes) -> None:
+        try:
+            _, goals = signed_state.read_points(signed_state.GOALS_REQUEST_SIGNED, self.fleet_key, data,
+                                                self.newer_stamps)
+        except signed_state.StateRefused as refused:
+            self.get_logger().warning(f"goal request refused ({refused.cause}): {refused}", throttle_duration_sec=5.0)
+            return
+        self._take_request(goals, signed_state.GOALS_REQUEST_SIGNED)
+
+    def _take_request(self, goals: np.ndarray, topic: str) -> None:
         problem = self.problem(goals)
         if problem:
-            self.get_logger().warning(f"goal list on {GOALS_REQUEST} refused: {problem}")
+            self.get_logger().warning(f"goal list on {topic} refused: {problem}")
             return
-        self._publish(goals, f"{len(goals)} goals from {GOALS_REQUEST}")
+        self._publish(goals, f"{len(goals)} goals from {topic}")
 
     def _publish(self, goals: np.ndarray, what: str) -> None:
-        self.goals_pub.publish(state.encode_points(goals, self.get_clock().now().to_msg()))
+        stamp = self.get_clock().now().to_msg()
+        self.goals_pub.publish(state.encode_points(goals, stamp))
+        if self.fleet_key is not None:
+            self.signed_pub.publish(signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, stamp, goals))
         self.published += 1
         self.get_logger().info(f"published {what} on {topics.GOALS}")
 

@@ -32,13 +32,15 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from nav_msgs.msg import Odometry
+from std_msgs.msg import Float64MultiArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from gpg_core.drive import Frame2D
-from gpg_msgs_py import cdr, runtime, state, topics
+from gpg_msgs_py import cdr, runtime, signed_state, state, topics
+from gpg_msgs_py.fleet_key import FleetKey
 from gpg_msgs_py.diagnostics import OK, WARN, diagnostic_array, diagnostic_status
 
 LOG_EVERY_S = 5.0  # wall s between two log lines of one kind
@@ -58,6 +60,8 @@ class PoseAggregator(Node):
                                        "three values per robot in id order; [] or [0.0]: the world frame for all"),
             "rate": (10.0, "Hz at which /swarm/poses is published"),
             "stale_after": (0.5, "s after which a robot's odometry counts as stale"),
+            "fleet_key": ("", "file of the fleet's shared secret: the poses go out signed as well (what keyed agents "
+                              "act on); '': an open fleet"),
         }
         for name, (default, description) in declared.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=description, dynamic_typing=True))
@@ -67,6 +71,9 @@ class PoseAggregator(Node):
         self.period = 1.0 / _positive(p["rate"], "rate", "Hz")
         self.stale_after = _positive(p["stale_after"], "stale_after", "s")
         odom_topic = p["odom_topic"]
+        self.fleet_key = FleetKey.load(p["fleet_key"]) if p["fleet_key"] else None
+        if self.fleet_key is not None:
+            self.signed_pub = self.create_publisher(Float64MultiArray, signed_state.POSES_SIGNED, topics.STATE)
         named = [name for name in p["odom_topics"] if name]
         if named and len(named) != self.count:
             raise ValueError(f"parameter odom_topics: {len(named)} topics, expected one per robot: {self.count}")
@@ -121,7 +128,10 @@ class PoseAggregator(Node):
             self._warn(f"stale {robot}", f"robot_{robot}: odometry {now - self.latest[robot][1]:.1f} s old: "
                                          f"its last pose stands in {topics.SWARM_POSES}")
         points = np.array([seen[0] for seen in self.latest])
-        self.poses_pub.publish(state.encode_points(points, state.seconds_to_stamp(now)))
+        stamp = state.seconds_to_stamp(now)
+        self.poses_pub.publish(state.encode_points(points, stamp))
+        if self.fleet_key is not None:
+            self.signed_pub.publish(signed_state.encode(signed_state.POSES_SIGNED, self.fleet_key, stamp, points))
 
     def _publish_diagnostics(self) -> None:
         now = self._now()

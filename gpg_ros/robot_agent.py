@@ -134,7 +134,7 @@ from gpg_core.straight_controller import StraightController
 from gpg_msgs_py import assignment as assignment_wire
 from gpg_msgs_py import cdr, runtime
 from gpg_msgs_py import features as wire
-from gpg_msgs_py import state, topics
+from gpg_msgs_py import signed_state, state, topics
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array, diagnostic_status
 from gpg_msgs_py.fleet_key import FleetKey, FleetKeyError
 from gpg_ros import agent_parameters
@@ -279,10 +279,20 @@ class RobotAgent(Node):
         self.ros_diag_pub = self.create_publisher(DiagnosticArray, topics.ROS_DIAGNOSTICS, topics.STATE)
         sensed = topics.STATE if p["lockstep"] else topics.SENSOR  # asynchronous: the newest, not a queue
         self.create_subscription(Odometry, p["odom_topic"], self._delayed(self._on_odom), sensed, raw=True)
-        self.create_subscription(PoseArray, p["poses_topic"], self._delayed(self._on_poses), sensed, raw=True)
-        self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
+        if self.fleet_key is None:
+            self.create_subscription(PoseArray, p["poses_topic"], self._delayed(self._on_poses), sensed, raw=True)
+            self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
+            self.create_subscription(Bool, topics.ESTOP, self._on_estop, topics.LATCHED)
+        else:  # a keyed fleet acts on its signed poses, goals and e-stop only (gpg_msgs_py.signed_state): the
+            # standard topics (which its own nodes publish too, for tools) are not even read
+            self.newer_stamps = signed_state.NewerStamps()
+            self.create_subscription(Float64MultiArray, signed_state.POSES_SIGNED,
+                                     self._delayed(self._on_signed_poses), sensed, raw=True)
+            self.create_subscription(Float64MultiArray, signed_state.GOALS_SIGNED, self._on_signed_goals,
+                                     topics.LATCHED, raw=True)
+            self.create_subscription(Float64MultiArray, signed_state.ESTOP_SIGNED, self._on_signed_estop,
+                                     topics.LATCHED, raw=True)
         self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
-        self.create_subscription(Bool, topics.ESTOP, self._on_estop, topics.LATCHED)
         self.receive_features = self._delayed(self._on_features)  # what the buses hand a message to
         self.receive_assignment = self._delayed(self._on_assignment)
         self.alarms = Alarms(self._now)  # every timer of the node clock (gpg_ros.alarms: none of rclpy's)
@@ -365,12 +375,35 @@ class RobotAgent(Node):
         except state.StateRejected as error:
             self._warn("goals", f"ignoring the goal list: {error}")
             return
+        self._take_goal_list(goals, msg.header.stamp)
+
+    def _signed_points(self, topic: str, what: str, data: bytes):
+        """(stamp, [N, 2] m) of a keyed fleet's signed poses or goals (gpg_msgs_py.signed_state), authenticator and
+        stamp checked; None, the refusal counted, otherwise."""
+        try:
+            stamp_s, points = signed_state.read_points(topic, self.fleet_key, data, self.newer_stamps)
+        except signed_state.StateRefused as refused:
+            self._count_refused(refused.cause, f"refused {what}: {refused}")
+            return None
+        return state.seconds_to_stamp(stamp_s), points
+
+    def _on_signed_goals(self, data: bytes) -> None:
+        signed = self._signed_points(signed_state.GOALS_SIGNED, "a goal list", data)
+        if signed is None:
+            return
+        stamp, goals = signed
+        if len(goals) == 0:
+            self._warn("goals", "ignoring the goal list: it is empty")
+            return
+        self._take_goal_list(goals, stamp)
+
+    def _take_goal_list(self, goals: np.ndarray, stamp) -> None:
         latest = self.pending_goals[1] if self.pending_goals is not None else self.goals
         if latest is not None and goals.shape == latest.shape and np.array_equal(goals, latest):
             return  # the list in force (or coming) again
         if self.goals is not None:
             self.get_logger().info(f"new goal list of {len(goals)} goals: a new epoch of the assignment")
-        in_force = state.step_of(msg.header.stamp, self.dt)  # lockstep: from the step of its stamp, as in gpg-eval
+        in_force = state.step_of(stamp, self.dt)  # lockstep: from the step of its stamp, as in gpg-eval
         if self.params["lockstep"] and self.goals is not None and (self.step is None or self.step < in_force):
             self.pending_goals = (in_force, goals)
         else:
@@ -394,9 +427,22 @@ class RobotAgent(Node):
 
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: zero now (a step under way is abandoned) and every control period while it holds."""
-        if bool(msg.data) == self.estop:
+        self._set_estop(bool(msg.data))
+
+    def _on_signed_estop(self, data: bytes) -> None:
+        """A keyed fleet's e-stop (gpg_msgs_py.signed_state), its authenticator and stamp checked."""
+        try:
+            stamp_s, values = signed_state.decode(signed_state.ESTOP_SIGNED, self.fleet_key, data)
+            self.newer_stamps.admit(signed_state.ESTOP_SIGNED, stamp_s)
+        except signed_state.StateRefused as refused:
+            self._count_refused(refused.cause, f"refused an e-stop: {refused}")
             return
-        self.estop = bool(msg.data)
+        self._set_estop(bool(len(values) and values[0] != 0))
+
+    def _set_estop(self, on: bool) -> None:
+        if on == self.estop:
+            return
+        self.estop = on
         self.get_logger().warning("e-stop: commanding zero" if self.estop else "e-stop released: resuming")
         if self.estop:
             if self.step is not None:
@@ -438,6 +484,15 @@ class RobotAgent(Node):
         except cdr.CdrError as error:
             self._warn("poses", f"ignoring swarm poses: {error}")
             return
+        self._take_poses(sec, nanosec, points)
+
+    def _on_signed_poses(self, data: bytes) -> None:
+        signed = self._signed_points(signed_state.POSES_SIGNED, "swarm poses", data)
+        if signed is not None:
+            stamp, points = signed
+            self._take_poses(stamp.sec, stamp.nanosec, points)
+
+    def _take_poses(self, sec: int, nanosec: int, points: np.ndarray) -> None:
         if not np.isfinite(points).all():
             bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
             self._warn("poses", f"ignoring swarm poses: entry {bad} is not finite")

@@ -54,7 +54,7 @@ from pathlib import Path
 from geometry_msgs.msg import PoseArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Bool, String
+from std_msgs.msg import Bool, Float64MultiArray, String
 
 from gpg_core.assignment.notes import memory_problem, scene_notes
 from gpg_core.cli.errors import reports_user_errors
@@ -62,7 +62,7 @@ from gpg_core.evaluation import summary_table
 from gpg_core.policy_folder import load_policy
 from gpg_core.robot_controller import RobotController
 from gpg_core.scenario import ScenarioError, load_scenario
-from gpg_msgs_py import runtime, state, topics
+from gpg_msgs_py import runtime, signed_state, state, topics
 from gpg_msgs_py.fleet_key import FleetKey, FleetKeyError
 from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.fault_plan import Event, FaultPlan, FaultPlanError, fault_plan, host_of_robot
@@ -146,9 +146,10 @@ def agent_param(text: str) -> tuple[str, object]:
 
 
 class StatusListener(Node):
-    """Keeps the newest /swarm/status and /clock (simulated s), and asserts /swarm/estop."""
+    """Keeps the newest /swarm/status and /clock (simulated s), asserts /swarm/estop and requests goal lists (with
+    the fleet key, signed)."""
 
-    def __init__(self):
+    def __init__(self, fleet_key: FleetKey | None = None):
         super().__init__("gpg_swarm_status")
         self.status: dict | None = None
         self.sim_time = 0.0
@@ -156,6 +157,27 @@ class StatusListener(Node):
         self.create_subscription(Clock, topics.CLOCK, self._on_clock, topics.STATE)
         self.estop_pub = self.create_publisher(Bool, topics.ESTOP, topics.LATCHED)
         self.goals_request_pub = self.create_publisher(PoseArray, GOALS_REQUEST, topics.LATCHED)
+        self.fleet_key = fleet_key
+        if fleet_key is not None:  # a keyed fleet's e-stop and goal requests go out signed (gpg_msgs_py.signed_state)
+            self.signed_estop_pub = self.create_publisher(Float64MultiArray, signed_state.ESTOP_SIGNED, topics.LATCHED)
+            self.signed_request_pub = self.create_publisher(Float64MultiArray, signed_state.GOALS_REQUEST_SIGNED,
+                                                            topics.LATCHED)
+
+    def estop(self, on: bool, now: float) -> None:
+        """/swarm/estop (and, keyed, its signed companion) at simulated time `now` (s)."""
+        self.estop_pub.publish(Bool(data=on))
+        if self.fleet_key is not None:
+            self.signed_estop_pub.publish(signed_state.encode(signed_state.ESTOP_SIGNED, self.fleet_key,
+                                                              state.seconds_to_stamp(now), [1.0 if on else 0.0]))
+
+    def request_goals(self, goals, now: float) -> None:
+        """A new goal list for the goals publisher (keyed: signed) at simulated time `now` (s)."""
+        stamp = state.seconds_to_stamp(now)
+        if self.fleet_key is None:
+            self.goals_request_pub.publish(state.encode_points(goals, stamp))
+        else:
+            self.signed_request_pub.publish(signed_state.encode(signed_state.GOALS_REQUEST_SIGNED, self.fleet_key,
+                                                                stamp, goals))
 
     def _on_clock(self, msg: Clock) -> None:
         self.sim_time = max(self.sim_time, state.stamp_to_seconds(msg.clock))
@@ -180,6 +202,7 @@ def simulator_command(args, plan: FaultPlan) -> list[str]:
     lockstep = "true" if args.lockstep else "false"
     stamped = "true" if args.twist_stamped else "false"
     command = [sys.executable, "-m", "gpg_sim_node.sim_node", "--ros-args", "-p", f"scenario:={args.scenario}",
+               *(["-p", f"fleet_key:={Path(args.fleet_key).resolve()}"] if args.fleet_key else []),
                "-p", f"policy:={args.policy}", "-p", f"lockstep:={lockstep}", "-p", f"max_time:={args.max_time}",
                "-p", f"twist_stamped:={stamped}", "-p", "wait_for_subscribers:=2", "-p", f"rate:={args.rate}",
                "-p", f"command_timeout:={LOCKSTEP_COMMAND_TIMEOUT_S}"]
@@ -327,11 +350,12 @@ def bridge_commands(args, num_robots: int) -> list[list[str]]:
     """--bridge: the pose aggregator over the simulated robots' odometry and the goals publisher of the scenario's
     first goal list, both on the simulator's clock."""
     python = [sys.executable, "-m"]
+    keyed = ["-p", f"fleet_key:={Path(args.fleet_key).resolve()}"] if args.fleet_key else []
     rate = 1.0 / load_policy(args.policy).config.dynamics.dt * args.rate  # one poses message per simulated step
     return [python + ["gpg_ros.pose_aggregator", "--ros-args", "-p", f"robots:={num_robots}", "-p", "use_sim_time:=true",
-                      "-p", f"rate:={rate:g}"],
+                      "-p", f"rate:={rate:g}", *keyed],
             python + ["gpg_ros.goals_publisher", "--ros-args", "-p", f"goals_file:={args.scenario}", "-p",
-                      "use_sim_time:=true"]]
+                      "use_sim_time:=true", *keyed]]
 
 
 class GoalChangePlayer:
@@ -345,7 +369,7 @@ class GoalChangePlayer:
     def play(self, now: float) -> None:
         while self.pending and self.pending[0][0] <= now + 1e-9:
             _, goals = self.pending.pop(0)
-            self.listener.goals_request_pub.publish(state.encode_points(goals))
+            self.listener.request_goals(goals, now)
 
 
 class FaultPlayer:
@@ -375,7 +399,7 @@ class FaultPlayer:
         elif event.kind in ("cut", "heal"):
             self.lab.set_link(event.target, up=event.kind == "heal")
         else:
-            self.listener.estop_pub.publish(Bool(data=event.kind == "estop"))
+            self.listener.estop(event.kind == "estop", now)
         what = {"kill": f"robot_{event.target} killed", "join": f"robot_{event.target} joined",
                 "cut": f"host {event.target} cut off", "heal": f"host {event.target} reconnected",
                 "estop": "e-stop asserted", "release": "e-stop released"}[event.kind]
@@ -454,7 +478,7 @@ def main(argv=None) -> int:
 def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path) -> int:
     stop = runtime.init([])
     recorder = BagRecorder(bag, run_topics(scenario.num_robots, args.twist_stamped, args.lockstep))
-    listener = StatusListener()
+    listener = StatusListener(FleetKey.load(args.fleet_key) if args.fleet_key else None)
     executor = runtime.make_executor()
     executor.add_node(recorder)
     executor.add_node(listener)

@@ -65,7 +65,7 @@ from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from gpg_core.dynamics import clip_norm, command_from_velocity
@@ -73,7 +73,8 @@ from gpg_core.evaluation import RunMonitor
 from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.scenario import ScenarioError, load_scenario
 from gpg_core.world import World
-from gpg_msgs_py import cdr, parameters, runtime, state, topics
+from gpg_msgs_py import cdr, parameters, runtime, signed_state, state, topics
+from gpg_msgs_py.fleet_key import FleetKey, FleetKeyError
 from gpg_msgs_py.parameters import table_of
 from gpg_msgs_py.diagnostics import ERROR, OK, WARN, DiagnosticArray, diagnostic_array, diagnostic_status
 
@@ -110,6 +111,8 @@ PARAMETERS = table_of([
     ("start_timeout", 60.0, "s", "wall time to wait for them before starting anyway", _AT_LEAST_0),
     ("bridge", False, "", "a real fleet's stand-in: publish each robot's odometry (and /clock) but neither "
                           "/swarm/poses nor /goals, which the bridge's pose_aggregator and goals_publisher provide"),
+    ("fleet_key", "", "", "file of the fleet's shared secret (owner-only): the poses and goal lists go out signed "
+                          "as well (gpg_msgs_py.signed_state), which is all keyed agents act on; '': an open fleet"),
     ("links_timeout", 5.0, "s", "real time: wall time the clock may stay at 0 after the start poses while the agents "
                                 "subscribe to each other (until their subscriptions stop growing; 0: start at once)",
      _AT_LEAST_0),
@@ -189,12 +192,16 @@ class SimNode(Node):
         self.cmd_subs = [self.create_subscription(cmd_type, topics.robot_topic(i, topics.CMD_VEL),
                                                   lambda msg, i=i: self._on_command(i, msg), topics.STATE)
                          for i in range(n)]
+        self.fleet_key = FleetKey.load(p["fleet_key"]) if p["fleet_key"] else None
+        if self.fleet_key is not None:
+            self.signed_poses_pub = self.create_publisher(Float64MultiArray, signed_state.POSES_SIGNED, topics.STATE)
+            self.signed_goals_pub = self.create_publisher(Float64MultiArray, signed_state.GOALS_SIGNED, topics.LATCHED)
         self.scenario_pub = self.create_publisher(String, topics.SCENARIO, topics.LATCHED)
         described = dict(self.scenario.to_dict(), dynamics={"kind": self.dynamics.kind, "dt": self.dynamics.dt,
                                                              "v_max": self.dynamics.v_max, "a_max": self.dynamics.a_max})
         self.scenario_pub.publish(String(data=json.dumps(described)))
         if not p["bridge"]:
-            self.goals_pub.publish(state.encode_points(self.scenario.goals))
+            self._publish_goals(self.scenario.goals, state.seconds_to_stamp(0.0))
         self.obstacles_pub.publish(state.encode_obstacles(self.scenario.obstacles))
         self._publish_markers()
         self.wall_clock = RclpyClock(clock_type=ClockType.STEADY_TIME)  # the simulator's own pace, never sim time
@@ -233,7 +240,7 @@ class SimNode(Node):
         if goal_list != self.goal_list:  # a new goal list comes into force with this step
             self.goal_list = goal_list
             if not self.params["bridge"]:  # with the bridge, the goals publisher sends it
-                self.goals_pub.publish(state.encode_points(self.scenario.goal_lists()[goal_list][1], stamp))
+                self._publish_goals(self.scenario.goal_lists()[goal_list][1], stamp)
                 self.get_logger().info(f"t = {t:.1f} s: goal list {goal_list} published")
         self.clock_pub.publish(Clock(clock=stamp))
         positions = self.world.positions.numpy()[0]
@@ -242,17 +249,27 @@ class SimNode(Node):
                                     y=float(positions[i, 1]), vx=float(velocities[i, 0]), vy=float(velocities[i, 1]))
                     for i, template in enumerate(self.odom_templates)]
         poses = state.encode_points(positions, stamp)
+        signed_poses = None if self.fleet_key is None else signed_state.encode(
+            signed_state.POSES_SIGNED, self.fleet_key, stamp, positions)  # CDR bytes, published raw
         for _ in range(self.sensor_repeats):
             for pub, message in zip(self.odom_pubs, odometry):
                 pub.publish(message)
             if not self.params["bridge"]:
                 self.poses_pub.publish(poses)
+                if self.fleet_key is not None:
+                    self.signed_poses_pub.publish(signed_poses)
         if self.params["marker_period"] > 0 and self.step % max(1, round(self.params["marker_period"] / self.dynamics.dt)) == 0:
             self._publish_markers()
         period = self.params["diagnostics_period"]
         if period > 0 and self.step % max(1, round(period / self.dynamics.dt)) == 0:
             self._publish_diagnostics()
         self.published_at = time.monotonic()
+
+    def _publish_goals(self, goals: np.ndarray, stamp) -> None:
+        """The goal list on /goals, and signed beside it in a keyed fleet."""
+        self.goals_pub.publish(state.encode_points(goals, stamp))
+        if self.fleet_key is not None:
+            self.signed_goals_pub.publish(signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, stamp, goals))
 
     def _publish_markers(self) -> None:
         positions = self.world.positions.numpy()[0]
@@ -365,6 +382,11 @@ class SimNode(Node):
         commands = all(self.cmd_subs[i].get_publisher_count() >= 1 for i in present)
         if self.params["bridge"]:  # the bridge's pose aggregator reads every odometry beside each robot's agent
             return sensors and commands
+        if self.fleet_key is not None:  # keyed agents read the signed poses and goals; the recorders the plain ones
+            agents, recorders = len(present), max(0, wanted - 1)
+            return (sensors and commands and self.signed_poses_pub.get_subscription_count() >= agents
+                    and self.signed_goals_pub.get_subscription_count() >= agents
+                    and self.poses_pub.get_subscription_count() >= recorders)
         return (sensors and commands and self.poses_pub.get_subscription_count() >= readers
                 and self.goals_pub.get_subscription_count() >= readers)
 
@@ -488,7 +510,7 @@ def main(argv=None) -> int:
         print(parameters.help_text(PARAMETERS, "ros2 run gpg_ros sim_node --ros-args -p scenario:=FILE -p policy:=DIR "
                                                "[-p NAME:=VALUE ...]", "The simulator (ARCHITECTURE.md)."))
         return 0
-    return runtime.run_node("sim_node", SimNode, (PolicyError, ScenarioError, ValueError), argv)
+    return runtime.run_node("sim_node", SimNode, (PolicyError, ScenarioError, FleetKeyError, ValueError), argv)
 
 
 if __name__ == "__main__":

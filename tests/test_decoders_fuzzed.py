@@ -101,6 +101,19 @@ def test_poses_and_odometry_decode_or_are_rejected(data):
 
 
 @FUZZ
+@given(st.binary(max_size=400))
+def test_signed_state_companions_decode_or_are_refused(data):
+    from gpg_msgs_py import signed_state
+    from gpg_msgs_py.fleet_key import FleetKey
+
+    key = FleetKey(b"the fleet's own secret, 32 bytes")
+    try:
+        signed_state.read_points(signed_state.POSES_SIGNED, key, data, signed_state.NewerStamps())
+    except signed_state.StateRefused as refused:
+        assert refused.cause in ("malformed", "unsigned", "other fleet", "forged", "replayed")
+
+
+@FUZZ
 @given(st.integers(0, 2**32 - 1))
 def test_a_forged_count_never_allocates_beyond_the_message(count):
     """A PoseArray or Float64MultiArray claiming up to 2^32 elements in a short message is refused at once."""

@@ -86,3 +86,23 @@ def test_the_replay_window_takes_new_counters_and_copies_but_not_old_messages():
     rounds.admit(4, (100,), now=0.0)
     with pytest.raises(Refused):
         rounds.admit(4, (99,), now=0.1)
+
+
+def test_signed_state_companions_carry_their_stamp_and_refuse_replays_and_other_keys():
+    from builtin_interfaces.msg import Time
+
+    from gpg_msgs_py import signed_state
+
+    key, other = FleetKey(SECRET), FleetKey(b"another fleet's secret, 32 bytes")
+    goals = np.array([[1.0, 2.0], [3.0, 4.0]])
+    data = signed_state.encode(signed_state.GOALS_SIGNED, key, Time(sec=5, nanosec=500_000_000), goals)
+    newer = signed_state.NewerStamps()
+    stamp, points = signed_state.read_points(signed_state.GOALS_SIGNED, key, data, newer)
+    assert stamp == 5.5 and np.array_equal(points, goals)
+    older = signed_state.encode(signed_state.GOALS_SIGNED, key, Time(sec=4), goals)
+    for message, cause in [(older, "replayed"), (signed_state.encode(signed_state.GOALS_SIGNED, other, Time(sec=6), goals),
+                                                  "other fleet"),
+                           (signed_state.encode(signed_state.POSES_SIGNED, key, Time(sec=6), goals), "forged")]:
+        with pytest.raises(signed_state.StateRefused) as refused:  # poses signed as poses are not goals
+            signed_state.read_points(signed_state.GOALS_SIGNED, key, message, newer)
+        assert refused.value.cause == cause

@@ -169,14 +169,17 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
     assert after > before, "the agent stopped publishing commands after bad input"
 
 
-def test_a_keyed_agent_refuses_robot_messages_without_the_fleets_authenticator(ros_domain, tmp_path):
-    """An intruder without the key publishes on a neighbour's feature topic: its unsigned, other-key and forged
-    messages are refused, counted by cause in the step diagnostics, one WARN line per cause, and the agent goes
-    on commanding."""
+def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_domain, tmp_path):
+    """The fleet's poses and goals come signed; an intruder without the key publishes unsigned, other-key and
+    forged feature messages on a neighbour's topic, a goal list and a latched e-stop on the standard topics (which
+    a keyed agent does not read) and on their signed companions with its own key. All of it is refused, counted
+    by cause in the step diagnostics with one WARN line per cause, and the agent goes on driving to the fleet's
+    goal."""
     import json
 
-    from std_msgs.msg import String
+    from std_msgs.msg import Bool, String
 
+    from gpg_msgs_py import signed_state
     from gpg_msgs_py.fleet_key import FleetKey
 
     key_path = tmp_path / "fleet.key"
@@ -185,45 +188,58 @@ def test_a_keyed_agent_refuses_robot_messages_without_the_fleets_authenticator(r
     key, other = FleetKey.load(key_path), FleetKey(b"an intruder's key of 32 bytes...")
     agent = start_agent("-r", "__ns:=/robot_0", "-p", f"policy:={SI}", "-p", "hop_deadline:=0.05", "-p",
                         f"fleet_key:={key_path}")
-    test = RosPeer(ros_domain, "intruder")
+    test = RosPeer(ros_domain, "fleet_and_intruder")
     node = test.node
     commands, diagnostics = [], []
-    node.create_subscription(Twist, "/robot_0/cmd_vel", lambda m: commands.append(m), topics.STATE)
+    node.create_subscription(Twist, "/robot_0/cmd_vel", lambda m: commands.append(m.linear.x), topics.STATE)
     node.create_subscription(String, topics.robot_topic(0, topics.DIAGNOSTICS),
                              lambda m: diagnostics.append(json.loads(m.data)), topics.STATE)
-    odom_pub, poses_pub, goals_pub = robot_0_inputs(node)
+    odom_pub = node.create_publisher(Odometry, "/robot_0/odom", topics.STATE)
+    signed_poses = node.create_publisher(Float64MultiArray, signed_state.POSES_SIGNED, topics.STATE)
+    signed_goals = node.create_publisher(Float64MultiArray, signed_state.GOALS_SIGNED, topics.LATCHED)
+    forged_goals = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
+    forged_estop = node.create_publisher(Bool, topics.ESTOP, topics.LATCHED)
     neighbour_pub = node.create_publisher(Float64MultiArray, topics.features_topic(1), topics.FEATURES_REALTIME)
     positions = np.array([[0.0, 0.0], [0.6, 0.0]])
     try:
-        test.wait_for_subscribers(odom_pub, poses_pub, goals_pub)
-        goals_pub.publish(state.encode_points(np.array([[3.0, 0.0], [0.6, 0.0]])))
+        test.wait_for_subscribers(odom_pub, signed_poses, signed_goals)
+        signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, key, stamp_now(node),
+                                                 np.array([[3.0, 0.0], [0.6, 0.0]])))
+        forged_goals.publish(state.encode_points(np.array([[-3.0, 0.0], [0.6, 0.0]])))
+        forged_estop.publish(Bool(data=True))
+        node.create_publisher(Float64MultiArray, signed_state.ESTOP_SIGNED, topics.LATCHED).publish(
+            signed_state.encode(signed_state.ESTOP_SIGNED, other, stamp_now(node), [1.0]))
+        test.spin_for(0.5)
+        signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, other, stamp_now(node),
+                                                 np.array([[-3.0, 0.0], [0.6, 0.0]])))  # the intruder's, signed
         end = time.monotonic() + 6.0
         while time.monotonic() < end:
             stamp = stamp_now(node)
-            publish_sensed(odom_pub, poses_pub, positions, stamp)
+            odom = Odometry()
+            odom.header.stamp = stamp
+            odom.pose.pose.orientation.w = 1.0
+            odom_pub.publish(odom)
+            signed_poses.publish(signed_state.encode(signed_state.POSES_SIGNED, key, stamp, positions))
             step = state.step_of(stamp, 0.1)
             vector = np.zeros(18)
             for data in (wire.encode_cdr(wire.FeatureMessage(1, step, 0, 1, vector)),
                          wire.encode_cdr(wire.FeatureMessage(1, step, 0, 1, vector), other),
                          wire.encode_cdr(wire.FeatureMessage(1, step, 0, 1, vector), key)[:-8]
                          + np.float64(1.0).tobytes()):  # its last value changed after signing
-                neighbour_pub.publish(cdr_message(data))
+                neighbour_pub.publish(data)
             test.spin_for(0.1)
     finally:
         output = stop(agent)
         test.close()
     refused = diagnostics[-1].get("refused", {}) if diagnostics else {}
-    assert min(refused.get(cause, 0) for cause in ("unsigned", "other fleet", "forged")) > 5, (refused, output[-2000:])
+    assert min(refused.get(cause, 0) for cause in ("unsigned", "forged")) > 5, (refused, output[-2000:])
+    assert refused.get("other fleet", 0) > 7, refused  # the features, the signed e-stop and goals of another key
     lines = output.splitlines()
-    for cause in ("without the fleet's authenticator", "signed with another key", "authenticator does not match"):
+    for cause in ("signed with another key", "authenticator does not match"):
         assert 1 <= sum(cause in line for line in lines) <= 2, (cause, output[-2000:])  # one per 5 s
-    assert len(commands) > 20 and "Traceback" not in output
-
-
-def cdr_message(data: bytes) -> Float64MultiArray:
-    from rclpy.serialization import deserialize_message
-
-    return deserialize_message(data, Float64MultiArray)
+    assert "e-stop: commanding zero" not in output
+    assert len(commands) > 20 and np.median(commands[-10:]) > 0.1, commands[-10:]  # toward +x: the fleet's goal
+    assert "Traceback" not in output
 
 
 def test_a_missing_policy_folder_is_one_clear_exit_message(ros_domain):

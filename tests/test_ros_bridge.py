@@ -199,3 +199,35 @@ def test_the_rviz_config_shows_the_runs_topics_in_the_world_frame():
     shown = {d["Topic"]["Value"] for d in view["Displays"] if "Topic" in d}
     assert shown == {topics.MARKERS, DECISIONS, topics.SWARM_POSES, topics.GOALS}
     assert view["Global Options"]["Fixed Frame"] == state.WORLD_FRAME
+
+
+def test_fleet_command_publishes_a_signed_estop_and_refuses_an_open_key_file(ros_domain, tmp_path):
+    from std_msgs.msg import Float64MultiArray
+
+    from gpg_msgs_py import signed_state
+    from gpg_msgs_py.fleet_key import FleetKey
+
+    key_path = tmp_path / "fleet.key"
+    key_path.write_bytes(b"the fleet's own secret, 32 bytes")
+    key_path.chmod(0o644)
+    refused = subprocess.run([sys.executable, "-m", "gpg_ros.fleet_command", "--fleet-key", str(key_path), "estop",
+                              "on"], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert refused.returncode == 2 and refused.stderr.strip() == (
+        f"fleet_command: error: {key_path}: the fleet key is readable by others than its owner (mode 644); "
+        f"chmod 600 {key_path}")
+    key_path.chmod(0o600)
+    peer = RosPeer(ros_domain, "robot")
+    heard = []
+    try:
+        peer.node.create_subscription(Float64MultiArray, signed_state.ESTOP_SIGNED, heard.append, topics.LATCHED,
+                                      raw=True)
+        command = subprocess.Popen([sys.executable, "-m", "gpg_ros.fleet_command", "--fleet-key", str(key_path),
+                                    "--hold", "3", "estop", "on"], stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        end = time.monotonic() + 30
+        while command.poll() is None and time.monotonic() < end:
+            peer.spin_for(0.05)
+        _, stderr = command.communicate(timeout=15)
+    finally:
+        peer.close()
+    assert command.returncode == 0, stderr
+    assert heard and signed_state.decode(signed_state.ESTOP_SIGNED, FleetKey.load(key_path), heard[-1])[1][0] == 1.0
