@@ -688,16 +688,18 @@ class RobotAgent(Node):
         """A message from a robot this one follows could not be read, or a keyed fleet refused it (the feature
         bus decodes it once)."""
         if isinstance(error, wire.FeatureRefused):
-            self._count_refused(error.cause, f"refused a feature message: {error}")
+            self._count_refused(error.cause, f"refused a feature message on robot_{getattr(error, 'topic_of', '?')}'s "
+                                             f"topic: {error}", getattr(error, "topic_of", None))
             return
         self.stats["rejected"] += 1
         self._warn(f"features: {_problem(error)}", f"rejected a feature message: {error} "
                                                    f"({self.stats['rejected']} rejected in all)")
 
-    def _count_refused(self, cause: str, text: str) -> None:
-        """A message the fleet key refused: counted by cause, one WARN line per cause every LOG_EVERY_S."""
+    def _count_refused(self, cause: str, text: str, sender: int | None = None) -> None:
+        """A message the fleet key refused: counted by cause, one WARN line per cause and sender (the robot whose
+        topic it came on; None: a state topic) every LOG_EVERY_S."""
         self.refused[cause] += 1
-        self._warn(f"refused {cause}", f"{text} ({self.refused[cause]} refused for this cause so far)")
+        self._warn(f"refused {cause} {sender}", f"{text} ({self.refused[cause]} refused for this cause so far)")
 
     def _on_features(self, message: wire.FeatureMessage) -> None:
         """A followed robot's feature message, decoded by the feature bus; this robot's own checks first."""
@@ -878,7 +880,9 @@ class RobotAgent(Node):
         """A followed robot's assignment message could not be read, or a keyed fleet refused it (the bus decodes
         it once)."""
         if isinstance(error, assignment_wire.AssignmentRefused):
-            self._count_refused(error.cause, f"refused an assignment message: {error}")
+            self._count_refused(error.cause, f"refused an assignment message on robot_"
+                                             f"{getattr(error, 'topic_of', '?')}'s topic: {error}",
+                                getattr(error, "topic_of", None))
             return
         self.stats["rejected"] += 1
         self._warn(f"assignment: {_problem(error)}", f"rejected an assignment message: {error} "

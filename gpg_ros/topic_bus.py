@@ -31,6 +31,7 @@ A robot_agent alone in its process has a bus of its own: the same code path.
 from __future__ import annotations
 
 import collections
+import contextlib
 import time
 
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -161,8 +162,9 @@ def feature_bus(node: Node, vector_sizes, qos, key: FleetKey | None = None) -> T
     window = ReplayWindow(REPEAT_S, behind=REORDER_STEPS)
 
     def decode(data: bytes, sender: int):
-        message = wire.decode_cdr_once(data, sizes, key)
-        _admit(window, sender, (message.step, message.layer, message.hop), wire.FeatureRefused)
+        with _on_topic_of(sender):
+            message = wire.decode_cdr_once(data, sizes, key)
+            _admit(window, sender, (message.step, message.layer, message.hop), wire.FeatureRefused)
         return message
 
     return TopicBus(node, topics.features_topic, decode, wire.FeatureRejected, qos, "receive_features",
@@ -180,8 +182,9 @@ def assignment_bus(node: Node, spec, num_robots: int | None, qos, key: FleetKey 
     window = ReplayWindow(REPEAT_S)
 
     def decode(data: bytes, sender: int):
-        received = assignment_wire.decode_cdr(data, spec, bound, key)
-        _admit(window, sender, (received.round,), assignment_wire.AssignmentRefused)
+        with _on_topic_of(sender):
+            received = assignment_wire.decode_cdr(data, spec, bound, key)
+            _admit(window, sender, (received.round,), assignment_wire.AssignmentRefused)
         return received
 
     return TopicBus(node, topics.assignment_topic, decode, assignment_wire.AssignmentRejected, qos,
@@ -193,3 +196,14 @@ def _admit(window: ReplayWindow, sender: int, counter: tuple, refusal) -> None:
         window.admit(sender, counter, time.monotonic())
     except Refused as refused:
         raise refusal(refused) from None
+
+
+@contextlib.contextmanager
+def _on_topic_of(sender: int):
+    """A refusal raised within names the robot whose topic the message came on (its `topic_of` attribute), so the
+    agents log one line per cause and sender."""
+    try:
+        yield
+    except (wire.FeatureRefused, assignment_wire.AssignmentRefused) as refused:
+        refused.topic_of = sender
+        raise

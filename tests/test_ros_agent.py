@@ -235,8 +235,9 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
     assert min(refused.get(cause, 0) for cause in ("unsigned", "forged")) > 5, (refused, output[-2000:])
     assert refused.get("other fleet", 0) > 7, refused  # the features, the signed e-stop and goals of another key
     lines = output.splitlines()
-    for cause in ("signed with another key", "authenticator does not match"):
-        assert 1 <= sum(cause in line for line in lines) <= 2, (cause, output[-2000:])  # one per 5 s
+    for cause in ("without the fleet's authenticator", "signed with another key", "authenticator does not match"):
+        on_topic = [line for line in lines if cause in line and "on robot_1's topic" in line]
+        assert 1 <= len(on_topic) <= 2, (cause, output[-2000:])  # one line per cause and sender every 5 s
     assert "e-stop: commanding zero" not in output
     # toward +x, the fleet's goal at (3, 0), never toward the intruder's at (-3, 0) (how fast depends on the load:
     # an agent behind on its poses widens its safety margin beside its neighbour 0.6 m away)
