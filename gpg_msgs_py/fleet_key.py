@@ -113,14 +113,20 @@ class ReplayWindow:
         self.repeat_s, self.behind = repeat_s, behind
         self._newest: dict[int, tuple[tuple, float]] = {}
 
-    def admit(self, sender: int, counter: tuple, now: float) -> None:
-        """Record `counter` of `sender` at wall time `now` (s); Refused("replayed") when it is old."""
+    def check(self, sender: int, counter: tuple, now: float) -> bool:
+        """Refused("replayed") when `counter` of `sender` at wall time `now` (s) is old; True when it is newer than
+        any taken (admit records it), False for a repeat or a reordered one. Nothing is recorded: a counter read
+        before its authenticator is checked can be refused early, never trusted."""
         newest = self._newest.get(sender)
         if newest is None or counter > newest[0]:
-            self._newest[sender] = (counter, now)
-            return
+            return True
         if counter == newest[0] and now - newest[1] <= self.repeat_s:
-            return
+            return False
         if counter < newest[0] and self.behind and counter[0] >= newest[0][0] - self.behind:
-            return
+            return False
         raise Refused("replayed", f"message of robot_{sender} replayed (counter {counter}, newest {newest[0]})")
+
+    def admit(self, sender: int, counter: tuple, now: float) -> None:
+        """`check`, then record `counter` of an authenticated message of `sender` when it is the newest."""
+        if self.check(sender, counter, now):
+            self._newest[sender] = (counter, now)

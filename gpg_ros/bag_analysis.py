@@ -49,6 +49,8 @@ class BagRun:
     rate_achieved: float | None  # simulated s per wall s, from the poses' stamps and receive times
     assignment_cpu: dict[int, list[tuple[float, float]]]  # robot id -> [(receive wall s, CPU s in its assignment
     # so far)], from its step diagnostics (robot_agent's assignment_cpu_s)
+    refused: dict[str, int] = None  # keyed fleets: messages the agents refused, by cause, summed over the robots'
+    # last step diagnostics
 
     def goals_held_twice(self, live: set[int] | None = None) -> dict[int, list[int]]:
         """Goals that more than one (live) robot held at the end: goal -> robots."""
@@ -67,7 +69,7 @@ def read_bag(bag: str | Path, hold_time: float = 2.0, scenario: Scenario | None 
     if not (bag / "metadata.yaml").is_file():
         raise BagError(f"{bag}: not a rosbag2 bag folder (no metadata.yaml)")
     scenario_text, status, poses, latencies = None, None, {}, {}
-    received, final_goals, last_step, base_levels, assignment_cpu = {}, {}, {}, {}, {}
+    received, final_goals, last_step, base_levels, assignment_cpu, final_refused = {}, {}, {}, {}, {}, {}
     try:
         typestore = get_typestore(Stores.ROS2_JAZZY)
         with Reader(bag) as reader:  # rosbag2 directly: AnyReader takes folders named *.bag for ROS 1 bags
@@ -102,6 +104,7 @@ def read_bag(bag: str | Path, hold_time: float = 2.0, scenario: Scenario | None 
                     if diagnostic["step"] >= last_step.get(robot, -1):
                         last_step[robot] = int(diagnostic["step"])
                         final_goals[robot] = int(diagnostic.get("goal", -1))
+                        final_refused[robot] = diagnostic.get("refused", {})
     except BagError:
         raise
     except (OSError, ValueError, KeyError) as error:
@@ -133,8 +136,12 @@ def read_bag(bag: str | Path, hold_time: float = 2.0, scenario: Scenario | None 
     shield = True if status is None else bool(status.get("metrics", {}).get("shield", True))
     wall_span = received[stamps[-1]] - received[stamps[0]] if len(stamps) > 1 else 0.0
     rate = (stamps[-1] - stamps[0]) / wall_span if wall_span > 0 else None
+    refused: dict[str, int] = {}
+    for causes in final_refused.values():
+        for cause, count in causes.items():
+            refused[cause] = refused.get(cause, 0) + int(count)
     return BagRun(scenario, monitor.run(v_max, shield), status, {r: np.array(v) for r, v in latencies.items()},
-                  types, counts, final_goals, last_step, base_levels, rate, assignment_cpu)
+                  types, counts, final_goals, last_step, base_levels, rate, assignment_cpu, refused)
 
 
 LEVELS = {b"\x00": 0, b"\x01": 1, b"\x02": 2, b"\x03": 3}

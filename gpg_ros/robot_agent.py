@@ -383,7 +383,7 @@ class RobotAgent(Node):
         try:
             stamp_s, points = signed_state.read_points(topic, self.fleet_key, data, self.newer_stamps)
         except signed_state.StateRefused as refused:
-            self._count_refused(refused.cause, f"refused {what}: {refused}")
+            self._count_refused(refused, what)
             return None
         return state.seconds_to_stamp(stamp_s), points
 
@@ -435,7 +435,7 @@ class RobotAgent(Node):
             stamp_s, values = signed_state.decode(signed_state.ESTOP_SIGNED, self.fleet_key, data)
             self.newer_stamps.admit(signed_state.ESTOP_SIGNED, stamp_s)
         except signed_state.StateRefused as refused:
-            self._count_refused(refused.cause, f"refused an e-stop: {refused}")
+            self._count_refused(refused, "an e-stop")
             return
         self._set_estop(bool(len(values) and values[0] != 0))
 
@@ -688,18 +688,22 @@ class RobotAgent(Node):
         """A message from a robot this one follows could not be read, or a keyed fleet refused it (the feature
         bus decodes it once)."""
         if isinstance(error, wire.FeatureRefused):
-            self._count_refused(error.cause, f"refused a feature message on robot_{getattr(error, 'topic_of', '?')}'s "
-                                             f"topic: {error}", getattr(error, "topic_of", None))
+            self._count_refused(error, "a feature message")
             return
         self.stats["rejected"] += 1
         self._warn(f"features: {_problem(error)}", f"rejected a feature message: {error} "
                                                    f"({self.stats['rejected']} rejected in all)")
 
-    def _count_refused(self, cause: str, text: str, sender: int | None = None) -> None:
-        """A message the fleet key refused: counted by cause, one WARN line per cause and sender (the robot whose
-        topic it came on; None: a state topic) every LOG_EVERY_S."""
+    def _count_refused(self, refused, what: str) -> None:
+        """A message the fleet key refused (`refused`: a Refused with its cause, and the robot whose topic it came
+        on, `topic_of`, for robot messages): counted by cause, one WARN line per cause and sender every
+        LOG_EVERY_S (the line is built only then: a flood costs a count each)."""
+        cause, sender = refused.cause, getattr(refused, "topic_of", None)
         self.refused[cause] += 1
-        self._warn(f"refused {cause} {sender}", f"{text} ({self.refused[cause]} refused for this cause so far)")
+        key = ("refused", cause, sender)
+        if time.monotonic() - self._last_log.get(key, -math.inf) >= LOG_EVERY_S:
+            where = f" on robot_{sender}'s topic" if sender is not None else ""
+            self._warn(key, f"refused {what}{where}: {refused} ({self.refused[cause]} refused for this cause so far)")
 
     def _on_features(self, message: wire.FeatureMessage) -> None:
         """A followed robot's feature message, decoded by the feature bus; this robot's own checks first."""
@@ -880,9 +884,7 @@ class RobotAgent(Node):
         """A followed robot's assignment message could not be read, or a keyed fleet refused it (the bus decodes
         it once)."""
         if isinstance(error, assignment_wire.AssignmentRefused):
-            self._count_refused(error.cause, f"refused an assignment message on robot_"
-                                             f"{getattr(error, 'topic_of', '?')}'s topic: {error}",
-                                getattr(error, "topic_of", None))
+            self._count_refused(error, "an assignment message")
             return
         self.stats["rejected"] += 1
         self._warn(f"assignment: {_problem(error)}", f"rejected an assignment message: {error} "

@@ -68,6 +68,7 @@ from gpg_ros.bag_analysis import BagError, read_bag, write_plots
 from gpg_ros.fault_plan import Event, FaultPlan, FaultPlanError, fault_plan, host_of_robot
 from gpg_ros.fault_report import fault_lines
 from gpg_ros.goals_publisher import GOALS_REQUEST
+from gpg_ros.intruder import parse_what
 from gpg_ros.netlab import LabUnavailable, NetworkLab
 from gpg_ros.recorder import BagRecorder, run_topics
 
@@ -96,6 +97,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fleet-key", metavar="FILE", default=None,
                    help="the fleet's shared secret (a file only its owner can read): every agent signs its robot "
                         "messages with it and refuses those without its authenticator (gpg_msgs_py.fleet_key)")
+    p.add_argument("--intruder", action="append", default=[], metavar="WHAT:T0:T1",
+                   help="a participant without the fleet key publishes forged WHAT (goals, estop, features, replay, "
+                        "poses) from T0 to T1 simulated s (repeatable; gpg_ros.intruder); the summary adds up what "
+                        "the agents refused")
     p.add_argument("--bridge", action="store_true",
                    help="drive the run through the real-fleet bridge: the simulator publishes only each robot's "
                         "odometry, pose_aggregator builds /swarm/poses from it, goals_publisher publishes the goals "
@@ -459,6 +464,11 @@ def main(argv=None) -> int:
         raise FaultPlanError("--rate is for asynchronous runs; lockstep runs as fast as the agents allow")
     if args.hosts < 0:
         raise FaultPlanError(f"--hosts {args.hosts}: expected a number of hosts >= 1")
+    for text in args.intruder:
+        try:
+            parse_what(text)
+        except ValueError as error:
+            raise FaultPlanError(str(error)) from None
     if args.bridge and args.lockstep:
         raise FaultPlanError("--bridge drives the run as a real fleet, in real time: drop --lockstep")
     plan = fault_plan(scenario.num_robots, args.hosts, args.kill, args.join, args.partition, args.estop, args.delay,
@@ -502,6 +512,7 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
         if not set(process.robots) & set(plan.joins):
             start(process)
     bridge = [launch(0, command) for command in bridge_commands(args, scenario.num_robots)] if args.bridge else []
+
     if not args.quiet:
         print(f"gpg-swarm: {scenario.num_robots} robots, {describe_layout(plan, processes, lab)}", file=sys.stderr)
     running = [p.popen for p in processes if p.popen is not None]
@@ -516,6 +527,9 @@ def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path
         shutil.rmtree(bag, ignore_errors=True)
         raise
     simulator = launch(0, simulator_command(args, plan))
+    if args.intruder:  # a participant without the key, started after the looks for another run (it is one)
+        bridge.append(launch(0, [sys.executable, "-m", "gpg_ros.intruder", "--robots", str(scenario.num_robots),
+                                 "--scenario", args.scenario, *[w for t in args.intruder for w in ("--what", t)]]))
     player = FaultPlayer(plan, lab, listener, processes, start)
     goal_changes = GoalChangePlayer(scenario, listener)
     started = time.monotonic()
@@ -587,6 +601,9 @@ def report(args, scenario, plan: FaultPlan, lab: NetworkLab | None, status: dict
     for line in fault_lines(bag_run.base_levels, expired, status.get("step", 0), scenario.num_robots,
                             known, network):
         print(f"gpg-swarm: {line}", file=sys.stderr)
+    if bag_run.refused:
+        print("  refused by the agents: " + ", ".join(f"{count} {cause}" for cause, count in
+                                                       sorted(bag_run.refused.items())))
     live = {r for r in range(scenario.num_robots) if r not in dead}
     twice = bag_run.goals_held_twice(live)
     if twice:

@@ -39,7 +39,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+import numpy as np
+
 from gpg_msgs_py import assignment as assignment_wire
+from gpg_msgs_py import cdr
 from gpg_msgs_py import features as wire
 from gpg_msgs_py import topics
 from gpg_msgs_py.fleet_key import FleetKey, Refused, ReplayWindow
@@ -163,6 +166,7 @@ def feature_bus(node: Node, vector_sizes, qos, key: FleetKey | None = None) -> T
 
     def decode(data: bytes, sender: int):
         with _on_topic_of(sender):
+            _early(window, sender, data, slice(2, 5), wire.FeatureRefused)  # a replay costs no authenticator check
             message = wire.decode_cdr_once(data, sizes, key)
             _admit(window, sender, (message.step, message.layer, message.hop), wire.FeatureRefused)
         return message
@@ -183,12 +187,28 @@ def assignment_bus(node: Node, spec, num_robots: int | None, qos, key: FleetKey 
 
     def decode(data: bytes, sender: int):
         with _on_topic_of(sender):
+            _early(window, sender, data, slice(4, 5), assignment_wire.AssignmentRefused)
             received = assignment_wire.decode_cdr(data, spec, bound, key)
             _admit(window, sender, (received.round,), assignment_wire.AssignmentRefused)
         return received
 
     return TopicBus(node, topics.assignment_topic, decode, assignment_wire.AssignmentRejected, qos,
                     "receive_assignment", "assignment_rejected")
+
+
+def _early(window: ReplayWindow, sender: int, data: bytes, counter_at: slice, refusal) -> None:
+    """Refuse an old counter (values[counter_at] of the message, not yet authenticated) before the authenticator
+    and the fields are checked: a flood of replays then costs a parse each. A message that cannot be parsed here
+    is left to the decoder's own rejection."""
+    try:
+        values = cdr.float64_multi_array_parts(data)[1][counter_at]
+    except cdr.CdrError:
+        return
+    if len(values) == counter_at.stop - counter_at.start and np.isfinite(values).all():
+        try:
+            window.check(sender, tuple(int(v) for v in values), time.monotonic())
+        except Refused as refused:
+            raise refusal(refused) from None
 
 
 def _admit(window: ReplayWindow, sender: int, counter: tuple, refusal) -> None:

@@ -106,3 +106,12 @@ def test_signed_state_companions_carry_their_stamp_and_refuse_replays_and_other_
         with pytest.raises(signed_state.StateRefused) as refused:  # poses signed as poses are not goals
             signed_state.read_points(signed_state.GOALS_SIGNED, key, message, newer)
         assert refused.value.cause == cause
+
+
+def test_the_intruders_plan_is_read_in_one_line():
+    from gpg_ros.intruder import parse_what
+
+    assert parse_what("goals:4:24") == ("goals", 4.0, 24.0)
+    for bad in ("goal:4:24", "estop:5:1", "features:x:3"):
+        with pytest.raises(ValueError, match="expected WHAT:T0:T1"):
+            parse_what(bad)

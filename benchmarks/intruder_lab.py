@@ -1,0 +1,61 @@
+"""The laboratory's intruder against a keyed fleet and against an open one, side by side.
+
+    .venv/bin/python benchmarks/intruder_lab.py [--robots 30] [--rate 1] [--from 4] [--for 20]
+
+Runs `gpg-swarm --rate R` on the 30-robot ring at F2 twice, with a participant
+without the key (gpg_ros.intruder) publishing from T0 for D simulated seconds
+forged goal lists, e-stops, feature messages of every robot, replays of the
+robots' own messages and poses: first with `--fleet-key` (a fresh owner-only key
+file), then without (the control that shows the intruder works). Prints each
+run's summary row, what the intruder sent and what the agents refused by cause.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from gpg_core.formations import formation_scenario  # noqa: E402
+from gpg_core.scenario import save_scenario  # noqa: E402
+from gpg_ros.intruder import KINDS  # noqa: E402
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--robots", type=int, default=30)
+    p.add_argument("--rate", type=float, default=1.0)
+    p.add_argument("--from", dest="start", type=float, default=4.0)
+    p.add_argument("--for", dest="span", type=float, default=20.0)
+    p.add_argument("--max-time", type=float, default=60.0)
+    args = p.parse_args()
+    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(120, 200))),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    intrusions = [w for kind in KINDS for w in ("--intruder", f"{kind}:{args.start:g}:{args.start + args.span:g}")]
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        scenario = save_scenario(formation_scenario("ring", args.robots, "F2"), tmp / "ring.json")
+        key = tmp / "fleet.key"
+        key.write_bytes(os.urandom(32).hex().encode())
+        key.chmod(0o600)
+        for name, keyed in (("keyed", ["--fleet-key", str(key)]), ("open (no key)", [])):
+            run = subprocess.run([sys.executable, "-m", "gpg_ros.swarm", "--policy", str(ROOT / "policies" / "single_integrator"),
+                                  "--scenario", str(scenario), "--bag", str(tmp / f"bag_{len(keyed)}"), "--rate",
+                                  str(args.rate), "--max-time", str(args.max_time), "--no-plots", "--quiet", *keyed,
+                                  *intrusions], cwd=ROOT, env=env, capture_output=True, text=True)
+            lines = run.stdout.splitlines() + run.stderr.splitlines()
+            shown = [line for line in lines if line.startswith(("| F2-ring", "intruder: sent", "  refused by",
+                                                                   "simulated"))]
+            print(f"{name} (ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, exit {run.returncode}):")
+            print("\n".join(f"  {line.strip()}" for line in shown) or run.stderr[-2000:])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
