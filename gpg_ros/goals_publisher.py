@@ -30,6 +30,7 @@ from gpg_msgs_py import runtime, signed_state, state, topics
 from gpg_msgs_py.fleet_key import FleetKey
 
 GOALS_REQUEST = "/swarm/goals_request"  # geometry_msgs/PoseArray: a new goal list for the fleet
+SIGNED_REPEAT_S = 1.0  # s between repeats of a keyed fleet's signed goal list (readers keep the newest only)
 
 
 def read_goal_file(path: str | Path) -> tuple[np.ndarray, float | None, float | None, np.ndarray]:
@@ -93,7 +94,10 @@ class GoalsPublisher(Node):
             self.create_subscription(Float64MultiArray, signed_state.GOALS_REQUEST_SIGNED, self._on_signed_request,
                                      topics.LATCHED, raw=True)
         self.published = 0  # goal lists published
+        self.current: tuple | None = None  # (stamp, goals [M, 2]) of the list in force
         self._publish(goals, f"{len(goals)} goals from {p['goals_file']}")
+        if self.fleet_key is not None:  # repeated: a flood of forged lists cannot keep the fleet's from its readers
+            self.create_timer(SIGNED_REPEAT_S, self._repeat_signed)
 
     def problem(self, goals: np.ndarray) -> str | None:
         """Why the goal list [M, 2] (m) must not go out, or None."""
@@ -131,8 +135,14 @@ class GoalsPublisher(Node):
             return
         self._publish(goals, f"{len(goals)} goals from {topic}")
 
+    def _repeat_signed(self) -> None:
+        if self.current is not None:
+            self.signed_pub.publish(signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, self.current[0],
+                                                        self.current[1]))
+
     def _publish(self, goals: np.ndarray, what: str) -> None:
         stamp = self.get_clock().now().to_msg()
+        self.current = (stamp, goals)
         self.goals_pub.publish(state.encode_points(goals, stamp))
         if self.fleet_key is not None:
             self.signed_pub.publish(signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, stamp, goals))

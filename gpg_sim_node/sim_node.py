@@ -120,6 +120,7 @@ PARAMETERS = table_of([
 BY_NAME = {parameter.name: parameter for parameter in PARAMETERS}
 
 
+SIGNED_REPEAT_S = 1.0  # wall s between repeats of a keyed fleet's signed goal list
 READY_GRACE_S = 0.5  # wall s between every reader matched at the simulator and its first step: discovery is
 # asymmetric, a reader may match the simulator's writers a moment after they matched it (and drop what came first)
 SILENT_AFTER_S = 1.0  # simulated s without a command after which a robot base reports ERROR
@@ -210,6 +211,9 @@ class SimNode(Node):
         self.ready_at: float | None = None  # wall s when _ready() first held
         self.pre_roll: list | None = None  # real time: [wall s the start poses went out, readers, wall s since]
         self._start_timer = self.create_timer(0.05, self._first_step, clock=self.wall_clock)
+        if self.fleet_key is not None and not p["bridge"]:
+            self.create_timer(SIGNED_REPEAT_S, lambda: self.signed_goals_pub.publish(self.signed_goals),
+                              clock=self.wall_clock)
         if p["lockstep"]:
             self.create_timer(0.01, self._check_timeout)
         self.get_logger().info(f"{self.scenario.name}: {n} robots, {self.dynamics.kind}, dt {self.dynamics.dt} s, "
@@ -266,10 +270,12 @@ class SimNode(Node):
         self.published_at = time.monotonic()
 
     def _publish_goals(self, goals: np.ndarray, stamp) -> None:
-        """The goal list on /goals, and signed beside it in a keyed fleet."""
+        """The goal list on /goals, and signed beside it in a keyed fleet (repeated every SIGNED_REPEAT_S of wall
+        time: a latched reader keeps the newest message only, so a flood of forged lists cannot keep it out)."""
         self.goals_pub.publish(state.encode_points(goals, stamp))
         if self.fleet_key is not None:
-            self.signed_goals_pub.publish(signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, stamp, goals))
+            self.signed_goals = signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, stamp, goals)
+            self.signed_goals_pub.publish(self.signed_goals)
 
     def _publish_markers(self) -> None:
         positions = self.world.positions.numpy()[0]

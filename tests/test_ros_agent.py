@@ -213,8 +213,11 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
         signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, other, stamp_now(node),
                                                  np.array([[-3.0, 0.0], [0.6, 0.0]])))  # the intruder's, signed
         end = time.monotonic() + 6.0
+        fleet_goals = np.array([[3.0, 0.0], [0.6, 0.0]])
         while time.monotonic() < end:
             stamp = stamp_now(node)
+            signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, key, stamp, fleet_goals))  # as the
+            # fleet's goals publisher repeats them (a latched reader keeps the newest message only)
             odom = Odometry()
             odom.header.stamp = stamp
             odom.pose.pose.orientation.w = 1.0

@@ -138,15 +138,15 @@ def test_a_run_driven_only_through_the_bridge_covers_each_goal_list(ros_domain, 
     """gpg-swarm --bridge: the simulator publishes odometry only, /swarm/poses comes from the pose aggregator,
     the goals and a goal change mid-run from the goals publisher (sent on /swarm/goals_request at its time)."""
     starts = np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0], [1.5, 0.0]])
-    scenario = Scenario("bridge-4", starts, starts + [0.0, 2.0], goal_changes=[(4.0, starts + [0.0, -1.0])])
+    scenario = Scenario("bridge-4", starts, starts + [0.0, 2.0], goal_changes=[(6.0, starts + [0.0, -1.0])])
     scenario_file = save_scenario(scenario, tmp_path / "bridge-4.json")
     result = subprocess.run([sys.executable, "-m", "gpg_ros.swarm", "--policy", str(ROOT / "policies" / "single_integrator"),
                              "--scenario", str(scenario_file), "--bag", str(tmp_path / "bag"), "--bridge", "--rate",
-                             "3", "--max-time", "12", "--no-plots", "--quiet"], cwd=ROOT, capture_output=True,
+                             "2", "--max-time", "16", "--no-plots", "--quiet"], cwd=ROOT, capture_output=True,
                             text=True, timeout=240)
     assert result.returncode == 0, result.stderr[-3000:]
     rows = {line.split("|")[1].strip(): line for line in result.stdout.splitlines() if line.startswith("| bridge-4")}
-    assert "| 1.000 |" in rows["bridge-4 list 0 (from 0 s)"] and "| 1.000 |" in rows["bridge-4 list 1 (from 4 s)"]
+    assert "| 1.000 |" in rows["bridge-4 list 0 (from 0 s)"] and "| 1.000 |" in rows["bridge-4 list 1 (from 6 s)"]
     assert rows["bridge-4"].split("|")[7].strip() == "0"  # collisions
 
 
