@@ -15,8 +15,6 @@ of it: the same coverage and times from the poses alone.
 from __future__ import annotations
 
 import argparse
-import os
-import random
 import subprocess
 import sys
 import tempfile
@@ -27,6 +25,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.profile_runtime import run_environment  # noqa: E402
 from gpg_msgs_py import topics  # noqa: E402
 
 
@@ -51,8 +50,7 @@ def main() -> int:
     p.add_argument("--rate", type=float, default=1.0)
     p.add_argument("--max-time", type=float, default=75.0)
     args = p.parse_args()
-    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(120, 200))),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = run_environment()
     with tempfile.TemporaryDirectory() as tmp:
         bag, plain = Path(tmp) / "bag", Path(tmp) / "plain_bag"
         run = subprocess.run([sys.executable, "-m", "gpg_ros.swarm", "--policy", args.policy, "--scenario",

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import subprocess
 import sys
 import tempfile
@@ -22,6 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.profile_runtime import run_environment  # noqa: E402
 from gpg_core.formations import formation_scenario  # noqa: E402
 from gpg_core.scenario import save_scenario  # noqa: E402
 from gpg_ros.intruder import KINDS  # noqa: E402
@@ -35,8 +35,7 @@ def main() -> int:
     p.add_argument("--for", dest="span", type=float, default=20.0)
     p.add_argument("--max-time", type=float, default=60.0)
     args = p.parse_args()
-    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(120, 200))),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = run_environment()
     intrusions = [w for kind in KINDS for w in ("--intruder", f"{kind}:{args.start:g}:{args.start + args.span:g}")]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

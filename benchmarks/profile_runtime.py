@@ -88,6 +88,13 @@ def run_processes(parent: int) -> dict[int, str]:
     return found
 
 
+def run_environment(low: int = 120, high: int = 200) -> dict:
+    """os.environ with this run's own DDS domain (GPG_BENCH_DOMAIN, else a random id in [low, high]) and localhost
+    discovery, for the gpg-swarm (or node) processes a script starts."""
+    return dict(os.environ, ROS_DOMAIN_ID=os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(low, high))),
+                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
 def real_time_flags(rate: float, hosts: int = 0) -> list[str]:
     """gpg-swarm's flags for a real-time run at `rate` simulated s per wall s, on `hosts` lab hosts when > 0."""
     return ["--rate", str(rate)] + (["--hosts", str(hosts)] if hosts else [])

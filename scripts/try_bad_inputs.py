@@ -13,8 +13,6 @@ this prints them all in one place.
 from __future__ import annotations
 
 import json
-import os
-import random
 import shutil
 import subprocess
 import sys
@@ -24,6 +22,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.profile_runtime import run_environment  # noqa: E402
+
 SI = ROOT / "policies" / "single_integrator"
 RING = ROOT / "scenarios" / "n20" / "F2-chevron-20.json"
 
@@ -61,8 +63,7 @@ def scenario_file(tmp: Path, name: str, change) -> Path:
 
 
 def main() -> int:
-    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(120, 200))),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = run_environment()
     py = [sys.executable, "-m"]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -1,4 +1,5 @@
-"""A node of a test's own over real DDS, for the ROS tests (imported by them; pytest puts tests/ on sys.path)."""
+"""A node of a test's own over real DDS and helpers for the ROS tests (imported by them; pytest puts tests/ on sys.path)."""
+import subprocess
 import time
 
 import rclpy
@@ -30,3 +31,25 @@ class RosPeer:
     def close(self) -> None:
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
+
+
+def stop(process) -> str:
+    """SIGINT a node's process (Ctrl-C), then SIGKILL it if it has not exited within 15 s; its output."""
+    process.send_signal(2)
+    try:
+        output, _ = process.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+    return output
+
+
+def odometry(x: float, y: float, stamp):
+    """nav_msgs/Odometry at (x, y) m of its frame, heading 0, stamped `stamp`."""
+    from nav_msgs.msg import Odometry
+
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation.w = 1.0
+    return msg

@@ -18,7 +18,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from gpg_core.drive import Frame2D  # noqa: E402
 from gpg_msgs_py import features as wire  # noqa: E402
 from gpg_msgs_py import state, topics  # noqa: E402
-from ros_peer import RosPeer  # noqa: E402
+from ros_peer import RosPeer, stop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SI = str(ROOT / "policies" / "single_integrator")
@@ -27,16 +27,6 @@ SI = str(ROOT / "policies" / "single_integrator")
 def start_agent(*ros_args):
     return subprocess.Popen([sys.executable, "-m", "gpg_ros.robot_agent", "--ros-args", *ros_args], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
-def stop(agent) -> str:
-    agent.send_signal(2)
-    try:
-        output, _ = agent.communicate(timeout=15)
-    except subprocess.TimeoutExpired:
-        agent.kill()
-        output, _ = agent.communicate()
-    return output
 
 
 def stamp_now(node):

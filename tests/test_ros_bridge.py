@@ -16,7 +16,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from gpg_core.scenario import Scenario, save_scenario  # noqa: E402
 from gpg_msgs_py import state, topics  # noqa: E402
 from gpg_ros.goals_publisher import GOALS_REQUEST  # noqa: E402
-from ros_peer import RosPeer  # noqa: E402
+from ros_peer import RosPeer, odometry, stop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,24 +25,6 @@ def start(module: str, *parameters: str) -> subprocess.Popen:
     args = [item for parameter in parameters for item in ("-p", parameter)]
     return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
-
-
-def stop(process: subprocess.Popen) -> str:
-    process.send_signal(2)
-    try:
-        output, _ = process.communicate(timeout=15)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        output, _ = process.communicate()
-    return output
-
-
-def odometry(x: float, y: float, stamp) -> Odometry:
-    msg = Odometry()
-    msg.header.stamp = stamp
-    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-    msg.pose.pose.orientation.w = 1.0
-    return msg
 
 
 def test_the_pose_aggregator_maps_each_robots_odometry_into_the_world_and_reports_a_stale_robot(ros_domain):

@@ -16,18 +16,11 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 
 from gpg_msgs_py import state, topics  # noqa: E402
-from test_ros_agent import RosPeer, start_agent, stop  # noqa: E402
+from ros_peer import RosPeer, odometry, stop  # noqa: E402
+from test_ros_agent import start_agent  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SI = str(ROOT / "policies" / "single_integrator")
-
-
-def odometry(x: float, y: float, stamp) -> Odometry:
-    msg = Odometry()
-    msg.header.stamp = stamp
-    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-    msg.pose.pose.orientation.w = 1.0
-    return msg
 
 
 def test_estop_commands_zero_within_one_control_period_release_resumes_and_exit_sends_zero(ros_domain):
