@@ -43,7 +43,7 @@ offline-demo: $(STAMP)
 	$(BIN)/gpg-demo --out runs/offline_demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 tests
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup tests
 
 benchmarks: $(STAMP)
 	$(BIN)/python benchmarks/training_throughput.py

@@ -1,4 +1,4 @@
-"""The state messages of a keyed fleet, signed: swarm poses, goal lists, goal requests and the e-stop.
+"""The state messages of a keyed fleet, signed: swarm poses, goal lists, goal requests, the e-stop, obstacles.
 
 Their standard types have no field for an authenticator (a PoseArray's
 frame_id is the frame RViz and TF look up; a Bool is one value), so a keyed
@@ -12,11 +12,15 @@ and the authenticator of gpg_msgs_py.fleet_key in its dimension label:
 | `/swarm/goals_signed` (latched) | the goals' x, y (m) | `/goals` |
 | `/swarm/goals_request_signed` (latched) | a new goal list for the goals publisher | `/swarm/goals_request` |
 | `/swarm/estop_signed` (latched) | 1 (stop) or 0 | `/swarm/estop` |
+| `/obstacles_signed` (latched) | the disks' x, y, r (m) | `/obstacles` |
 
 A keyed agent acts on the companions only; what arrives on the standard topics
 is counted as refused ("unsigned"), so tools keep their standard messages and
 an intruder's go nowhere. Each companion's stamp must not go back
-(`NewerStamps`): an older one is a replay.
+(`NewerStamps`): an older one is a replay. The latched companions are repeated
+every REPEAT_S by their publishers: a latched reader keeps the newest message
+only, so a flood of forged ones could otherwise keep the fleet's from a robot
+that starts late.
 """
 from __future__ import annotations
 
@@ -24,13 +28,16 @@ import numpy as np
 
 from gpg_msgs_py import cdr
 from gpg_msgs_py.fleet_key import FleetKey, Refused
+from gpg_msgs_py.state import StateRejected, obstacle_rows
 
 POSES_SIGNED = "/swarm/poses_signed"
 GOALS_SIGNED = "/swarm/goals_signed"
 GOALS_REQUEST_SIGNED = "/swarm/goals_request_signed"
 ESTOP_SIGNED = "/swarm/estop_signed"
+OBSTACLES_SIGNED = "/obstacles_signed"
 KINDS = {POSES_SIGNED: b"poses", GOALS_SIGNED: b"goals", GOALS_REQUEST_SIGNED: b"goals request",
-         ESTOP_SIGNED: b"estop"}
+         ESTOP_SIGNED: b"estop", OBSTACLES_SIGNED: b"obstacles"}
+REPEAT_S = 1.0  # wall s between repeats of a latched companion (the goal list, the obstacles)
 
 
 class StateRefused(Refused):
@@ -73,6 +80,18 @@ def read_points(topic: str, key: FleetKey, data: bytes, newer: "NewerStamps") ->
     positions = points(values, topic)
     newer.admit(topic, stamp)
     return stamp, positions
+
+
+def read_obstacles(key: FleetKey, data: bytes, newer: "NewerStamps") -> tuple[float, np.ndarray]:
+    """(stamp s, [M, 3] disks x, y, r m) of an obstacles companion: its authenticator checked, whole finite rows
+    with r > 0, its stamp not older than the newest taken; StateRefused otherwise."""
+    stamp, values = decode(OBSTACLES_SIGNED, key, data)
+    try:
+        disks = obstacle_rows(values)
+    except StateRejected as error:
+        raise StateRefused("malformed", f"{OBSTACLES_SIGNED}: {error}") from None
+    newer.admit(OBSTACLES_SIGNED, stamp)
+    return stamp, disks
 
 
 class NewerStamps:

@@ -108,7 +108,12 @@ def encode_obstacles(obstacles: np.ndarray) -> Float64MultiArray:
 
 def decode_obstacles(msg: Float64MultiArray) -> np.ndarray:
     """Float64MultiArray -> [M, 3]; StateRejected when malformed."""
-    data = np.asarray(msg.data, dtype=np.float64)
+    return obstacle_rows(msg.data)
+
+
+def obstacle_rows(values) -> np.ndarray:
+    """Float64 values x0, y0, r0, x1, ... (m) -> [M, 3] disks; StateRejected unless whole finite rows with r > 0."""
+    data = np.asarray(values, dtype=np.float64)
     if data.size % 3:
         raise StateRejected(f"obstacle message of {data.size} values, not rows of (x, y, r)")
     disks = data.reshape(-1, 3)

@@ -31,9 +31,11 @@ TABLE = table_of([
      ("0 (automatic) or a number from 0.1 to 1000", lambda v: v == 0 or 0.1 <= v <= 1000)),
     ("odom_topic", topics.ODOM, "", "own odometry, nav_msgs/Odometry", _TOPIC),
     ("cmd_vel_topic", topics.CMD_VEL, "", "velocity command output", _TOPIC),
-    ("poses_topic", topics.SWARM_POSES, "", "swarm poses, geometry_msgs/PoseArray, index = robot id", _TOPIC),
-    ("goals_topic", topics.GOALS, "", "goal list, geometry_msgs/PoseArray", _TOPIC),
-    ("obstacles_topic", topics.OBSTACLES, "", "obstacle disks, std_msgs/Float64MultiArray rows (x, y, r)", _TOPIC),
+    ("poses_topic", topics.SWARM_POSES, "", "swarm poses, geometry_msgs/PoseArray, index = robot id (keyed: "
+     "/swarm/poses_signed)", _TOPIC),
+    ("goals_topic", topics.GOALS, "", "goal list, geometry_msgs/PoseArray (keyed: /swarm/goals_signed)", _TOPIC),
+    ("obstacles_topic", topics.OBSTACLES, "", "obstacle disks, std_msgs/Float64MultiArray rows (x, y, r) (keyed: "
+     "/obstacles_signed)", _TOPIC),
     ("twist_stamped", False, "", "publish geometry_msgs/TwistStamped instead of Twist"),
     ("sense_radius", 0.0, "m", "robots and obstacles farther away are ignored; 0: the policy's", _AT_LEAST_0),
     ("comm_radius", 0.0, "m", "graph neighbours are at most this far; 0: the policy's", _AT_LEAST_0),

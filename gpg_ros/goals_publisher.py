@@ -30,7 +30,6 @@ from gpg_msgs_py import runtime, signed_state, state, topics
 from gpg_msgs_py.fleet_key import FleetKey
 
 GOALS_REQUEST = "/swarm/goals_request"  # geometry_msgs/PoseArray: a new goal list for the fleet
-SIGNED_REPEAT_S = 1.0  # s between repeats of a keyed fleet's signed goal list (readers keep the newest only)
 
 
 def read_goal_file(path: str | Path) -> tuple[np.ndarray, float | None, float | None, np.ndarray]:
@@ -97,7 +96,7 @@ class GoalsPublisher(Node):
         self.current: tuple | None = None  # (stamp, goals [M, 2]) of the list in force
         self._publish(goals, f"{len(goals)} goals from {p['goals_file']}")
         if self.fleet_key is not None:  # repeated: a flood of forged lists cannot keep the fleet's from its readers
-            self.create_timer(SIGNED_REPEAT_S, self._repeat_signed)
+            self.create_timer(signed_state.REPEAT_S, self._repeat_signed)
 
     def problem(self, goals: np.ndarray) -> str | None:
         """Why the goal list [M, 2] (m) must not go out, or None."""

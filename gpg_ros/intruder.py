@@ -1,19 +1,23 @@
 """The laboratory's intruder: a participant on the fleet's domain without its key (gpg-swarm --intruder).
 
-    python -m gpg_ros.intruder --robots N --what goals:4:24 --what estop:4:24 ... [--rate HZ]
+    python -m gpg_ros.intruder --robots N --what goals:4:24 --what features:4:24:200 ... [--target ROBOT]
 
-From T0 to T1 simulated seconds (played against /clock) it publishes, `rate`
-times a second, what an attacker on the network could:
+Each `--what WHAT:T0:T1[:RATE]` publishes from T0 to T1 simulated seconds
+(played against /clock), RATE messages a second (default 10; up to thousands:
+they go out in bursts at most MAX_TICK_HZ times a second), what an attacker on
+the network could:
 
 - goals: a goal list of its own (the fleet's first list mirrored in x) on `/goals`, and signed with a key of
   its own on `/swarm/goals_signed`;
 - estop: `/swarm/estop` true (latched), and signed with its own key on `/swarm/estop_signed`;
-- features: a feature message of every robot, random values at the robot's current step, on each robot's
-  `gpg/features` topic, without an authenticator;
-- replay: the robots' own feature and assignment messages, recorded as they pass and published again about
-  a second later (valid authenticators, old counters);
+- obstacles: a disk over the fleet's goals on `/obstacles`, and signed with its own key on `/obstacles_signed`;
 - poses: every robot 1 m off where it is, on `/swarm/poses` and signed with its own key on
-  `/swarm/poses_signed`.
+  `/swarm/poses_signed`;
+- features: messages on the target robot's `gpg/features` topic, in turn well-formed with random values at
+  the robot's current step (no authenticator), a real message of its own with random bytes changed, and
+  random bytes;
+- replay: the target robot's own feature and assignment messages, recorded as they pass and published again
+  about REPLAY_DELAY_S later (valid authenticators, old counters); RATE is not used: each is replayed once.
 
 On exit it prints one line of what it sent, per kind. Whether the fleet refused
 it is in the agents' diagnostics (gpg-swarm's summary adds them up).
@@ -35,58 +39,67 @@ from gpg_msgs_py import cdr, runtime, signed_state, state, topics
 from gpg_msgs_py import features as wire
 from gpg_msgs_py.fleet_key import FleetKey
 
-KINDS = ("goals", "estop", "features", "replay", "poses")
+KINDS = ("goals", "estop", "obstacles", "poses", "features", "replay")
+DEFAULT_RATE_HZ = 10.0
+MAX_TICK_HZ = 100.0  # the intruder's timer at most: a higher RATE goes out in bursts
 REPLAY_DELAY_S = 1.0  # wall s between recording a robot's message and publishing it again
+USAGE = f"expected WHAT:T0:T1[:RATE] with WHAT one of {', '.join(KINDS)}, 0 <= T0 < T1 (simulated s), RATE > 0 (Hz)"
 
 
-def parse_what(text: str) -> tuple[str, float, float]:
-    """'goals:4:24' -> ('goals', 4.0, 24.0); ValueError in one line otherwise."""
-    kind, _, span = text.partition(":")
-    t0, _, t1 = span.partition(":")
+def parse_what(text: str) -> tuple[str, float, float, float]:
+    """'goals:4:24' -> ('goals', 4.0, 24.0, DEFAULT_RATE_HZ); 'features:4:24:200' -> (..., 200.0); ValueError in
+    one line otherwise."""
+    kind, *numbers = text.split(":")
     try:
-        start, end = float(t0), float(t1)
+        start, end, *rate = [float(n) for n in numbers]
     except ValueError:
-        raise ValueError(f"--intruder {text!r}: expected WHAT:T0:T1 with WHAT one of {', '.join(KINDS)}") from None
-    if kind not in KINDS or not 0 <= start < end:
-        raise ValueError(f"--intruder {text!r}: expected WHAT:T0:T1 with WHAT one of {', '.join(KINDS)} and "
-                         f"0 <= T0 < T1 (simulated s)")
-    return kind, start, end
+        raise ValueError(f"--intruder {text!r}: {USAGE}") from None
+    rate = rate[0] if len(rate) == 1 else (DEFAULT_RATE_HZ if not rate else -1.0)
+    if kind not in KINDS or not 0 <= start < end or not 0 < rate < 1e6:
+        raise ValueError(f"--intruder {text!r}: {USAGE}")
+    return kind, start, end, rate
 
 
 class Intruder(Node):
     """The intruder node; see the module docstring."""
 
-    def __init__(self, robots: int, plan: list[tuple[str, float, float]], rate: float, goals: np.ndarray):
+    def __init__(self, robots: int, plan: list[tuple[str, float, float, float]], goals: np.ndarray, target: int = 0):
         super().__init__("intruder")
-        self.robots, self.plan = robots, plan
+        self.robots, self.plan, self.target = robots, plan, target
         self.own_key = FleetKey(os.urandom(32))  # a key of its own: not the fleet's
         self.goals = goals * np.array([-1.0, 1.0])
+        centre, spread = goals.mean(axis=0), float(np.ptp(goals, axis=0).max(initial=0.0))
+        self.obstacle = np.array([[centre[0], centre[1], spread / 2 + 1.0]])
         self.sim_time = 0.0
         self.positions: np.ndarray | None = None
         self.sent = collections.Counter()
+        self.owed = collections.Counter()  # kind -> messages due but not yet sent (a fraction carried over)
         self.recorded: collections.deque = collections.deque()  # (wall s, publisher, CDR bytes)
+        self.own_messages: collections.deque = collections.deque(maxlen=16)  # the target's, for mutation
         self.rng = np.random.default_rng(0)
         self.pubs = {
             "goals": self.create_publisher(PoseArray, topics.GOALS, topics.LATCHED),
             "goals_signed": self.create_publisher(Float64MultiArray, signed_state.GOALS_SIGNED, topics.LATCHED),
             "estop": self.create_publisher(Bool, topics.ESTOP, topics.LATCHED),
             "estop_signed": self.create_publisher(Float64MultiArray, signed_state.ESTOP_SIGNED, topics.LATCHED),
+            "obstacles": self.create_publisher(Float64MultiArray, topics.OBSTACLES, topics.LATCHED),
+            "obstacles_signed": self.create_publisher(Float64MultiArray, signed_state.OBSTACLES_SIGNED,
+                                                      topics.LATCHED),
             "poses": self.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE),
             "poses_signed": self.create_publisher(Float64MultiArray, signed_state.POSES_SIGNED, topics.STATE),
+            "features": self.create_publisher(Float64MultiArray, topics.features_topic(target),
+                                              topics.FEATURES_REALTIME),
+            "assignment": self.create_publisher(Float64MultiArray, topics.assignment_topic(target),
+                                                topics.ASSIGNMENT_REALTIME),
         }
-        self.robot_pubs = {(kind, i): self.create_publisher(Float64MultiArray, topic(i), qos)
-                           for kind, topic, qos in (("features", topics.features_topic, topics.FEATURES_REALTIME),
-                                                    ("assignment", topics.assignment_topic, topics.ASSIGNMENT_REALTIME))
-                           for i in range(robots)}
         self.create_subscription(Clock, topics.CLOCK, self._on_clock, topics.STATE)
         self.create_subscription(PoseArray, topics.SWARM_POSES, self._on_poses, topics.SENSOR, raw=True)
-        if any(kind == "replay" for kind, _, _ in plan):
-            for (kind, i), publisher in self.robot_pubs.items():
-                topic = (topics.features_topic if kind == "features" else topics.assignment_topic)(i)
-                qos = topics.FEATURES_REALTIME if kind == "features" else topics.ASSIGNMENT_REALTIME
-                self.create_subscription(Float64MultiArray, topic, lambda data, p=publisher: self._record(p, data),
-                                         qos, raw=True)
-        self.create_timer(1.0 / rate, self._act)
+        for kind, qos in (("features", topics.FEATURES_REALTIME), ("assignment", topics.ASSIGNMENT_REALTIME)):
+            topic = (topics.features_topic if kind == "features" else topics.assignment_topic)(target)
+            self.create_subscription(Float64MultiArray, topic, lambda data, k=kind: self._record(k, data), qos,
+                                     raw=True)
+        self.tick_s = 1.0 / min(MAX_TICK_HZ, max(rate for _, _, _, rate in plan)) if plan else 1.0
+        self.create_timer(self.tick_s, self._act)
 
     def _on_clock(self, msg: Clock) -> None:
         self.sim_time = state.stamp_to_seconds(msg.clock)
@@ -97,41 +110,67 @@ class Intruder(Node):
         except cdr.CdrError:
             pass
 
-    def _record(self, publisher, data: bytes) -> None:
-        if self._active("replay"):
-            self.recorded.append((self.get_clock().now().nanoseconds * 1e-9, publisher, bytes(data)))
+    def _record(self, kind: str, data: bytes) -> None:
+        data = bytes(data)
+        if kind == "features":
+            self.own_messages.append(data)
+        if self._rate("replay"):
+            self.recorded.append((self.get_clock().now().nanoseconds * 1e-9, self.pubs[kind], data))
 
-    def _active(self, kind: str) -> bool:
-        return any(k == kind and t0 <= self.sim_time < t1 for k, t0, t1 in self.plan)
+    def _rate(self, kind: str) -> float:
+        """Messages a second of `kind` now (0: not active)."""
+        return sum(rate for k, t0, t1, rate in self.plan if k == kind and t0 <= self.sim_time < t1)
+
+    def _due(self, kind: str) -> int:
+        """How many messages of `kind` go out this tick: its rate times the tick, the fraction carried over."""
+        self.owed[kind] += self._rate(kind) * self.tick_s
+        count = int(self.owed[kind])
+        self.owed[kind] -= count
+        return count
 
     def _act(self) -> None:
         stamp = state.seconds_to_stamp(self.sim_time)
-        if self._active("goals"):
-            self.pubs["goals"].publish(state.encode_points(self.goals, stamp))
-            self.pubs["goals_signed"].publish(signed_state.encode(signed_state.GOALS_SIGNED, self.own_key, stamp,
-                                                                  self.goals))
-            self.sent["goals"] += 2
-        if self._active("estop"):
-            self.pubs["estop"].publish(Bool(data=True))
-            self.pubs["estop_signed"].publish(signed_state.encode(signed_state.ESTOP_SIGNED, self.own_key, stamp, [1.0]))
-            self.sent["estop"] += 2
-        if self._active("poses") and self.positions is not None:
-            shifted = self.positions + 1.0
-            self.pubs["poses"].publish(state.encode_points(shifted, stamp))
-            self.pubs["poses_signed"].publish(signed_state.encode(signed_state.POSES_SIGNED, self.own_key, stamp,
-                                                                  shifted))
-            self.sent["poses"] += 2
-        if self._active("features"):
-            step = int(round(self.sim_time / 0.1))
-            for i in range(self.robots):
-                message = wire.FeatureMessage(i, step, 0, 1, self.rng.normal(size=18))
-                self.robot_pubs[("features", i)].publish(wire.encode_cdr(message))
-                self.sent["features"] += 1
+        for _ in range(self._due("goals")):
+            self._send("goals", state.encode_points(self.goals, stamp), self.goals, stamp)
+        for _ in range(self._due("estop")):
+            self._send("estop", Bool(data=True), [1.0], stamp)
+        for _ in range(self._due("obstacles")):
+            self._send("obstacles", state.encode_obstacles(self.obstacle), self.obstacle, stamp)
+        for _ in range(self._due("poses")):
+            if self.positions is not None:
+                shifted = self.positions + 1.0
+                self._send("poses", state.encode_points(shifted, stamp), shifted, stamp)
+        for n in range(self._due("features")):
+            self.pubs["features"].publish(self._random_feature_message(n))
+            self.sent["features"] += 1
         now = self.get_clock().now().nanoseconds * 1e-9
         while self.recorded and now - self.recorded[0][0] >= REPLAY_DELAY_S:
             _, publisher, data = self.recorded.popleft()
             publisher.publish(data)
             self.sent["replay"] += 1
+
+    def _send(self, kind: str, plain, values, stamp) -> None:
+        """`kind`'s standard message, and its signed companion under the intruder's own key."""
+        self.pubs[kind].publish(plain)
+        topic = {"goals": signed_state.GOALS_SIGNED, "estop": signed_state.ESTOP_SIGNED,
+                 "obstacles": signed_state.OBSTACLES_SIGNED, "poses": signed_state.POSES_SIGNED}[kind]
+        self.pubs[f"{kind}_signed"].publish(signed_state.encode(topic, self.own_key, stamp, values))
+        self.sent[kind] += 2
+
+    def _random_feature_message(self, n: int) -> bytes:
+        """CDR bytes for the target's feature topic, in turn: well-formed at its current step with random values;
+        one of its own messages with random bytes changed; random bytes."""
+        if n % 3 == 0 or not self.own_messages:
+            step = int(round(self.sim_time / 0.1))
+            message = wire.FeatureMessage(self.target, step, int(self.rng.integers(0, 2)), int(self.rng.integers(0, 3)),
+                                          self.rng.normal(size=int(self.rng.choice([18, 2, 64]))))
+            return wire.encode_cdr(message)
+        if n % 3 == 1:
+            data = np.frombuffer(self.own_messages[int(self.rng.integers(len(self.own_messages)))], np.uint8).copy()
+            at = self.rng.integers(0, len(data), size=int(self.rng.integers(1, 8)))
+            data[at] = self.rng.integers(0, 256, size=len(at))
+            return data.tobytes()
+        return self.rng.integers(0, 256, size=int(self.rng.integers(0, 400)), dtype=np.uint8).tobytes()
 
     def close(self) -> None:
         print("intruder: sent " + (", ".join(f"{count} {kind}" for kind, count in sorted(self.sent.items())) or
@@ -141,8 +180,8 @@ class Intruder(Node):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="gpg_ros.intruder", description=__doc__.split("\n\n")[0])
     p.add_argument("--robots", type=int, required=True)
-    p.add_argument("--what", action="append", default=[], metavar="WHAT:T0:T1")
-    p.add_argument("--rate", type=float, default=10.0, help="Hz of each kind's messages (features: per robot)")
+    p.add_argument("--what", action="append", default=[], metavar="WHAT:T0:T1[:RATE]")
+    p.add_argument("--target", type=int, default=0, help="the robot whose topics features and replay aim at")
     p.add_argument("--scenario", default=None, help="the fleet's scenario (its goals, mirrored, are the forged list)")
     args = p.parse_args(argv)
     try:
@@ -156,7 +195,7 @@ def main(argv=None) -> int:
 
         goals = load_scenario(args.scenario).goals
     stop = runtime.init([])
-    node = Intruder(args.robots, plan, args.rate, goals)
+    node = Intruder(args.robots, plan, goals, args.target)
     executor = runtime.make_executor()
     executor.add_node(node)
     runtime.spin_until(executor, stop, [node])

@@ -283,7 +283,8 @@ class RobotAgent(Node):
             self.create_subscription(PoseArray, p["poses_topic"], self._delayed(self._on_poses), sensed, raw=True)
             self.create_subscription(PoseArray, p["goals_topic"], self._on_goals, topics.LATCHED)
             self.create_subscription(Bool, topics.ESTOP, self._on_estop, topics.LATCHED)
-        else:  # a keyed fleet acts on its signed poses, goals and e-stop only (gpg_msgs_py.signed_state): the
+            self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
+        else:  # a keyed fleet acts on its signed poses, goals, e-stop and obstacles only (gpg_msgs_py.signed_state): the
             # standard topics (which its own nodes publish too, for tools) are not even read
             self.newer_stamps = signed_state.NewerStamps()
             self.create_subscription(Float64MultiArray, signed_state.POSES_SIGNED,
@@ -292,7 +293,8 @@ class RobotAgent(Node):
                                      topics.LATCHED, raw=True)
             self.create_subscription(Float64MultiArray, signed_state.ESTOP_SIGNED, self._on_signed_estop,
                                      topics.LATCHED, raw=True)
-        self.create_subscription(Float64MultiArray, p["obstacles_topic"], self._on_obstacles, topics.LATCHED)
+            self.create_subscription(Float64MultiArray, signed_state.OBSTACLES_SIGNED, self._on_signed_obstacles,
+                                     topics.LATCHED, raw=True)
         self.receive_features = self._delayed(self._on_features)  # what the buses hand a message to
         self.receive_assignment = self._delayed(self._on_assignment)
         self.alarms = Alarms(self._now)  # every timer of the node clock (gpg_ros.alarms: none of rclpy's)
@@ -454,6 +456,13 @@ class RobotAgent(Node):
             self.obstacles = state.decode_obstacles(msg)
         except state.StateRejected as error:
             self._warn("obstacles", f"ignoring the obstacle list: {error}")
+
+    def _on_signed_obstacles(self, data: bytes) -> None:
+        """A keyed fleet's obstacle list (gpg_msgs_py.signed_state), its authenticator and stamp checked."""
+        try:
+            self.obstacles = signed_state.read_obstacles(self.fleet_key, data, self.newer_stamps)[1]
+        except signed_state.StateRefused as refused:
+            self._count_refused(refused, "an obstacle list")
 
     def _on_odom(self, data: bytes) -> None:
         """Own odometry, decoded from its CDR bytes (cdr.odometry_from_cdr)."""
@@ -690,9 +699,18 @@ class RobotAgent(Node):
         if isinstance(error, wire.FeatureRefused):
             self._count_refused(error, "a feature message")
             return
+        self._count_rejected(error, "a feature message")
+
+    def _count_rejected(self, error: Exception, what: str) -> None:
+        """A robot message that cannot be read (`error`, with the robot whose topic it came on, `topic_of`, when
+        the bus knows it): counted, one WARN line per kind of problem and sender every LOG_EVERY_S (the line is
+        built only then)."""
         self.stats["rejected"] += 1
-        self._warn(f"features: {_problem(error)}", f"rejected a feature message: {error} "
-                                                   f"({self.stats['rejected']} rejected in all)")
+        sender = getattr(error, "topic_of", None)
+        key = ("rejected", _problem(error), sender)
+        if time.monotonic() - self._last_log.get(key, -math.inf) >= LOG_EVERY_S:
+            where = f" on robot_{sender}'s topic" if sender is not None else ""
+            self._warn(key, f"rejected {what}{where}: {error} ({self.stats['rejected']} rejected in all)")
 
     def _count_refused(self, refused, what: str) -> None:
         """A message the fleet key refused (`refused`: a Refused with its cause, and the robot whose topic it came
@@ -796,7 +814,8 @@ class RobotAgent(Node):
             "listening": self.followed,
             "heard": self.heard_total, "received": sum(arrivals.get(j, 0) for j in self.controller.neighbours),
             "from_others": sum(n for j, n in arrivals.items() if j not in self.followed),
-            "goal": self.controller.goal, "rounds": self.controller.rounds, **self._assignment_state(),
+            "goal": self.controller.goal, "rounds": self.controller.rounds, "obstacles": len(self.obstacles),
+            **self._assignment_state(),
             "assignment_cpu_s": round(self.assignment_cpu.seconds, 6),
             "hops_late": self.stats["hops_late"], "rejected": self.stats["rejected"], "refused": dict(self.refused),
             "steps_cut": self.stats["steps_cut"], "latency_s": round(latency, 6), "pose_age_s": round(age, 6)})))
@@ -886,9 +905,7 @@ class RobotAgent(Node):
         if isinstance(error, assignment_wire.AssignmentRefused):
             self._count_refused(error, "an assignment message")
             return
-        self.stats["rejected"] += 1
-        self._warn(f"assignment: {_problem(error)}", f"rejected an assignment message: {error} "
-                                                     f"({self.stats['rejected']} rejected in all)")
+        self._count_rejected(error, "an assignment message")
 
     def _on_assignment(self, received: assignment_wire.Received) -> None:
         """A followed robot's assignment message (or lockstep silent marker), decoded by the bus; in lockstep it
@@ -995,8 +1012,12 @@ def start_ticks(clock_node, agents):
 
 def _problem(error: Exception) -> str:
     """The kind of a rejection: its text with the numbers taken out, so that a flood of random messages (each
-    naming other values) still logs one line per kind of problem every LOG_EVERY_S, not one per message."""
-    return re.sub(r"[-+]?\d[\d.e+-]*", "#", str(error))
+    naming other values) still logs one line per kind of problem every LOG_EVERY_S, not one per message. Worked
+    out once per message (the feature bus hands one rejection to every agent of the process that follows the
+    sender)."""
+    if not hasattr(error, "problem"):
+        error.problem = re.sub(r"[-+]?\d[\d.e+-]*", "#", str(error))
+    return error.problem
 
 
 _OPEN_FLEET_WARNED = []  # a process's agents warn once between them

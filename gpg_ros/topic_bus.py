@@ -160,8 +160,12 @@ def feature_bus(node: Node, vector_sizes, qos, key: FleetKey | None = None) -> T
     within REPEAT_S taken, steps up to REORDER_STEPS behind let through)."""
     sizes = list(vector_sizes)
     if key is None:
-        return TopicBus(node, topics.features_topic, lambda data, sender: wire.decode_cdr_once(data, sizes),
-                        wire.FeatureRejected, qos, "receive_features", "features_rejected")
+        def decode_open(data: bytes, sender: int):
+            with _on_topic_of(sender):
+                return wire.decode_cdr_once(data, sizes)
+
+        return TopicBus(node, topics.features_topic, decode_open, wire.FeatureRejected, qos, "receive_features",
+                        "features_rejected")
     window = ReplayWindow(REPEAT_S, behind=REORDER_STEPS)
 
     def decode(data: bytes, sender: int):
@@ -181,8 +185,12 @@ def assignment_bus(node: Node, spec, num_robots: int | None, qos, key: FleetKey 
     authenticator checked first and each sender's rounds held to its ReplayWindow."""
     bound = assignment_wire.MAX_ROBOTS if num_robots is None else num_robots
     if key is None:
-        return TopicBus(node, topics.assignment_topic, lambda data, sender: assignment_wire.decode_cdr(data, spec, bound),
-                        assignment_wire.AssignmentRejected, qos, "receive_assignment", "assignment_rejected")
+        def decode_open(data: bytes, sender: int):
+            with _on_topic_of(sender):
+                return assignment_wire.decode_cdr(data, spec, bound)
+
+        return TopicBus(node, topics.assignment_topic, decode_open, assignment_wire.AssignmentRejected, qos,
+                        "receive_assignment", "assignment_rejected")
     window = ReplayWindow(REPEAT_S)
 
     def decode(data: bytes, sender: int):
@@ -220,10 +228,10 @@ def _admit(window: ReplayWindow, sender: int, counter: tuple, refusal) -> None:
 
 @contextlib.contextmanager
 def _on_topic_of(sender: int):
-    """A refusal raised within names the robot whose topic the message came on (its `topic_of` attribute), so the
-    agents log one line per cause and sender."""
+    """A rejection or refusal raised within names the robot whose topic the message came on (its `topic_of`
+    attribute), so the agents log one line per cause and sender."""
     try:
         yield
-    except (wire.FeatureRefused, assignment_wire.AssignmentRefused) as refused:
-        refused.topic_of = sender
+    except (wire.FeatureRejected, assignment_wire.AssignmentRejected) as rejected:
+        rejected.topic_of = sender
         raise

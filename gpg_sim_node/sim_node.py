@@ -120,7 +120,6 @@ PARAMETERS = table_of([
 BY_NAME = {parameter.name: parameter for parameter in PARAMETERS}
 
 
-SIGNED_REPEAT_S = 1.0  # wall s between repeats of a keyed fleet's signed goal list
 READY_GRACE_S = 0.5  # wall s between every reader matched at the simulator and its first step: discovery is
 # asymmetric, a reader may match the simulator's writers a moment after they matched it (and drop what came first)
 SILENT_AFTER_S = 1.0  # simulated s without a command after which a robot base reports ERROR
@@ -197,6 +196,11 @@ class SimNode(Node):
         if self.fleet_key is not None:
             self.signed_poses_pub = self.create_publisher(Float64MultiArray, signed_state.POSES_SIGNED, topics.STATE)
             self.signed_goals_pub = self.create_publisher(Float64MultiArray, signed_state.GOALS_SIGNED, topics.LATCHED)
+            self.signed_obstacles_pub = self.create_publisher(Float64MultiArray, signed_state.OBSTACLES_SIGNED,
+                                                              topics.LATCHED)
+            self.signed_obstacles = signed_state.encode(signed_state.OBSTACLES_SIGNED, self.fleet_key,
+                                                        state.seconds_to_stamp(0.0), self.scenario.obstacles)
+            self.signed_obstacles_pub.publish(self.signed_obstacles)
         self.scenario_pub = self.create_publisher(String, topics.SCENARIO, topics.LATCHED)
         described = dict(self.scenario.to_dict(), dynamics={"kind": self.dynamics.kind, "dt": self.dynamics.dt,
                                                              "v_max": self.dynamics.v_max, "a_max": self.dynamics.a_max})
@@ -211,9 +215,8 @@ class SimNode(Node):
         self.ready_at: float | None = None  # wall s when _ready() first held
         self.pre_roll: list | None = None  # real time: [wall s the start poses went out, readers, wall s since]
         self._start_timer = self.create_timer(0.05, self._first_step, clock=self.wall_clock)
-        if self.fleet_key is not None and not p["bridge"]:
-            self.create_timer(SIGNED_REPEAT_S, lambda: self.signed_goals_pub.publish(self.signed_goals),
-                              clock=self.wall_clock)
+        if self.fleet_key is not None:
+            self.create_timer(signed_state.REPEAT_S, self._repeat_signed, clock=self.wall_clock)
         if p["lockstep"]:
             self.create_timer(0.01, self._check_timeout)
         self.get_logger().info(f"{self.scenario.name}: {n} robots, {self.dynamics.kind}, dt {self.dynamics.dt} s, "
@@ -270,12 +273,19 @@ class SimNode(Node):
         self.published_at = time.monotonic()
 
     def _publish_goals(self, goals: np.ndarray, stamp) -> None:
-        """The goal list on /goals, and signed beside it in a keyed fleet (repeated every SIGNED_REPEAT_S of wall
-        time: a latched reader keeps the newest message only, so a flood of forged lists cannot keep it out)."""
+        """The goal list on /goals, and signed beside it in a keyed fleet (repeated by _repeat_signed)."""
         self.goals_pub.publish(state.encode_points(goals, stamp))
         if self.fleet_key is not None:
             self.signed_goals = signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, stamp, goals)
             self.signed_goals_pub.publish(self.signed_goals)
+
+    def _repeat_signed(self) -> None:
+        """A keyed fleet's latched companions again, every signed_state.REPEAT_S of wall time: a latched reader
+        keeps the newest message only, so a flood of forged ones cannot keep the fleet's out (a bridged fleet's
+        goal list is the goals publisher's to repeat)."""
+        if not self.params["bridge"]:
+            self.signed_goals_pub.publish(self.signed_goals)
+        self.signed_obstacles_pub.publish(self.signed_obstacles)
 
     def _publish_markers(self) -> None:
         positions = self.world.positions.numpy()[0]

@@ -74,3 +74,14 @@ def ros_domain(monkeypatch):
         for name, value in variables.items():
             monkeypatch.setenv(name, value)
         yield int(variables["ROS_DOMAIN_ID"])
+
+
+# The modules whose tests run whole fleets over DDS (15-30 s each). They are collected first, so that the two
+# workers start on them and the many short tests fill in at the end, instead of one worker finishing a 30 s run
+# alone while the other idles.
+FLEET_RUN_MODULES = ("test_ros_swarm.py", "test_ros_faults.py", "test_ros_bridge.py", "test_ros_agent.py",
+                     "test_bag_analysis.py", "test_netlab.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: item.path.name not in FLEET_RUN_MODULES)

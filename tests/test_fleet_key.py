@@ -108,10 +108,33 @@ def test_signed_state_companions_carry_their_stamp_and_refuse_replays_and_other_
         assert refused.value.cause == cause
 
 
+def test_a_signed_obstacle_list_is_read_as_disks_and_a_bad_one_refused_by_cause():
+    from builtin_interfaces.msg import Time
+
+    from gpg_msgs_py import signed_state
+
+    key = FleetKey(SECRET)
+    disks = np.array([[1.0, 2.0, 0.5], [-3.0, 0.0, 1.0]])
+    newer = signed_state.NewerStamps()
+    stamp, read = signed_state.read_obstacles(key, signed_state.encode(signed_state.OBSTACLES_SIGNED, key,
+                                                                          Time(sec=2), disks), newer)
+    assert stamp == 2.0 and np.array_equal(read, disks)
+    for values, cause in [(disks[:, :2], "malformed"), (disks * [1, 1, -1], "malformed"), (disks, "replayed")]:
+        with pytest.raises(signed_state.StateRefused) as refused:  # rows of 2, a radius < 0, an older stamp
+            signed_state.read_obstacles(key, signed_state.encode(signed_state.OBSTACLES_SIGNED, key, Time(sec=1),
+                                                                 values), newer)
+        assert refused.value.cause == cause
+    goals_as_obstacles = signed_state.encode(signed_state.GOALS_SIGNED, key, Time(sec=3), disks)
+    with pytest.raises(signed_state.StateRefused) as refused:
+        signed_state.read_obstacles(key, goals_as_obstacles, newer)
+    assert refused.value.cause == "forged"
+
+
 def test_the_intruders_plan_is_read_in_one_line():
     from gpg_ros.intruder import parse_what
 
-    assert parse_what("goals:4:24") == ("goals", 4.0, 24.0)
-    for bad in ("goal:4:24", "estop:5:1", "features:x:3"):
+    assert parse_what("goals:4:24") == ("goals", 4.0, 24.0, 10.0)
+    assert parse_what("features:4:24:5000") == ("features", 4.0, 24.0, 5000.0)
+    for bad in ("goal:4:24", "estop:5:1", "features:x:3", "features:4:24:0", "features:4:24:5:6", "estop:4"):
         with pytest.raises(ValueError, match="expected WHAT:T0:T1"):
             parse_what(bad)

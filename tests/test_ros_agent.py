@@ -160,11 +160,11 @@ def test_bad_input_gives_one_clear_line_each_and_the_agent_keeps_running(ros_dom
 
 
 def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_domain, tmp_path):
-    """The fleet's poses and goals come signed; an intruder without the key publishes unsigned, other-key and
-    forged feature messages on a neighbour's topic, a goal list and a latched e-stop on the standard topics (which
-    a keyed agent does not read) and on their signed companions with its own key. All of it is refused, counted
-    by cause in the step diagnostics with one WARN line per cause, and the agent goes on driving to the fleet's
-    goal."""
+    """The fleet's poses, goals and obstacles come signed; an intruder without the key publishes unsigned,
+    other-key and forged feature messages on a neighbour's topic, a goal list, an obstacle list and a latched
+    e-stop on the standard topics (which a keyed agent does not read) and on their signed companions with its own
+    key. All of it is refused, counted by cause in the step diagnostics with one WARN line per cause, and the agent
+    goes on driving to the fleet's goal with the fleet's one obstacle."""
     import json
 
     from std_msgs.msg import Bool, String
@@ -199,6 +199,14 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
         forged_estop.publish(Bool(data=True))
         node.create_publisher(Float64MultiArray, signed_state.ESTOP_SIGNED, topics.LATCHED).publish(
             signed_state.encode(signed_state.ESTOP_SIGNED, other, stamp_now(node), [1.0]))
+        signed_obstacles = node.create_publisher(Float64MultiArray, signed_state.OBSTACLES_SIGNED, topics.LATCHED)
+        signed_obstacles.publish(signed_state.encode(signed_state.OBSTACLES_SIGNED, key, stamp_now(node),
+                                                     [[0.0, 10.0, 0.5]]))  # the fleet's one obstacle, far away
+        node.create_publisher(Float64MultiArray, topics.OBSTACLES, topics.LATCHED).publish(
+            state.encode_obstacles(np.array([[1.5, 0.0, 0.8], [2.5, 1.0, 0.3], [2.5, -1.0, 0.3]])))
+        test.spin_for(0.3)
+        signed_obstacles.publish(signed_state.encode(signed_state.OBSTACLES_SIGNED, other, stamp_now(node),
+                                                     [[1.5, 0.0, 0.8], [2.5, 1.0, 0.3]]))  # the intruder's, signed
         test.spin_for(0.5)
         signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, other, stamp_now(node),
                                                  np.array([[-3.0, 0.0], [0.6, 0.0]])))  # the intruder's, signed
@@ -226,12 +234,13 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
         test.close()
     refused = diagnostics[-1].get("refused", {}) if diagnostics else {}
     assert min(refused.get(cause, 0) for cause in ("unsigned", "forged")) > 5, (refused, output[-2000:])
-    assert refused.get("other fleet", 0) > 7, refused  # the features, the signed e-stop and goals of another key
+    assert refused.get("other fleet", 0) > 8, refused  # the features, the signed e-stop, goals, obstacles of another key
     lines = output.splitlines()
     for cause in ("without the fleet's authenticator", "signed with another key", "authenticator does not match"):
         on_topic = [line for line in lines if cause in line and "on robot_1's topic" in line]
         assert 1 <= len(on_topic) <= 2, (cause, output[-2000:])  # one line per cause and sender every 5 s
     assert "e-stop: commanding zero" not in output
+    assert diagnostics[-1]["obstacles"] == 1, diagnostics[-1]  # the fleet's; neither of the intruder's lists
     # toward +x, the fleet's goal at (3, 0), never toward the intruder's at (-3, 0) (how fast depends on the load:
     # an agent behind on its poses widens its safety margin beside its neighbour 0.6 m away)
     assert len(commands) > 20 and min(commands[-10:]) > -0.2 and np.median(commands[-10:]) > 0.0, commands[-10:]

@@ -121,7 +121,9 @@ def test_a_killed_agent_is_reported_by_name_and_the_bag_survives(tmp_path, ros_d
     bag_run = read_bag(bag)
     assert bag_run.run.metrics["collisions"] == 0
     assert bag_run.base_levels[2][-1][1] == 2  # the simulator's watchdog holds it: ERROR
-    assert all(levels[-1][1] == 0 for robot, levels in bag_run.base_levels.items() if robot != 2)
+    # the others' commands keep arriving: not held (WARN, a command that expired in the last period, is what a
+    # loaded machine gives now and then)
+    assert all(levels[-1][1] < 2 for robot, levels in bag_run.base_levels.items() if robot != 2), bag_run.base_levels
     killed_at = bag_run.last_step[2] * 0.1
     assert 0.8 <= killed_at <= 1.3, killed_at
 

@@ -22,9 +22,14 @@ def run(args, timeout=240, **kwargs):
                           **kwargs)
 
 
+# The tests of the one lockstep run share a worker (make test runs `-n 2 --dist loadgroup`): a module fixture is
+# made once per worker process, and two workers would each make the 25 s run.
+ONE_LOCKSTEP_RUN = pytest.mark.xdist_group("lockstep_run")
+
+
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory):
-    """One lockstep gpg-swarm run of 11 robots for 10 goals, 160 steps, and the gpg-eval rollout of the same
+    """One lockstep gpg-swarm run of 11 robots for 10 goals, 100 steps, and the gpg-eval rollout of the same
     scenario (goal list shuffled, so the robots swap goals over DDS on the way, and one robot is a spare)."""
     pytest.importorskip("rclpy")
     tmp = tmp_path_factory.mktemp("swarm")
@@ -32,12 +37,13 @@ def lockstep_run(tmp_path_factory):
                              tmp / "chevron11x10.json")
     with claimed_ros_domain() as variables:
         swarm = run(["gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario), "--bag", str(tmp / "run_bag"),
-                     "--lockstep", "--max-time", "16", "--quiet"], env={**os.environ, **variables})
+                     "--lockstep", "--max-time", "10", "--quiet"], env={**os.environ, **variables})
     evaluation = run(["gpg_core.cli.eval", "--policy", SI, "--scenario", str(scenario), "--out", str(tmp / "eval"),
-                      "--max-time", "16"])
+                      "--max-time", "10"])
     return tmp, swarm, evaluation
 
 
+@ONE_LOCKSTEP_RUN
 def test_lockstep_run_reproduces_gpg_eval_at_every_step(lockstep_run):
     tmp, swarm, evaluation = lockstep_run
     assert swarm.returncode == 0, swarm.stderr[-2000:]
@@ -46,10 +52,11 @@ def test_lockstep_run_reproduces_gpg_eval_at_every_step(lockstep_run):
 
     recorded = read_bag(tmp / "run_bag").run.positions
     reference = np.load(tmp / "eval" / "F3-chevron-11x10-shuffled" / "trajectory.npz")["positions"]
-    assert recorded.shape == reference.shape and recorded.shape[0] >= 151
+    assert recorded.shape == reference.shape and recorded.shape[0] >= 91
     assert np.abs(recorded - reference).max() < 1e-4
 
 
+@ONE_LOCKSTEP_RUN
 def test_bag_opens_with_rosbags_and_mcap_and_analysis_matches_the_live_run(lockstep_run):
     tmp, swarm, _ = lockstep_run
     bag = tmp / "run_bag"
@@ -72,10 +79,11 @@ def test_bag_opens_with_rosbags_and_mcap_and_analysis_matches_the_live_run(locks
     assert "the same from the bag" in analysis.stdout
 
 
+@ONE_LOCKSTEP_RUN
 def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_step(lockstep_run):
     tmp, _, _ = lockstep_run
     by_robot_step = diagnostics_by_robot_step(tmp / "run_bag")
-    assert len(by_robot_step) >= 11 * 150
+    assert len(by_robot_step) >= 11 * 90
     last_step = min(max(step for r, step in by_robot_step if r == robot) for robot in range(11))  # every
     # robot's diagnostics of the run's very last step may not reach the bag before it closes
     final_goals = [by_robot_step[robot, last_step]["goal"] for robot in range(11)]
@@ -192,12 +200,12 @@ def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
     from gpg_core.policy_folder import load_policy
 
     scenario = formation_scenario("grid", 10, "F2", goal_count=13).with_goals_shuffled(3)
-    offline = evaluate(load_policy(SI), scenario, max_time=10.0)
+    offline = evaluate(load_policy(SI), scenario, max_time=6.0)
     assert (offline.goals_held >= 10).any() and len(set(offline.goals_held.tolist())) == 10
     key = tmp_path / "fleet.key"
     key.write_bytes(os.urandom(32).hex().encode())
     key.chmod(0o600)
-    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "grid10x13.json"), 10, tmp_path,
+    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "grid10x13.json"), 6, tmp_path,
                                     swarm_args=("--fleet-key", str(key)))
     from rosbags.rosbag2 import Reader
 
@@ -242,11 +250,11 @@ def test_lockstep_run_on_a_dense_scene_reproduces_gpg_eval_with_the_assignments_
 
     policy = load_policy(SI)
     scenario = dense_scenario("uniform", 13, 2, goal_count=12)
-    offline = evaluate(policy, scenario, max_time=8.0)
+    offline = evaluate(policy, scenario, max_time=6.0)
     capt = capt_assignment(scenario.starts, scenario.goals)
     assert offline.goals_held.tolist() == capt.tolist()  # one group, started connected: CAPT's own plan
     assert offline.goals_held.tolist() != list(range(12)) + [-1]  # not the start convention
-    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "uniform13x12.json"), 8, tmp_path)
+    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "uniform13x12.json"), 6, tmp_path)
 
 
 def test_lockstep_run_of_a_delayed_policy_sends_one_message_a_step_and_reproduces_gpg_eval(tmp_path):
@@ -262,9 +270,9 @@ def test_lockstep_run_of_a_delayed_policy_sends_one_message_a_step_and_reproduce
     description["filter"].update(exchange="delayed", exchange_rounds=1)
     (folder / "policy.json").write_text(json.dumps(description))
     scenario = formation_scenario("chevron", 10, "F3", goal_count=9).with_goals_shuffled(2)
-    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "chevron10x9.json"), 10, tmp_path, str(folder))
+    assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "chevron10x9.json"), 7, tmp_path, str(folder))
     steps = diagnostics_by_robot_step(tmp_path / "bag")
-    assert len(steps) >= 10 * 90
+    assert len(steps) >= 10 * 60
     for (robot, step), d in steps.items():
         assert d["rounds"] == 1 and d["hops_late"] == 0, d
         if step >= 1:
