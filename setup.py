@@ -62,6 +62,7 @@ setup(
             "goals_publisher = gpg_ros.goals_publisher:main",
             "fleet_markers = gpg_ros.fleet_markers:main",
             "fleet_command = gpg_ros.fleet_command:main",
+            "sros2_policy = gpg_ros.sros2_policy:main",
         ]
     },
     zip_safe=True,

@@ -36,6 +36,13 @@ QoS:
   asynchronous runs (the newest, never a queue of stale ones).
 - LATCHED: reliable, transient local, keep last 1 for the goal list and the
   obstacles, which are published once and must reach late joiners.
+- SIGNED_SENSOR, SIGNED_LATCHED: how a keyed fleet's agents read the signed
+  companions (gpg_msgs_py.signed_state), as SENSOR and LATCHED but keep last 8:
+  a reader's keep-last history is shared by every writer of the topic, so at
+  depth 1 a forged message that arrives just after the fleet's replaces it
+  before the agent takes it (an intruder's signed poses at 10 Hz slowed a
+  30-robot run; an e-stop could be lost). The agent takes each and keeps what
+  verifies; the fleet's writers also repeat their latched companions.
 """
 from __future__ import annotations
 
@@ -77,6 +84,10 @@ SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Reliab
                     durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SIGNED_SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=8, reliability=ReliabilityPolicy.BEST_EFFORT,
+                           durability=DurabilityPolicy.VOLATILE)
+SIGNED_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=8, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def robot_namespace(robot_id: int) -> str:

@@ -49,8 +49,8 @@ class BagRun:
     rate_achieved: float | None  # simulated s per wall s, from the poses' stamps and receive times
     assignment_cpu: dict[int, list[tuple[float, float]]]  # robot id -> [(receive wall s, CPU s in its assignment
     # so far)], from its step diagnostics (robot_agent's assignment_cpu_s)
-    refused: dict[str, int] = None  # keyed fleets: messages the agents refused, by cause, summed over the robots'
-    # last step diagnostics
+    refused: dict[str, int] = None  # robot messages the agents refused, by cause (a keyed fleet's fleet_key causes;
+    # "unreadable": those the decoder or the field checks rejected), summed over the robots' last step diagnostics
 
     def goals_held_twice(self, live: set[int] | None = None) -> dict[int, list[int]]:
         """Goals that more than one (live) robot held at the end: goal -> robots."""
@@ -104,7 +104,8 @@ def read_bag(bag: str | Path, hold_time: float = 2.0, scenario: Scenario | None 
                     if diagnostic["step"] >= last_step.get(robot, -1):
                         last_step[robot] = int(diagnostic["step"])
                         final_goals[robot] = int(diagnostic.get("goal", -1))
-                        final_refused[robot] = diagnostic.get("refused", {})
+                        final_refused[robot] = dict(diagnostic.get("refused", {}),
+                                                    unreadable=int(diagnostic.get("rejected", 0)))
     except BagError:
         raise
     except (OSError, ValueError, KeyError) as error:
@@ -140,6 +141,7 @@ def read_bag(bag: str | Path, hold_time: float = 2.0, scenario: Scenario | None 
     for causes in final_refused.values():
         for cause, count in causes.items():
             refused[cause] = refused.get(cause, 0) + int(count)
+    refused = {cause: count for cause, count in refused.items() if count}
     return BagRun(scenario, monitor.run(v_max, shield), status, {r: np.array(v) for r, v in latencies.items()},
                   types, counts, final_goals, last_step, base_levels, rate, assignment_cpu, refused)
 

@@ -14,8 +14,9 @@ the network could:
 - poses: every robot 1 m off where it is, on `/swarm/poses` and signed with its own key on
   `/swarm/poses_signed`;
 - features: messages on the target robot's `gpg/features` topic, in turn well-formed with random values at
-  the robot's current step (no authenticator), a real message of its own with random bytes changed, and
-  random bytes;
+  the robot's current step (no authenticator, made anew each tick), a real message of its own with random
+  bytes changed, and random bytes (the last two from a pool of POOL_SIZE made anew every second, so that a
+  flood costs the intruder a publish each);
 - replay: the target robot's own feature and assignment messages, recorded as they pass and published again
   about REPLAY_DELAY_S later (valid authenticators, old counters); RATE is not used: each is replayed once.
 
@@ -43,6 +44,7 @@ KINDS = ("goals", "estop", "obstacles", "poses", "features", "replay")
 DEFAULT_RATE_HZ = 10.0
 MAX_TICK_HZ = 100.0  # the intruder's timer at most: a higher RATE goes out in bursts
 REPLAY_DELAY_S = 1.0  # wall s between recording a robot's message and publishing it again
+POOL_SIZE = 64  # mutated and random feature messages made at a time
 USAGE = f"expected WHAT:T0:T1[:RATE] with WHAT one of {', '.join(KINDS)}, 0 <= T0 < T1 (simulated s), RATE > 0 (Hz)"
 
 
@@ -76,6 +78,8 @@ class Intruder(Node):
         self.owed = collections.Counter()  # kind -> messages due but not yet sent (a fraction carried over)
         self.recorded: collections.deque = collections.deque()  # (wall s, publisher, CDR bytes)
         self.own_messages: collections.deque = collections.deque(maxlen=16)  # the target's, for mutation
+        self.pool: list[bytes] = []  # mutated and random feature messages
+        self.pool_made_at = -1.0  # wall s
         self.rng = np.random.default_rng(0)
         self.pubs = {
             "goals": self.create_publisher(PoseArray, topics.GOALS, topics.LATCHED),
@@ -140,10 +144,16 @@ class Intruder(Node):
             if self.positions is not None:
                 shifted = self.positions + 1.0
                 self._send("poses", state.encode_points(shifted, stamp), shifted, stamp)
-        for n in range(self._due("features")):
-            self.pubs["features"].publish(self._random_feature_message(n))
-            self.sent["features"] += 1
         now = self.get_clock().now().nanoseconds * 1e-9
+        due = self._due("features")
+        if due:
+            if now - self.pool_made_at >= 1.0:
+                self.pool, self.pool_made_at = [self._damaged_feature_message(n) for n in range(POOL_SIZE)], now
+            well_formed = self._well_formed_feature_message()
+            first = self.sent["features"]
+            for n in range(due):
+                self.pubs["features"].publish(well_formed if n % 3 == 0 else self.pool[(first + n) % POOL_SIZE])
+            self.sent["features"] += due
         while self.recorded and now - self.recorded[0][0] >= REPLAY_DELAY_S:
             _, publisher, data = self.recorded.popleft()
             publisher.publish(data)
@@ -157,15 +167,17 @@ class Intruder(Node):
         self.pubs[f"{kind}_signed"].publish(signed_state.encode(topic, self.own_key, stamp, values))
         self.sent[kind] += 2
 
-    def _random_feature_message(self, n: int) -> bytes:
-        """CDR bytes for the target's feature topic, in turn: well-formed at its current step with random values;
-        one of its own messages with random bytes changed; random bytes."""
-        if n % 3 == 0 or not self.own_messages:
-            step = int(round(self.sim_time / 0.1))
-            message = wire.FeatureMessage(self.target, step, int(self.rng.integers(0, 2)), int(self.rng.integers(0, 3)),
-                                          self.rng.normal(size=int(self.rng.choice([18, 2, 64]))))
-            return wire.encode_cdr(message)
-        if n % 3 == 1:
+    def _well_formed_feature_message(self) -> bytes:
+        """CDR bytes of a feature message of the target at its current step, random values, no authenticator."""
+        step = int(round(self.sim_time / 0.1))
+        return wire.encode_cdr(wire.FeatureMessage(self.target, step, int(self.rng.integers(0, 2)),
+                                                   int(self.rng.integers(0, 3)),
+                                                   self.rng.normal(size=int(self.rng.choice([18, 2, 64])))))
+
+    def _damaged_feature_message(self, n: int) -> bytes:
+        """CDR bytes for the target's feature topic: one of its own messages with random bytes changed (odd n,
+        once it has been heard), else random bytes."""
+        if n % 2 and self.own_messages:
             data = np.frombuffer(self.own_messages[int(self.rng.integers(len(self.own_messages)))], np.uint8).copy()
             at = self.rng.integers(0, len(data), size=int(self.rng.integers(1, 8)))
             data[at] = self.rng.integers(0, 256, size=len(at))

@@ -287,14 +287,15 @@ class RobotAgent(Node):
         else:  # a keyed fleet acts on its signed poses, goals, e-stop and obstacles only (gpg_msgs_py.signed_state): the
             # standard topics (which its own nodes publish too, for tools) are not even read
             self.newer_stamps = signed_state.NewerStamps()
+            signed_sensed = topics.STATE if p["lockstep"] else topics.SIGNED_SENSOR  # a queue: topics.py says why
             self.create_subscription(Float64MultiArray, signed_state.POSES_SIGNED,
-                                     self._delayed(self._on_signed_poses), sensed, raw=True)
+                                     self._delayed(self._on_signed_poses), signed_sensed, raw=True)
             self.create_subscription(Float64MultiArray, signed_state.GOALS_SIGNED, self._on_signed_goals,
-                                     topics.LATCHED, raw=True)
+                                     topics.SIGNED_LATCHED, raw=True)
             self.create_subscription(Float64MultiArray, signed_state.ESTOP_SIGNED, self._on_signed_estop,
-                                     topics.LATCHED, raw=True)
+                                     topics.SIGNED_LATCHED, raw=True)
             self.create_subscription(Float64MultiArray, signed_state.OBSTACLES_SIGNED, self._on_signed_obstacles,
-                                     topics.LATCHED, raw=True)
+                                     topics.SIGNED_LATCHED, raw=True)
         self.receive_features = self._delayed(self._on_features)  # what the buses hand a message to
         self.receive_assignment = self._delayed(self._on_assignment)
         self.alarms = Alarms(self._now)  # every timer of the node clock (gpg_ros.alarms: none of rclpy's)

@@ -97,10 +97,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fleet-key", metavar="FILE", default=None,
                    help="the fleet's shared secret (a file only its owner can read): every agent signs its robot "
                         "messages with it and refuses those without its authenticator (gpg_msgs_py.fleet_key)")
-    p.add_argument("--intruder", action="append", default=[], metavar="WHAT:T0:T1",
-                   help="a participant without the fleet key publishes forged WHAT (goals, estop, features, replay, "
-                        "poses) from T0 to T1 simulated s (repeatable; gpg_ros.intruder); the summary adds up what "
-                        "the agents refused")
+    p.add_argument("--intruder", action="append", default=[], metavar="WHAT:T0:T1[:RATE]",
+                   help="a participant without the fleet key publishes forged WHAT (goals, estop, obstacles, poses, "
+                        "and features or replays of robot 0's messages) from T0 to T1 simulated s, RATE a second "
+                        "(default 10; repeatable; gpg_ros.intruder); the summary adds up what the agents refused")
     p.add_argument("--bridge", action="store_true",
                    help="drive the run through the real-fleet bridge: the simulator publishes only each robot's "
                         "odometry, pose_aggregator builds /swarm/poses from it, goals_publisher publishes the goals "
@@ -167,13 +167,22 @@ class StatusListener(Node):
             self.signed_estop_pub = self.create_publisher(Float64MultiArray, signed_state.ESTOP_SIGNED, topics.LATCHED)
             self.signed_request_pub = self.create_publisher(Float64MultiArray, signed_state.GOALS_REQUEST_SIGNED,
                                                             topics.LATCHED)
+            self.signed_estop: bytes | None = None  # the last one, repeated (signed_state.REPEAT_S)
+            self.create_timer(signed_state.REPEAT_S, self._repeat_signed_estop)
 
     def estop(self, on: bool, now: float) -> None:
-        """/swarm/estop (and, keyed, its signed companion) at simulated time `now` (s)."""
+        """/swarm/estop (and, keyed, its signed companion, repeated) at simulated time `now` (s)."""
         self.estop_pub.publish(Bool(data=on))
         if self.fleet_key is not None:
-            self.signed_estop_pub.publish(signed_state.encode(signed_state.ESTOP_SIGNED, self.fleet_key,
-                                                              state.seconds_to_stamp(now), [1.0 if on else 0.0]))
+            self.signed_estop = signed_state.encode(signed_state.ESTOP_SIGNED, self.fleet_key,
+                                                    state.seconds_to_stamp(now), [1.0 if on else 0.0])
+            self.signed_estop_pub.publish(self.signed_estop)
+
+    def _repeat_signed_estop(self) -> None:
+        """The last signed e-stop again (same stamp): a forged one published just after it would otherwise be
+        the one a reader's queue keeps."""
+        if self.signed_estop is not None:
+            self.signed_estop_pub.publish(self.signed_estop)
 
     def request_goals(self, goals, now: float) -> None:
         """A new goal list for the goals publisher (keyed: signed) at simulated time `now` (s)."""
