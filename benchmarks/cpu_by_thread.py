@@ -1,7 +1,7 @@
 """Where a gpg-swarm run's CPU goes, by process and thread, per step: DDS's own threads included.
 
     .venv/bin/python benchmarks/cpu_by_thread.py [--robots 100] [--sim-time 20] [--policy DIR]
-        [--rate R [--hosts H]]
+        [--rate R [--hosts H]] [--fleet-key]
 
 Runs the ring formation at F2 in lockstep (or, with --rate, in real time at R
 simulated s per wall s, on H lab hosts with --hosts) (real DDS, bag recorded, as
@@ -10,7 +10,8 @@ agent hosts, the simulator and gpg-swarm itself (the bag recorder) from
 /proc/<pid>/task/<tid>/stat once a second. py-spy (benchmarks/profile_runtime.py)
 sees only the Python threads; Fast DDS receives on threads of its own
 (`dds.shm.*` for shared memory, `dds.udp.*`, `dds.ev.*` for its timed events),
-whose CPU is counted here. The window is the run's steady part: from the first
+whose CPU is counted here. With --fleet-key the fleet is keyed (a fresh key
+file): every robot message signed and checked. The window is the run's steady part: from the first
 third of its steps to the last (the first steps hold the settle rounds), the
 steps counted from the bag's /swarm/poses (written at arrival, wall time).
 
@@ -95,13 +96,20 @@ def main() -> int:
     p.add_argument("--rate", type=float, default=None, help="real time at this many simulated s per wall s "
                    "(default: lockstep)")
     p.add_argument("--hosts", type=int, default=0, help="with --rate: the agents on this many lab hosts")
+    p.add_argument("--fleet-key", action="store_true", help="a keyed fleet (gpg-swarm --fleet-key, a fresh key)")
     args = p.parse_args()
     if args.hosts and args.rate is None:
         p.error("--hosts needs --rate (lab hosts run in real time)")
     os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     with tempfile.TemporaryDirectory() as tmp:
-        swarm, bag = start_ring(args.robots, args.sim_time, args.policy, Path(tmp), args.rate, args.hosts)
+        keyed = ()
+        if args.fleet_key:
+            key = Path(tmp) / "fleet.key"
+            key.write_bytes(os.urandom(32).hex().encode())
+            key.chmod(0o600)
+            keyed = ("--fleet-key", str(key))
+        swarm, bag = start_ring(args.robots, args.sim_time, args.policy, Path(tmp), args.rate, args.hosts, keyed)
         snapshots: list[tuple[float, dict]] = []
         while swarm.poll() is None:
             processes = {swarm.pid: "launcher"} | run_processes(swarm.pid)
@@ -126,7 +134,8 @@ def main() -> int:
             used[(kind, re.sub(r"[\d.]+$", "", name) or name)] += cpu - start[1][key]
     timing = "lockstep" if args.rate is None else real_time_label(args.rate, args.hosts)
     pace = f"sim/wall {run_ratio(log)} over the run" if args.rate is None else f"rate {args.rate:g}"
-    print(f"{timing} ring at F2, N = {args.robots}, policy {Path(args.policy).name}: {pace}; window "
+    print(f"{timing} ring at F2, N = {args.robots}, policy {Path(args.policy).name}"
+          f"{', keyed' if args.fleet_key else ''}: {pace}; window "
           f"{seconds:.0f} s of wall time, {steps} steps ({steps / seconds:.1f} steps/s)")
     print("| process | thread | cores | CPU ms / step | us / robot-step |\n|---|---|---|---|---|")
     for (kind, name), cpu in sorted(used.items(), key=lambda item: -item[1]):

@@ -7,9 +7,10 @@ without an intruder; with `--intruder features:T0:T1:RANDOM` (random, mutated an
 well-formed messages on robot 0's feature topic, no fleet key); with the
 `FLOOD`-a-second flood, no key; and with the flood against a keyed fleet. For
 each it prints coverage, collisions, the time to cover against CAPT and against
-the run without an intruder, what the intruder sent and the agents refused, and
-the agents' WARN lines about the flood: in all, and the most for one cause and
-sender in any LOG_WINDOW_S window (robot_agent logs one per LOG_EVERY_S).
+the run without an intruder, agents whose process exited and tracebacks, what
+the intruder sent and the agents refused, and the agents' WARN lines about the
+flood: in all, and the most for one agent, sender and text in any LOG_WINDOW_S
+window (robot_agent logs one per cause and sender every LOG_EVERY_S).
 """
 from __future__ import annotations
 
@@ -69,9 +70,9 @@ def main() -> int:
                                                      str(key)])]
         print(f"ring at F2, {args.robots} robots, real time at rate 1, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; intruder "
               f"on robot 0's feature topic from {args.start:g} s for {args.span:g} s")
-        print("| case | exit | coverage | collisions | time [s] | x CAPT | x no intruder | WARN lines | most per "
-              f"cause, sender, {LOG_WINDOW_S:g} s |")
-        print("|---|---|---|---|---|---|---|---|---|")
+        print("| case | exit | coverage | collisions | time [s] | x CAPT | x no intruder | agents exited, tracebacks "
+              f"| WARN lines | most per text, sender, {LOG_WINDOW_S:g} s |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         details, baseline = [], None
         for n, (name, extra) in enumerate(cases):
             run = swarm_run(scenario, tmp / f"bag_{n}", 1.0, args.max_time, extra, env)
@@ -80,8 +81,10 @@ def main() -> int:
                 baseline = float(time_s)
             against = f"{float(time_s) / baseline:.2f}" if baseline and time_s not in ("-", "") else "-"
             lines, most = flood_lines(run.lines)
+            exited = sum("its agent process exited" in line for line in run.lines)
+            tracebacks = sum(line.startswith("Traceback") for line in run.lines)
             print(f"| {name} | {run.returncode} | {run.row.get('coverage', '-')} | {run.row.get('collisions', '-')} | "
-                  f"{time_s} | {run.row.get('ratio', '-')} | {against} | {lines} | {most} |")
+                  f"{time_s} | {run.row.get('ratio', '-')} | {against} | {exited}, {tracebacks} | {lines} | {most} |")
             details.append((name, run.shown))
         for name, shown in details:
             print(f"{name}:\n" + "\n".join(f"  {line}" for line in shown if not line.startswith("|")))

@@ -106,15 +106,16 @@ def real_time_label(rate: float, hosts: int = 0) -> str:
 
 
 def start_ring(robots: int, sim_time: float, policy: str, folder: Path,
-               rate: float | None = None, hosts: int = 0) -> tuple[subprocess.Popen, Path]:
+               rate: float | None = None, hosts: int = 0, extra: tuple = ()) -> tuple[subprocess.Popen, Path]:
     """gpg-swarm started on the ring at F2 of `robots` in lockstep (or, with `rate`, in real time at that many
     simulated s per wall s, on `hosts` lab hosts when > 0) for `sim_time` simulated s (no plots, quiet; stdout
-    and stderr piped together): the process and its bag folder, both in `folder`."""
+    and stderr piped together; `extra`: more of its flags): the process and its bag folder, both in `folder`."""
     scenario = save_scenario(formation_scenario("ring", robots, "F2"), folder / "ring.json")
     bag = folder / "bag"
     timing = ["--lockstep"] if rate is None else real_time_flags(rate, hosts)
     swarm = subprocess.Popen([sys.executable, "-m", "gpg_ros.swarm", "--policy", policy, "--scenario", str(scenario),
-                              "--bag", str(bag), *timing, "--max-time", str(sim_time), "--no-plots", "--quiet"],
+                              "--bag", str(bag), *timing, "--max-time", str(sim_time), "--no-plots", "--quiet",
+                              *extra],
                              cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     return swarm, bag
 

@@ -152,7 +152,8 @@ class Intruder(Node):
             well_formed = self._well_formed_feature_message()
             first = self.sent["features"]
             for n in range(due):
-                self.pubs["features"].publish(well_formed if n % 3 == 0 else self.pool[(first + n) % POOL_SIZE])
+                k = first + n  # in turn over the whole run, at any rate
+                self.pubs["features"].publish(well_formed if k % 3 == 0 else self.pool[k % POOL_SIZE])
             self.sent["features"] += due
         while self.recorded and now - self.recorded[0][0] >= REPLAY_DELAY_S:
             _, publisher, data = self.recorded.popleft()

@@ -114,6 +114,25 @@ def test_signed_state_companions_decode_or_are_refused(data):
 
 
 @FUZZ
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=13))
+def test_signed_obstacle_lists_are_disks_or_refused_as_malformed(values):
+    """Whatever a key holder signs, the agent takes only whole rows of finite (x, y, r > 0)."""
+    from builtin_interfaces.msg import Time
+
+    from gpg_msgs_py import signed_state
+    from gpg_msgs_py.fleet_key import FleetKey
+
+    key = FleetKey(b"the fleet's own secret, 32 bytes")
+    data = signed_state.encode(signed_state.OBSTACLES_SIGNED, key, Time(sec=1), values)
+    try:
+        _, disks = signed_state.read_obstacles(key, data, signed_state.NewerStamps())
+    except signed_state.StateRefused as refused:
+        assert refused.cause == "malformed"
+    else:
+        assert disks.shape == (len(values) // 3, 3) and np.isfinite(disks).all() and (disks[:, 2] > 0).all()
+
+
+@FUZZ
 @given(st.integers(0, 2**32 - 1))
 def test_a_forged_count_never_allocates_beyond_the_message(count):
     """A PoseArray or Float64MultiArray claiming up to 2^32 elements in a short message is refused at once."""

@@ -213,3 +213,41 @@ def test_fleet_command_publishes_a_signed_estop_and_refuses_an_open_key_file(ros
         peer.close()
     assert command.returncode == 0, stderr
     assert heard and signed_state.decode(signed_state.ESTOP_SIGNED, FleetKey.load(key_path), heard[-1])[1][0] == 1.0
+
+
+def test_fleet_command_publishes_a_scenarios_obstacles_signed_and_repeats_them(ros_domain, tmp_path):
+    from std_msgs.msg import Float64MultiArray
+
+    from gpg_msgs_py import signed_state
+    from gpg_msgs_py.fleet_key import FleetKey
+
+    key_path = tmp_path / "fleet.key"
+    key_path.write_bytes(b"the fleet's own secret, 32 bytes")
+    key_path.chmod(0o600)
+    missing = subprocess.run([sys.executable, "-m", "gpg_ros.fleet_command", "--fleet-key", str(key_path),
+                              "obstacles", str(tmp_path / "none.yaml")], capture_output=True, text=True, cwd=ROOT,
+                             timeout=60)
+    assert missing.returncode == 2 and missing.stderr.strip() == (
+        f"fleet_command: error: {tmp_path / 'none.yaml'}: no such goal file")
+    scenario = save_scenario(Scenario("two-disks", starts=[[0.0, 0.0]], goals=[[4.0, 0.0]],
+                                      obstacles=[[2.0, 1.0, 0.5], [2.0, -1.0, 0.3]]), tmp_path / "disks.json")
+    peer = RosPeer(ros_domain, "robot")
+    heard = []
+    try:
+        peer.node.create_subscription(Float64MultiArray, signed_state.OBSTACLES_SIGNED, heard.append,
+                                      topics.SIGNED_LATCHED, raw=True)
+        command = subprocess.Popen([sys.executable, "-m", "gpg_ros.fleet_command", "--fleet-key", str(key_path),
+                                    "--hold", "3", "obstacles", str(scenario)], stderr=subprocess.PIPE, text=True,
+                                   cwd=ROOT)
+        end = time.monotonic() + 30
+        while command.poll() is None and time.monotonic() < end:
+            peer.spin_for(0.05)
+        _, stderr = command.communicate(timeout=15)
+    finally:
+        peer.close()
+    assert command.returncode == 0, stderr
+    assert len(heard) >= 2, len(heard)  # repeated while it holds (a latched reader keeps the newest only)
+    newer = signed_state.NewerStamps()
+    for data in heard:  # the same signed list each time
+        _, disks = signed_state.read_obstacles(FleetKey.load(key_path), data, newer)
+        assert disks.tolist() == [[2.0, 1.0, 0.5], [2.0, -1.0, 0.3]]
