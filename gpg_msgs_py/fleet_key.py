@@ -98,7 +98,8 @@ class FleetKey:
             raise Refused("unsigned", f"{kind.decode()} message without the fleet's authenticator")
         if key_id != self.key_id:
             raise Refused("other fleet", f"{kind.decode()} message signed with another key ({key_id[:KEY_ID_HEX]!r})")
-        if not hmac.compare_digest(tag, self.tag(kind, values)):
+        if not hmac.compare_digest(tag.encode(), self.tag(kind, values).encode()):
+            # bytes: compare_digest raises TypeError on a str with non-ASCII characters (a damaged label)
             raise Refused("forged", f"{kind.decode()} message whose authenticator does not match")
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import time
+import traceback
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -73,6 +74,7 @@ class TopicBus:
     def __init__(self, node: Node, topic_of, decode, rejection: type[Exception], qos, receive: str, reject: str):
         self.node, self.topic_of, self.decode, self.rejection, self.qos = node, topic_of, decode, rejection, qos
         self.receive, self.reject = receive, reject
+        self._decoder_failed = False  # a decoder raised something else than its rejection (logged once)
         self._followers: dict[int, list] = {}  # sender -> agents following it
         self._subscriptions: dict[int, object] = {}
         self._idle_since: dict[int, float] = {}  # sender -> wall s since no agent follows it
@@ -138,12 +140,23 @@ class TopicBus:
                 self.deliver(item, agent)
 
     def _decoded(self, entry: list):
-        """The message of `entry` [CDR bytes, decoded or None, sender], decoded once (or the rejection)."""
+        """The message of `entry` [CDR bytes, decoded or None, sender], decoded once (or the rejection). Anything
+        else a decoder raises on bytes from the network is a bug of ours (tests/test_decoders_fuzzed.py looks for
+        them); it becomes a rejection too, logged once with its traceback, so that one message cannot stop every
+        agent of the process."""
         if entry[1] is None:
             try:
                 entry[1] = self.decode(entry[0], entry[2])
             except self.rejection as error:
                 entry[1] = error
+            except Exception as error:  # noqa: BLE001 -- see the docstring
+                if not self._decoder_failed:
+                    self._decoder_failed = True
+                    self.node.get_logger().error(f"decoder error on robot_{entry[2]}'s {self.topic_of(entry[2])} "
+                                                 f"(reported once; the message is rejected):\n"
+                                                 f"{traceback.format_exc()}")
+                entry[1] = self.rejection(f"decoder error: {type(error).__name__}")
+                entry[1].topic_of = entry[2]
         return entry[1]
 
     def deliver(self, item, agent) -> None:

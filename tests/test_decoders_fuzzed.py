@@ -18,6 +18,7 @@ from gpg_core.scenario import ScenarioError, scenario_from_mapping  # noqa: E402
 from gpg_msgs_py import assignment as assignment_wire  # noqa: E402
 from gpg_msgs_py import cdr, state  # noqa: E402
 from gpg_msgs_py import features as wire  # noqa: E402
+from gpg_msgs_py.fleet_key import FleetKey  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -86,6 +87,55 @@ def test_assignment_messages_decode_or_are_rejected(data):
     except assignment_wire.AssignmentRejected:
         return
     assert 0 <= received.sender < N
+
+
+KEY = FleetKey(b"the fleet's own secret, 32 bytes")
+SIGNED_FEATURE = wire.encode_cdr(wire.FeatureMessage(3, 7, 0, 1, np.linspace(-1, 1, 18)), KEY)
+SIGNED_ASSIGNMENT = assignment_wire.encode_cdr(assignment_wire.decode_cdr(ASSIGNMENT, SPEC, N).message, KEY)
+
+
+@FUZZ
+@given(st.one_of(mutated(SIGNED_FEATURE), mutated(SIGNED_ASSIGNMENT)))
+def test_damaged_signed_robot_messages_are_refused_by_a_keyed_fleet(data):
+    """A member's message with bytes changed (its label, authenticator, counters or values): a keyed fleet's
+    decoders refuse it with a cause, or take it only when the authenticator still holds (the bytes changed
+    were not covered by it, e.g. the layout's padding)."""
+    try:
+        message = wire.decode_cdr_once(data, VECTOR_SIZES, KEY)
+    except wire.FeatureRejected:
+        pass
+    else:
+        assert message.sender == 3 and message.vector.size == 18
+    try:
+        received = assignment_wire.decode_cdr(data, SPEC, N, KEY)
+    except assignment_wire.AssignmentRejected:
+        pass
+    else:
+        assert received.sender == 2
+
+
+@FUZZ
+@given(st.integers(0, 60), st.integers(0, 4), st.text(max_size=6))
+def test_a_member_message_with_its_label_changed_is_refused_with_a_cause(at, length, text):
+    """Any text put into a signed label (non-ASCII included: once a TypeError from hmac.compare_digest that
+    stopped an agent host) is refused with one of fleet_key's causes, or taken when its key id and tag are
+    unchanged."""
+    from gpg_msgs_py.fleet_key import Refused
+
+    label, values = cdr.float64_multi_array_parts(SIGNED_FEATURE)
+    changed = label[:at] + text + label[at + length:]
+    for kind in (wire.KIND, b"goals"):
+        try:
+            KEY.check(kind, changed, values)
+        except Refused as refused:
+            assert refused.cause in ("unsigned", "other fleet", "forged")
+        else:  # the text before the separator is the message's name, not covered by the authenticator
+            assert changed.partition("#")[2] == label.partition("#")[2] and kind == wire.KIND
+    data = cdr.float64_multi_array_to_cdr(values, changed, wire.HEADER_SIZE)
+    try:
+        wire.decode_cdr_once(data, VECTOR_SIZES, KEY)
+    except wire.FeatureRejected:
+        assert changed != label
 
 
 @FUZZ

@@ -79,3 +79,38 @@ def test_followers_share_one_reader_and_a_late_follower_is_replayed_the_history(
         spin_until(executor, lambda: pub.get_subscription_count() == 0)
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_a_decoder_that_raises_something_else_costs_one_message_not_the_process(ros_domain, monkeypatch):
+    """A bug of ours in a decoder (here made on purpose for one message) is that message's rejection, for each
+    follower, logged once; the next messages are taken."""
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        node = rclpy.create_node("bus", context=context)
+        sender = rclpy.create_node("sender", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(sender)
+        pub = sender.create_publisher(Float64MultiArray, topics.features_topic(5), topics.FEATURES_LOCKSTEP)
+        decode = wire.decode_cdr_once
+
+        def failing_on_step_1(data, sizes, key=None):
+            decoded = decode(data, sizes, key)
+            if decoded.step == 1:
+                raise TypeError("a bug")
+            return decoded
+
+        monkeypatch.setattr(wire, "decode_cdr_once", failing_on_step_1)
+        bus = topic_bus.feature_bus(node, SIZES, topics.FEATURES_LOCKSTEP)
+        first, second = Follower(), Follower()
+        bus.follow(first, [5])
+        bus.follow(second, [5])
+        spin_until(executor, lambda: pub.get_subscription_count() == 1)
+        for step in range(4):
+            pub.publish(message(5, step))
+        spin_until(executor, lambda: len(first.messages) == 3 and len(second.messages) == 3)
+        assert first.messages == second.messages == [(5, 0), (5, 2), (5, 3)]
+        assert first.rejected == second.rejected == ["decoder error: TypeError"]
+    finally:
+        rclpy.shutdown(context=context)
