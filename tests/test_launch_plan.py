@@ -94,8 +94,12 @@ def test_the_real_fleet_plan_started_as_its_processes_drives_two_robots_from_the
         for i in range(2):
             node.create_subscription(Twist, f"/base_{i}/cmd_vel", lambda m, i=i: commands[i].append(m.linear.x),
                                      topics.STATE)
+        def driving() -> bool:  # each base commanded toward its goal at +x (an agent commands zero until it has
+            # its poses and its plan, which takes longer on a loaded machine)
+            return all(len(c) > 10 and np.median(c[-10:]) > 0.1 for c in commands.values())
+
         end = time.monotonic() + 60
-        while time.monotonic() < end and not all(len(c) > 10 for c in commands.values()):
+        while time.monotonic() < end and not driving():
             for publisher in odom:  # both bases stand at their odometry frames' origins
                 msg = Odometry()
                 msg.header.stamp = node.get_clock().now().to_msg()
@@ -114,5 +118,5 @@ def test_the_real_fleet_plan_started_as_its_processes_drives_two_robots_from_the
                 outputs.append(process.communicate()[0])
         peer.close()
     assert all(len(c) > 10 for c in commands.values()), "\n".join(o[-1500:] for o in outputs)
-    assert all(np.median(c[-10:]) > 0.1 for c in commands.values()), commands  # toward the goals, at +x
+    assert driving(), {i: c[-10:] for i, c in commands.items()}
     assert not any("Traceback" in o for o in outputs)

@@ -69,40 +69,47 @@ def test_estop_commands_zero_within_one_control_period_release_resumes_and_exit_
 
 def test_hop_deadlines_are_simulated_seconds_under_use_sim_time(ros_domain):
     """Robot 0 with a neighbour that never sends features: each of its 2 rounds waits hop_deadline
-    (0.05 s) of simulated time. The test's clock runs at 0.2 x real time, so the command comes
-    about 0.5 s of wall time after the poses; on the wall clock it would come after 0.1 s."""
+    (0.05 s) of simulated time, so its command comes at least 0.1 s of simulated time after the poses. The
+    test's clock runs at about 0.2 x real time: deadlines on the wall clock would answer after about 0.02 s of
+    simulated time. Measured on the test's own clock, so a loaded machine (slower ticks) changes nothing."""
     agent = start_agent("-r", "__ns:=/robot_0", "-p", f"policy:={SI}", "-p", "use_sim_time:=true",
                         "-p", "hop_deadline:=0.05", "-p", "twist_stamped:=true")
     test = RosPeer(ros_domain, "slow_clock")
     node = test.node
-    arrivals = {}  # stamp of the poses a command answers (s) -> wall time it arrived
+    now = [0.0]  # the simulated time the test's clock last published (s)
+    arrivals = {}  # stamp of the poses a command answers (s) -> simulated time it arrived
     node.create_subscription(TwistStamped, "/robot_0/cmd_vel", lambda m: arrivals.setdefault(
-        round(state.stamp_to_seconds(m.header.stamp), 6), time.monotonic()), topics.STATE)
+        round(state.stamp_to_seconds(m.header.stamp), 6), now[0]), topics.STATE)
     clock_pub = node.create_publisher(Clock, topics.CLOCK, topics.STATE)
     odom_pub = node.create_publisher(Odometry, "/robot_0/odom", topics.STATE)
     poses_pub = node.create_publisher(PoseArray, topics.SWARM_POSES, topics.STATE)
     goals_pub = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
     positions = np.array([[0.0, 0.0], [0.6, 0.0]])
-    sent = {}  # stamp of the poses (s) -> wall time they were published
+    sent = []  # stamps of the poses (s)
+
+    def tick(t: float) -> None:
+        now[0] = t
+        clock_pub.publish(Clock(clock=state.seconds_to_stamp(t)))
+
     try:
         test.wait_for_subscribers(odom_pub, poses_pub, goals_pub, clock_pub)
         goals_pub.publish(state.encode_points(np.array([[5.0, 0.0], [0.6, 0.0]])))
         for step in range(10):
             stamp = state.seconds_to_stamp(step * 0.1)
-            clock_pub.publish(Clock(clock=stamp))
+            tick(step * 0.1)
             odom_pub.publish(odometry(0.0, 0.0, stamp))
             poses_pub.publish(state.encode_points(positions, stamp))
-            sent[round(step * 0.1, 6)] = time.monotonic()
-            for tick in range(1, 51):  # 0.1 s of simulated time in 2 ms ticks, one every 10 ms of wall time
+            sent.append(round(step * 0.1, 6))
+            for k in range(1, 51):  # 0.1 s of simulated time in 2 ms ticks, one every 10 ms of wall time
                 test.spin_for(0.01)
-                clock_pub.publish(Clock(clock=state.seconds_to_stamp(step * 0.1 + tick * 0.002)))
+                tick(step * 0.1 + k * 0.002)
         test.spin_for(1.0)
     finally:
         output = stop(agent)
         test.close()
-    delays = [arrivals[t] - sent[t] for t in sorted(sent)[2:] if t in arrivals]  # the first steps: discovery
+    delays = [arrivals[t] - t for t in sent[2:] if t in arrivals]  # the first steps: discovery
     assert len(delays) >= 4, output[-2000:]
-    assert 0.35 < float(np.median(delays)) < 0.75, f"command delays {delays} s of wall time" + output[-3000:]
+    assert 0.095 <= float(np.median(delays)) < 0.5, f"command delays {delays} s of simulated time" + output[-3000:]
 
 
 def test_a_killed_agent_is_reported_by_name_and_the_bag_survives(tmp_path, ros_domain):
