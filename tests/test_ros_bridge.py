@@ -183,9 +183,28 @@ def test_the_rviz_config_shows_the_runs_topics_in_the_world_frame():
     assert view["Global Options"]["Fixed Frame"] == state.WORLD_FRAME
 
 
-def test_fleet_command_publishes_a_signed_estop_and_refuses_an_open_key_file(ros_domain, tmp_path):
+def heard_from_fleet_command(domain: int, topic: str, qos, key_path, *command, hold: float = 3.0) -> list[bytes]:
+    """Run `fleet_command --fleet-key KEY --hold HOLD COMMAND...` to its end (exit 0 asserted) while a peer of
+    the test's own takes what it publishes on `topic`: the raw messages, in order."""
     from std_msgs.msg import Float64MultiArray
 
+    peer = RosPeer(domain, "robot")
+    heard = []
+    try:
+        peer.node.create_subscription(Float64MultiArray, topic, heard.append, qos, raw=True)
+        process = subprocess.Popen([sys.executable, "-m", "gpg_ros.fleet_command", "--fleet-key", str(key_path),
+                                    "--hold", str(hold), *command], stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        end = time.monotonic() + 30
+        while process.poll() is None and time.monotonic() < end:
+            peer.spin_for(0.05)
+        _, stderr = process.communicate(timeout=15)
+    finally:
+        peer.close()
+    assert process.returncode == 0, stderr
+    return heard
+
+
+def test_fleet_command_publishes_a_signed_estop_and_refuses_an_open_key_file(ros_domain, tmp_path):
     from gpg_msgs_py import signed_state
     from gpg_msgs_py.fleet_key import FleetKey
 
@@ -198,26 +217,11 @@ def test_fleet_command_publishes_a_signed_estop_and_refuses_an_open_key_file(ros
         f"fleet_command: error: {key_path}: the fleet key is readable by others than its owner (mode 644); "
         f"chmod 600 {key_path}")
     key_path.chmod(0o600)
-    peer = RosPeer(ros_domain, "robot")
-    heard = []
-    try:
-        peer.node.create_subscription(Float64MultiArray, signed_state.ESTOP_SIGNED, heard.append, topics.LATCHED,
-                                      raw=True)
-        command = subprocess.Popen([sys.executable, "-m", "gpg_ros.fleet_command", "--fleet-key", str(key_path),
-                                    "--hold", "3", "estop", "on"], stderr=subprocess.PIPE, text=True, cwd=ROOT)
-        end = time.monotonic() + 30
-        while command.poll() is None and time.monotonic() < end:
-            peer.spin_for(0.05)
-        _, stderr = command.communicate(timeout=15)
-    finally:
-        peer.close()
-    assert command.returncode == 0, stderr
+    heard = heard_from_fleet_command(ros_domain, signed_state.ESTOP_SIGNED, topics.LATCHED, key_path, "estop", "on")
     assert heard and signed_state.decode(signed_state.ESTOP_SIGNED, FleetKey.load(key_path), heard[-1])[1][0] == 1.0
 
 
 def test_fleet_command_publishes_a_scenarios_obstacles_signed_and_repeats_them(ros_domain, tmp_path):
-    from std_msgs.msg import Float64MultiArray
-
     from gpg_msgs_py import signed_state
     from gpg_msgs_py.fleet_key import FleetKey
 
@@ -231,22 +235,10 @@ def test_fleet_command_publishes_a_scenarios_obstacles_signed_and_repeats_them(r
         f"fleet_command: error: {tmp_path / 'none.yaml'}: no such goal file")
     scenario = save_scenario(Scenario("two-disks", starts=[[0.0, 0.0]], goals=[[4.0, 0.0]],
                                       obstacles=[[2.0, 1.0, 0.5], [2.0, -1.0, 0.3]]), tmp_path / "disks.json")
-    peer = RosPeer(ros_domain, "robot")
-    heard = []
-    try:
-        peer.node.create_subscription(Float64MultiArray, signed_state.OBSTACLES_SIGNED, heard.append,
-                                      topics.SIGNED_LATCHED, raw=True)
-        command = subprocess.Popen([sys.executable, "-m", "gpg_ros.fleet_command", "--fleet-key", str(key_path),
-                                    "--hold", "3", "obstacles", str(scenario)], stderr=subprocess.PIPE, text=True,
-                                   cwd=ROOT)
-        end = time.monotonic() + 30
-        while command.poll() is None and time.monotonic() < end:
-            peer.spin_for(0.05)
-        _, stderr = command.communicate(timeout=15)
-    finally:
-        peer.close()
-    assert command.returncode == 0, stderr
-    assert len(heard) >= 2, len(heard)  # repeated while it holds (a latched reader keeps the newest only)
+    heard = heard_from_fleet_command(ros_domain, signed_state.OBSTACLES_SIGNED, topics.SIGNED_LATCHED, key_path,
+                                     "obstacles", str(scenario), hold=6.0)
+    assert len(heard) >= 2, len(heard)  # repeated every second while it holds (a latched reader keeps the
+    # newest only); 6 s, as discovery on a loaded machine can take a few
     newer = signed_state.NewerStamps()
     for data in heard:  # the same signed list each time
         _, disks = signed_state.read_obstacles(FleetKey.load(key_path), data, newer)

@@ -2,6 +2,7 @@
 message decoded once for every agent that follows its sender, the transient-local history replayed to an agent
 that begins following late, a reader that has delivered nothing yet reported unmatched, and a topic no one follows
 any longer dropped after its linger time."""
+import contextlib
 import time
 
 import numpy as np
@@ -43,16 +44,25 @@ def spin_until(executor, condition, timeout: float = 10.0) -> None:
     assert condition(), "timed out"
 
 
-def test_followers_share_one_reader_and_a_late_follower_is_replayed_the_history(ros_domain, monkeypatch):
-    monkeypatch.setattr(topic_bus, "LINGER_S", 0.0)
+@contextlib.contextmanager
+def bus_and_sender(domain: int):
+    """(the bus's node, a sender node, an executor spinning both), in a context of their own on `domain`."""
     context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
+    rclpy.init(context=context, domain_id=domain)
     try:
         node = rclpy.create_node("bus", context=context)
         sender = rclpy.create_node("sender", context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         executor.add_node(sender)
+        yield node, sender, executor
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_followers_share_one_reader_and_a_late_follower_is_replayed_the_history(ros_domain, monkeypatch):
+    monkeypatch.setattr(topic_bus, "LINGER_S", 0.0)
+    with bus_and_sender(ros_domain) as (node, sender, executor):
         pub = sender.create_publisher(Float64MultiArray, topics.features_topic(7), topics.FEATURES_LOCKSTEP)
         bus = topic_bus.feature_bus(node, SIZES, topics.FEATURES_LOCKSTEP)
         first, second, late = Follower(), Follower(), Follower()
@@ -77,21 +87,12 @@ def test_followers_share_one_reader_and_a_late_follower_is_replayed_the_history(
         bus.follow(first, [])  # the linger time (0 here) has passed: the reader is gone
         assert bus.subscribed() == []
         spin_until(executor, lambda: pub.get_subscription_count() == 0)
-    finally:
-        rclpy.shutdown(context=context)
 
 
 def test_a_decoder_that_raises_something_else_costs_one_message_not_the_process(ros_domain, monkeypatch):
     """A bug of ours in a decoder (here made on purpose for one message) is that message's rejection, for each
     follower, logged once; the next messages are taken."""
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    try:
-        node = rclpy.create_node("bus", context=context)
-        sender = rclpy.create_node("sender", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        executor.add_node(sender)
+    with bus_and_sender(ros_domain) as (node, sender, executor):
         pub = sender.create_publisher(Float64MultiArray, topics.features_topic(5), topics.FEATURES_LOCKSTEP)
         decode = wire.decode_cdr_once
 
@@ -112,5 +113,3 @@ def test_a_decoder_that_raises_something_else_costs_one_message_not_the_process(
         spin_until(executor, lambda: len(first.messages) == 3 and len(second.messages) == 3)
         assert first.messages == second.messages == [(5, 0), (5, 2), (5, 3)]
         assert first.rejected == second.rejected == ["decoder error: TypeError"]
-    finally:
-        rclpy.shutdown(context=context)
