@@ -200,13 +200,11 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
         node.create_publisher(Float64MultiArray, signed_state.ESTOP_SIGNED, topics.LATCHED).publish(
             signed_state.encode(signed_state.ESTOP_SIGNED, other, stamp_now(node), [1.0]))
         signed_obstacles = node.create_publisher(Float64MultiArray, signed_state.OBSTACLES_SIGNED, topics.LATCHED)
-        signed_obstacles.publish(signed_state.encode(signed_state.OBSTACLES_SIGNED, key, stamp_now(node),
-                                                     [[0.0, 10.0, 0.5]]))  # the fleet's one obstacle, far away
         node.create_publisher(Float64MultiArray, topics.OBSTACLES, topics.LATCHED).publish(
             state.encode_obstacles(np.array([[1.5, 0.0, 0.8], [2.5, 1.0, 0.3], [2.5, -1.0, 0.3]])))
-        test.spin_for(0.3)
-        signed_obstacles.publish(signed_state.encode(signed_state.OBSTACLES_SIGNED, other, stamp_now(node),
-                                                     [[1.5, 0.0, 0.8], [2.5, 1.0, 0.3]]))  # the intruder's, signed
+        node.create_publisher(Float64MultiArray, signed_state.OBSTACLES_SIGNED, topics.LATCHED).publish(
+            signed_state.encode(signed_state.OBSTACLES_SIGNED, other, stamp_now(node),
+                                [[1.5, 0.0, 0.8], [2.5, 1.0, 0.3]]))  # the intruder's, signed
         test.spin_for(0.5)
         signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, other, stamp_now(node),
                                                  np.array([[-3.0, 0.0], [0.6, 0.0]])))  # the intruder's, signed
@@ -215,7 +213,9 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
         while time.monotonic() < end:
             stamp = stamp_now(node)
             signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, key, stamp, fleet_goals))  # as the
-            # fleet's goals publisher repeats them (a latched reader keeps the newest message only)
+            # fleet's goals publisher and simulator repeat them (a latched reader keeps the newest message only)
+            signed_obstacles.publish(signed_state.encode(signed_state.OBSTACLES_SIGNED, key, stamp,
+                                                         [[0.0, 10.0, 0.5]]))  # the fleet's one obstacle, far away
             odom = Odometry()
             odom.header.stamp = stamp
             odom.pose.pose.orientation.w = 1.0
