@@ -73,7 +73,8 @@ class Intruder(Node):
         centre, spread = goals.mean(axis=0), float(np.ptp(goals, axis=0).max(initial=0.0))
         self.obstacle = np.array([[centre[0], centre[1], spread / 2 + 1.0]])
         self.sim_time = 0.0
-        self.positions: np.ndarray | None = None
+        self.positions: np.ndarray | None = None  # the fleet's poses, heard on /swarm/poses (m)
+        self.forged: np.ndarray | None = None  # the last poses it published, 1 m off those
         self.sent = collections.Counter()
         self.owed = collections.Counter()  # kind -> messages due but not yet sent (a fraction carried over)
         self.recorded: collections.deque = collections.deque()  # (wall s, publisher, CDR bytes)
@@ -110,9 +111,11 @@ class Intruder(Node):
 
     def _on_poses(self, data: bytes) -> None:
         try:
-            self.positions = cdr.pose_array_from_cdr(data)[2]
+            positions = cdr.pose_array_from_cdr(data)[2]
         except cdr.CdrError:
-            pass
+            return
+        if self.forged is None or positions.shape != self.forged.shape or not np.array_equal(positions, self.forged):
+            self.positions = positions  # the fleet's, not its own forgery heard back
 
     def _record(self, kind: str, data: bytes) -> None:
         data = bytes(data)
@@ -142,8 +145,8 @@ class Intruder(Node):
             self._send("obstacles", state.encode_obstacles(self.obstacle), self.obstacle, stamp)
         for _ in range(self._due("poses")):
             if self.positions is not None:
-                shifted = self.positions + 1.0
-                self._send("poses", state.encode_points(shifted, stamp), shifted, stamp)
+                self.forged = self.positions + 1.0
+                self._send("poses", state.encode_points(self.forged, stamp), self.forged, stamp)
         now = self.get_clock().now().nanoseconds * 1e-9
         due = self._due("features")
         if due:
