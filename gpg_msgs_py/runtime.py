@@ -85,7 +85,13 @@ def spin_until(executor: Executor, stop: StopFlag, nodes, period: float = 0.05) 
 
 
 def shutdown(executor: Executor, nodes) -> None:
-    """Close (a node's `close()`, if it has one: a bag), remove and destroy `nodes`; shut rclpy down."""
+    """Close (a node's `close()`, if it has one: a bag), remove and destroy `nodes`; shut rclpy down. Each
+    node's `begin_close()`, if it has one, runs first, for all of them: the agents of one process send their
+    last commands at once, then wait for them together rather than one after the other."""
+    for node in nodes:
+        begin_close = getattr(node, "begin_close", None)
+        if begin_close is not None:
+            begin_close()
     for node in nodes:
         close = getattr(node, "close", None)
         if close is not None:

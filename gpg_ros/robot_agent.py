@@ -252,6 +252,7 @@ class RobotAgent(Node):
         self.period = {"steps": 0, "rounds": 0, "late_rounds": 0, "heard": 0, "expected": 0, "pose_age_s": 0.0,
                        "tick_gap_s": 0.0}
         self.estop = False
+        self.zero_sent_at: float | None = None  # wall s the exit's zero command went out (begin_close)
         self.last_poses_at: float | None = None  # node clock, s
         self.delay_line = DelayLine(p["receive_delay"], p["receive_jitter"], p["drop_seed"])
         self.feature_drop = SeededDrop(p["drop_features"], p["drop_seed"])
@@ -973,11 +974,21 @@ class RobotAgent(Node):
             **{f"refused_{cause.replace(' ', '_')}": count for cause, count in sorted(self.refused.items())})]))
         self.period = {key: 0 for key in period} | {"pose_age_s": 0.0, "tick_gap_s": 0.0}
 
-    def close(self) -> None:
-        """On exit: command zero, and give it a moment to be acknowledged (runtime.shutdown calls this)."""
+    def begin_close(self) -> None:
+        """On exit, first (runtime.shutdown calls it for every agent of the process before any close): command
+        zero."""
         stamp = self.poses[2] if self.poses is not None else Time()
         self._publish_command(np.zeros(2), stamp)
-        self.cmd_pub.wait_for_all_acked(Duration(nanoseconds=int(EXIT_ACK_TIMEOUT_S * 1e9)))
+        self.zero_sent_at = time.monotonic()
+
+    def close(self) -> None:
+        """On exit: give the zero command EXIT_ACK_TIMEOUT_S from when it went out to be acknowledged (one
+        process's agents wait together: about 0.5 s in all, not 0.5 s each while the simulator is stopping)."""
+        if self.zero_sent_at is None:
+            self.begin_close()
+        left = self.zero_sent_at + EXIT_ACK_TIMEOUT_S - time.monotonic()
+        if left > 0:
+            self.cmd_pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
 
 TICK_S = 0.005  # wall s between looks at the node clock for due alarms and the next assignment round
