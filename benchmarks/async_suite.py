@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import glob
 import os
-import random
 import statistics
 import subprocess
 import sys
@@ -35,7 +34,7 @@ from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
 from gpg_core.scenario import load_scenario  # noqa: E402
 from gpg_ros.bag_analysis import read_bag  # noqa: E402
-from benchmarks.profile_runtime import real_time_flags, real_time_label  # noqa: E402
+from benchmarks.profile_runtime import real_time_flags, real_time_label, use_own_domain  # noqa: E402
 
 
 def run(scenario: str, policy: str, bag: Path, max_time: float, flags: list[str]) -> dict:
@@ -67,9 +66,7 @@ def main() -> int:
     p.add_argument("--lab", default="", help="more gpg-swarm flags for the real-time runs, e.g. '--loss 0.1'")
     p.add_argument("--lockstep", action="store_true", help="compare with lockstep gpg-swarm runs, not gpg-eval")
     args = p.parse_args()
-    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
-    if not args.hosts:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_own_domain(localhost=not args.hosts)
     files = sorted(glob.glob(str(ROOT / args.scenarios) if not os.path.isabs(args.scenarios) else args.scenarios))
     if not files:
         print(f"no scenario files match {args.scenarios}", file=sys.stderr)

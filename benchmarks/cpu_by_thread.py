@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import collections
 import os
-import random
 import re
 import sys
 import tempfile
@@ -37,7 +36,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.profile_runtime import real_time_label, run_processes, run_ratio, start_ring  # noqa: E402
+from benchmarks.profile_runtime import (real_time_label, run_processes, run_ratio, start_ring,  # noqa: E402
+                                        use_own_domain)
 from gpg_ros.bag_analysis import read_bag  # noqa: E402
 
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc's time unit, per s
@@ -100,8 +100,7 @@ def main() -> int:
     args = p.parse_args()
     if args.hosts and args.rate is None:
         p.error("--hosts needs --rate (lab hosts run in real time)")
-    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_own_domain()
     with tempfile.TemporaryDirectory() as tmp:
         keyed = ()
         if args.fleet_key:

@@ -13,8 +13,6 @@ commands; then in how many runs every list was covered within 1.5 x CAPT.
 from __future__ import annotations
 
 import argparse
-import os
-import random
 import sys
 import tempfile
 from pathlib import Path
@@ -23,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.async_suite import run  # noqa: E402
-from benchmarks.profile_runtime import real_time_flags, real_time_label  # noqa: E402
+from benchmarks.profile_runtime import real_time_flags, real_time_label, use_own_domain  # noqa: E402
 from gpg_core.evaluation import goal_list_rows  # noqa: E402
 
 WITHIN = 1.5  # the acceptance: each list covered within this many times CAPT's makespan
@@ -44,8 +42,7 @@ def main() -> int:
     p.add_argument("--hosts", type=int, default=0)
     p.add_argument("--max-time", type=float, default=130.0)
     args = p.parse_args()
-    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(150, 199)))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_own_domain(150, 199)
     flags = real_time_flags(args.rate, args.hosts)
     rows, passed = [], 0
     with tempfile.TemporaryDirectory() as tmp:

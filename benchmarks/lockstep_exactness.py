@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import random
 import subprocess
 import sys
 import tempfile
@@ -28,6 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.profile_runtime import run_environment  # noqa: E402
 from gpg_core.formations import formation_scenario  # noqa: E402
 from gpg_core.scenario import save_scenario  # noqa: E402
 from gpg_ros.bag_analysis import read_bag  # noqa: E402
@@ -45,7 +44,7 @@ def run(module: str, args: list[str], env=None) -> subprocess.CompletedProcess:
 
 def compare(policy: Path, scenario: Path, max_time: float, workdir: Path) -> dict:
     """Both runs of `policy` on `scenario` and how far apart they are."""
-    env = {**os.environ, "ROS_DOMAIN_ID": str(random.randint(120, 200)), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = run_environment()
     bag = workdir / f"{policy.name}_bag"
     run("gpg_ros.swarm", ["--policy", str(policy), "--scenario", str(scenario), "--bag", str(bag), "--lockstep",
                           "--max-time", str(max_time), "--quiet", "--no-plots"], env)

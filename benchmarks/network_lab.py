@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import random
 import subprocess
 import sys
 import tempfile
@@ -30,6 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.profile_runtime import use_own_domain  # noqa: E402
 from gpg_core.formations import formation_scenario  # noqa: E402
 from gpg_core.scenario import save_scenario  # noqa: E402
 from gpg_ros.bag_analysis import read_bag  # noqa: E402
@@ -111,7 +110,7 @@ def main() -> int:
     p.add_argument("--only", default=None, help="comma-separated rows to run (default all): table rows by name "
                                                  "('loss 0.3'), fault rows as partition, bandwidth, kill, estop")
     args = p.parse_args()
-    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
+    use_own_domain(localhost=False)  # lab hosts: network namespaces
     suites = args.suite.split(",")
     print(f"ring of {args.robots} at F2, {args.hosts} agent hosts + host 0 (simulator, recorder), rate {args.rate:g}, "
           f"policy {POLICY.name}, {args.max_time:g} s simulated at most; one run per row")

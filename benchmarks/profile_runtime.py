@@ -88,11 +88,26 @@ def run_processes(parent: int) -> dict[int, str]:
     return found
 
 
+def own_domain_id(low: int = 120, high: int = 200) -> str:
+    """This run's own DDS domain id: GPG_BENCH_DOMAIN, else a random id in [low, high] (two runs on one domain
+    silently merge)."""
+    return os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(low, high)))
+
+
 def run_environment(low: int = 120, high: int = 200) -> dict:
-    """os.environ with this run's own DDS domain (GPG_BENCH_DOMAIN, else a random id in [low, high]) and localhost
-    discovery, for the gpg-swarm (or node) processes a script starts."""
-    return dict(os.environ, ROS_DOMAIN_ID=os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(low, high))),
-                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    """os.environ with this run's own DDS domain (own_domain_id) and localhost discovery, for the gpg-swarm (or
+    node) processes a script starts."""
+    return dict(os.environ, ROS_DOMAIN_ID=own_domain_id(low, high), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+def use_own_domain(low: int = 200, high: int = 230, localhost: bool = True) -> str:
+    """Put this run's own DDS domain (own_domain_id) into this process's environment, which the processes it
+    starts inherit, with localhost discovery unless `localhost` is False (lab hosts: network namespaces);
+    returns the id."""
+    os.environ["ROS_DOMAIN_ID"] = own_domain_id(low, high)
+    if localhost:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return os.environ["ROS_DOMAIN_ID"]
 
 
 def real_time_flags(rate: float, hosts: int = 0) -> list[str]:
@@ -138,8 +153,7 @@ def main() -> int:
     spy = Path(sys.executable).with_name("py-spy")
     if not spy.exists():
         p.error(f"{spy} not found: install the profile extra first (make .venv/.profile)")
-    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_own_domain()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out or tmp)
         out.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import re
 import statistics
 import subprocess
@@ -33,6 +32,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.profile_runtime import use_own_domain  # noqa: E402
 from gpg_core.formations import formation_scenario  # noqa: E402
 from gpg_core.scenario import save_scenario  # noqa: E402
 
@@ -153,8 +153,7 @@ def main() -> int:
     p.add_argument("--policies", default=str(POLICY), help="comma list of policy folders, run side by side at each N")
     args = p.parse_args()
     policies = [Path(v) for v in args.policies.split(",")]
-    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_own_domain()
     print(f"DDS domain {os.environ['ROS_DOMAIN_ID']}, localhost discovery; lockstep gpg-swarm, ring at F2, "
           f"{args.sim_time:g} s simulated, median of {args.repeats} run(s) per N and policy")
     print("| N | policy | exchange | steps | sim/wall | steps/s | agent step latency median [ms] | p90 [ms] |")

@@ -14,8 +14,6 @@ not run it (it takes MINUTES of wall time at rate 1).
 from __future__ import annotations
 
 import argparse
-import os
-import random
 import re
 import subprocess
 import sys
@@ -27,6 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.profile_runtime import use_own_domain  # noqa: E402
 from gpg_core.formations import SHAPES, formation_scenario  # noqa: E402
 from gpg_core.scenario import save_scenario  # noqa: E402
 from gpg_ros.bag_analysis import read_bag  # noqa: E402
@@ -73,8 +72,7 @@ def main() -> int:
     p.add_argument("--period", type=float, default=60.0, help="simulated s between goal lists")
     p.add_argument("--rate", type=float, default=1.0)
     args = p.parse_args()
-    os.environ["ROS_DOMAIN_ID"] = os.environ.get("GPG_BENCH_DOMAIN", str(random.randint(200, 230)))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_own_domain()
     duration = args.minutes * 60 * args.rate  # simulated s
     lists = int(duration // args.period)
     first = formation_scenario(CYCLE[0], args.robots, "F2")
