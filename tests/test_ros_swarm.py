@@ -279,44 +279,49 @@ def test_lockstep_run_of_a_delayed_policy_sends_one_message_a_step_and_reproduce
             assert d["heard"] == len(d["neighbours"]), d
 
 
-def test_real_time_delayed_steps_take_each_neighbours_newest_message_when_the_step_befores_is_missing(tmp_path,
-                                                                                                      ros_domain):
-    """Agents that step only every third period (control_rate 3.3 Hz at dt 0.1 s: a busy computer) rarely
-    have a neighbour's message of the step just before theirs; a delayed step in real time then takes
-    that neighbour's newest, up to robot_agent.MAX_FEATURE_AGE_S old, so its filter still hears its
-    neighbours instead of running on its own terms alone."""
-    scenario = save_scenario(formation_scenario("grid", 6, "F3"), tmp_path / "grid6.json")
-    swarm = run(["gpg_ros.swarm", "--policy", str(ROOT / "policies" / "single_integrator_delayed"), "--scenario",
-                 str(scenario), "--bag", str(tmp_path / "bag"), "--max-time", "8", "--quiet", "--no-plots",
-                 "--agent-param", "control_rate=3.3"])
+ONE_SKIPPING_RUN = pytest.mark.xdist_group("skipping_run")  # as ONE_LOCKSTEP_RUN: one worker makes the run
+
+
+@pytest.fixture(scope="module")
+def skipping_run(tmp_path_factory):
+    """One real-time gpg-swarm run of the delayed policy on agents that step only every third period
+    (control_rate 3.3 Hz at dt 0.1 s: a loaded host; the robots of one process on the same steps): six robots
+    in a row whose goals lie in the reverse order of their ids. Its step diagnostics by (robot, step)."""
+    pytest.importorskip("rclpy")
+    from gpg_core.scenario import Scenario
+
+    tmp = tmp_path_factory.mktemp("skipping")
+    starts = [[float(x), 0.0] for x in range(6)]
+    goals = [[5.0 - x, 3.0] for x in range(6)]
+    scenario = save_scenario(Scenario("reversed-6", starts=starts, goals=goals), tmp / "reversed6.json")
+    with claimed_ros_domain() as variables:
+        swarm = run(["gpg_ros.swarm", "--policy", str(ROOT / "policies" / "single_integrator_delayed"), "--scenario",
+                     str(scenario), "--bag", str(tmp / "bag"), "--max-time", "8", "--quiet", "--no-plots",
+                     "--agent-param", "control_rate=3.3"], env={**os.environ, **variables})
     assert swarm.returncode == 0, swarm.stderr[-2000:]
-    steps = diagnostics_by_robot_step(tmp_path / "bag")
-    later = [d for (robot, step), d in steps.items() if step >= 20 and d["neighbours"]]
-    assert len(later) >= 6 * 10
+    steps = diagnostics_by_robot_step(tmp / "bag")
     gaps = np.concatenate([np.diff(sorted(step for r, step in steps if r == robot)) for robot in range(6)])
     assert np.median(gaps) >= 2  # the robots did skip steps
+    return steps
+
+
+@ONE_SKIPPING_RUN
+def test_real_time_delayed_steps_take_each_neighbours_newest_message_when_the_step_befores_is_missing(skipping_run):
+    """Agents that skip steps rarely have a neighbour's message of the step just before theirs; a delayed step
+    in real time then takes that neighbour's newest, up to robot_agent.MAX_FEATURE_AGE_S old, so its filter
+    still hears its neighbours instead of running on its own terms alone."""
+    later = [d for (robot, step), d in skipping_run.items() if step >= 20 and d["neighbours"]]
+    assert len(later) >= 6 * 10
     neighbours = sum(len(d["neighbours"]) for d in later)
     assert sum(d["received"] for d in later) <= 0.7 * neighbours  # the step before's messages were often missing
     assert sum(d["heard"] for d in later) >= 0.8 * neighbours  # and older ones stood in (the old code: 0)
 
 
-def test_real_time_delayed_agents_that_skip_steps_still_end_on_capts_goals(tmp_path, ros_domain):
-    """Six robots in a row whose goals lie in the reverse order of their ids, agents at control_rate 3.3 Hz (a
-    loaded host: they step every third period, the robots of one process on the same steps): the assignment's
-    rounds run on their own clock, so each robot ends on CAPT's goal for it (robot n on goal 5 - n), each goal
-    with one holder."""
-    from gpg_core.scenario import Scenario
-
-    starts = [[float(x), 0.0] for x in range(6)]
-    goals = [[5.0 - x, 3.0] for x in range(6)]
-    scenario = save_scenario(Scenario("reversed-6", starts=starts, goals=goals), tmp_path / "reversed6.json")
-    swarm = run(["gpg_ros.swarm", "--policy", str(ROOT / "policies" / "single_integrator_delayed"), "--scenario",
-                 str(scenario), "--bag", str(tmp_path / "bag"), "--max-time", "8", "--quiet", "--no-plots",
-                 "--agent-param", "control_rate=3.3"])
-    assert swarm.returncode == 0, swarm.stderr[-2000:]
-    steps = diagnostics_by_robot_step(tmp_path / "bag")
-    gaps = np.concatenate([np.diff(sorted(step for r, step in steps if r == robot)) for robot in range(6)])
-    assert np.median(gaps) >= 2  # the robots did skip steps
+@ONE_SKIPPING_RUN
+def test_real_time_delayed_agents_that_skip_steps_still_end_on_capts_goals(skipping_run):
+    """The assignment's rounds run on their own clock, so each robot of the row ends on CAPT's goal for it
+    (robot n on goal 5 - n), each goal with one holder, although the agents step only every third period."""
+    steps = skipping_run
     final = {robot: steps[max(key for key in steps if key[0] == robot)]["goal"] for robot in range(6)}
     assert final == {robot: 5 - robot for robot in range(6)}, final  # CAPT's, every goal one holder
     assert all(steps[max(key for key in steps if key[0] == robot)]["planned"] for robot in range(6))
