@@ -81,6 +81,12 @@ class FleetKey:
         except FleetKeyError as error:
             raise FleetKeyError(f"{path}: {error}") from None
 
+    @classmethod
+    def load_optional(cls, path: str | Path) -> "FleetKey | None":
+        """The key in file `path` (as `load`), or None for '' (a node's `fleet_key` parameter unset: an open
+        fleet)."""
+        return cls.load(path) if path else None
+
     def tag(self, kind: bytes, values: np.ndarray) -> str:
         """The authenticator (hex) of a message of `kind` holding float64 `values`."""
         payload = kind + b"\x00" + np.ascontiguousarray(values, dtype="<f8").tobytes()

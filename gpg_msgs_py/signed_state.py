@@ -94,6 +94,14 @@ def read_obstacles(key: FleetKey, data: bytes, newer: "NewerStamps") -> tuple[fl
     return stamp, disks
 
 
+def read_estop(key: FleetKey, data: bytes, newer: "NewerStamps") -> tuple[float, bool]:
+    """(stamp s, whether to stop) of an e-stop companion: its authenticator checked, its stamp not older than the
+    newest taken; StateRefused otherwise."""
+    stamp, values = decode(ESTOP_SIGNED, key, data)
+    newer.admit(ESTOP_SIGNED, stamp)
+    return stamp, bool(len(values) and values[0] != 0)
+
+
 class NewerStamps:
     """The newest stamp taken per companion topic: an older one is refused as a replay ('replayed')."""
 

@@ -84,7 +84,7 @@ class GoalsPublisher(Node):
         problem = self.problem(goals)
         if problem:
             raise ScenarioError(f"{p['goals_file']}: {problem}")
-        self.fleet_key = FleetKey.load(p["fleet_key"]) if p["fleet_key"] else None
+        self.fleet_key = FleetKey.load_optional(p["fleet_key"])
         self.goals_pub = self.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
         self.create_subscription(PoseArray, GOALS_REQUEST, self._on_request, topics.LATCHED)
         if self.fleet_key is not None:
@@ -93,7 +93,7 @@ class GoalsPublisher(Node):
             self.create_subscription(Float64MultiArray, signed_state.GOALS_REQUEST_SIGNED, self._on_signed_request,
                                      topics.LATCHED, raw=True)
         self.published = 0  # goal lists published
-        self.current: tuple | None = None  # (stamp, goals [M, 2]) of the list in force
+        self.signed_goals: bytes | None = None  # keyed: the list in force, signed once, repeated
         self._publish(goals, f"{len(goals)} goals from {p['goals_file']}")
         if self.fleet_key is not None:  # repeated: a flood of forged lists cannot keep the fleet's from its readers
             self.create_timer(signed_state.REPEAT_S, self._repeat_signed)
@@ -135,16 +135,15 @@ class GoalsPublisher(Node):
         self._publish(goals, f"{len(goals)} goals from {topic}")
 
     def _repeat_signed(self) -> None:
-        if self.current is not None:
-            self.signed_pub.publish(signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, self.current[0],
-                                                        self.current[1]))
+        if self.signed_goals is not None:
+            self.signed_pub.publish(self.signed_goals)
 
     def _publish(self, goals: np.ndarray, what: str) -> None:
         stamp = self.get_clock().now().to_msg()
-        self.current = (stamp, goals)
         self.goals_pub.publish(state.encode_points(goals, stamp))
         if self.fleet_key is not None:
-            self.signed_pub.publish(signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, stamp, goals))
+            self.signed_goals = signed_state.encode(signed_state.GOALS_SIGNED, self.fleet_key, stamp, goals)
+            self.signed_pub.publish(self.signed_goals)
         self.published += 1
         self.get_logger().info(f"published {what} on {topics.GOALS}")
 

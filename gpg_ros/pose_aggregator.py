@@ -71,7 +71,7 @@ class PoseAggregator(Node):
         self.period = 1.0 / _positive(p["rate"], "rate", "Hz")
         self.stale_after = _positive(p["stale_after"], "stale_after", "s")
         odom_topic = p["odom_topic"]
-        self.fleet_key = FleetKey.load(p["fleet_key"]) if p["fleet_key"] else None
+        self.fleet_key = FleetKey.load_optional(p["fleet_key"])
         if self.fleet_key is not None:
             self.signed_pub = self.create_publisher(Float64MultiArray, signed_state.POSES_SIGNED, topics.STATE)
         named = [name for name in p["odom_topics"] if name]

@@ -267,7 +267,7 @@ class RobotAgent(Node):
         self.feature_pub = self.create_publisher(Float64MultiArray, topics.FEATURES, feature_qos)
         assignment_qos = topics.ASSIGNMENT_LOCKSTEP if p["lockstep"] else topics.ASSIGNMENT_REALTIME
         self.assignment_pub = self.create_publisher(Float64MultiArray, topics.ASSIGNMENT, assignment_qos)
-        self.fleet_key = FleetKey.load(p["fleet_key"]) if p["fleet_key"] else None
+        self.fleet_key = FleetKey.load_optional(p["fleet_key"])
         if self.fleet_key is None:
             _warn_open_fleet(self.get_logger())
         self.feature_bus, self.assignment_bus = buses if buses is not None else (
@@ -436,12 +436,11 @@ class RobotAgent(Node):
     def _on_signed_estop(self, data: bytes) -> None:
         """A keyed fleet's e-stop (gpg_msgs_py.signed_state), its authenticator and stamp checked."""
         try:
-            stamp_s, values = signed_state.decode(signed_state.ESTOP_SIGNED, self.fleet_key, data)
-            self.newer_stamps.admit(signed_state.ESTOP_SIGNED, stamp_s)
+            _, on = signed_state.read_estop(self.fleet_key, data, self.newer_stamps)
         except signed_state.StateRefused as refused:
             self._count_refused(refused, "an e-stop")
             return
-        self._set_estop(bool(len(values) and values[0] != 0))
+        self._set_estop(on)
 
     def _set_estop(self, on: bool) -> None:
         if on == self.estop:
@@ -709,10 +708,8 @@ class RobotAgent(Node):
         built only then)."""
         self.stats["rejected"] += 1
         sender = getattr(error, "topic_of", None)
-        key = ("rejected", _problem(error), sender)
-        if time.monotonic() - self._last_log.get(key, -math.inf) >= LOG_EVERY_S:
-            where = f" on robot_{sender}'s topic" if sender is not None else ""
-            self._warn(key, f"rejected {what}{where}: {error} ({self.stats['rejected']} rejected in all)")
+        self._warn_about_sender(("rejected", _problem(error), sender), sender, lambda where: (
+            f"rejected {what}{where}: {error} ({self.stats['rejected']} rejected in all)"))
 
     def _count_refused(self, refused, what: str) -> None:
         """A message the fleet key refused (`refused`: a Refused with its cause, and the robot whose topic it came
@@ -720,10 +717,14 @@ class RobotAgent(Node):
         LOG_EVERY_S (the line is built only then: a flood costs a count each)."""
         cause, sender = refused.cause, getattr(refused, "topic_of", None)
         self.refused[cause] += 1
-        key = ("refused", cause, sender)
+        self._warn_about_sender(("refused", cause, sender), sender, lambda where: (
+            f"refused {what}{where}: {refused} ({self.refused[cause]} refused for this cause so far)"))
+
+    def _warn_about_sender(self, key: tuple, sender: int | None, line) -> None:
+        """One WARN line per `key` every LOG_EVERY_S; `line(where)` (where: " on robot_<sender>'s topic", or ""
+        when the sender is not known) is built only when it is written."""
         if time.monotonic() - self._last_log.get(key, -math.inf) >= LOG_EVERY_S:
-            where = f" on robot_{sender}'s topic" if sender is not None else ""
-            self._warn(key, f"refused {what}{where}: {refused} ({self.refused[cause]} refused for this cause so far)")
+            self._warn(key, line(f" on robot_{sender}'s topic" if sender is not None else ""))
 
     def _on_features(self, message: wire.FeatureMessage) -> None:
         """A followed robot's feature message, decoded by the feature bus; this robot's own checks first."""

@@ -497,7 +497,7 @@ def main(argv=None) -> int:
 def run_swarm(args, scenario, plan: FaultPlan, lab: NetworkLab | None, bag: Path) -> int:
     stop = runtime.init([])
     recorder = BagRecorder(bag, run_topics(scenario.num_robots, args.twist_stamped, args.lockstep))
-    listener = StatusListener(FleetKey.load(args.fleet_key) if args.fleet_key else None)
+    listener = StatusListener(FleetKey.load_optional(args.fleet_key))
     executor = runtime.make_executor()
     executor.add_node(recorder)
     executor.add_node(listener)

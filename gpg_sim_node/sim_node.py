@@ -192,7 +192,7 @@ class SimNode(Node):
         self.cmd_subs = [self.create_subscription(cmd_type, topics.robot_topic(i, topics.CMD_VEL),
                                                   lambda msg, i=i: self._on_command(i, msg), topics.STATE)
                          for i in range(n)]
-        self.fleet_key = FleetKey.load(p["fleet_key"]) if p["fleet_key"] else None
+        self.fleet_key = FleetKey.load_optional(p["fleet_key"])
         if self.fleet_key is not None:
             self.signed_poses_pub = self.create_publisher(Float64MultiArray, signed_state.POSES_SIGNED, topics.STATE)
             self.signed_goals_pub = self.create_publisher(Float64MultiArray, signed_state.GOALS_SIGNED, topics.LATCHED)
