@@ -1,9 +1,10 @@
-"""Where a lockstep gpg-swarm run spends its CPU: py-spy samples of every agent process and of the simulator.
+"""Where a gpg-swarm run spends its CPU: py-spy samples of every agent process and of the simulator.
 
     make .venv/.profile   # once: py-spy, the project's `profile` extra
     .venv/bin/python benchmarks/profile_runtime.py [--robots 100] [--sim-time 10] [--policy DIR] [--out DIR]
+        [--real-time RATE]
 
-Runs the ring formation at F2 in lockstep (real DDS, bag recorded, as
+Runs the ring formation at F2 in lockstep (or, with --real-time, in real time at RATE) (real DDS, bag recorded, as
 benchmarks/ros_runtime.py does) and, while it runs, records each agent-host
 process, the simulator node and gpg-swarm itself (the bag recorder) with py-spy (sampling at --rate Hz, idle threads
 left out, so a sample is CPU work or a blocking call). Each sample is charged to
@@ -148,6 +149,8 @@ def main() -> int:
     p.add_argument("--policy", default=str(ROOT / "policies" / "single_integrator"))
     p.add_argument("--rate", type=int, default=50, help="py-spy samples per second per process")
     p.add_argument("--top", type=int, default=15, help="functions listed per process kind")
+    p.add_argument("--real-time", type=float, default=None, metavar="RATE",
+                   help="run in real time at RATE simulated s per wall s (default: lockstep)")
     p.add_argument("--out", default="", help="keep py-spy's raw stacks here (default: a temporary folder)")
     args = p.parse_args()
     spy = Path(sys.executable).with_name("py-spy")
@@ -157,7 +160,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out or tmp)
         out.mkdir(parents=True, exist_ok=True)
-        swarm, _ = start_ring(args.robots, args.sim_time, args.policy, Path(tmp))
+        swarm, _ = start_ring(args.robots, args.sim_time, args.policy, Path(tmp), rate=args.real_time)
         spies, watched = [], set()
 
         def record(pid: int, kind: str) -> None:
@@ -182,8 +185,9 @@ def main() -> int:
                 spy_process.wait(timeout=30)  # py-spy writes its file when the process it records exits
             except subprocess.TimeoutExpired:
                 spy_process.terminate()
-        print(f"lockstep ring at F2, N = {args.robots}, {args.sim_time:g} s simulated, policy {Path(args.policy).name}: "
-              f"sim/wall {run_ratio(log)} (under py-spy at {args.rate} Hz)")
+        timing = "lockstep" if args.real_time is None else real_time_label(args.real_time, 0)
+        print(f"{timing} ring at F2, N = {args.robots}, {args.sim_time:g} s simulated, policy "
+              f"{Path(args.policy).name}: sim/wall {run_ratio(log)} (under py-spy at {args.rate} Hz)")
         for kind in ("agents", "simulator", "launcher"):
             counts = collections.Counter()
             for spy_kind, raw, _ in spies:
