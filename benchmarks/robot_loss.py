@@ -10,6 +10,11 @@ does (every robot on its own RobotController, gpg_core.faults). Prints coverage,
 time / CAPT (of the best 100 robots) and collisions per scene, and a bound no assignment could
 beat: (T + d / v_max) / CAPT, d the longest distance of the bottleneck matching of the live robots,
 where they stood at T, to the goals (the stops known at once, no detection, no chain of swaps).
+
+A robot may stop so near a goal that no other can cover it without touching it
+(gpg_core.metrics.blocked_goals): such goals are listed, and the time and the
+bound are then also given for the goals left (a time no controller could beat
+otherwise is "not all covered").
 """
 from __future__ import annotations
 
@@ -28,6 +33,7 @@ from gpg_core.capt import capt_plan  # noqa: E402
 from gpg_core.dense_scenes import dense_scenario  # noqa: E402
 from gpg_core.evaluation import evaluate  # noqa: E402
 from gpg_core.faults import EvalFaults  # noqa: E402
+from gpg_core.metrics import coverage  # noqa: E402
 from gpg_core.policy_folder import load_policy  # noqa: E402
 from gpg_core.scenario import load_scenario  # noqa: E402
 
@@ -57,6 +63,26 @@ def bottleneck_distance(robots: np.ndarray, goals: np.ndarray) -> float:
     return float(values[low])
 
 
+def bound_ratio(at: float, live: np.ndarray, goals: np.ndarray, v_max: float, makespan: float) -> float:
+    """(at + d / v_max) / makespan: the bound of the module docstring, live robots [R, 2] where they stood at the
+    stop (s), d their bottleneck distance to goals [M, 2] (m)."""
+    return (at + bottleneck_distance(live, goals) / v_max) / makespan
+
+
+def covered_since(run, goals: np.ndarray, goal_radius: float) -> float | None:
+    """s: the first time from which goals [M, 2] (m) stay covered to the end of `run` (None: not covered at the
+    end)."""
+    covered = np.array([coverage(positions, goals, goal_radius) >= 1.0 for positions in run.positions])
+    if not covered[-1]:
+        return None
+    uncovered = np.flatnonzero(~covered)
+    return float(run.t[uncovered[-1] + 1]) if len(uncovered) else 0.0
+
+
+def ratio_text(seconds: float | None, makespan: float) -> str:
+    return "not all covered" if seconds is None else f"{seconds / makespan:.3f}"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--max-time", type=float, default=60.0, help="simulated s per scene")
@@ -67,19 +93,27 @@ def main() -> int:
         parser.error("--seeds must be 0 or more")
     policy = load_policy(args.policy)
     v_max = policy.config.dynamics.v_max
-    print("| scene | stopped at [s] | coverage | time / CAPT | bound | collisions |")
-    print("|---|---|---|---|---|---|")
+    print("| scene | stopped at [s] | coverage | time / CAPT | bound | collisions | blocked goals "
+          "| the others: time / CAPT | bound |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for scenario in scenes(args.seeds):
         makespan = capt_plan(scenario.starts, scenario.goals, v_max, scenario.robot_radius).makespan
         at = round(makespan / 3, 1)
         run = evaluate(policy, scenario, max_time=args.max_time, faults=EvalFaults(kills={r: at for r in STOPPED}))
         m = run.metrics
-        ratio = f"{m['time_ratio']:.3f}" if m["time_ratio"] is not None else "not all covered"
         at_stop = run.positions[int(np.searchsorted(run.t, at - 1e-9))]
         live = np.array([n for n in range(scenario.num_robots) if n not in STOPPED])
-        bound = (at + bottleneck_distance(at_stop[live], scenario.goals) / v_max) / makespan
-        print(f"| {scenario.name} | {at} | {m['final_coverage']:.3f} | {ratio} | {bound:.3f} | {m['collisions']} |",
-              flush=True)
+        blocked = m["blocked_goals"]
+        row = [scenario.name, f"{at}", f"{m['final_coverage']:.3f}", ratio_text(m["time_to_cover_all_s"], makespan),
+               f"{bound_ratio(at, at_stop[live], scenario.goals, v_max, makespan):.3f}", f"{m['collisions']}",
+               ", ".join(str(g) for g in blocked) or "none"]
+        if blocked:
+            others = np.delete(scenario.goals, blocked, axis=0)
+            row += [ratio_text(covered_since(run, others, scenario.goal_radius), makespan),
+                    f"{bound_ratio(at, at_stop[live], others, v_max, makespan):.3f}"]
+        else:
+            row += ["", ""]
+        print("| " + " | ".join(row) + " |", flush=True)
     return 0
 
 

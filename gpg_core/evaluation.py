@@ -27,7 +27,8 @@ import torch
 
 from gpg_core.capt import capt_plan
 from gpg_core.faults import EvalFaults, PerRobotControl
-from gpg_core.metrics import StallWatch, colliding_pairs, coverage, min_separation, obstacle_hits, path_lengths
+from gpg_core.metrics import (StallWatch, blocked_goals, colliding_pairs, coverage, min_separation, obstacle_hits,
+                              path_lengths)
 from gpg_core.policy_folder import Policy
 from gpg_core.scenario import Scenario
 from gpg_core.world import World
@@ -73,9 +74,9 @@ class RunMonitor:
     def steps(self) -> int:
         return len(self.trajectory) - 1
 
-    def record(self, positions: np.ndarray) -> bool:
-        """Add the positions [N, 2] after one more step; True once every goal of the last goal list has
-        stayed covered hold_time."""
+    def record(self, positions: np.ndarray, stopped=()) -> bool:
+        """Add the positions [N, 2] after one more step (`stopped`: the robots a fault stops, left out of the
+        stalls); True once every goal of the last goal list has stayed covered hold_time."""
         scenario = self.scenario
         self.trajectory.append(np.array(positions, dtype=np.float64))
         phase = len(self.phase_starts) - 1
@@ -85,7 +86,8 @@ class RunMonitor:
             self.goals = self.goal_lists[phase + 1][1]
             self.covered_since = None
         self.covered.append(coverage(positions, self.goals, scenario.goal_radius))
-        self.stalls.record(self.trajectory, self.goals, scenario.goal_radius, self.covered[-1], self.phase_starts[-1])
+        self.stalls.record(self.trajectory, self.goals, scenario.goal_radius, self.covered[-1], self.phase_starts[-1],
+                           stopped)
         self.pairs |= colliding_pairs(positions, scenario.robot_radius)
         self.hits |= obstacle_hits(positions, scenario.obstacles, scenario.robot_radius)
         self.separation = min(self.separation, min_separation(positions))
@@ -212,7 +214,7 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
         if stopped:  # a stopped robot stays where it is
             world.positions[0, stopped] = torch.from_numpy(positions[stopped])
             world.velocities[0, stopped] = 0.0
-        if monitor.record(world.positions.numpy()[0]):
+        if monitor.record(world.positions.numpy()[0], stopped):
             break
     run = monitor.run(dynamics.v_max, shield)
     run.goals_held = control.goals_held(len(goals))
@@ -220,6 +222,10 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     if faults.any:
         run.metrics.update(loss=faults.loss, copies=faults.copies, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
                            joined={str(r): t for r, t in sorted(faults.joins.items())}, messages_lost=control.messages_lost)
+        final = run.positions[-1]
+        stopped_at_end = sorted(faults.dead((len(run.t) - 1) * dynamics.dt))
+        run.metrics["blocked_goals"] = blocked_goals(goals, final[stopped_at_end], scenario.robot_radius,
+                                                     scenario.goal_radius).tolist()
     return run
 
 

@@ -9,7 +9,8 @@ Liveness (`StallWatch`): a robot *stalls* at step t when over the last
 STALL_WINDOW_S it moved less than STILL_M, it stands farther than the goal
 radius from every goal, and more goals are uncovered than robots are moving
 (so at least one uncovered goal has no robot on its way to it: a spare standing
-by while a holder drives to the last goal does not count). A run that ends
+by while a holder drives to the last goal does not count). Robots stopped by a
+fault (`gpg-eval --kill`) are left out: they cannot move. A run that ends
 covered may still have stalled on the way; a run that stalls and never
 recovers is what this catches early (robots frozen against robots on their
 goals, a goal planned for no one).
@@ -61,6 +62,31 @@ def path_lengths(trajectory: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(trajectory, axis=0), axis=-1).sum(axis=0)
 
 
+BLOCK_SAMPLES = (0.0, 0.25, 0.5, 0.75, 0.95)  # radii, in goal radii, of the points tried within a goal's disk
+BLOCK_ANGLES = 64  # points tried per radius
+
+
+def blocked_goals(goals: np.ndarray, stopped: np.ndarray, robot_radius: float, goal_radius: float) -> np.ndarray:
+    """Indices of the goals [M, 2] (m) that no robot covers or can: no robot stopped at `stopped` [S, 2] (m) stands
+    within goal_radius, and every point tried within 0.95 goal_radius of the goal (BLOCK_SAMPLES x BLOCK_ANGLES)
+    is closer than 2 robot_radius to one of them, so a robot standing there would overlap it. A robot stopped
+    0.1 m from a goal of radius 0.1 m, robots 0.1 m in radius, blocks it: the only clear point left is on the
+    disk's edge, which does not count."""
+    goals = np.asarray(goals, dtype=np.float64).reshape(-1, 2)
+    stopped = np.asarray(stopped, dtype=np.float64).reshape(-1, 2)
+    if len(goals) == 0 or len(stopped) == 0:
+        return np.zeros(0, dtype=np.int64)
+    angle = np.linspace(0.0, 2 * np.pi, BLOCK_ANGLES, endpoint=False)
+    ring = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    offsets = np.concatenate([fraction * goal_radius * ring for fraction in BLOCK_SAMPLES])  # [P, 2]
+    tree = cKDTree(stopped)
+    nearest = tree.query(goals)[0]
+    near = np.flatnonzero((nearest >= goal_radius) & (nearest < goal_radius + 2 * robot_radius))
+    blocked = [m for m in near
+               if (tree.query(goals[m] + offsets)[0] < 2 * robot_radius * (1 - 1e-9)).all()]
+    return np.asarray(blocked, dtype=np.int64)
+
+
 STALL_WINDOW_S = 2.0  # s a robot must stand still to stall
 STILL_M = 0.05  # m it may move in that window and still stand still
 
@@ -75,9 +101,10 @@ class StallWatch:
         self.robot_steps = 0  # robot-steps stalled
 
     def record(self, trajectory: list, goals: np.ndarray, goal_radius: float, covered: float,
-               since: int = 0) -> None:
+               since: int = 0, stopped=()) -> None:
         """The step just appended to `trajectory` (positions [N, 2] per step, m), `covered` its coverage of
-        goals [M, 2] (m), which came into force at step `since` (a robot counts only what it did since)."""
+        goals [M, 2] (m), which came into force at step `since` (a robot counts only what it did since);
+        `stopped`: robots a fault stopped (never counted as stalled)."""
         if covered >= 1.0 or len(trajectory) - 1 - since < self.window or len(goals) == 0:
             return
         now, before = trajectory[-1], trajectory[-1 - self.window]
@@ -87,7 +114,7 @@ class StallWatch:
         if uncovered <= moving:
             return
         away = cKDTree(goals).query(now[still])[0] > goal_radius
-        stalled = np.flatnonzero(still)[away]
+        stalled = np.setdiff1d(np.flatnonzero(still)[away], np.asarray(list(stopped), dtype=np.int64))
         self.robots.update(int(n) for n in stalled)
         self.robot_steps += len(stalled)
 

@@ -3,6 +3,7 @@ while more goals are uncovered than robots are moving."""
 import numpy as np
 
 from gpg_core.evaluation import RunMonitor
+from gpg_core.metrics import blocked_goals
 from gpg_core.scenario import Scenario
 
 
@@ -40,3 +41,23 @@ def test_robots_still_on_the_old_goals_when_a_new_list_comes_do_not_stall_at_onc
         lift = 0.0 if k <= 30 else min(3.0, 0.1 * (k - 30))
         monitor.record(np.array(old) + [0.0, lift])
     assert monitor.run(v_max=1.0, shield=True).metrics["stalled_robots"] == 0
+
+
+def test_a_robot_a_fault_stopped_does_not_stall():
+    """Robot 1 stands 2 m short of goal 1 for 4 s, as in the first test, but a fault stopped it: not a stall."""
+    goals = [[0.0, 0.0], [5.0, 0.0]]
+    scenario = Scenario(name="stopped", starts=np.array([[0.0, 0.0], [3.0, 0.0]]), goals=np.array(goals))
+    monitor = RunMonitor(scenario, 0.1)
+    for _ in range(40):
+        monitor.record(np.array([[0.0, 0.0], [3.0, 0.0]]), stopped=[1])
+    assert monitor.run(v_max=1.0, shield=True).metrics["stalled_robots"] == 0
+
+
+def test_a_goal_is_blocked_when_a_stopped_robot_leaves_no_room_within_its_radius():
+    """Robots 0.1 m in radius, goals 0.1 m: a robot stopped 0.1 m from goal 0 leaves only the disk's edge clear
+    (gpg-eval's robot_loss scene gaussian s3 at 1.5 s); one 0.25 m from goal 1 leaves room; one stopped on goal 2
+    covers it."""
+    goals = np.array([[0.0, 0.0], [5.0, 0.0], [9.0, 9.0]])
+    stopped = np.array([[0.1, 0.0], [5.25, 0.0], [9.05, 9.0]])
+    assert blocked_goals(goals, stopped, robot_radius=0.1, goal_radius=0.1).tolist() == [0]
+    assert blocked_goals(goals, np.zeros((0, 2)), robot_radius=0.1, goal_radius=0.1).tolist() == []

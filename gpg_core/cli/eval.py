@@ -112,6 +112,9 @@ def main(argv=None) -> int:
             print(f"gpg-eval: note: {scenario.name}: {run.metrics['stalled_robots']} robots stood still over 2 s "
                   f"away from any goal while goals went uncovered ({run.metrics['stalled_robot_s']} robot-s)",
                   file=sys.stderr)
+        if run.metrics.get("blocked_goals"):
+            print(f"gpg-eval: note: {scenario.name}: goals {run.metrics['blocked_goals']} are blocked by stopped "
+                  f"robots (no robot can reach them without touching one)", file=sys.stderr)
         progress.update(done + 1, f"{scenario.name}: coverage {run.metrics['final_coverage']:.3f}, "
                                   f"collisions {run.metrics['collisions']}, {run.metrics['wall_time_s']} s")
     progress.close()
