@@ -4,7 +4,8 @@ The bag holds `/swarm/scenario` (the scenario, so its radii), `/swarm/poses`
 (one PoseArray per simulated step, header stamp = sim time), the robots'
 diagnostics and `/swarm/status` (the live run's metrics), and `/diagnostics`,
 whose robot-base statuses from the simulator say when each robot's commands
-stopped (gpg_ros.fault_report reads them). The achieved real-time factor is
+stopped (gpg_ros.fault_report reads them; a robot is left out of the stalls while
+its base reports it so). The achieved real-time factor is
 the poses' simulated span over their receive times' wall span. The trajectory is
 replayed through gpg_core.evaluation.RunMonitor, the bookkeeping gpg-eval and
 the simulator use, so the metrics of a bag equal those of the live run.
@@ -27,6 +28,7 @@ from rosbags.typesys import Stores, get_typestore
 from gpg_core.evaluation import Run, RunMonitor
 from gpg_core.scenario import SCENARIO_KEYS, Scenario, scenario_from_mapping
 from gpg_msgs_py import state, topics
+from gpg_ros.fault_report import silences
 
 
 class BagError(ValueError):
@@ -132,8 +134,10 @@ def read_bag(bag: str | Path, hold_time: float = 2.0, scenario: Scenario | None 
     stamps = sorted(poses)
     dt = float(np.median(np.diff(stamps))) if len(stamps) > 1 else 0.1
     monitor = RunMonitor(scenario, dt, hold_time)
-    for stamp in stamps[1:]:  # the first pose is the start
-        monitor.record(poses[stamp])
+    silent = {robot: silences(levels) for robot, levels in base_levels.items()}
+    for stamp in stamps[1:]:  # the first pose is the start; robots whose base has no commands are stopped
+        monitor.record(poses[stamp], [robot for robot, spans in silent.items()
+                                      if any(t0 <= stamp and (t1 is None or stamp < t1) for t0, t1 in spans)])
     shield = True if status is None else bool(status.get("metrics", {}).get("shield", True))
     wall_span = received[stamps[-1]] - received[stamps[0]] if len(stamps) > 1 else 0.0
     rate = (stamps[-1] - stamps[0]) / wall_span if wall_span > 0 else None

@@ -120,7 +120,7 @@ def test_a_killed_agent_is_reported_by_name_and_the_bag_survives(tmp_path, ros_d
     scenario = save_scenario(formation_scenario("ring", 6, "F1"), tmp_path / "ring6.json")
     bag = tmp_path / "kill_bag"
     result = subprocess.run([sys.executable, "-m", "gpg_ros.swarm", "--policy", SI, "--scenario", str(scenario),
-                             "--bag", str(bag), "--max-time", "5", "--kill", "2:1.0", "--quiet", "--no-plots"],
+                             "--bag", str(bag), "--max-time", "8", "--kill", "2:1.0", "--quiet", "--no-plots"],
                             capture_output=True, text=True, cwd=ROOT, timeout=180)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "robot_2 killed" in result.stdout
@@ -133,6 +133,8 @@ def test_a_killed_agent_is_reported_by_name_and_the_bag_survives(tmp_path, ros_d
     assert all(levels[-1][1] < 2 for robot, levels in bag_run.base_levels.items() if robot != 2), bag_run.base_levels
     killed_at = bag_run.last_step[2] * 0.1
     assert 0.8 <= killed_at <= 1.3, killed_at
+    # robot 2 stands still away from its uncovered goal to the end, but its base has no commands: not a stall
+    assert bag_run.run.metrics["stalled_robots"] == 0, bag_run.run.metrics
 
 
 def _processes_on_domain(domain: int) -> list[int]:
