@@ -52,9 +52,10 @@ class Assignment:
         positions [B, N, 2], goals [B, M, 2], m."""
         self._join(goals)
         state = self.state
-        provisional = provisional_goals(state, positions, goals, self.config.observation.sense_radius,
-                                        ~state.planned, self.provisional_cache)
-        self.last_held = held_goals(np.where(state.planned, state.plan_goal, provisional), goals.shape[1])
+        heading = state.heading_provisional
+        provisional = provisional_goals(state, positions, goals, self.config.observation.sense_radius, heading,
+                                        self.provisional_cache)
+        self.last_held = held_goals(np.where(heading, provisional, state.plan_goal), goals.shape[1])
         self._targets = np.where((self.last_held >= 0)[..., None],
                                  np.take_along_axis(goals, np.maximum(self.last_held, 0)[..., None], 1), np.nan)
         return self.last_held

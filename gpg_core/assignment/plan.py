@@ -21,7 +21,9 @@ robot's plan changes only when its table does. Planning over every goal
 instead, groups that start apart took the same goals and left others to no one
 (the measurements are in docs/assignment.md).
 
-Before its first plan of a goal list a robot heads for a provisional goal,
+Before its first plan of a goal list, and from when it takes up a new
+generation until its first plan in it (its plan of the generation before was
+made from where the robots stood then), a robot heads for a provisional goal,
 remade each step (`provisional_goals`, anytime: it drives while the flood
 runs): CAPT of itself and the robots it knows of (at most GROUP nearest) over
 the 2 GROUP goals nearest to it, without the default holders' reservation. The
@@ -91,6 +93,12 @@ def plan_input(state: ProtocolState, b: int, q: int, goals: np.ndarray) -> tuple
     return ids, table.xy[ids], free, key
 
 
+def whole_generation(state: ProtocolState) -> np.ndarray:
+    """[B, Q] rows whose table holds every robot, the live ones by entries of the row's own generation."""
+    table = state.table
+    return (table.known & ((table.generation == state.generation[..., None]) | ~table.alive)).all(-1)
+
+
 def generation_members(state: ProtocolState, b: int, q: int) -> np.ndarray:
     """[N] the robots row (b, q)'s table holds alive in the row's own generation."""
     table = state.table[b, q]
@@ -124,13 +132,21 @@ def plan_quiet_rows(spec: ProtocolSpec, state: ProtocolState, goals: np.ndarray,
     likely), and with 3 rounds the parts on either side planned as if apart; the default holders sent robots
     to the other part's goals hundreds of metres away, and each meeting after started a generation
     (two_lines-1000: not covered at 90 s; docs/assignment.md). The wait lets the flood cross a gap that closes
-    within it; a group that truly cannot hear the others plans 0.44 s later."""
+    within it; a group that truly cannot hear the others plans 0.44 s later.
+
+    A row's first plan of a new generation from a table that lacks an entry of that generation of some live robot
+    waits for `generation_plan_quiet_rounds` quiet rounds (0.16 s) instead of `quiet_rounds`: with 3 rounds a
+    robot that took up the generation at the edge of its group planned on 14 of 50 robots, drove off alone to a
+    goal another robot held, and the scene took 3.1 x its decentralised bound (clusters-50 seed 8)."""
+    renewing = state.planned & (state.plan_generation != state.generation)  # its plan is of an older generation
     need = np.where(state.planned | state.table.known.all(-1), spec.quiet_rounds, spec.first_plan_quiet_rounds)
-    due = ((state.quiet == need) | ((state.quiet >= need) & ~state.planned)) & (state.epoch >= 0)
+    need = np.where(renewing & ~whole_generation(state), spec.generation_plan_quiet_rounds, need)
+    due = ((state.quiet == need) | ((state.quiet >= need) & state.heading_provisional)) & (state.epoch >= 0)
     if active is not None:
         due &= active
     for b, q in zip(*np.nonzero(due)):
         ids, xy, free, key = plan_input(state, b, q, goals[b])
+        state.plan_generation[b, q] = state.generation[b, q]
         if state.planned[b, q] and key == state.plan_key[b, q]:
             continue
         plan_ids, plan_goals = cache.plan((int(state.epoch[b, q]), key), ids, xy, goals[b], free)

@@ -23,7 +23,9 @@ every message carries the sender's, and a robot that hears a greater one takes
 it up. At each generation a robot makes its entry anew where it stands: the
 robots that hear of it (a connected group) plan from where they are, and the
 goals held by robots of other generations (known, out of reach) stay theirs
-(gpg_core.assignment.plan).
+(gpg_core.assignment.plan). Until a robot has planned in its generation it
+heads for its provisional goal (`heading_provisional`), not for the goal of a
+plan made where the robots stood a generation before.
 
 Each round a robot sends one message: its links (the receiver uses a message
 when either names the other: links are symmetric), its generation and table
@@ -80,6 +82,8 @@ class ProtocolSpec:
         quiet_rounds: rounds a table must stand quiet before its robot plans.
         first_plan_quiet_rounds: rounds a table that lacks an entry of some robot must stand quiet before its
             robot's first plan of a goal list (gpg_core.assignment.plan.plan_quiet_rows says why).
+        generation_plan_quiet_rounds: rounds a table that lacks an entry of the robot's new generation of some
+            live robot must stand quiet before its robot's first plan in that generation (plan_quiet_rows).
         keepalive_every: a robot with nothing to tell sends every this many rounds.
         silent_after_s: a linked robot unheard this long is marked gone, or (kernel.round_rows) for SILENCE_FACTOR x the
             longest silence the robot has seen end, when that is longer.
@@ -90,6 +94,7 @@ class ProtocolSpec:
     slots: int = 32
     quiet_rounds: int = 3
     first_plan_quiet_rounds: int = 25
+    generation_plan_quiet_rounds: int = 8
     keepalive_every: int = 5
     silent_after_s: float = 0.6
 
@@ -101,6 +106,7 @@ class ProtocolSpec:
         problems += [f"{name} {value!r}, expected an integer >= 1" for name, value in
                      (("links", self.links), ("slots", self.slots), ("quiet_rounds", self.quiet_rounds),
                       ("first_plan_quiet_rounds", self.first_plan_quiet_rounds),
+                      ("generation_plan_quiet_rounds", self.generation_plan_quiet_rounds),
                       ("keepalive_every", self.keepalive_every))
                      if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1)]
         if problems:
@@ -241,7 +247,8 @@ class ProtocolState:
     unheard (s): how long each robot has been one of its links since it last heard it, as of last_check (s, nan:
     none), the time of the row's last check of the silent; longest_silence (s): the longest unheard that ended. cursor: the next
     entry of the rotation. quiet: rounds in a row it stood quiet. plan_key (NO_DIGEST: none), plan_goal (-1:
-    none, a spare), planned: the last plan of this epoch (gpg_core.assignment.plan)."""
+    none, a spare), planned: the last plan of this epoch (gpg_core.assignment.plan), plan_generation: the
+    generation it was made in."""
 
     ids: np.ndarray
     epoch: np.ndarray
@@ -262,6 +269,7 @@ class ProtocolState:
     plan_key: np.ndarray
     plan_goal: np.ndarray
     planned: np.ndarray
+    plan_generation: np.ndarray
 
     @classmethod
     def empty(cls, ids: np.ndarray, num_ids: int) -> "ProtocolState":
@@ -277,7 +285,7 @@ class ProtocolState:
                    longest_silence=np.zeros(rows),
                    cursor=np.zeros(rows, dtype=np.int64), quiet=np.zeros(rows, dtype=np.int64),
                    plan_key=np.full(rows, NO_DIGEST, dtype=np.int64), plan_goal=np.full(rows, -1, dtype=np.int64),
-                   planned=np.zeros(rows, dtype=bool))
+                   planned=np.zeros(rows, dtype=bool), plan_generation=np.zeros(rows, dtype=np.int64))
 
     def begin_epoch(self, epoch, rows: np.ndarray | None = None) -> None:
         """Rows `rows` [B, Q] bool (default all) join goal list `epoch` (an id for all, or [B] / [B, Q]): their
@@ -297,6 +305,13 @@ class ProtocolState:
         self.plan_key = np.where(rows, NO_DIGEST, self.plan_key)
         self.plan_goal = np.where(rows, -1, self.plan_goal)
         self.planned &= ~rows
+        self.plan_generation = np.where(rows, 0, self.plan_generation)
+
+    @property
+    def heading_provisional(self) -> np.ndarray:
+        """[B, Q] rows that head for their provisional goal: no plan yet, or a plan of an older generation than
+        theirs (gpg_core.assignment.plan.provisional_goals)."""
+        return ~self.planned | (self.plan_generation != self.generation)
 
     @property
     def claim(self) -> np.ndarray:

@@ -169,7 +169,7 @@ class RobotAssignment:
         [N, 2] (m)."""
         if self.goals is None or len(self.goals) == 0:
             self.last_goal = -1
-        elif self.planned:
+        elif not self.state.heading_provisional[0, 0]:
             self.last_goal = int(held_goals(self.state.plan_goal, len(self.goals))[0, 0])
         else:
             self.last_goal = int(provisional_goals(self.state, np.asarray(positions, dtype=np.float64)[None],
