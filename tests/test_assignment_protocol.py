@@ -135,6 +135,33 @@ def test_a_first_plan_from_a_table_that_lacks_a_robot_waits_the_longer_quiet():
     assert partial.min() - complete.max() >= spec.first_plan_quiet_rounds - spec.quiet_rounds - spec.keepalive_every
 
 
+def test_groups_that_meet_head_for_provisional_goals_until_they_plan_together():
+    """Two groups of 6 plan apart, 20 m from each other; then the second stands 2.5 m from the first. A robot
+    that takes up the merged generation leaves the goal of its group's plan for its provisional goal until it
+    plans in the generation (ProtocolState.heading_provisional); at quiescence every robot has planned in one
+    generation, and the 12 hold CAPT's assignment of them from where they stood over the 12 goals."""
+    rng = np.random.default_rng(5)
+    group = points(6, 2.0, 0.5, rng)
+    goals = np.concatenate([group + [0.0, 1.5], group + [20.0, 1.5]])
+    assignment = Assignment(CONFIG, 1, 12)
+    settle(assignment, np.concatenate([group, group + [20.0, 0.0]]), goals)
+    state = assignment.state
+    assert state.planned.all() and len(set(state.generation[0].tolist())) == 1
+    met = np.concatenate([group, group + [group[:, 0].max() - group[:, 0].min() + 2.5, 0.0]])
+    renewing_seen = 0
+    for _ in range(60):
+        assignment.held(met[None], goals[None])
+        renewing = state.planned[0] & (state.plan_generation[0] != state.generation[0])
+        renewing_seen += int(renewing.sum())
+        assignment.rounds(met[None], goals[None])
+    held = assignment.held(met[None], goals[None])[0]
+    assert renewing_seen > 0  # robots did hold a plan of the generation before for a while
+    assert len(set(state.generation[0].tolist())) == 1 and (state.plan_generation[0] == state.generation[0]).all()
+    entries = state.table.xy[0, 0]  # every table is one now: robot 0's positions of everyone's entries
+    assert sorted(held.tolist()) == list(range(12))
+    assert held.tolist() == capt_assignment(np.round(entries, 9), goals).tolist()
+
+
 @SETTINGS
 @given(robots=st.integers(4, 16), seed=st.integers(0, 10_000))
 def test_the_flood_converges_with_30_percent_of_the_messages_lost(robots, seed):
