@@ -22,8 +22,9 @@ instead, groups that start apart took the same goals and left others to no one
 (the measurements are in docs/assignment.md).
 
 Before its first plan of a goal list, and from when it takes up a new
-generation until its first plan in it (its plan of the generation before was
-made from where the robots stood then), a robot heads for a provisional goal,
+generation until its first plan in it when its plan of the generation before
+left out robots its table now holds alive (a group it met), a robot heads for a
+provisional goal,
 remade each step (`provisional_goals`, anytime: it drives while the flood
 runs): CAPT of itself and the robots it knows of (at most GROUP nearest) over
 the 2 GROUP goals nearest to it, without the default holders' reservation. The
@@ -147,6 +148,7 @@ def plan_quiet_rows(spec: ProtocolSpec, state: ProtocolState, goals: np.ndarray,
     for b, q in zip(*np.nonzero(due)):
         ids, xy, free, key = plan_input(state, b, q, goals[b])
         state.plan_generation[b, q] = state.generation[b, q]
+        state.plan_members[b, q] = len(ids)
         if state.planned[b, q] and key == state.plan_key[b, q]:
             continue
         plan_ids, plan_goals = cache.plan((int(state.epoch[b, q]), key), ids, xy, goals[b], free)

@@ -25,7 +25,8 @@ robots that hear of it (a connected group) plan from where they are, and the
 goals held by robots of other generations (known, out of reach) stay theirs
 (gpg_core.assignment.plan). Until a robot has planned in its generation it
 heads for its provisional goal (`heading_provisional`), not for the goal of a
-plan made where the robots stood a generation before.
+plan made where the robots stood a generation before, when that plan left out
+robots its table now holds alive.
 
 Each round a robot sends one message: its links (the receiver uses a message
 when either names the other: links are symmetric), its generation and table
@@ -248,7 +249,7 @@ class ProtocolState:
     none), the time of the row's last check of the silent; longest_silence (s): the longest unheard that ended. cursor: the next
     entry of the rotation. quiet: rounds in a row it stood quiet. plan_key (NO_DIGEST: none), plan_goal (-1:
     none, a spare), planned: the last plan of this epoch (gpg_core.assignment.plan), plan_generation: the
-    generation it was made in."""
+    generation it was made in, plan_members: the robots it was made on."""
 
     ids: np.ndarray
     epoch: np.ndarray
@@ -270,6 +271,7 @@ class ProtocolState:
     plan_goal: np.ndarray
     planned: np.ndarray
     plan_generation: np.ndarray
+    plan_members: np.ndarray
 
     @classmethod
     def empty(cls, ids: np.ndarray, num_ids: int) -> "ProtocolState":
@@ -285,7 +287,8 @@ class ProtocolState:
                    longest_silence=np.zeros(rows),
                    cursor=np.zeros(rows, dtype=np.int64), quiet=np.zeros(rows, dtype=np.int64),
                    plan_key=np.full(rows, NO_DIGEST, dtype=np.int64), plan_goal=np.full(rows, -1, dtype=np.int64),
-                   planned=np.zeros(rows, dtype=bool), plan_generation=np.zeros(rows, dtype=np.int64))
+                   planned=np.zeros(rows, dtype=bool), plan_generation=np.zeros(rows, dtype=np.int64),
+                   plan_members=np.zeros(rows, dtype=np.int64))
 
     def begin_epoch(self, epoch, rows: np.ndarray | None = None) -> None:
         """Rows `rows` [B, Q] bool (default all) join goal list `epoch` (an id for all, or [B] / [B, Q]): their
@@ -306,12 +309,19 @@ class ProtocolState:
         self.plan_goal = np.where(rows, -1, self.plan_goal)
         self.planned &= ~rows
         self.plan_generation = np.where(rows, 0, self.plan_generation)
+        self.plan_members = np.where(rows, 0, self.plan_members)
 
     @property
     def heading_provisional(self) -> np.ndarray:
-        """[B, Q] rows that head for their provisional goal: no plan yet, or a plan of an older generation than
-        theirs (gpg_core.assignment.plan.provisional_goals)."""
-        return ~self.planned | (self.plan_generation != self.generation)
+        """[B, Q] rows that head for their provisional goal (gpg_core.assignment.plan.provisional_goals): no
+        plan yet, or a plan of an older generation than theirs made on fewer robots than their table now holds
+        alive (a group met: the plan left the newcomers out). A robot whose table only lost robots (one
+        stopped) keeps driving to its plan's goal until it plans anew: that plan stays right but for the lost
+        robots' goals (110 robots, 10 stopped: heading for the provisional goal took uniform s9 from 1.876 to
+        2.023 x CAPT)."""
+        renewing = self.planned & (self.plan_generation != self.generation)
+        grown = self.table.alive.sum(-1) > self.plan_members
+        return ~self.planned | (renewing & grown)
 
     @property
     def claim(self) -> np.ndarray:
