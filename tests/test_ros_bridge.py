@@ -217,7 +217,9 @@ def test_fleet_command_publishes_a_signed_estop_and_refuses_an_open_key_file(ros
         f"fleet_command: error: {key_path}: the fleet key is readable by others than its owner (mode 644); "
         f"chmod 600 {key_path}")
     key_path.chmod(0o600)
-    heard = heard_from_fleet_command(ros_domain, signed_state.ESTOP_SIGNED, topics.LATCHED, key_path, "estop", "on")
+    # held 5 s: under a loaded suite the peer and fleet_command once did not match within the default 3 s
+    heard = heard_from_fleet_command(ros_domain, signed_state.ESTOP_SIGNED, topics.LATCHED, key_path, "estop", "on",
+                                     hold=5.0)
     assert heard and signed_state.decode(signed_state.ESTOP_SIGNED, FleetKey.load(key_path), heard[-1])[1][0] == 1.0
 
 
