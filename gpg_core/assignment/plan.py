@@ -139,9 +139,8 @@ def plan_quiet_rows(spec: ProtocolSpec, state: ProtocolState, goals: np.ndarray,
     waits for `generation_plan_quiet_rounds` quiet rounds (0.16 s) instead of `quiet_rounds`: with 3 rounds a
     robot that took up the generation at the edge of its group planned on 14 of 50 robots, drove off alone to a
     goal another robot held, and the scene took 3.1 x its decentralised bound (clusters-50 seed 8)."""
-    renewing = state.planned & (state.plan_generation != state.generation)  # its plan is of an older generation
     need = np.where(state.planned | state.table.known.all(-1), spec.quiet_rounds, spec.first_plan_quiet_rounds)
-    need = np.where(renewing & ~whole_generation(state), spec.generation_plan_quiet_rounds, need)
+    need = np.where(state.plan_outdated & ~whole_generation(state), spec.generation_plan_quiet_rounds, need)
     due = ((state.quiet == need) | ((state.quiet >= need) & state.heading_provisional)) & (state.epoch >= 0)
     if active is not None:
         due &= active

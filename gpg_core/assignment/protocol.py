@@ -312,6 +312,11 @@ class ProtocolState:
         self.plan_members = np.where(rows, 0, self.plan_members)
 
     @property
+    def plan_outdated(self) -> np.ndarray:
+        """[B, Q] rows whose plan is of an older generation than theirs (they took one up since they planned)."""
+        return self.planned & (self.plan_generation != self.generation)
+
+    @property
     def heading_provisional(self) -> np.ndarray:
         """[B, Q] rows that head for their provisional goal (gpg_core.assignment.plan.provisional_goals): no
         plan yet, or a plan of an older generation than theirs made on fewer robots than their table now holds
@@ -319,9 +324,8 @@ class ProtocolState:
         stopped) keeps driving to its plan's goal until it plans anew: that plan stays right but for the lost
         robots' goals (110 robots, 10 stopped: heading for the provisional goal took uniform s9 from 1.876 to
         2.023 x CAPT)."""
-        renewing = self.planned & (self.plan_generation != self.generation)
         grown = self.table.alive.sum(-1) > self.plan_members
-        return ~self.planned | (renewing & grown)
+        return ~self.planned | (self.plan_outdated & grown)
 
     @property
     def claim(self) -> np.ndarray:
