@@ -6,10 +6,11 @@ suite of a shipped policy. Prints one markdown table per policy (the model cards
     .venv/bin/python scripts/ablation.py [--policies single_integrator,double_integrator,...] [--max-time 60]
 
 Each row is what `gpg-eval` reports for that policy folder and suite; `--controller straight` is the same
-command with the flag. ROS column: whether `robot_agent` can run the row (the swaps ride on the filter's
-messages: two or more exchange rounds, or the delayed exchange's one message a step; a fully connected filter
-with no exchange cannot carry them). A delayed policy's table also has the exact-exchange policy it mirrors
-(`MIRRORS`), trained alike but with every hop within the step.
+command with the flag. ROS column: every row runs over ROS, one `robot_agent` per robot (the assignment
+protocol has its own topic, so a filter without feature exchange runs too; tests/test_ros_swarm.py shows
+lockstep runs of the exact, delayed, VPG and hand-written controllers equal to gpg-eval's). A delayed
+policy's table also has the exact-exchange policy it mirrors (`MIRRORS`), trained alike but with every hop
+within the step.
 """
 from __future__ import annotations
 
@@ -38,25 +39,19 @@ SUITES = {  # policy folder -> suites it is judged on
 MIRRORS = {"single_integrator_delayed": "single_integrator"}  # delayed policy -> the exact one trained alike
 
 
-def runs_on_ros(policy) -> bool:
-    """Whether robot_agent can carry the swaps on this policy's feature messages."""
-    return policy.exchange == "delayed" or policy.weights.exchange_rounds >= 2
-
-
 def rows_of(name: str):
-    """(label, controller object, runs on ROS) of one shipped policy folder."""
+    """(label, controller object) of one shipped policy folder."""
     folder = ROOT / "policies" / name
     policy = load_policy(folder)
-    rows = [("GPG (shipped)" if policy.exchange == "exact" else "GPG, delayed exchange (shipped)", policy,
-             runs_on_ros(policy))]
+    rows = [("GPG (shipped)" if policy.exchange == "exact" else "GPG, delayed exchange (shipped)", policy)]
     if name in MIRRORS:
         exact = load_policy(ROOT / "policies" / MIRRORS[name])
-        rows.append((f"GPG, exact exchange ({MIRRORS[name]})", exact, runs_on_ros(exact)))
+        rows.append((f"GPG, exact exchange ({MIRRORS[name]})", exact))
     vpg = folder / "baselines" / "vpg_fc"
     if vpg.is_dir():
         baseline = load_policy(vpg)
-        rows.append(("VPG (fully connected)", baseline, runs_on_ros(baseline)))
-    rows.append(("hand-written (straight)", StraightController(policy), False))
+        rows.append(("VPG (fully connected)", baseline))
+    rows.append(("hand-written (straight)", StraightController(policy)))
     return rows
 
 
@@ -84,11 +79,11 @@ def main() -> int:
         print(f"\n### {name}\n")
         print("| controller | suite | all covered | median time / CAPT | worst | collisions + obstacle hits | ROS |")
         print("|---|---|---|---|---|---|---|")
-        for label, controller, on_ros in rows_of(name):
+        for label, controller in rows_of(name):
             for suite in SUITES[name]:
                 f = suite_figures(controller, suite, args.max_time)
                 print(f"| {label} | {suite} | {f['covered']} / {f['scenarios']} | {ratio(f['median'])} | "
-                      f"{ratio(f['worst'])} | {f['collisions']} | {'yes' if on_ros else 'no'} |", flush=True)
+                      f"{ratio(f['worst'])} | {f['collisions']} | yes |", flush=True)
     return 0
 
 

@@ -220,14 +220,14 @@ def test_lockstep_run_with_more_goals_than_robots_reproduces_gpg_eval(tmp_path):
 
 
 def assert_lockstep_equals_gpg_eval(path: Path, max_time: float, tmp_path: Path, policy: str = SI,
-                                    swarm_args: tuple = ()) -> None:
+                                    swarm_args: tuple = (), eval_args: tuple = ()) -> None:
     """A lockstep gpg-swarm run of the scenario file over DDS and its gpg-eval rollout agree within 1e-4 m at
     every step."""
     with claimed_ros_domain() as variables:
         swarm = run(["gpg_ros.swarm", "--policy", policy, "--scenario", str(path), "--bag", str(tmp_path / "bag"),
                      "--lockstep", "--max-time", str(max_time), "--quiet", *swarm_args], env={**os.environ, **variables})
     evaluation = run(["gpg_core.cli.eval", "--policy", policy, "--scenario", str(path), "--out", str(tmp_path / "eval"),
-                      "--max-time", str(max_time), "--no-plots"])
+                      "--max-time", str(max_time), "--no-plots", *eval_args])
     assert swarm.returncode == 0, swarm.stderr[-2000:]
     assert evaluation.returncode == 0, evaluation.stderr[-2000:]
     from gpg_ros.bag_analysis import read_bag
@@ -255,6 +255,23 @@ def test_lockstep_run_on_a_dense_scene_reproduces_gpg_eval_with_the_assignments_
     assert offline.goals_held.tolist() == capt.tolist()  # one group, started connected: CAPT's own plan
     assert offline.goals_held.tolist() != list(range(12)) + [-1]  # not the start convention
     assert_lockstep_equals_gpg_eval(save_scenario(scenario, tmp_path / "uniform13x12.json"), 6, tmp_path)
+
+
+@pytest.mark.parametrize("controller", ["vpg", "straight"])
+def test_lockstep_runs_of_the_baselines_without_feature_exchange_reproduce_gpg_eval(tmp_path, controller):
+    """The fully connected VPG baseline and the hand-written controller exchange no feature vectors; over DDS in
+    lockstep each still runs the assignment protocol on its own topic, and its run of 8 robots spread among 8
+    goals listed in random order equals gpg-eval's at every step (the ablation's ROS column)."""
+    pytest.importorskip("rclpy")
+    from gpg_core.dense_scenes import dense_scenario
+
+    scenario = save_scenario(dense_scenario("uniform", 8, 1), tmp_path / "uniform8.json")
+    if controller == "vpg":
+        assert_lockstep_equals_gpg_eval(scenario, 5, tmp_path, str(ROOT / "policies" / "single_integrator" /
+                                                                   "baselines" / "vpg_fc"))
+    else:
+        assert_lockstep_equals_gpg_eval(scenario, 5, tmp_path, swarm_args=("--agent-param", "controller=straight"),
+                                        eval_args=("--controller", "straight"))
 
 
 def test_lockstep_run_of_a_delayed_policy_sends_one_message_a_step_and_reproduces_gpg_eval(tmp_path):
