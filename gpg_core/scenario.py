@@ -102,8 +102,9 @@ class Scenario:
     def with_goals_shuffled(self, seed: int = 0) -> "Scenario":
         """The same problem with its goal list in random order (name + '-shuffled').
 
-        The goals are unlabeled, so the problem is unchanged; what changes is which goal
-        robot n starts with in the swap assignment (goal n), which then no longer
+        The goals are unlabeled, so the problem is unchanged; what changes is the goal
+        robot n holds by default in the assignment protocol (goal n: a group shares out
+        only its own robots' goals, gpg_core.assignment.plan), which then no longer
         follows the generator's order."""
         order = np.random.default_rng(seed).permutation(self.goals.shape[0])
         return replace(self, name=f"{self.name}-shuffled", goals=self.goals[order])

@@ -172,9 +172,9 @@ def test_a_delayed_policy_is_refused_where_it_cannot_run_yet_in_one_sentence(tmp
 
 
 def test_per_robot_delayed_controllers_reproduce_the_batched_rollout_through_goal_changes():
-    """Lockstep exactness of the delayed mode (one message per step, the swap step over two steps): each robot
-    on its own RobotController, taking the messages of the step before, moves as gpg-eval's batched rollout,
-    with spares, and with a new goal list at an odd step (the swap steps restart from the list's first step)."""
+    """Lockstep exactness of the delayed mode (one feature message per step): each robot on its own
+    RobotController, taking the feature messages of the step before and the assignment's of the round before,
+    moves as gpg-eval's batched rollout, with spares, and with a new goal list at an odd step (a new epoch)."""
     import dataclasses
     from pathlib import Path
 
@@ -192,5 +192,5 @@ def test_per_robot_delayed_controllers_reproduce_the_batched_rollout_through_goa
         batched = evaluate(policy, scenario, max_time=9.0, hold_time=1e9)
         robots = evaluate(policy, scenario, max_time=9.0, hold_time=1e9, per_robot=True)
         assert np.abs(batched.positions - robots.positions).max() < 1e-9, scenario.name
-        assert list(robots.goals_held) != list(range(len(scenario.goals))), scenario.name  # the robots swapped
+        assert list(robots.goals_held) != list(range(len(scenario.goals))), scenario.name  # planned away from the start convention
 

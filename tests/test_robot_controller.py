@@ -16,9 +16,9 @@ def pocket_scenario():
 
 
 def test_per_robot_controllers_reproduce_the_centralised_rollout():
-    """Also where goal swaps, the braking segments, the goal detour and the final approach decide
-    (swaps are decided on exact ids; the rest move continuously, so rounding differences between
-    the two forms do not grow)."""
+    """Also where the assignment's plans, the braking segments, the goal detour and the final approach decide
+    (plans are decided on exact ids and positions rounded to 1e-9 m; the rest move continuously, so rounding
+    differences between the two forms do not grow)."""
     ring = formation_scenario("ring", 14, "F1").with_goals_shuffled(2)
     cases = [("single_integrator", formation_scenario("ring", 30, "F1").with_goals_shuffled(1)),
              ("single_integrator", dataclasses.replace(ring, goals=ring.goals[:11], name="ring-14-robots-11-goals")),
@@ -34,7 +34,7 @@ def test_per_robot_controllers_reproduce_the_centralised_rollout():
             goal_count = len(scenario.goals)
             held = sorted(goals_held)
             assert held == [-1] * (scenario.num_robots - goal_count) + list(range(goal_count))  # spares hold none
-            assert goals_held != list(range(goal_count)) + [-1] * (scenario.num_robots - goal_count)  # they swapped
+            assert goals_held != list(range(goal_count)) + [-1] * (scenario.num_robots - goal_count)  # planned away from the start convention
         assert distributed.shape == reference.shape == (steps + 1, scenario.num_robots, 2)
         assert np.abs(distributed - reference).max() < 1e-9, name
 

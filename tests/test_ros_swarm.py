@@ -30,7 +30,8 @@ ONE_LOCKSTEP_RUN = pytest.mark.xdist_group("lockstep_run")
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory):
     """One lockstep gpg-swarm run of 11 robots for 10 goals, 100 steps, and the gpg-eval rollout of the same
-    scenario (goal list shuffled, so the robots swap goals over DDS on the way, and one robot is a spare)."""
+    scenario (goal list shuffled, so the robots' plan over DDS differs from the start convention, and one robot is a
+    spare)."""
     pytest.importorskip("rclpy")
     tmp = tmp_path_factory.mktemp("swarm")
     scenario = save_scenario(formation_scenario("chevron", 11, "F3", goal_count=10).with_goals_shuffled(1),
@@ -88,7 +89,7 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
     # robot's diagnostics of the run's very last step may not reach the bag before it closes
     final_goals = [by_robot_step[robot, last_step]["goal"] for robot in range(11)]
     assert sorted(final_goals) == [-1] + list(range(10))  # one holder each, one spare
-    assert final_goals != list(range(10)) + [-1]  # they swapped
+    assert final_goals != list(range(10)) + [-1]  # planned away from the start convention
     for (robot, step), d in by_robot_step.items():
         assert d["received"] == len(d["neighbours"]) * d["rounds"], d
         assert d["hops_late"] == 0
@@ -276,7 +277,7 @@ def test_lockstep_runs_of_the_baselines_without_feature_exchange_reproduce_gpg_e
 
 def test_lockstep_run_of_a_delayed_policy_sends_one_message_a_step_and_reproduces_gpg_eval(tmp_path):
     """10 robots for 9 goals, the delayed exchange (one feature message per robot per step, taken at the next,
-    the swap step over two steps): over DDS in lockstep the run equals gpg-eval's at every step, and after the
+    the assignment on its own topic): over DDS in lockstep the run equals gpg-eval's at every step, and after the
     first step every robot heard each of its neighbours' one message of the step before, never late."""
     pytest.importorskip("rclpy")
     import shutil

@@ -32,7 +32,7 @@ def test_shipped_policy_covers_held_back_five_robot_scenarios(name, obstacles, l
 @pytest.mark.parametrize("shape", ["ring", "chevron", "two_groups"])
 def test_single_integrator_policy_covers_a_shuffled_formation_within_capt_time(shape):
     """Zero-shot on 40 robots, goal list in random order: every goal covered, no collision, and
-    within 1.5 x the CAPT makespan (the swap assignment's promise)."""
+    within 1.5 x the CAPT makespan (a swarm that starts connected plans CAPT's own assignment)."""
     from gpg_core.evaluation import evaluate
     from gpg_core.formations import formation_scenario
 
