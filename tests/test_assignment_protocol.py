@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 from gpg_core.assignment.batched import Assignment
 from gpg_core.assignment.groups import decentralised_bound, group_labels
 from gpg_core.assignment.plan import plan_quiet_rows
-from gpg_core.assignment.protocol import (Entries, Messages, ProtocolSpec, entry_hash, goal_list_id,
-                                          message_values, protocol_round)
+from gpg_core.assignment.protocol import (LATE_MOVED_M, MOVED_M, Entries, Messages, ProtocolSpec, entry_hash,
+                                          goal_list_id, message_values, protocol_round)
 from gpg_core.assignment.robot import RobotAssignment, inbox_of, message_of
 from gpg_core.capt import capt_assignment, capt_plan
 from gpg_core.policy_folder import ControllerConfig
@@ -159,6 +159,31 @@ def test_groups_that_meet_head_for_provisional_goals_until_they_plan_together():
     assert len(set(state.generation[0].tolist())) == 1 and (state.plan_generation[0] == state.generation[0]).all()
     entries = state.table.xy[0, 0]  # every table is one now: robot 0's positions of everyone's entries
     assert sorted(held.tolist()) == list(range(12))
+    assert held.tolist() == capt_assignment(np.round(entries, 9), goals).tolist()
+
+
+@pytest.mark.parametrize("moved", [0.5 * (MOVED_M + LATE_MOVED_M), LATE_MOVED_M + 0.5])
+def test_a_robot_that_learns_late_of_one_of_its_generation_plans_again_within_it_until_it_has_moved_far(moved):
+    """Robots 0 and 1 plan the goals of their own ids while robot 2 is off; they drive `moved` m, and robot 2
+    comes on beside robot 1, its entry of their generation. Moved less than LATE_MOVED_M from their entries,
+    they plan again within the generation, robot 2 at its entry and they at theirs; moved farther, robot 1
+    starts a new generation and the three plan from where they stand. Either way each goal ends with one
+    holder, CAPT's of the table's entries."""
+    starts = np.array([[0.0, 0.0], [1.0, 0.0], [30.0, 0.0]])
+    goals = np.array([[0.0, 4.0], [1.0, 4.0], [2.5, 4.0]])
+    assignment = Assignment(CONFIG, 1, 3)
+    off = np.array([[True, True, False]])
+    settle(assignment, starts, goals, active=off)
+    state = assignment.state
+    assert state.planned[0, :2].all() and (state.generation[0, :2] == 0).all()
+    assert sorted(state.plan_goal[0, :2].tolist()) == [0, 1]  # goal 2 stays robot 2's while it is unknown
+    now = np.array([[0.0, moved], [1.0, moved], [2.0, moved + 0.5]])
+    held = settle(assignment, now, goals)
+    assert state.planned[0].all() and len(set(state.generation[0].tolist())) == 1
+    assert (state.generation[0] == 0).all() == (moved < LATE_MOVED_M)
+    entries = state.table.xy[0, 0]
+    expected = np.concatenate([starts[:2], now[2:]]) if moved < LATE_MOVED_M else now
+    assert np.allclose(entries, expected)
     assert held.tolist() == capt_assignment(np.round(entries, 9), goals).tolist()
 
 

@@ -87,7 +87,7 @@ def _beats(s1, g1, x1, y1, n1, c1, s2, g2, x2, y2, n2, c2):
 
 @numba.njit(cache=True)
 def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted, silence_factor, moved_m,
-               generation_base, occupied_m, claim_factor, claim_slack, v_max, seeing, check_claims,
+               late_moved_m, generation_base, occupied_m, claim_factor, claim_slack, v_max, seeing, check_claims,
                ids, epoch, generation, stamp, gone, xy, table_gen, claim, fresh, changed_at, digest, heard_at,
                heard_token, heard_round, unheard, last_check, longest_silence, cursor, quiet, state_round, planned,
                plan_goal, active, links, positions, goals,
@@ -190,21 +190,27 @@ def round_rows(now, round_now, keepalive, silent_after, listening, stall_counted
                                         generation, stamp, gone, xy, table_gen, claim, fresh, changed_at, digest,
                                         round_now, positions, goals, touched, known_before, alive_before)
 
-            # members changed: a robot (not itself) became known, or gone, or alive again, in this round
+            # members changed: a robot (not itself) became known, or gone, or alive again, in this round; one
+            # that became known with an entry of this row's generation is a late part of its flood (`late`)
+            new_gen = max(generation[b, q], heard_gen)
             members = False
+            late = False
             for e in range(num_ids):
                 if touched[e] and e != own:
                     alive = np.isfinite(stamp[b, q, e]) and not gone[b, q, e]
-                    if (not known_before[e]) or alive != alive_before[e]:
+                    if (not known_before[e]) and alive and table_gen[b, q, e] == new_gen:
+                        late = True
+                    elif (not known_before[e]) or alive != alive_before[e]:
                         members = True
 
             # a generation: taken up from a greater one heard; started where a robot that has planned learns of
-            # such a change once it has moved from its entry
-            new_gen = max(generation[b, q], heard_gen)
+            # such a change once it has moved from its entry (of a late entry of its own generation, once it has
+            # moved late_moved_m: until then it plans anew within the generation)
             dx = positions[b, own, 0] - xy[b, q, own, 0]
             dy = positions[b, own, 1] - xy[b, q, own, 1]
-            moved = math.sqrt(dx * dx + dy * dy) > moved_m
-            if in_ep and planned[b, q] and members and moved:
+            moved_by = math.sqrt(dx * dx + dy * dy)
+            moved = moved_by > moved_m
+            if in_ep and planned[b, q] and ((members and moved) or (late and moved_by > late_moved_m)):
                 new_gen = (new_gen // generation_base + 1) * generation_base + own
             advanced = in_ep and new_gen > generation[b, q]
             if in_ep:

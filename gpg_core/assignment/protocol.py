@@ -20,7 +20,11 @@ Generations. A robot that has planned and then learns of a robot its table did
 not hold (a group it meets, a robot switched on) or of one gone, when it has
 moved more than MOVED_M from its entry, starts a new generation, (count + 1, its id) over the greatest it knows (`generation_id`);
 every message carries the sender's, and a robot that hears a greater one takes
-it up. At each generation a robot makes its entry anew where it stands: the
+it up. A robot it learns of by an entry of its own generation (that
+generation's flood reaching it late, after it planned) starts one only once it
+has moved more than LATE_MOVED_M: nearer, it plans again within the
+generation, whose entries are still close to where their robots are, and
+spares the group a new flood while the last one is still crossing it. At each generation a robot makes its entry anew where it stands: the
 robots that hear of it (a connected group) plan from where they are, and the
 goals held by robots of other generations (known, out of reach) stay theirs
 (gpg_core.assignment.plan). Until a robot has planned in its generation it
@@ -64,6 +68,8 @@ NO_DIGEST = -1
 GENERATION_BASE = 1 << 20  # generation id = count * GENERATION_BASE + the id of the robot that started it
 ENTRY_VALUES = 7  # values per entry on the wire: id, stamp, gone, x, y, generation, claim
 MOVED_M = 0.25  # m from its entry beyond which a robot that learns of new or gone robots starts a generation
+LATE_MOVED_M = 1.0  # m from its entry beyond which a robot that learns late of a robot of its own generation starts
+# a generation (nearer, it plans again within the one it is in)
 SILENCE_FACTOR = 2.0  # a link is taken for gone after this many times the longest silence seen to end
 STALL_COUNTED = 2.0  # checks' periods of a stall of its own that a robot counts as its links' silence
 OCCUPIED_M = 0.2  # m: a robot this near a goal stands on it (a claim made elsewhere yields to it)
@@ -395,7 +401,7 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
     goal_xy = np.ascontiguousarray(goals if check_claims else np.zeros((batch, 1, 2)), dtype=np.float64)
     kernel.round_rows(
         float(now), np.int64(round_now), np.int64(spec.keepalive_every), float(spec.silent_after_s),
-        float(spec.keepalive_every * spec.round_time_s), STALL_COUNTED, SILENCE_FACTOR, MOVED_M,
+        float(spec.keepalive_every * spec.round_time_s), STALL_COUNTED, SILENCE_FACTOR, MOVED_M, LATE_MOVED_M,
         np.int64(GENERATION_BASE), OCCUPIED_M, CLAIM_TRAVEL_FACTOR, CLAIM_SLACK_S, float(v_max), float(comm_radius),
         check_claims,
         state.ids, state.epoch, state.generation, table.stamp, table.gone, table.xy, table.generation, table.claim,
