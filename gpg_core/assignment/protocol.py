@@ -20,12 +20,13 @@ Generations. A robot that has planned and then learns of a robot its table did
 not hold (a group it meets, a robot switched on) or of one gone, when it has
 moved more than MOVED_M from its entry, starts a new generation, (count + 1, its id) over the greatest it knows (`generation_id`);
 every message carries the sender's, and a robot that hears a greater one takes
-it up. A robot it learns of by an entry of its own generation (that
+it up. A robot that learns of a robot by an entry of its own generation (that
 generation's flood reaching it late, after it planned) starts one only once it
 has moved more than LATE_MOVED_M: nearer, it plans again within the
 generation, whose entries are still close to where their robots are, and
-spares the group a new flood while the last one is still crossing it. At each generation a robot makes its entry anew where it stands: the
-robots that hear of it (a connected group) plan from where they are, and the
+spares the group a new flood while the last one is still crossing it. At each
+generation a robot makes its entry anew where it stands: the robots that hear
+of it (a connected group) plan from where they are, and the
 goals held by robots of other generations (known, out of reach) stay theirs
 (gpg_core.assignment.plan). Until a robot has planned in its generation it
 heads for its provisional goal (`heading_provisional`), not for the goal of a
