@@ -6,7 +6,8 @@ so that one robot sitting between two goals covers only one of them; out of
 min(robots, goals), so spare robots or free goals do not count against a run.
 
 Liveness (`StallWatch`): a robot *stalls* at step t when over the last
-STALL_WINDOW_S it moved less than STILL_M, it stands farther than the goal
+STALL_WINDOW_S it stayed within STILL_M of where it stands at t (a robot that
+drives off and turns back to the same spot did not stand still), it stands farther than the goal
 radius from every goal, and more goals are uncovered than robots are moving
 (so at least one uncovered goal has no robot on its way to it: a spare standing
 by while a holder drives to the last goal does not count). Robots stopped by a
@@ -107,8 +108,9 @@ class StallWatch:
         `stopped`: robots a fault stopped (never counted as stalled)."""
         if covered >= 1.0 or len(trajectory) - 1 - since < self.window or len(goals) == 0:
             return
-        now, before = trajectory[-1], trajectory[-1 - self.window]
-        still = np.linalg.norm(now - before, axis=1) < STILL_M
+        now = trajectory[-1]
+        window = np.asarray(trajectory[-1 - self.window:])  # [window + 1, N, 2]
+        still = (np.linalg.norm(window - now, axis=-1) < STILL_M).all(axis=0)
         uncovered = int(round((1.0 - covered) * min(len(goals), len(now))))
         moving = int((~still).sum())
         if uncovered <= moving:

@@ -30,6 +30,17 @@ def test_a_robot_frozen_away_from_its_uncovered_goal_stalls_and_a_spare_standing
     assert monitor_of(halted, goals)["stalled_robots"] == 2
 
 
+def test_a_robot_that_drives_off_and_turns_back_within_the_window_does_not_stall():
+    """Robot 1 drives 1 m away from its spot at 1 m/s and back (a goal changed twice on the way): it ends the
+    2 s window where it began it, but it never stood still, so it does not stall; frozen there, it does."""
+    goals = [[0.0, 0.0], [5.0, 0.0]]
+    on_goal = [0.0, 0.0]
+    out_and_back = [[on_goal, [3.0 + 1.0 - abs(0.1 * k - 1.0), 0.0]] for k in range(21)]
+    assert monitor_of(out_and_back, goals)["stalled_robots"] == 0
+    frozen = out_and_back + [[on_goal, [3.0, 0.0]]] * 20
+    assert monitor_of(frozen, goals)["stalled_robots"] == 1
+
+
 def test_robots_still_on_the_old_goals_when_a_new_list_comes_do_not_stall_at_once():
     """A goal change at 3 s: the robots stood still on the old list for 3 s; only what they do after the change
     counts (they move off within the window here: no stall)."""
