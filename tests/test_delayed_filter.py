@@ -192,5 +192,5 @@ def test_per_robot_delayed_controllers_reproduce_the_batched_rollout_through_goa
         batched = evaluate(policy, scenario, max_time=9.0, hold_time=1e9)
         robots = evaluate(policy, scenario, max_time=9.0, hold_time=1e9, per_robot=True)
         assert np.abs(batched.positions - robots.positions).max() < 1e-9, scenario.name
-        assert list(robots.goals_held) != list(range(len(scenario.goals))), scenario.name  # planned away from the start convention
+        assert list(robots.goals_held) != list(range(len(scenario.goals))), scenario.name  # not the start convention
 

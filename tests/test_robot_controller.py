@@ -34,7 +34,7 @@ def test_per_robot_controllers_reproduce_the_centralised_rollout():
             goal_count = len(scenario.goals)
             held = sorted(goals_held)
             assert held == [-1] * (scenario.num_robots - goal_count) + list(range(goal_count))  # spares hold none
-            assert goals_held != list(range(goal_count)) + [-1] * (scenario.num_robots - goal_count)  # planned away from the start convention
+            assert goals_held != list(range(goal_count)) + [-1] * (scenario.num_robots - goal_count)  # not the start convention
         assert distributed.shape == reference.shape == (steps + 1, scenario.num_robots, 2)
         assert np.abs(distributed - reference).max() < 1e-9, name
 

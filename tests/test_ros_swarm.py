@@ -89,7 +89,7 @@ def test_each_robot_receives_neighbour_count_times_rounds_feature_messages_per_s
     # robot's diagnostics of the run's very last step may not reach the bag before it closes
     final_goals = [by_robot_step[robot, last_step]["goal"] for robot in range(11)]
     assert sorted(final_goals) == [-1] + list(range(10))  # one holder each, one spare
-    assert final_goals != list(range(10)) + [-1]  # planned away from the start convention
+    assert final_goals != list(range(10)) + [-1]  # not the start convention
     for (robot, step), d in by_robot_step.items():
         assert d["received"] == len(d["neighbours"]) * d["rounds"], d
         assert d["hops_late"] == 0

@@ -24,9 +24,8 @@ instead, groups that start apart took the same goals and left others to no one
 Before its first plan of a goal list, and from when it takes up a new
 generation until its first plan in it when its plan of the generation before
 left out robots its table now holds alive (a group it met), a robot heads for a
-provisional goal,
-remade each step (`provisional_goals`, anytime: it drives while the flood
-runs): CAPT of itself and the robots it knows of (at most GROUP nearest) over
+provisional goal, remade each step (`provisional_goals`, anytime: it drives
+while the flood runs): CAPT of itself and the robots it knows of (at most GROUP nearest) over
 the 2 GROUP goals nearest to it, without the default holders' reservation. The
 robots it knows of are those of its table, where their entries put them, and
 those it senses that the table does not hold yet. So at the start, when it has

@@ -26,8 +26,8 @@ has moved more than LATE_MOVED_M: nearer, it plans again within the
 generation, whose entries are still close to where their robots are, and
 spares the group a new flood while the last one is still crossing it. At each
 generation a robot makes its entry anew where it stands: the robots that hear
-of it (a connected group) plan from where they are, and the
-goals held by robots of other generations (known, out of reach) stay theirs
+of it (a connected group) plan from where they are, and the goals held by
+robots of other generations (known, out of reach) stay theirs
 (gpg_core.assignment.plan). Until a robot has planned in its generation it
 heads for its provisional goal (`heading_provisional`), not for the goal of a
 plan made where the robots stood a generation before, when that plan left out
