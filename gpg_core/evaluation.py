@@ -23,15 +23,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from gpg_core.capt import capt_plan
+from gpg_core.dynamics import integrate
 from gpg_core.faults import EvalFaults, PerRobotControl
 from gpg_core.metrics import (StallWatch, blocked_goals, colliding_pairs, coverage, min_separation, obstacle_hits,
                               path_lengths)
 from gpg_core.policy_folder import Policy
 from gpg_core.scenario import Scenario
-from gpg_core.world import World
 
 
 @dataclass
@@ -193,8 +192,7 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     dynamics = config.dynamics
     faults = faults or EvalFaults()
     faults.check(scenario.num_robots)
-    world = World(dynamics, robot_radius=scenario.robot_radius, goal_radius=scenario.goal_radius)
-    world.reset(scenarios=[scenario])
+    positions, velocities = scenario.starts.astype(np.float64), np.zeros_like(scenario.starts, dtype=np.float64)
     goals = scenario.goals
     max_steps = int(math.ceil(max_time / dynamics.dt - 1e-9))
     monitor = RunMonitor(scenario, dynamics.dt, hold_time)
@@ -207,14 +205,14 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
             goal_list = in_force
             goals = scenario.goal_lists()[goal_list][1]
             control.new_goals(step)
-        positions, velocities = world.positions.numpy()[0], world.velocities.numpy()[0]
         command = control.commands(positions, velocities, goals, scenario.obstacles, step, dynamics.dt, shield)
-        world.step(torch.from_numpy(command[None]))
+        moved, velocities = integrate(dynamics, positions, velocities, command)
         stopped = sorted(faults.dead(step * dynamics.dt))
         if stopped:  # a stopped robot stays where it is
-            world.positions[0, stopped] = torch.from_numpy(positions[stopped])
-            world.velocities[0, stopped] = 0.0
-        if monitor.record(world.positions.numpy()[0], stopped):
+            moved[stopped] = positions[stopped]
+            velocities[stopped] = 0.0
+        positions = moved
+        if monitor.record(positions, stopped):
             break
     run = monitor.run(dynamics.v_max, shield)
     run.goals_held = control.goals_held(len(goals))

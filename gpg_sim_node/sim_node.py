@@ -1,4 +1,4 @@
-"""sim_node: steps gpg_core's world and publishes what sensors and motion capture would.
+"""sim_node: integrates the dynamics (gpg_core.dynamics, as gpg-eval) and publishes what sensors and motion capture would.
 
     ros2 run gpg_ros sim_node --ros-args -p scenario:=scenarios/n100/F2-ring-100.json -p policy:=policies/single_integrator -p lockstep:=true
 
@@ -58,7 +58,6 @@ import sys
 import time
 
 import numpy as np
-import torch
 from geometry_msgs.msg import Point, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock as RclpyClock
@@ -68,11 +67,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from gpg_core.dynamics import clip_norm, command_from_velocity
+from gpg_core.dynamics import clip_norm, command_from_velocity, integrate
 from gpg_core.evaluation import RunMonitor
 from gpg_core.policy_folder import PolicyError, load_policy
 from gpg_core.scenario import ScenarioError, load_scenario
-from gpg_core.world import World
 from gpg_msgs_py import cdr, parameters, runtime, signed_state, state, topics
 from gpg_msgs_py.fleet_key import FleetKey, FleetKeyError
 from gpg_msgs_py.parameters import table_of
@@ -160,8 +158,8 @@ class SimNode(Node):
             raise PolicyError("no policy folder given: set the parameter policy:=DIR (its dynamics are simulated)")
         self.scenario = load_scenario(p["scenario"])
         self.dynamics = load_policy(p["policy"]).config.dynamics
-        self.world = World(self.dynamics, robot_radius=self.scenario.robot_radius, goal_radius=self.scenario.goal_radius)
-        self.world.reset(scenarios=[self.scenario])
+        self.positions = self.scenario.starts.astype(np.float64)  # [N, 2] m, world frame
+        self.velocities = np.zeros_like(self.positions)  # [N, 2] m/s
         self.monitor = RunMonitor(self.scenario, self.dynamics.dt, p["hold_time"])
         self.max_steps = int(math.ceil(p["max_time"] / self.dynamics.dt - 1e-9))
         n = self.scenario.num_robots
@@ -250,8 +248,7 @@ class SimNode(Node):
                 self._publish_goals(self.scenario.goal_lists()[goal_list][1], stamp)
                 self.get_logger().info(f"t = {t:.1f} s: goal list {goal_list} published")
         self.clock_pub.publish(Clock(clock=stamp))
-        positions = self.world.positions.numpy()[0]
-        velocities = self.world.velocities.numpy()[0]
+        positions, velocities = self.positions, self.velocities
         odometry = [template.render(sec=stamp.sec, nanosec=stamp.nanosec, x=float(positions[i, 0]),
                                     y=float(positions[i, 1]), vx=float(velocities[i, 0]), vy=float(velocities[i, 1]))
                     for i, template in enumerate(self.odom_templates)]
@@ -288,7 +285,7 @@ class SimNode(Node):
         self.signed_obstacles_pub.publish(self.signed_obstacles)
 
     def _publish_markers(self) -> None:
-        positions = self.world.positions.numpy()[0]
+        positions = self.positions
         r = self.scenario.robot_radius
         markers = MarkerArray()
         for marker_id, (points, ns, colour, diameter) in enumerate((
@@ -481,7 +478,7 @@ class SimNode(Node):
 
     def _advance(self) -> None:
         """Apply the commands of step k, record, publish step k + 1 (or finish)."""
-        velocities = self.world.velocities.numpy()[0]
+        velocities = self.velocities
         wanted = np.zeros_like(velocities)
         for robot, velocity in self.commands.items():
             wanted[robot] = velocity
@@ -490,9 +487,9 @@ class SimNode(Node):
         if self.dynamics.kind == "double_integrator":  # a robot that sent nothing brakes
             command[missing] = -clip_norm(velocities[missing] / self.dynamics.dt, self.dynamics.a_max)
         self.commands = {}
-        self.world.step(torch.from_numpy(command[None]))
+        self.positions, self.velocities = integrate(self.dynamics, self.positions, self.velocities, command)
         self.step += 1
-        finished = self.monitor.record(self.world.positions.numpy()[0])
+        finished = self.monitor.record(self.positions)
         self._publish_state()  # the final state too: a bag then holds the whole trajectory
         if finished or self.step >= self.max_steps:
             self._finish()

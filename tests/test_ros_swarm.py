@@ -112,8 +112,9 @@ def diagnostics_by_robot_step(bag: Path) -> dict:
     return records
 
 
-def test_robot_agent_never_imports_torch():
-    probe = "import sys, gpg_ros.robot_agent, gpg_ros.agent_host; print('torch' in sys.modules)"
+def test_the_runtime_and_gpg_eval_never_import_torch():
+    probe = ("import sys, gpg_ros.robot_agent, gpg_ros.agent_host, gpg_ros.swarm, gpg_sim_node.sim_node, "
+             "gpg_ros.analyze, gpg_core.cli.eval; print('torch' in sys.modules)")
     result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "False"
