@@ -190,12 +190,12 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
     forged_goals = node.create_publisher(PoseArray, topics.GOALS, topics.LATCHED)
     forged_estop = node.create_publisher(Bool, topics.ESTOP, topics.LATCHED)
     neighbour_pub = node.create_publisher(Float64MultiArray, topics.features_topic(1), topics.FEATURES_REALTIME)
-    positions = np.array([[0.0, 0.0], [0.6, 0.0]])
+    positions = np.array([[0.0, 0.0], [0.0, 2.0]])  # robot_1 sits on its goal, within reach, beside robot_0's path
     try:
         test.wait_for_subscribers(odom_pub, signed_poses, signed_goals)
         signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, key, stamp_now(node),
-                                                 np.array([[3.0, 0.0], [0.6, 0.0]])))
-        forged_goals.publish(state.encode_points(np.array([[-3.0, 0.0], [0.6, 0.0]])))
+                                                 np.array([[1.5, 0.0], [0.0, 2.0]])))
+        forged_goals.publish(state.encode_points(np.array([[-1.5, 0.0], [0.0, 2.0]])))
         forged_estop.publish(Bool(data=True))
         node.create_publisher(Float64MultiArray, signed_state.ESTOP_SIGNED, topics.LATCHED).publish(
             signed_state.encode(signed_state.ESTOP_SIGNED, other, stamp_now(node), [1.0]))
@@ -207,9 +207,9 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
                                 [[1.5, 0.0, 0.8], [2.5, 1.0, 0.3]]))  # the intruder's, signed
         test.spin_for(0.5)
         signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, other, stamp_now(node),
-                                                 np.array([[-3.0, 0.0], [0.6, 0.0]])))  # the intruder's, signed
+                                                 np.array([[-1.5, 0.0], [0.0, 2.0]])))  # the intruder's, signed
         end = time.monotonic() + 6.0
-        fleet_goals = np.array([[3.0, 0.0], [0.6, 0.0]])
+        fleet_goals = np.array([[1.5, 0.0], [0.0, 2.0]])
         while time.monotonic() < end:
             stamp = stamp_now(node)
             signed_goals.publish(signed_state.encode(signed_state.GOALS_SIGNED, key, stamp, fleet_goals))  # as the
@@ -241,8 +241,7 @@ def test_a_keyed_agent_acts_only_on_what_carries_the_fleets_authenticator(ros_do
         assert 1 <= len(on_topic) <= 2, (cause, output[-2000:])  # one line per cause and sender every 5 s
     assert "e-stop: commanding zero" not in output
     assert diagnostics[-1]["obstacles"] == 1, diagnostics[-1]  # the fleet's; neither of the intruder's lists
-    # toward +x, the fleet's goal at (3, 0), never toward the intruder's at (-3, 0) (how fast depends on the load:
-    # an agent behind on its poses widens its safety margin beside its neighbour 0.6 m away)
+    # toward +x, the fleet's goal at (1.5, 0), never toward the intruder's at (-1.5, 0)
     assert len(commands) > 20 and min(commands[-10:]) > -0.2 and np.median(commands[-10:]) > 0.0, commands[-10:]
     assert "Traceback" not in output
 
