@@ -14,6 +14,7 @@ collisions            distinct robot pairs ever closer than 2 radii
 obstacle_hits         distinct (robot, obstacle) pairs ever overlapping
 min_separation_m      smallest centre distance over the run
 mean_path_length_m, max_path_length_m
+goals_held_twice      with the assignment: goal -> the live robots that all hold it at the end
 """
 from __future__ import annotations
 
@@ -27,8 +28,8 @@ import numpy as np
 from gpg_core.capt import capt_plan
 from gpg_core.dynamics import integrate
 from gpg_core.faults import EvalFaults, PerRobotControl
-from gpg_core.metrics import (StallWatch, blocked_goals, colliding_pairs, coverage, min_separation, obstacle_hits,
-                              path_lengths)
+from gpg_core.metrics import (StallWatch, blocked_goals, colliding_pairs, coverage, goals_held_twice, min_separation,
+                              obstacle_hits, path_lengths)
 from gpg_core.policy_folder import Policy
 from gpg_core.scenario import Scenario
 
@@ -217,6 +218,11 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     run = monitor.run(dynamics.v_max, shield)
     run.goals_held = control.goals_held(len(goals))
     run.metrics.update(control.report())
+    if run.goals_held is not None:  # the live robots' holdings at the end: a goal held twice is a table split
+        stopped_now = faults.dead((len(run.t) - 1) * dynamics.dt)
+        twice = goals_held_twice({robot: int(goal) for robot, goal in enumerate(run.goals_held)
+                                  if robot not in stopped_now})
+        run.metrics["goals_held_twice"] = {str(goal): robots for goal, robots in twice.items()}
     if faults.any:
         run.metrics.update(loss=faults.loss, copies=faults.copies, seed=faults.seed, killed={str(r): t for r, t in sorted(faults.kills.items())},
                            joined={str(r): t for r, t in sorted(faults.joins.items())}, messages_lost=control.messages_lost)

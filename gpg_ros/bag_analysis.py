@@ -26,6 +26,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from gpg_core.evaluation import Run, RunMonitor
+from gpg_core.metrics import goals_held_twice
 from gpg_core.scenario import SCENARIO_KEYS, Scenario, scenario_from_mapping
 from gpg_msgs_py import state, topics
 from gpg_ros.fault_report import silences
@@ -55,12 +56,9 @@ class BagRun:
     # "unreadable": those the decoder or the field checks rejected), summed over the robots' last step diagnostics
 
     def goals_held_twice(self, live: set[int] | None = None) -> dict[int, list[int]]:
-        """Goals that more than one (live) robot held at the end: goal -> robots."""
-        holders: dict[int, list[int]] = {}
-        for robot, goal in self.final_goals.items():
-            if goal >= 0 and (live is None or robot in live):
-                holders.setdefault(goal, []).append(robot)
-        return {goal: robots for goal, robots in holders.items() if len(robots) > 1}
+        """Goals that more than one (live) robot held at the end: goal -> robots (gpg_core.metrics)."""
+        return goals_held_twice({robot: goal for robot, goal in self.final_goals.items()
+                                 if live is None or robot in live})
 
 
 def read_bag(bag: str | Path, hold_time: float = 2.0, scenario: Scenario | None = None,

@@ -3,7 +3,7 @@ while more goals are uncovered than robots are moving."""
 import numpy as np
 
 from gpg_core.evaluation import RunMonitor
-from gpg_core.metrics import blocked_goals
+from gpg_core.metrics import blocked_goals, goals_held_twice
 from gpg_core.scenario import Scenario
 
 
@@ -72,3 +72,9 @@ def test_a_goal_is_blocked_when_a_stopped_robot_leaves_no_room_within_its_radius
     stopped = np.array([[0.1, 0.0], [5.25, 0.0], [9.05, 9.0]])
     assert blocked_goals(goals, stopped, robot_radius=0.1, goal_radius=0.1).tolist() == [0]
     assert blocked_goals(goals, np.zeros((0, 2)), robot_radius=0.1, goal_radius=0.1).tolist() == []
+
+
+def test_goals_held_twice_names_each_goal_with_its_holders_in_id_order():
+    held = {4: 2, 0: 7, 1: 2, 3: -1, 2: 7, 5: 9, 6: -1}
+    assert goals_held_twice(held) == {2: [1, 4], 7: [0, 2]}
+    assert goals_held_twice({0: 0, 1: 1, 2: -1, 3: -1}) == {}

@@ -8,6 +8,7 @@ import pytest
 from gpg_core.evaluation import evaluate
 from gpg_core.faults import EvalFaults, FaultError, PerRobotControl, parse_kill
 from gpg_core.formations import formation_scenario
+from gpg_core.metrics import goals_held_twice
 from gpg_core.policy_folder import Policy, load_policy
 from gpg_core.scenario import Scenario
 
@@ -26,6 +27,11 @@ def test_goals_of_stopped_robots_are_taken_by_spares():
     assert all(run.goals_held[r] >= 0 for r in faults.kills)  # the stopped robots never gave theirs up,
     covered_by = {g: n for n, g in enumerate(run.goals_held) if g >= 0 and n not in faults.kills}
     assert len(covered_by) == 30  # yet a live robot holds every goal
+    # so, the stopped robots counted, their goals are held twice; gpg-eval's metric counts the live robots only
+    with_the_stopped = goals_held_twice(dict(enumerate(run.goals_held.tolist())))
+    assert sorted(with_the_stopped) == sorted(run.goals_held[r] for r in faults.kills)
+    assert all(set(robots) & set(faults.kills) for robots in with_the_stopped.values())
+    assert run.metrics["goals_held_twice"] == {}
 
 
 def test_lost_messages_cost_time_not_coverage():

@@ -112,6 +112,11 @@ def main(argv=None) -> int:
             print(f"gpg-eval: note: {scenario.name}: {run.metrics['stalled_robots']} robots stood still over 2 s "
                   f"away from any goal while goals went uncovered ({run.metrics['stalled_robot_s']} robot-s)",
                   file=sys.stderr)
+        if run.metrics.get("goals_held_twice") and run.metrics["final_coverage"] < 1.0:
+            held = "; ".join(f"goal {goal}: robots {robots}" for goal, robots in run.metrics["goals_held_twice"].items())
+            print(f"gpg-eval: note: {scenario.name}: goals held by more than one robot at the end ({held}): their "
+                  f"tables never agreed, most likely robots out of each other's reach (docs/assignment.md)",
+                  file=sys.stderr)
         if run.metrics.get("blocked_goals"):
             print(f"gpg-eval: note: {scenario.name}: goals {run.metrics['blocked_goals']} are blocked by stopped "
                   f"robots (no robot can reach them without touching one)", file=sys.stderr)
