@@ -193,7 +193,8 @@ def evaluate(policy: Policy, scenario: Scenario, max_time: float = 60.0, shield:
     dynamics = config.dynamics
     faults = faults or EvalFaults()
     faults.check(scenario.num_robots)
-    positions, velocities = scenario.starts.astype(np.float64), np.zeros_like(scenario.starts, dtype=np.float64)
+    positions = scenario.starts.astype(np.float64)  # [N, 2] m
+    velocities = np.zeros_like(positions)  # [N, 2] m/s
     goals = scenario.goals
     max_steps = int(math.ceil(max_time / dynamics.dt - 1e-9))
     monitor = RunMonitor(scenario, dynamics.dt, hold_time)

@@ -8,13 +8,13 @@ min(robots, goals), so spare robots or free goals do not count against a run.
 Liveness (`StallWatch`): a robot *stalls* at step t when over the last
 STALL_WINDOW_S it stayed within STILL_M of where it stands at t (a robot that
 drives off and turns back to the same spot did not stand still), it stands
-farther than the goal radius from every goal, and more goals are uncovered
-than robots are moving (so at least one uncovered goal has no robot on its way to it: a spare standing
-by while a holder drives to the last goal does not count). Robots stopped by a
-fault (`gpg-eval --kill`) are left out: they cannot move. A run that ends
-covered may still have stalled on the way; a run that stalls and never
-recovers is what this catches early (robots frozen against robots on their
-goals, a goal planned for no one).
+farther than the goal radius from every goal, and more goals are uncovered than
+robots are moving (so at least one uncovered goal has no robot on its way to
+it: a spare standing by while a holder drives to the last goal does not count).
+Robots stopped by a fault (`gpg-eval --kill`) are left out: they cannot move. A
+run that ends covered may still have stalled on the way; a run that stalls and
+never recovers is what this catches early (robots frozen against robots on
+their goals, a goal planned for no one).
 """
 from __future__ import annotations
 

@@ -25,15 +25,15 @@ Before its first plan of a goal list, and from when it takes up a new
 generation until its first plan in it when its plan of the generation before
 left out robots its table now holds alive (a group it met), a robot heads for a
 provisional goal, remade each step (`provisional_goals`, anytime: it drives
-while the flood runs): CAPT of itself and the robots it knows of (at most GROUP nearest) over
-the 2 GROUP goals nearest to it, without the default holders' reservation. The
-robots it knows of are those of its table, where their entries put them, and
-those it senses that the table does not hold yet. So at the start, when it has
-heard of no one, it is a plan of what it sees, and once a connected group's
-flood is done (and the group is at most GROUP robots) it is the plan itself,
-before the table has stood quiet: in real time, where rounds are slow, the
-robots were otherwise driving to the goals of their neighbourhood's plan for a
-second or more before turning (docs/assignment.md).
+while the flood runs): CAPT of itself and the robots it knows of (at most GROUP
+nearest) over the 2 GROUP goals nearest to it, without the default holders'
+reservation. The robots it knows of are those of its table, where their entries
+put them, and those it senses that the table does not hold yet. So at the
+start, when it has heard of no one, it is a plan of what it sees, and once a
+connected group's flood is done (and the group is at most GROUP robots) it is
+the plan itself, before the table has stood quiet: in real time, where rounds
+are slow, the robots were otherwise driving to the goals of their
+neighbourhood's plan for a second or more before turning (docs/assignment.md).
 """
 from __future__ import annotations
 
