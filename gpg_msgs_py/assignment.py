@@ -116,16 +116,19 @@ def decode_cdr(data: bytes, spec: ProtocolSpec, num_robots: int, key: FleetKey |
 def decode_values(values: np.ndarray, spec: ProtocolSpec, num_robots: int) -> Received:
     """`decode_cdr` of the message's float64 values."""
     values = np.asarray(values, dtype=np.float64)
-    if values.size == HEADER_SIZE:  # a header alone (a keep-alive, a silent round): checked on plain floats
-        head = values.tolist()
+    if HEADER_SIZE <= values.size <= HEADER_SIZE + spec.links + GOAL_LINKS:  # no entries (a keep-alive, a silent
+        # round): a header and links, checked on plain floats; anything amiss is left to the checks below
+        plain = values.tolist()
+        head, links = plain[:HEADER_SIZE], plain[HEADER_SIZE:]
         if (head[0] == FORMAT_VERSION and all(math.isfinite(v) and v == int(v) and v >= 0 for v in head[1:])
-                and head[7] == 0 and head[8] == 0 and head[1] < num_robots and head[2] <= DIGEST_MASK
-                and head[5] <= DIGEST_MASK):
+                and head[7] == len(links) and head[8] == 0 and head[1] < num_robots and head[2] <= DIGEST_MASK
+                and head[5] <= DIGEST_MASK
+                and all(math.isfinite(v) and v == int(v) and 0 <= v < num_robots for v in links)):
             _, sender, epoch, generation, round_, digest, known, _, _, flags = (int(v) for v in head)
             if flags & SILENT:
                 return Received(sender, round_, None)
-            return Received(sender, round_, AssignmentMessage(sender, epoch, generation, round_, digest, known, (),
-                                                              np.zeros((0, ENTRY_VALUES))))
+            return Received(sender, round_, AssignmentMessage(sender, epoch, generation, round_, digest, known,
+                                                              tuple(int(v) for v in links), np.zeros((0, ENTRY_VALUES))))
     if values.size < HEADER_SIZE:
         raise AssignmentRejected(f"assignment message of {values.size} values, shorter than its {HEADER_SIZE}-value header")
     if not np.isfinite(values).all():

@@ -372,7 +372,8 @@ class Messages:
 def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, delivered: np.ndarray,
                    positions: np.ndarray, now: float, comm_radius: float, active: np.ndarray | None = None,
                    targets: np.ndarray | None = None, goals: np.ndarray | None = None, v_max: float = 1.0,
-                   links: np.ndarray | None = None, hearable: np.ndarray | None = None) -> Messages:
+                   links: np.ndarray | None = None, hearable: np.ndarray | None = None,
+                   outbox: Messages | None = None) -> Messages:
     """One round of rows `state` [B, Q] at time `now` (s): hear, merge, (every keepalive_every rounds) mark the
     silent and the overdue gone, take up or start a generation, renew, send (the compiled rows of
     gpg_core.assignment.kernel). Updates `state` in place and returns the rows' messages.
@@ -390,13 +391,18 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
         hearable: [B, Q, N] the senders whose messages can reach each row now (default all): a runtime that has
             just subscribed to a robot (DDS takes up to a second or two to match a new reader) does not count
             that robot's silence until the subscription can deliver, or it marks live robots gone.
+        outbox: the Messages a round of these rows returned before, to fill anew in place (a robot that reads
+            its message at once; default: new arrays).
     """
     batch, rows = state.ids.shape
     active = np.ones((batch, rows), dtype=bool) if active is None else np.ascontiguousarray(active, dtype=bool)
     if links is None:
         links = links_of(positions, state.ids, spec.links, comm_radius, targets)  # B x Q x (k + GOAL_LINKS)
     round_now = round_of(spec, now)
-    outbox = Messages.none(batch, rows, spec)
+    if outbox is None:
+        outbox = Messages.none(batch, rows, spec)
+    else:
+        outbox.sent[:], outbox.slot_id[:] = False, -1
     table = state.table
     check_claims = goals is not None and goals.shape[1] > 0
     goal_xy = np.ascontiguousarray(goals if check_claims else np.zeros((batch, 1, 2)), dtype=np.float64)
@@ -416,11 +422,11 @@ def protocol_round(spec: ProtocolSpec, state: ProtocolState, inbox: Messages, de
         np.ones(delivered.shape, dtype=bool) if hearable is None else np.ascontiguousarray(hearable, dtype=bool),
         outbox.sent, outbox.slot_id, outbox.slots.stamp, outbox.slots.gone, outbox.slots.xy,
         outbox.slots.generation, outbox.slots.claim)
-    outbox.sender, outbox.epoch, outbox.generation = state.ids.copy(), state.epoch.copy(), state.generation.copy()
+    outbox.sender[:], outbox.epoch[:], outbox.generation[:] = state.ids, state.epoch, state.generation
     outbox.round[:] = round_now
-    outbox.digest = state.digest.copy()
-    outbox.known = table.known.sum(-1)
-    outbox.listed = np.ascontiguousarray(links, dtype=np.int64).copy()
+    outbox.digest[:] = state.digest
+    outbox.known[:] = table.known.sum(-1)
+    outbox.listed[:] = links
     return outbox
 
 

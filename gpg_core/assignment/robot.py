@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gpg_core.assignment.links import links_of, possible_listeners
+from gpg_core.assignment.links import GOAL_LINKS, links_of, possible_listeners
 from gpg_core.assignment.plan import PlanCache, plan_quiet_rows, provisional_goals
 from gpg_core.assignment.protocol import ENTRY_VALUES, Entries, Messages, ProtocolState, goal_list_id, protocol_round
 from gpg_core.assignment.spares import held_goals
@@ -50,50 +50,66 @@ def message_of(outbox: Messages, b: int = 0, q: int = 0) -> AssignmentMessage | 
         return None
     filled = np.flatnonzero(outbox.slot_id[b, q] >= 0)
     slots = outbox.slots
-    entries = np.column_stack([outbox.slot_id[b, q, filled], slots.stamp[b, q, filled], slots.gone[b, q, filled],
-                               slots.xy[b, q, filled], slots.generation[b, q, filled], slots.claim[b, q, filled]]
-                              ).astype(np.float64).reshape(-1, ENTRY_VALUES)
+    entries = np.empty((len(filled), ENTRY_VALUES))
+    if len(filled):
+        entries[:, 0], entries[:, 1] = outbox.slot_id[b, q, filled], slots.stamp[b, q, filled]
+        entries[:, 2], entries[:, 3:5] = slots.gone[b, q, filled], slots.xy[b, q, filled]
+        entries[:, 5], entries[:, 6] = slots.generation[b, q, filled], slots.claim[b, q, filled]
     listed = tuple(int(j) for j in outbox.listed[b, q] if j >= 0)
     return AssignmentMessage(int(outbox.sender[b, q]), int(outbox.epoch[b, q]), int(outbox.generation[b, q]),
                              int(outbox.round[b, q]), int(outbox.digest[b, q]), int(outbox.known[b, q]), listed, entries)
 
 
-def inbox_of(messages: dict, num_ids: int, spec) -> tuple[Messages, np.ndarray]:
+def inbox_of(messages: dict, num_ids: int, spec, reuse: tuple[Messages, np.ndarray] | None = None
+             ) -> tuple[Messages, np.ndarray]:
     """(inbox [1, N], delivered [1, 1, N]) of a robot's received messages {sender id: AssignmentMessage, or a list
     of them, oldest first}: a sender's newest gives its header, and its row carries the entries of all of them
-    of that goal list (a round merges every message that came since the round before)."""
-    lists = {}
+    of that goal list (a round merges every message that came since the round before). `reuse`: the pair this
+    function returned for the robot's round before, filled anew in place where it is wide enough (the round
+    reads a sender's row only where it is delivered, so only those rows are cleared)."""
+    rows, heads, listed, carried = [], [], [], []
+    links = spec.links + GOAL_LINKS
+    width = spec.slots
     for sender, received in messages.items():
-        received = list(received) if isinstance(received, (list, tuple)) else [received]
-        if received and 0 <= int(sender) < num_ids:
-            lists[int(sender)] = received
-    carried = {}
-    for n, received in lists.items():
-        newest = max(received, key=lambda m: m.round)
-        parts = [m.entries[:spec.slots] for m in received if m.epoch == newest.epoch and len(m.entries)]
-        carried[n] = (newest, parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else None)
-    width = max([spec.slots] + [len(e) for _, e in carried.values() if e is not None])
-    inbox = Messages.none(1, num_ids, spec)
-    if width > spec.slots:
-        inbox.slot_id = np.full((1, num_ids, width), -1, dtype=np.int64)
-        inbox.slots = Entries.unknown((1, num_ids, width))
-    delivered = np.zeros((1, 1, num_ids), dtype=bool)
-    links = inbox.listed.shape[-1]
-    for n, (message, entries) in carried.items():
-        inbox.sent[0, n], inbox.sender[0, n], inbox.epoch[0, n] = True, n, message.epoch
-        inbox.generation[0, n], inbox.round[0, n] = message.generation, message.round
-        inbox.digest[0, n], inbox.known[0, n] = message.digest, message.known
-        listed = message.listed[:links]
-        inbox.listed[0, n, :len(listed)] = listed
-        if entries is not None:
-            count = len(entries)
-            inbox.slot_id[0, n, :count] = entries[:, 0]
-            inbox.slots.stamp[0, n, :count] = entries[:, 1]
-            inbox.slots.gone[0, n, :count] = entries[:, 2] > 0
-            inbox.slots.xy[0, n, :count] = entries[:, 3:5]
-            inbox.slots.generation[0, n, :count] = entries[:, 5]
-            inbox.slots.claim[0, n, :count] = entries[:, 6]
-        delivered[0, 0, n] = True
+        n = int(sender)
+        received = [received] if isinstance(received, AssignmentMessage) else list(received)
+        if not received or not 0 <= n < num_ids:
+            continue
+        newest = received[0] if len(received) == 1 else max(received, key=lambda m: m.round)
+        parts = [m.entries[:spec.slots] for m in received if len(m.entries) and m.epoch == newest.epoch]
+        rows.append(n)
+        heads.append((newest.epoch, newest.generation, newest.round, newest.digest, newest.known))
+        named = list(newest.listed[:links])
+        listed.append(named + [-1] * (links - len(named)))
+        if parts:
+            entries = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            carried.append((n, entries))
+            width = max(width, len(entries))
+    if reuse is not None and reuse[0].slot_id.shape[-1] >= width:
+        inbox, delivered = reuse
+        old = np.flatnonzero(delivered[0, 0])
+        inbox.sent[0, old], inbox.listed[0, old], inbox.slot_id[0, old] = False, -1, -1
+        delivered[0, 0, old] = False
+    else:
+        inbox = Messages.none(1, num_ids, spec)
+        if width > spec.slots:
+            inbox.slot_id = np.full((1, num_ids, width), -1, dtype=np.int64)
+            inbox.slots = Entries.unknown((1, num_ids, width))
+        delivered = np.zeros((1, 1, num_ids), dtype=bool)
+    if rows:
+        inbox.sent[0, rows], inbox.sender[0, rows] = True, rows
+        (inbox.epoch[0, rows], inbox.generation[0, rows], inbox.round[0, rows], inbox.digest[0, rows],
+         inbox.known[0, rows]) = np.array(heads, dtype=np.int64).T
+        inbox.listed[0, rows] = listed
+        delivered[0, 0, rows] = True
+    for n, entries in carried:
+        count = len(entries)
+        inbox.slot_id[0, n, :count] = entries[:, 0]
+        inbox.slots.stamp[0, n, :count] = entries[:, 1]
+        inbox.slots.gone[0, n, :count] = entries[:, 2] > 0
+        inbox.slots.xy[0, n, :count] = entries[:, 3:5]
+        inbox.slots.generation[0, n, :count] = entries[:, 5]
+        inbox.slots.claim[0, n, :count] = entries[:, 6]
     return inbox, delivered
 
 
@@ -110,6 +126,8 @@ class RobotAssignment:
         self.last_goal = -1  # what `goal` gave last: its position links the robots standing there (links_of)
         self._links_key, self._links_cache = None, None
         self._following_key, self._following = None, []
+        self._inbox: tuple[Messages, np.ndarray] | None = None  # inbox_of's arrays, filled anew each round
+        self._outbox: Messages | None = None  # protocol_round's, likewise (message_of copies what it sends)
 
     @property
     def epoch(self) -> int:
@@ -136,14 +154,16 @@ class RobotAssignment:
         heard since the last round {sender: AssignmentMessage or a list of them}; `unhearable`: robots whose
         messages cannot reach it yet (protocol_round's `hearable`). Returns this robot's message (None: silent)."""
         positions = np.asarray(positions, dtype=np.float64)
-        inbox, delivered = inbox_of(heard, self.num_robots, self.spec)
+        inbox, delivered = self._inbox = inbox_of(heard, self.num_robots, self.spec, self._inbox)
         hearable = None
         if len(unhearable):
             hearable = np.ones((1, 1, self.num_robots), dtype=bool)
             hearable[0, 0, [j for j in unhearable if 0 <= j < self.num_robots]] = False
         outbox = protocol_round(self.spec, self.state, inbox, delivered, positions[None], now, self.config.comm_radius,
                                 targets=self._target()[None, None], goals=None if self.goals is None else self.goals[None],
-                                v_max=self.config.dynamics.v_max, links=self._links(positions), hearable=hearable)
+                                v_max=self.config.dynamics.v_max, links=self._links(positions), hearable=hearable,
+                                outbox=self._outbox)
+        self._outbox = outbox
         if self.goals is not None:
             plan_quiet_rows(self.spec, self.state, self.goals[None], self.cache)
         return message_of(outbox)
