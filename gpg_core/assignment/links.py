@@ -57,6 +57,7 @@ def _insert(keys, ids, count, limit, key, j):
 
 @numba.njit(cache=True)
 def _distance(x1, y1, x2, y2):
+    """m between (x1, y1) and (x2, y2): sqrt(dx^2 + dy^2), bit for bit gpg_core.neighbors.planar_distance."""
     dx, dy = x1 - x2, y1 - y2
     return math.sqrt(dx * dx + dy * dy)
 
