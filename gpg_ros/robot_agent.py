@@ -428,6 +428,9 @@ class RobotAgent(Node):
         self.num_robots = num_robots
         if self.goals is not None:
             assignment.new_goals(self.goals)
+        if not self.params["lockstep"] and self.poses is not None:
+            self.schedule.follow(self.poses[1])  # subscribe now, before the clock starts (AssignmentSchedule.follow)
+            self._follow_assignment()
 
     def _on_estop(self, msg: Bool) -> None:
         """E-stop: zero now (a step under way is abandoned) and every control period while it holds."""

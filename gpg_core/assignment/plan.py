@@ -138,8 +138,10 @@ def plan_quiet_rows(spec: ProtocolSpec, state: ProtocolState, goals: np.ndarray,
     waits for `generation_plan_quiet_rounds` quiet rounds (0.16 s) instead of `quiet_rounds`: with 3 rounds a
     robot that took up the generation at the edge of its group planned on 14 of 50 robots, drove off alone to a
     goal another robot held, and the scene took 3.1 x its decentralised bound (clusters-50 seed 8)."""
-    longest = max(spec.quiet_rounds, spec.first_plan_quiet_rounds, spec.generation_plan_quiet_rounds)
-    if (state.quiet > longest).all() and not state.heading_provisional.any():
+    waits = (spec.quiet_rounds, spec.first_plan_quiet_rounds, spec.generation_plan_quiet_rounds)
+    if (state.quiet < min(waits)).all():
+        return  # no table has stood quiet long enough (a robot whose table is still filling)
+    if (state.quiet > max(waits)).all() and not state.heading_provisional.any():
         return  # every row planned on its table long ago and heads for its plan's goal (an idle robot)
     need = np.where(state.planned | state.table.known.all(-1), spec.quiet_rounds, spec.first_plan_quiet_rounds)
     need = np.where(state.plan_outdated & ~whole_generation(state), spec.generation_plan_quiet_rounds, need)

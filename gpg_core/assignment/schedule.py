@@ -79,6 +79,13 @@ class AssignmentSchedule:
         last = int(self.assignment.state.round[0, 0])  # the keep-alive round is the first run past a multiple
         return round_of(self.assignment.spec, now) // every <= last // every
 
+    def follow(self, positions: np.ndarray) -> None:
+        """Real time, before the first round: whom to follow, from positions [N, 2] (m). A runtime that subscribes
+        then (while the simulator holds the clock at 0 and its readers match) hears the first rounds; following
+        only once the first round had run, 15 agents of a host made their readers as the clock started (a stall of
+        0.13 s) and heard from their links only after DDS matched them, a few rounds a step for the first 0.6 s."""
+        self.following = self.assignment.following(np.asarray(positions, dtype=np.float64))
+
     def run(self, now: float, positions: np.ndarray, unhearable=()) -> AssignmentMessage | None:
         """Real time: the round at `now` (s) on positions [N, 2] (m), `unhearable` the robots whose messages
         cannot reach this one yet (a subscription not yet matched); returns the message to send (None: none)."""
