@@ -88,7 +88,6 @@ def blocked_goals(goals: np.ndarray, stopped: np.ndarray, robot_radius: float, g
     return np.asarray(blocked, dtype=np.int64)
 
 
-
 def goals_held_twice(held: dict[int, int]) -> dict[int, list[int]]:
     """Goals that more than one robot holds: goal -> its holders in id order, from `held` {robot id: goal it
     holds, -1: none}. At the end of a run each is a goal the robots' tables never agreed on; another goal
@@ -98,6 +97,7 @@ def goals_held_twice(held: dict[int, int]) -> dict[int, list[int]]:
         if goal >= 0:
             holders.setdefault(int(goal), []).append(int(robot))
     return {goal: robots for goal, robots in sorted(holders.items()) if len(robots) > 1}
+
 
 STALL_WINDOW_S = 2.0  # s a robot must stand still to stall
 STILL_M = 0.05  # m it may move in that window and still stand still

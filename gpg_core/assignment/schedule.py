@@ -80,10 +80,9 @@ class AssignmentSchedule:
         return round_of(self.assignment.spec, now) // every <= last // every
 
     def follow(self, positions: np.ndarray) -> None:
-        """Real time, before the first round: whom to follow, from positions [N, 2] (m). A runtime that subscribes
-        then (while the simulator holds the clock at 0 and its readers match) hears the first rounds; following
-        only once the first round had run, 15 agents of a host made their readers as the clock started (a stall of
-        0.13 s) and heard from their links only after DDS matched them, a few rounds a step for the first 0.6 s."""
+        """Real time, before the first round: whom to follow, from positions [N, 2] (m), so that a runtime
+        subscribes while the simulator still holds the clock at 0 and DDS matches the readers before the rounds
+        begin (made at the first round instead, they missed the first 0.6 s of rounds: docs/assignment.md)."""
         self.following = self.assignment.following(np.asarray(positions, dtype=np.float64))
 
     def run(self, now: float, positions: np.ndarray, unhearable=()) -> AssignmentMessage | None:
